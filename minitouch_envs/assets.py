@@ -1,0 +1,86 @@
+"""Where MiniTouch finds its models: package data, ``pybullet_data`` and the unseen-shapes split.
+
+The Franka Panda comes from ``pybullet_data/franka_panda``. Its visual meshes have about 100k faces and make one
+84 x 84 TinyRenderer image cost about 20 ms even when only part of the arm is in view, so MiniTouch loads a
+low-poly variant whose visual geometry is the URDF's own collision meshes (about 3.4k faces, about 1 ms per image).
+PyBullet resolves mesh files only relative to the URDF file or as absolute paths, so the variant is written once per
+``pybullet_data`` installation into a cache folder, with absolute mesh paths.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import pybullet_data
+
+ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+
+#: Number of procedurally generated objects in ``pybullet_data/random_urdfs``.
+NUM_RANDOM_OBJECTS = 1000
+
+#: The accepted values of ``object_set``.
+OBJECT_SETS = ("cube", "train", "test", "all")
+
+
+def data_path() -> Path:
+    """:return: the ``pybullet_data`` folder."""
+    return Path(pybullet_data.getDataPath())
+
+
+def cabinet_urdf() -> str:
+    """:return: the path of the cabinet (body, hinged door, handle) shipped with the package."""
+    return str(ASSETS_DIR / "cabinet.urdf")
+
+
+def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
+    """
+    Return the path of a Panda URDF whose visual meshes are its collision meshes.
+
+    :param cache_dir: folder to write the URDF into; default: ``<tmp>/minitouch_envs``.
+    :return: the path of the URDF file (written atomically on first use).
+    """
+    panda_dir = data_path() / "franka_panda"
+    source = (panda_dir / "panda.urdf").read_text()
+    collision_dir = (panda_dir / "meshes" / "collision").as_posix()
+    text = re.sub(r"package://meshes/visual/(\w+)\.obj", rf"{collision_dir}/\1.obj", source)
+    text = text.replace("package://meshes/collision/", f"{collision_dir}/")
+    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "minitouch_envs"
+    target = folder / f"panda_lowpoly_{digest}.urdf"
+    if not target.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=folder, suffix=".urdf")
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp_name, target)
+    return str(target)
+
+
+def object_indices(object_set: str) -> list[int]:
+    """
+    Indices of ``pybullet_data/random_urdfs`` objects in a set.
+
+    The split is deterministic and spread over the whole collection: object ``i`` is in the test set when
+    ``i % 5 == 4`` (200 objects: 004, 009, ..., 999) and in the train set otherwise (800 objects).
+
+    :param object_set: ``"train"``, ``"test"`` or ``"all"``.
+    :return: sorted object indices.
+    """
+    if object_set == "train":
+        return [i for i in range(NUM_RANDOM_OBJECTS) if i % 5 != 4]
+    if object_set == "test":
+        return [i for i in range(NUM_RANDOM_OBJECTS) if i % 5 == 4]
+    if object_set == "all":
+        return list(range(NUM_RANDOM_OBJECTS))
+    raise ValueError(f"object_set={object_set!r} has no random objects; accepted: 'train', 'test', 'all'")
+
+
+def random_object_urdf(index: int) -> str:
+    """:return: the URDF path of object ``index`` (0..999) of ``pybullet_data/random_urdfs``."""
+    if not 0 <= index < NUM_RANDOM_OBJECTS:
+        raise ValueError(f"random object index {index} out of range; accepted: 0..{NUM_RANDOM_OBJECTS - 1}")
+    return str(data_path() / "random_urdfs" / f"{index:03d}" / f"{index:03d}.urdf")

@@ -1,0 +1,180 @@
+"""MiniTouchEnv: a Gymnasium environment composed of a simulator, a Panda and one task."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from minitouch_envs.robot import Panda
+from minitouch_envs.simulator import Simulator
+from minitouch_envs.tasks import TASKS, Task
+from minitouch_envs.tasks.base import TABLE_Z
+
+#: Largest end-effector move per step along each axis (m), as in the reference.
+MAX_MOVE = 0.06
+#: Largest change of the finger opening (0..1) per step of continuous fingers: the reference's 0.075 m of the
+#: 0.08 m gap.
+MAX_FINGER_STEP = 0.075 / 0.08
+#: Discretised fingers: a command above this opens the gripper, below its negative closes it, else no change.
+FINGER_LATCH = 0.6
+#: Largest yaw change per step (rad) and the yaw range (rad) of the Opening task.
+MAX_YAW_STEP = 0.1
+YAW_LIMIT = np.pi / 4
+#: Physics steps per action (0.1 s at 240 Hz) and how many times inverse kinematics is solved within them.
+SUBSTEPS = 24
+IK_UPDATES = 2
+IMAGE_SIZE = 84
+#: Colours are chosen for contrast in grayscale: table mid grey, objects dark, Pushing target light, robot white.
+TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
+
+
+class MiniTouchEnv(gym.Env):
+    """
+    A MiniTouch task: a Franka Panda at a table, seen by a static grayscale camera, with touch sensing.
+
+    Observation ``Dict(image=Box(0, 255, (1, 84, 84), uint8), touch=Box((11,), float32))``; ``touch`` is the
+    end-effector position (3), the two finger openings in 0..1 (2) and the contact forces on the left and the
+    right finger in the hand frame (3 + 3, N, averaged over the step's physics steps, clipped to the task's bound).
+
+    Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive
+    opens); Opening adds a fifth element that turns the gripper about the vertical axis. Out-of-range values are
+    clipped; a wrong shape or a NaN raises ``ValueError``.
+
+    Register ids are in :data:`minitouch_envs.ENV_IDS`; ``gym.make`` adds the 200-step time limit.
+
+    :param task: ``"playing"``, ``"pushing"``, ``"opening"`` or ``"picking"``.
+    :param object_set: ``"cube"`` (Playing, Pushing, Opening default), or shapes of ``pybullet_data/random_urdfs``:
+        ``"all"`` (Pick-up default), ``"train"`` (800) or ``"test"`` (200).
+    :param render_mode: ``None``, ``"rgb_array"`` (a colour frame of ``render_size`` pixels from the observation
+        camera) or ``"human"`` (the PyBullet GUI).
+    :param render_size: edge of the ``rgb_array`` frame (pixels).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(
+        self,
+        task: str = "pushing",
+        object_set: str | None = None,
+        render_mode: str | None = None,
+        render_size: int = 256,
+    ) -> None:
+        if task not in TASKS:
+            raise ValueError(f"task={task!r} is not known; accepted: {', '.join(TASKS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array', 'human'")
+        if object_set is None:
+            object_set = "all" if task == "picking" else "cube"
+        self.task: Task = TASKS[task](object_set=object_set)
+        self.render_mode = render_mode
+        self.render_size = int(render_size)
+
+        self.sim = Simulator(gui=render_mode == "human")
+        self.sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5)
+        self.robot = Panda(self.sim, finger_force=self.task.finger_force, rest_pose=self.task.rest_pose)
+        self.task.build(self.sim)
+        camera = self.task.camera
+        self._view, self._projection = self.sim.camera_matrices(
+            camera.target, camera.distance, camera.yaw, camera.pitch, camera.fov, camera.near, camera.far
+        )
+
+        bound = self.task.force_bound
+        low = np.concatenate([self.task.hand_low - 0.1, np.zeros(2), np.full(6, -bound)]).astype(np.float32)
+        high = np.concatenate([self.task.hand_high + 0.1, np.ones(2), np.full(6, bound)]).astype(np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (1, IMAGE_SIZE, IMAGE_SIZE), np.uint8),
+                "touch": spaces.Box(low, high, dtype=np.float32),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (5 if self.task.yaw_control else 4,), np.float32)
+        self._opening = 1.0
+        self._yaw = 0.0
+        self._forces = np.zeros(6)
+
+    # ----------------------------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        start = self.task.reset(self.sim, self.np_random)
+        self._opening = float(start.finger_opening)
+        self._yaw = float(start.yaw)
+        self.robot.reset(start.position, self._orientation(), self._opening)
+        self._forces = np.zeros(6)
+        outcome = self.task.evaluate(self.sim, self.robot.ee_position)
+        return self._observation(), self._info(outcome.success, contact=False, extra=outcome.info)
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        action = self._check_action(action)
+        robot, sim = self.robot, self.sim
+        target = np.clip(robot.ee_position + action[:3] * MAX_MOVE, self.task.hand_low, self.task.hand_high)
+        if self.task.discrete_fingers:
+            if action[3] > FINGER_LATCH:
+                self._opening = 1.0
+            elif action[3] < -FINGER_LATCH:
+                self._opening = 0.0
+        else:
+            self._opening = float(np.clip(self._opening + action[3] * MAX_FINGER_STEP, 0.0, 1.0))
+        if self.task.yaw_control:
+            self._yaw = float(np.clip(self._yaw + action[4] * MAX_YAW_STEP, -YAW_LIMIT, YAW_LIMIT))
+        orientation = self._orientation()
+
+        forces = np.zeros((2, 3))
+        contact = False
+        for substep in range(SUBSTEPS):
+            if substep % (SUBSTEPS // IK_UPDATES) == 0:
+                robot.command(target, orientation, self._opening)
+            sim.step()
+            step_forces, touched = robot.read_contacts()
+            forces += step_forces
+            contact = contact or self.task.object_body in touched
+        self._forces = robot.to_hand_frame(forces / SUBSTEPS)
+
+        outcome = self.task.evaluate(sim, robot.ee_position)
+        info = self._info(outcome.success, contact=contact, extra=outcome.info)
+        return self._observation(), float(outcome.reward), bool(outcome.terminated), False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            size = self.render_size
+            return self.sim.render(size, size, self._view, self._projection)
+        return None
+
+    def close(self) -> None:
+        self.sim.close()
+
+    # ----------------------------------------------------------------------------------------------- helpers
+    def _check_action(self, action: np.ndarray) -> np.ndarray:
+        array = np.array(action, dtype=np.float64)  # a copy: the caller's array is never modified
+        if array.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {array.shape}; this task expects shape {self.action_space.shape}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"action contains NaN or inf: {array}; actions must be finite values in [-1, 1]")
+        return np.clip(array, -1.0, 1.0)
+
+    def _orientation(self) -> np.ndarray:
+        roll, pitch = self.task.hand_roll_pitch
+        return self.sim.quaternion_from_euler([roll, pitch, self._yaw])
+
+    def _touch(self) -> np.ndarray:
+        bound = self.task.force_bound
+        forces = np.clip(self._forces, -bound, bound)
+        return np.concatenate([self.robot.ee_position, self.robot.finger_openings, forces]).astype(np.float32)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        image = self.sim.render(IMAGE_SIZE, IMAGE_SIZE, self._view, self._projection, gray=True)
+        touch = np.clip(self._touch(), self.observation_space["touch"].low, self.observation_space["touch"].high)
+        return {"image": image[None], "touch": touch}
+
+    def _info(self, success: bool, contact: bool, extra: dict) -> dict[str, Any]:
+        bound = self.task.force_bound
+        info = {
+            "is_success": bool(success),
+            "force_torque": np.clip(self._forces, -bound, bound).astype(np.float32),
+            "ee_position": self.robot.ee_position,
+            "contact": bool(contact),
+        }
+        info.update(extra)
+        return info

@@ -1,0 +1,279 @@
+"""The PyBullet world of one environment: one client, bodies, stepping, contacts and the camera.
+
+Every MiniTouch environment owns one :class:`Simulator`, so several environments in one process never share a
+world. Robots and tasks talk to PyBullet only through this class.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as p
+from pybullet_utils.bullet_client import BulletClient
+
+from minitouch_envs import assets
+
+#: Physics rate of every MiniTouch simulation (Hz).
+PHYSICS_HZ = 240
+
+_GRAY_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+class Simulator:
+    """
+    One PyBullet world.
+
+    :param gui: open the PyBullet GUI (``render_mode="human"``) instead of a headless DIRECT client.
+    :param solver_iterations: constraint-solver iterations per physics step.
+    """
+
+    def __init__(self, gui: bool = False, solver_iterations: int = 25) -> None:
+        self.gui = gui
+        self._client: BulletClient | None = BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        bc = self._client
+        if gui:
+            bc.configureDebugVisualizer(bc.COV_ENABLE_GUI, 0)
+        bc.setAdditionalSearchPath(str(assets.data_path()))
+        bc.setTimeStep(1.0 / PHYSICS_HZ)
+        bc.setGravity(0.0, 0.0, -9.81)
+        # Bit-exact replays need a deterministic order of overlapping pairs.
+        bc.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=solver_iterations)
+
+    @property
+    def client(self) -> BulletClient:
+        """:return: the PyBullet client; raises if the simulator was closed."""
+        if self._client is None:
+            raise RuntimeError("the simulator was closed; create a new environment")
+        return self._client
+
+    @property
+    def closed(self) -> bool:
+        """:return: whether :meth:`close` was called."""
+        return self._client is None
+
+    def close(self) -> None:
+        """Disconnect from PyBullet. Safe to call more than once."""
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+    # ----------------------------------------------------------------------------------------------- bodies
+    def load_urdf(
+        self,
+        path: str,
+        position: Sequence[float] = (0.0, 0.0, 0.0),
+        orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        fixed_base: bool = False,
+        scale: float = 1.0,
+    ) -> int:
+        """:return: the id of a body loaded from a URDF file."""
+        flags = p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES | p.URDF_USE_INERTIA_FROM_FILE
+        return self.client.loadURDF(
+            path, list(position), list(orientation), useFixedBase=fixed_base, globalScaling=scale, flags=flags
+        )
+
+    def create_box(
+        self,
+        half_extents: Sequence[float],
+        position: Sequence[float],
+        mass: float = 0.0,
+        rgba: Sequence[float] = (0.5, 0.5, 0.5, 1.0),
+        collision: bool = True,
+        lateral_friction: float = 0.5,
+    ) -> int:
+        """
+        Create a box body.
+
+        :param half_extents: half sizes along x, y, z (m).
+        :param position: centre of the box.
+        :param mass: 0 for a static body.
+        :param rgba: colour.
+        :param collision: ``False`` for a purely visual marker (such as the Pushing target).
+        :param lateral_friction: friction coefficient.
+        :return: the body id.
+        """
+        bc = self.client
+        visual = bc.createVisualShape(p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba))
+        shape = bc.createCollisionShape(p.GEOM_BOX, halfExtents=list(half_extents)) if collision else -1
+        body = bc.createMultiBody(
+            baseMass=mass, baseCollisionShapeIndex=shape, baseVisualShapeIndex=visual, basePosition=list(position)
+        )
+        if collision:
+            bc.changeDynamics(body, -1, lateralFriction=lateral_friction)
+        return body
+
+    def remove_body(self, body: int) -> None:
+        """Remove a body from the world."""
+        self.client.removeBody(body)
+
+    def set_dynamics(self, body: int, link: int = -1, **kwargs: float) -> None:
+        """Change dynamics properties (``mass``, ``lateralFriction``, ``jointDamping``, ...) of a link."""
+        self.client.changeDynamics(body, link, **kwargs)
+
+    def set_color(self, body: int, rgba: Sequence[float], link: int = -1) -> None:
+        """Change the colour of a link."""
+        self.client.changeVisualShape(body, link, rgbaColor=list(rgba))
+
+    def set_base_pose(
+        self, body: int, position: Sequence[float], orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)
+    ) -> None:
+        """Teleport a body and zero its velocity."""
+        bc = self.client
+        bc.resetBasePositionAndOrientation(body, list(position), list(orientation))
+        bc.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    def base_position(self, body: int) -> np.ndarray:
+        """:return: the world position of a body's base."""
+        return np.array(self.client.getBasePositionAndOrientation(body)[0])
+
+    def base_orientation(self, body: int) -> np.ndarray:
+        """:return: the world orientation (quaternion x, y, z, w) of a body's base."""
+        return np.array(self.client.getBasePositionAndOrientation(body)[1])
+
+    def aabb(self, body: int, link: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """:return: lower and upper corners of a link's axis-aligned bounding box."""
+        low, high = self.client.getAABB(body, link)
+        return np.array(low), np.array(high)
+
+    # ----------------------------------------------------------------------------------------------- joints
+    def num_joints(self, body: int) -> int:
+        """:return: the number of joints of a body."""
+        return self.client.getNumJoints(body)
+
+    def reset_joints(self, body: int, joints: Sequence[int], positions: Sequence[float]) -> None:
+        """Set joint positions instantly, with zero velocity."""
+        bc = self.client
+        for joint, position in zip(joints, positions):
+            bc.resetJointState(body, joint, float(position), 0.0)
+
+    def joint_positions(self, body: int, joints: Sequence[int]) -> np.ndarray:
+        """:return: the positions of the given joints."""
+        return np.array([state[0] for state in self.client.getJointStates(body, list(joints))])
+
+    def control_joints(
+        self,
+        body: int,
+        joints: Sequence[int],
+        targets: Sequence[float],
+        forces: Sequence[float],
+        position_gain: float = 0.1,
+    ) -> None:
+        """Drive joints to target positions with position control limited to ``forces``."""
+        self.client.setJointMotorControlArray(
+            body,
+            list(joints),
+            p.POSITION_CONTROL,
+            targetPositions=list(targets),
+            forces=list(forces),
+            positionGains=[position_gain] * len(joints),
+        )
+
+    def disable_motor(self, body: int, joint: int, friction: float = 0.0) -> None:
+        """Let a joint move freely, resisted only by ``friction`` (N or Nm)."""
+        self.client.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=friction)
+
+    def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """:return: world position and orientation (quaternion) of a link frame."""
+        state = self.client.getLinkState(body, link, computeForwardKinematics=True)
+        return np.array(state[4]), np.array(state[5])
+
+    def inverse_kinematics(
+        self,
+        body: int,
+        link: int,
+        position: Sequence[float],
+        orientation: Sequence[float],
+        lower: Sequence[float],
+        upper: Sequence[float],
+        rest: Sequence[float],
+        iterations: int = 20,
+    ) -> np.ndarray:
+        """:return: joint positions (all movable joints) that put ``link`` at the given pose (null-space IK)."""
+        ranges = [hi - lo for lo, hi in zip(lower, upper)]
+        solution = self.client.calculateInverseKinematics(
+            body,
+            link,
+            list(position),
+            list(orientation),
+            lowerLimits=list(lower),
+            upperLimits=list(upper),
+            jointRanges=ranges,
+            restPoses=list(rest),
+            maxNumIterations=iterations,
+            residualThreshold=1e-4,
+        )
+        return np.array(solution)
+
+    # ----------------------------------------------------------------------------------------------- physics
+    def step(self) -> None:
+        """Advance the physics by one step of ``1 / PHYSICS_HZ`` seconds."""
+        self.client.stepSimulation()
+
+    def save_state(self) -> int:
+        """:return: an id of the current world state (bodies, joints, velocities) kept in memory."""
+        return self.client.saveState()
+
+    def restore_state(self, state_id: int) -> None:
+        """Return the world to a state saved by :meth:`save_state` (the same bodies must exist)."""
+        self.client.restoreState(stateId=state_id)
+
+    def contact_forces(self, body: int) -> list[tuple[int, int, np.ndarray]]:
+        """
+        Contact forces acting on a body after the last physics step.
+
+        :param body: the body.
+        :return: one ``(link, other_body, force)`` per contact point, where ``force`` (N, world frame) is the normal
+            force along the contact normal plus both friction forces acting on ``link``.
+        """
+        contacts = []
+        for point in self.client.getContactPoints(bodyA=body):
+            # contactNormalOnB points from B to A, so normal force * normal is the push on A.
+            force = point[9] * np.asarray(point[7]) + point[10] * np.asarray(point[11]) + point[12] * np.asarray(point[13])
+            contacts.append((point[3], point[2], force))
+        return contacts
+
+    # ----------------------------------------------------------------------------------------------- math
+    def quaternion_from_euler(self, euler: Sequence[float]) -> np.ndarray:
+        """:return: the quaternion (x, y, z, w) of roll, pitch, yaw angles (rad)."""
+        return np.array(self.client.getQuaternionFromEuler(list(euler)))
+
+    def multiply_quaternions(self, first: Sequence[float], second: Sequence[float]) -> np.ndarray:
+        """:return: the quaternion of rotation ``first`` applied after ``second``."""
+        return np.array(self.client.multiplyTransforms([0, 0, 0], list(first), [0, 0, 0], list(second))[1])
+
+    def rotation_matrix(self, quaternion: Sequence[float]) -> np.ndarray:
+        """:return: the 3 x 3 rotation matrix of a quaternion."""
+        return np.array(self.client.getMatrixFromQuaternion(list(quaternion))).reshape(3, 3)
+
+    # ----------------------------------------------------------------------------------------------- camera
+    def camera_matrices(
+        self, target: Sequence[float], distance: float, yaw: float, pitch: float, fov: float, near: float, far: float
+    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """:return: view and projection matrices of a camera orbiting ``target`` (angles in degrees)."""
+        bc = self.client
+        view = bc.computeViewMatrixFromYawPitchRoll(list(target), distance, yaw, pitch, 0.0, 2)
+        projection = bc.computeProjectionMatrixFOV(fov, 1.0, near, far)
+        return view, projection
+
+    def render(
+        self, width: int, height: int, view: Sequence[float], projection: Sequence[float], gray: bool = False
+    ) -> np.ndarray:
+        """
+        Render the scene with the CPU TinyRenderer (deterministic, works without a display).
+
+        :return: ``(height, width, 3)`` RGB or ``(height, width)`` grayscale ``uint8`` image.
+        """
+        _, _, pixels, _, _ = self.client.getCameraImage(
+            width,
+            height,
+            viewMatrix=view,
+            projectionMatrix=projection,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            shadow=0,
+        )
+        rgb = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+        if not gray:
+            return rgb
+        return np.clip(rgb.astype(np.float32) @ _GRAY_WEIGHTS + 0.5, 0, 255).astype(np.uint8)

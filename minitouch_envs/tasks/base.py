@@ -1,0 +1,107 @@
+"""What every MiniTouch task defines: its scene, its bounds, its camera, its reward and its metrics."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from minitouch_envs import assets
+from minitouch_envs.simulator import Simulator
+
+#: Height of the table top (m); every task's bounds are measured from it.
+TABLE_Z = 0.0
+#: The sparse reward on success.
+SUCCESS_REWARD = 25.0
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A static camera orbiting a target point (angles in degrees), as in the reference MiniTouch."""
+
+    target: tuple[float, float, float]
+    distance: float = 0.7
+    yaw: float = 90.0
+    pitch: float = -60.0
+    fov: float = 60.0
+    near: float = 0.05
+    far: float = 2.0
+
+
+@dataclass
+class HandStart:
+    """Where a task puts the end effector at reset."""
+
+    position: np.ndarray
+    finger_opening: float = 1.0
+    yaw: float = 0.0
+
+
+@dataclass
+class Outcome:
+    """The result of one step for the task: reward, success, termination and what the metrics need."""
+
+    reward: float
+    success: bool
+    terminated: bool
+    info: dict = field(default_factory=dict)
+
+
+class Task(ABC):
+    """
+    A MiniTouch task. Tasks talk to PyBullet only through the :class:`Simulator`.
+
+    Subclasses set the class attributes below and implement :meth:`build`, :meth:`reset` and :meth:`evaluate`.
+    """
+
+    #: Bounds of the end effector, lower and upper corners (m).
+    hand_low: np.ndarray
+    hand_high: np.ndarray
+    #: Squeeze of each finger (N) and the bound the force readings are clipped to (N).
+    finger_force: float = 25.0
+    force_bound: float = 50.0
+    #: Fingers latch open/closed instead of following the command continuously.
+    discrete_fingers: bool = False
+    #: Whether the action has a fifth element that turns the gripper about the vertical axis.
+    yaw_control: bool = False
+    #: Roll, pitch of the hand (rad): fingers pointing down unless a task says otherwise.
+    hand_roll_pitch: tuple[float, float] = (np.pi, 0.0)
+    #: The arm's preferred joint angles for inverse kinematics.
+    rest_pose: tuple[float, ...] = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, np.pi / 4)
+
+    def __init__(self, object_set: str = "cube") -> None:
+        if object_set not in assets.OBJECT_SETS:
+            raise ValueError(f"object_set={object_set!r} is not known; accepted: {', '.join(assets.OBJECT_SETS)}")
+        self.object_set = object_set
+
+    @property
+    def camera(self) -> Camera:
+        """:return: the observation camera, aimed at the middle of the hand's x-y bounds on the table."""
+        centre = (self.hand_low + self.hand_high) / 2
+        return Camera(target=(float(centre[0]), float(centre[1]), TABLE_Z))
+
+    @abstractmethod
+    def build(self, sim: Simulator) -> None:
+        """Create the task's bodies once, when the environment is made."""
+
+    @abstractmethod
+    def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
+        """Place the task's bodies for a new episode; all randomness from ``rng``. :return: the hand's start."""
+
+    @abstractmethod
+    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+        """:return: reward, success, termination and the metric values after a step."""
+
+    @property
+    @abstractmethod
+    def object_body(self) -> int:
+        """:return: the body whose contact with the robot counts as an interaction."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release what :meth:`build` created outside the simulator (nothing by default)."""
+
+
+def inside(position: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
+    """:return: whether the x, y of ``position`` lie within the x, y of the box ``low``..``high``."""
+    return bool(np.all(position[:2] >= low[:2]) and np.all(position[:2] <= high[:2]))

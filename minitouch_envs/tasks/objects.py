@@ -1,0 +1,78 @@
+"""The movable object of Playing, Pushing and Pick-up: a cube, or one of the 1,000 random shapes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from minitouch_envs import assets
+from minitouch_envs.simulator import Simulator
+from minitouch_envs.tasks.base import TABLE_Z
+
+#: Scale of the ``random_urdfs`` shapes. At the reference's 0.8 the median shape is about 8 cm wide, as wide as
+#: the open gripper; at 0.5 the median is about 5 cm, so most shapes can be grasped.
+RANDOM_OBJECT_SCALE = 0.5
+
+
+class ObjectSlot:
+    """
+    Holds the task's one movable object and swaps it between episodes.
+
+    With ``object_set="cube"`` the cube is built once. Otherwise each reset samples an index of the set from the
+    episode's generator and loads that shape (about 2 ms, cached by PyBullet) in place of the previous one.
+
+    :param sim: the simulator.
+    :param object_set: ``"cube"``, ``"train"``, ``"test"`` or ``"all"`` (see :func:`assets.object_indices`).
+    :param cube_size: edge of the cube (m).
+    :param mass: mass of the object (kg).
+    :param rgba: colour of the object.
+    """
+
+    def __init__(
+        self,
+        sim: Simulator,
+        object_set: str,
+        cube_size: float,
+        mass: float,
+        rgba: tuple[float, float, float, float] = (0.1, 0.1, 0.6, 1.0),
+    ) -> None:
+        self.sim = sim
+        self.object_set = object_set
+        self.mass = mass
+        self.rgba = rgba
+        self.indices = None if object_set == "cube" else assets.object_indices(object_set)
+        self.object_index: int | None = None
+        if self.indices is None:
+            half = cube_size / 2
+            self.body = sim.create_box([half] * 3, [0.0, 0.0, -1.0], mass=mass, rgba=rgba, lateral_friction=0.6)
+        else:
+            self.body = self._load(self.indices[0])
+
+    def _load(self, index: int) -> int:
+        body = self.sim.load_urdf(assets.random_object_urdf(index), (0.0, 0.0, -1.0), scale=RANDOM_OBJECT_SCALE)
+        self.sim.set_dynamics(body, -1, mass=self.mass, lateralFriction=1.0)
+        self.sim.set_color(body, self.rgba)
+        self.object_index = index
+        return body
+
+    def reset(self, rng: np.random.Generator, xy: np.ndarray) -> None:
+        """Sample the object (random shapes), turn it about z at random and rest it on the table at ``xy``."""
+        if self.indices is not None:
+            index = int(self.indices[rng.integers(len(self.indices))])
+            if index != self.object_index:
+                self.sim.remove_body(self.body)
+                self.body = self._load(index)
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        orientation = self.sim.quaternion_from_euler([0.0, 0.0, yaw])
+        self.sim.set_base_pose(self.body, [xy[0], xy[1], 1.0], orientation)
+        low, _ = self.sim.aabb(self.body)
+        self.sim.set_base_pose(self.body, [xy[0], xy[1], 1.0 - low[2] + TABLE_Z + 1e-4], orientation)
+
+    @property
+    def position(self) -> np.ndarray:
+        """:return: world position of the object's base."""
+        return self.sim.base_position(self.body)
+
+    @property
+    def bottom(self) -> float:
+        """:return: height of the object's lowest point above the table (m)."""
+        return float(self.sim.aabb(self.body)[0][2] - TABLE_Z)
