@@ -1,0 +1,32 @@
+"""
+sb3_toc: Touch-based Curiosity (ToC) and the curiosity baselines it is compared with (ICM, RND,
+Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
+
+.. code-block:: python
+
+    from stable_baselines3 import SAC
+    from sb3_toc import CuriosityWrapper, CuriosityCallback, make_curiosity
+
+    curiosity = make_curiosity("toc", env.observation_space, env.action_space, forward_weight=0.5)
+    env = CuriosityWrapper(env, curiosity, vision_key="image", touch_key="touch")
+    model = SAC("MultiInputPolicy", env, buffer_size=10_000)
+    model.learn(2_000, callback=CuriosityCallback(curiosity))
+"""
+
+from sb3_toc.callback import CuriosityCallback, load_reward_ledger
+from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
+from sb3_toc.replay import RewardLedger
+from sb3_toc.wrapper import CuriosityWrapper
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "METHODS",
+    "CuriosityCallback",
+    "CuriosityModule",
+    "CuriosityWrapper",
+    "RewardLedger",
+    "__version__",
+    "load_reward_ledger",
+    "make_curiosity",
+]

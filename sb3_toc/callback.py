@@ -1,0 +1,327 @@
+"""
+:class:`CuriosityCallback`: trains a curiosity module on replay samples and keeps the rewards in
+the replay buffer equal to the current module's intrinsic rewards.
+
+How the rewards SAC trains on are kept fresh:
+
+1. **New transitions.** SB3's ``collect_rollouts`` calls ``callback.on_step()`` after ``env.step()``
+   and before storing the transition. ``_on_step`` computes the intrinsic reward of the new
+   transitions (batched over the envs, ``s_{t+1}`` taken from ``infos[i]["terminal_observation"]``
+   where an episode ended) and overwrites ``locals["rewards"]`` in place, so the buffer stores
+   ``extrinsic_coef * r_e + intrinsic_coef * r_i`` (weights set by :class:`CuriosityWrapper`).
+2. **Stored transitions.** Every ``refresh_freq`` timesteps, and at the end of ``learn()``, the
+   intrinsic reward of every stored transition is recomputed with the current module and
+   normaliser, in chunks of ``refresh_batch_size``, and the buffer's rewards are rewritten.
+
+Staleness bound: while ``learn()`` runs, every reward in the buffer was computed by the module
+(weights and normaliser) as it was at most ``refresh_freq`` timesteps earlier; after ``learn()``
+returns they are exactly the current module's. ``refresh_freq=None`` turns refreshing off
+(rewards then stay as computed at insertion).
+
+The buffer stays an ordinary SB3 buffer: the callback reads it by slot (see :mod:`sb3_toc.replay`)
+and keeps the env's own reward of every stored transition in :attr:`CuriosityCallback.rewards`,
+a :class:`~sb3_toc.replay.RewardLedger` aligned with the buffer's ``(pos, env)`` slots, so a later
+phase relabels the buffer in one call: ``callback.rewards.relabel(model.replay_buffer)``.
+
+Save / resume: :meth:`CuriosityCallback.save` writes one companion file (by convention
+``<model_path>_curiosity.pt`` next to ``model.save(model_path)`` and
+``model.save_replay_buffer(...)``) holding the module's weights and normalisers, the optimizer and
+the reward ledger; :meth:`CuriosityCallback.load` restores them into a callback built around a
+module made with the same ``make_curiosity`` arguments.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import obs_as_tensor
+
+from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.replay import NumpyObs, RewardLedger, read_transitions, stored_slots
+from sb3_toc.wrapper import EXTRINSIC_COEF_KEY, EXTRINSIC_REWARD_KEY, INTRINSIC_COEF_KEY, CuriosityWrapper
+
+CHECKPOINT_FORMAT_VERSION = 1
+
+
+def load_reward_ledger(path: str) -> RewardLedger | None:
+    """
+    Read the reward ledger from a file written by :meth:`CuriosityCallback.save`, without the
+    module (e.g. to relabel a reloaded replay buffer with the task reward).
+
+    :param path: the companion file
+    :return: the ledger, or ``None`` if the callback had not been trained when saved
+    """
+    checkpoint = th.load(path, map_location="cpu", weights_only=True)
+    return None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])
+
+
+class CuriosityCallback(BaseCallback):
+    """
+    Train a curiosity module on minibatches of the model's replay buffer (Adam) and make the
+    rewards stored in it the module's intrinsic rewards (see the module docstring for the
+    mechanism and its staleness bound). Needs an off-policy model (SAC, TD3, ...) whose envs are
+    wrapped in :class:`~sb3_toc.CuriosityWrapper`.
+
+    .. code-block:: python
+
+        model.learn(2_000, callback=CuriosityCallback(curiosity))
+
+    Logs ``curiosity/<loss name>`` for each of the module's losses (e.g. ``curiosity/touch_loss``,
+    ``curiosity/forward_loss``), ``curiosity/intrinsic_reward_mean`` and
+    ``curiosity/intrinsic_reward_std`` (over the last ``reward_log_window`` new transitions) and
+    ``curiosity/n_updates``.
+
+    :param curiosity: the module to train (moved to the model's device)
+    :param learning_rate: Adam learning rate of the module
+    :param batch_size: minibatch size of the module's updates
+    :param train_freq: train the module every ``train_freq`` env steps (calls of ``env.step``)
+    :param gradient_steps: module updates each time it trains
+    :param learning_starts: stored transitions needed before the module trains
+    :param refresh_freq: recompute the rewards of all stored transitions every ``refresh_freq``
+        timesteps (``None``: never)
+    :param refresh_batch_size: chunk size of that recomputation
+    :param reward_log_window: number of recent intrinsic rewards the logged mean and std are over
+    :param verbose: verbosity level
+    """
+
+    def __init__(
+        self,
+        curiosity: CuriosityModule,
+        learning_rate: float = 1e-4,
+        batch_size: int = 128,
+        train_freq: int = 1,
+        gradient_steps: int = 1,
+        learning_starts: int = 256,
+        refresh_freq: int | None = 1_000,
+        refresh_batch_size: int = 256,
+        reward_log_window: int = 1_000,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if not isinstance(curiosity, CuriosityModule):
+            raise ValueError(f"curiosity must be a CuriosityModule (see make_curiosity), got {type(curiosity)}")
+        positive = {
+            "batch_size": batch_size,
+            "train_freq": train_freq,
+            "refresh_batch_size": refresh_batch_size,
+            "reward_log_window": reward_log_window,
+            "refresh_freq": 1 if refresh_freq is None else refresh_freq,
+        }
+        for name, value in positive.items():
+            if value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value}")
+        if gradient_steps < 0 or learning_starts < 0:
+            raise ValueError(
+                f"gradient_steps and learning_starts must be >= 0, got {gradient_steps} and {learning_starts}"
+            )
+        if not learning_rate > 0:
+            raise ValueError(f"learning_rate must be positive, got {learning_rate}")
+        self.curiosity = curiosity
+        self.learning_rate = learning_rate
+        self.batch_size = batch_size
+        self.train_freq = train_freq
+        self.gradient_steps = gradient_steps
+        self.learning_starts = learning_starts
+        self.refresh_freq = refresh_freq
+        self.refresh_batch_size = refresh_batch_size
+        self.optimizer: th.optim.Adam | None = None
+        #: Per-slot rewards of the replay buffer (extrinsic ones included); set when training starts.
+        self.rewards: RewardLedger | None = None
+        self.n_updates = 0
+        self.last_refresh_timestep = 0
+        self._buffer_id: int | None = None
+        self._pending_optimizer_state: dict[str, Any] | None = None
+        self._pending_rewards: RewardLedger | None = None
+        self._recent_rewards: deque[float] = deque(maxlen=reward_log_window)
+
+    @property
+    def replay_buffer(self) -> ReplayBuffer:
+        """:return: the model's replay buffer"""
+        return self.model.replay_buffer  # type: ignore[attr-defined]
+
+    def _init_callback(self) -> None:
+        buffer = getattr(self.model, "replay_buffer", None)
+        if not isinstance(buffer, ReplayBuffer):
+            raise ValueError(
+                f"CuriosityCallback needs an off-policy model with a ReplayBuffer (SAC, TD3, ...), "
+                f"got {type(self.model).__name__} with {type(buffer).__name__}"
+            )
+        if self.model.get_vec_normalize_env() is not None:
+            raise ValueError(
+                "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
+                "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
+            )
+        if self.model.observation_space != self.curiosity.observation_space:
+            raise ValueError(
+                f"the model's observation space {self.model.observation_space} is not the curiosity module's "
+                f"{self.curiosity.observation_space} (SB3 transposes channel-last images: give the env "
+                f"channel-first images)"
+            )
+        wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
+        if not all(wrapped):
+            raise ValueError(f"every training env must be wrapped in CuriosityWrapper, got env_is_wrapped={wrapped}")
+        self.curiosity.to(self.model.device)
+        if self.optimizer is None:
+            trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
+            self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate)
+        if self._pending_optimizer_state is not None:
+            self.optimizer.load_state_dict(self._pending_optimizer_state)
+            self._pending_optimizer_state = None
+        if self._pending_rewards is not None:
+            self._pending_rewards.check_aligned(buffer)
+            self.rewards, self._pending_rewards = self._pending_rewards, None
+        elif self.rewards is None or self._buffer_id != id(buffer):
+            if buffer.size() > 0:
+                raise ValueError(
+                    f"the replay buffer already holds {buffer.size() * buffer.n_envs} transitions whose rewards "
+                    f"this callback did not label: load the curiosity state saved with it (callback.load)"
+                )
+            self.rewards = RewardLedger(buffer.buffer_size, buffer.n_envs)
+        self._buffer_id = id(buffer)
+
+    def _on_training_start(self) -> None:
+        # learn(reset_num_timesteps=True) restarts the timestep count.
+        self.last_refresh_timestep = min(self.last_refresh_timestep, self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
+            self.train()
+        if self.refresh_freq is not None and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:
+            self.refresh_rewards()
+        self._label_new_transitions()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.refresh_freq is not None:
+            self.refresh_rewards()
+
+    def _stored_transitions(self) -> int:
+        return self.replay_buffer.size() * self.replay_buffer.n_envs
+
+    def _reward(
+        self, observations: NumpyObs, actions: np.ndarray, next_observations: NumpyObs, new: bool
+    ) -> np.ndarray:
+        """Intrinsic rewards of numpy transitions, computed on the model's device."""
+        device = self.curiosity.device
+        rewards = self.curiosity.intrinsic_reward(
+            obs_as_tensor(observations, device),
+            th.as_tensor(actions, device=device),
+            obs_as_tensor(next_observations, device),
+            update_stats=new,
+        )
+        return rewards.cpu().numpy()
+
+    def _label_new_transitions(self) -> None:
+        """Make the reward about to be stored for each env's new transition include its intrinsic reward."""
+        infos: list[dict[str, Any]] = self.locals["infos"]
+        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
+        if missing:
+            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
+        next_observations = self._true_next_observations(self.locals["new_obs"], self.locals["dones"], infos)
+        intrinsic = self._reward(self.model._last_obs, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
+        extrinsic, extrinsic_coef, intrinsic_coef = (
+            np.array([info[key] for info in infos], dtype=np.float32)
+            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
+        )
+        assert self.rewards is not None
+        rewards: np.ndarray = self.locals["rewards"]
+        rewards[:] = self.rewards.record(self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
+        self._recent_rewards.extend(intrinsic.tolist())
+        self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
+        self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
+
+    @staticmethod
+    def _true_next_observations(new_obs: NumpyObs, dones: np.ndarray, infos: list[dict[str, Any]]) -> NumpyObs:
+        """``new_obs`` with the terminal observation of every env whose episode ended (as SB3 stores it)."""
+        if isinstance(new_obs, dict):
+            next_observations: NumpyObs = {key: value.copy() for key, value in new_obs.items()}
+        else:
+            next_observations = new_obs.copy()
+        for index, done in enumerate(dones):
+            terminal = infos[index].get("terminal_observation")
+            if not done or terminal is None:
+                continue
+            if isinstance(next_observations, dict):
+                for key, value in next_observations.items():
+                    value[index] = terminal[key]
+            else:
+                next_observations[index] = terminal
+        return next_observations
+
+    def train(self) -> None:
+        """Run ``gradient_steps`` Adam updates of the module on minibatches of the replay buffer, and log the losses."""
+        assert self.optimizer is not None, "the callback is not initialised: pass it to model.learn()"
+        history: dict[str, list[th.Tensor]] = {}
+        for _ in range(self.gradient_steps):
+            batch = self.replay_buffer.sample(self.batch_size)
+            losses = self.curiosity.compute_loss(batch.observations, batch.actions, batch.next_observations)
+            self.optimizer.zero_grad()
+            losses["loss"].backward()
+            self.optimizer.step()
+            for name, value in losses.items():
+                history.setdefault(name, []).append(value.detach())
+        self.n_updates += self.gradient_steps
+        self.logger.record("curiosity/n_updates", self.n_updates)
+        for name, values in history.items():
+            self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())
+
+    def refresh_rewards(self) -> None:
+        """Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer."""
+        assert self.rewards is not None, "the callback is not initialised: pass it to model.learn()"
+        buffer = self.replay_buffer
+        batch_inds, env_inds = stored_slots(buffer)
+        for start in range(0, len(batch_inds), self.refresh_batch_size):
+            chunk = slice(start, start + self.refresh_batch_size)
+            transitions = read_transitions(buffer, batch_inds[chunk], env_inds[chunk])
+            self.rewards.rewrite_intrinsic(
+                buffer, batch_inds[chunk], env_inds[chunk], self._reward(*transitions, new=False)
+            )
+        self.last_refresh_timestep = self.num_timesteps
+
+    def save(self, path: str) -> None:
+        """
+        Write the curiosity state: the module's weights and normalisers, the optimizer, the reward
+        ledger (aligned with the replay buffer as it is now: save the buffer at the same time) and
+        the update counters.
+
+        :param path: the companion file, by convention ``<model_path>_curiosity.pt``
+        """
+        checkpoint = {
+            "format_version": CHECKPOINT_FORMAT_VERSION,
+            "method": self.curiosity.name,
+            "curiosity": self.curiosity.state_dict(),
+            "optimizer": None if self.optimizer is None else self.optimizer.state_dict(),
+            "rewards": None if self.rewards is None else self.rewards.state_dict(self.replay_buffer),
+            "n_updates": self.n_updates,
+            "last_refresh_timestep": self.last_refresh_timestep,
+        }
+        th.save(checkpoint, path)
+
+    def load(self, path: str) -> None:
+        """
+        Restore what :meth:`save` wrote. The module's weights load now; the optimizer state and the
+        reward ledger are applied when ``learn()`` starts, after checking that the model's replay
+        buffer is the one saved with them.
+
+        :param path: the companion file
+        :raises ValueError: if the file is from another format version or another method
+        """
+        checkpoint = th.load(path, map_location=self.curiosity.device, weights_only=True)
+        if checkpoint.get("format_version") != CHECKPOINT_FORMAT_VERSION:
+            raise ValueError(
+                f"{path} has curiosity checkpoint format {checkpoint.get('format_version')!r}, "
+                f"this version reads {CHECKPOINT_FORMAT_VERSION}"
+            )
+        self.curiosity.load_checkpoint_state(checkpoint["method"], checkpoint["curiosity"])
+        self.n_updates = int(checkpoint["n_updates"])
+        self.last_refresh_timestep = int(checkpoint["last_refresh_timestep"])
+        self._pending_optimizer_state = checkpoint["optimizer"]
+        self._pending_rewards = (
+            None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])
+        )
+        self._buffer_id = None

@@ -1,0 +1,240 @@
+"""
+The interface every curiosity module implements, and what they share: reading the vision and
+touch parts of an observation, checking losses and rewards for NaN / inf, and normalising the
+intrinsic reward.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, Union
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from torch import nn
+
+from sb3_toc.curiosity.normalizer import RunningMeanStd
+
+TensorObs = Union[th.Tensor, dict[str, th.Tensor]]
+
+#: Samples seen before the running reward std is used (the reward is not scaled before that).
+REWARD_NORM_MIN_COUNT = 64
+
+
+def _observation_keys(observation_space: spaces.Space) -> list[str]:
+    return list(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else []
+
+
+class CuriosityModule(nn.Module, ABC):
+    """
+    Base class of the intrinsic reward modules.
+
+    A module is fed SB3-style batches: observations as a tensor or a dict of tensors (images
+    ``uint8`` channel-first, as stored in the replay buffer) and the buffer's actions (scaled to
+    [-1, 1]). :meth:`compute_loss` gives the losses to minimise; :meth:`intrinsic_reward` gives
+    the reward of each transition ``(s_t, a_t, s_{t+1})``, optionally normalised by the running
+    standard deviation of the rewards seen so far (as in RND and the large-scale curiosity study)
+    and multiplied by ``reward_scale``.
+
+    The vision input is ``obs[vision_key]`` for ``Dict`` observations and the whole observation for
+    ``Box`` ones; the touch input is ``obs[touch_key]``. Methods that need touch
+    (``requires_touch``) reject observation spaces without it.
+
+    :param observation_space: the env's observation space
+    :param action_space: the env's action space (a ``Box``: SAC's continuous actions)
+    :param vision_key: key of the visual (or state vector) input in a ``Dict`` observation
+    :param touch_key: key of the touch vector in a ``Dict`` observation
+    :param normalize_reward: divide the reward by the running std of the raw rewards
+    :param reward_scale: factor applied to the (normalised) reward
+    """
+
+    #: Name under which :func:`sb3_toc.make_curiosity` builds the module.
+    name: ClassVar[str]
+    #: Whether the method needs a touch signal in the observation.
+    requires_touch: ClassVar[bool] = False
+    #: Feature types the method accepts (see :mod:`sb3_toc.curiosity.features`), the default first.
+    feature_types: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        vision_key: str = "image",
+        touch_key: str = "touch",
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        if not isinstance(action_space, spaces.Box):
+            raise ValueError(f"{self.name} needs a continuous Box action space (as SAC does), got {action_space}")
+        if not np.isfinite(reward_scale):
+            raise ValueError(f"reward_scale must be a finite number, got {reward_scale}")
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.action_dim = int(np.prod(action_space.shape))
+        self.normalize_reward = normalize_reward
+        self.reward_scale = float(reward_scale)
+        keys = _observation_keys(observation_space)
+        if isinstance(observation_space, spaces.Dict):
+            if vision_key not in keys:
+                raise ValueError(
+                    f"{self.name}: vision_key {vision_key!r} is not in the observation, whose keys are {keys}"
+                )
+            self.vision_key: str | None = vision_key
+            self.vision_space = observation_space.spaces[vision_key]
+        elif isinstance(observation_space, spaces.Box):
+            self.vision_key = None
+            self.vision_space = observation_space
+        else:
+            raise ValueError(f"{self.name} accepts Box or Dict observation spaces, got {observation_space}")
+        self.touch_key: str | None = touch_key if touch_key in keys else None
+        if self.requires_touch and self.touch_key is None:
+            raise ValueError(
+                f"{self.name} needs a touch signal: the observation must be a Dict with the touch_key "
+                f"{touch_key!r}, but its keys are {keys} ({type(observation_space).__name__} space); "
+                f"pass touch_key= or use a vision-only method (icm, rnd, disagreement)"
+            )
+        if self.touch_key is not None:
+            touch_space = observation_space.spaces[self.touch_key]
+            if not isinstance(touch_space, spaces.Box) or len(touch_space.shape) != 1:
+                raise ValueError(f"touch observation {self.touch_key!r} must be a 1-d Box, got {touch_space}")
+            self.touch_dim = int(touch_space.shape[0])
+        self.reward_rms = RunningMeanStd((), min_count=REWARD_NORM_MIN_COUNT)
+
+    def check_features(self, features: str) -> None:
+        """
+        :param features: a feature type
+        :raises ValueError: if the method does not accept it
+        """
+        if features not in self.feature_types:
+            raise ValueError(f"{self.name} accepts features {self.feature_types}, got {features!r}")
+
+    @property
+    def device(self) -> th.device:
+        """:return: the device of the module's buffers and parameters"""
+        return self.reward_rms.mean.device
+
+    def vision(self, observations: TensorObs) -> th.Tensor:
+        """
+        :param observations: a batch of observations
+        :return: their visual (or state vector) part
+        """
+        if self.vision_key is None:
+            assert isinstance(observations, th.Tensor)
+            return observations
+        assert isinstance(observations, dict)
+        return observations[self.vision_key]
+
+    def touch(self, observations: TensorObs) -> th.Tensor:
+        """
+        :param observations: a batch of ``Dict`` observations
+        :return: their touch vectors as float ``(B, touch_dim)``
+        """
+        if self.touch_key is None or not isinstance(observations, dict):
+            raise ValueError(f"{self.name}: the observations have no touch signal")
+        return observations[self.touch_key].float()
+
+    @abstractmethod
+    def _losses(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+    ) -> dict[str, th.Tensor]:
+        """Scalar losses; ``"loss"`` is the total to minimise, the others are its named parts."""
+
+    @abstractmethod
+    def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
+        """Raw (unnormalised) per-transition intrinsic reward ``(B,)``."""
+
+    def observe(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
+        """
+        Update input statistics with newly collected transitions (RND's observation normaliser).
+        Called by :meth:`intrinsic_reward` with ``update_stats=True``; nothing to do by default.
+
+        :param observations: batch of ``s_t``
+        :param actions: batch of ``a_t``
+        :param next_observations: batch of ``s_{t+1}``
+        """
+
+    def compute_loss(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+    ) -> dict[str, th.Tensor]:
+        """
+        :param observations: batch of ``s_t``
+        :param actions: batch of ``a_t`` (buffer actions)
+        :param next_observations: batch of ``s_{t+1}``
+        :return: scalar losses: ``"loss"`` (the total to minimise) and the method's named parts,
+            e.g. ``"touch_loss"`` and ``"forward_loss"``
+        :raises FloatingPointError: if a loss is NaN or infinite
+        """
+        losses = self._losses(observations, actions.flatten(1).float(), next_observations)
+        bad = {key: value.item() for key, value in losses.items() if not th.isfinite(value).all()}
+        if bad:
+            raise FloatingPointError(
+                f"{self.name}: non-finite curiosity loss {bad}; check the observations for NaN / inf "
+                f"or lower the curiosity learning rate"
+            )
+        return losses
+
+    @th.no_grad()
+    def intrinsic_reward(
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        update_stats: bool = False,
+    ) -> th.Tensor:
+        """
+        The intrinsic reward of each transition: the raw surprise, divided by the running reward
+        std when ``normalize_reward``, times ``reward_scale``.
+
+        :param observations: batch of ``s_t``
+        :param actions: batch of ``a_t`` (buffer actions)
+        :param next_observations: batch of ``s_{t+1}``
+        :param update_stats: fold these transitions into the running statistics first (do this once
+            per newly collected transition, not when recomputing stored ones)
+        :return: rewards ``(B,)`` on the module's device
+        :raises FloatingPointError: if a reward is NaN or infinite
+        """
+        actions = actions.flatten(1).float()
+        if update_stats:
+            self.observe(observations, actions, next_observations)
+        raw = self._surprise(observations, actions, next_observations)
+        if not th.isfinite(raw).all():
+            raise FloatingPointError(
+                f"{self.name}: {int((~th.isfinite(raw)).sum())} of {raw.numel()} intrinsic rewards are NaN or inf; "
+                f"check the observations for NaN / inf"
+            )
+        if update_stats:
+            self.reward_rms.update(raw)
+        if self.normalize_reward:
+            raw = raw / self.reward_rms.std.to(raw.dtype)
+        return raw * self.reward_scale
+
+    def save(self, path: str) -> None:
+        """
+        Save the weights and the normaliser statistics (``torch.save`` of the method name and
+        ``state_dict()``).
+
+        :param path: file to write
+        """
+        th.save({"method": self.name, "state_dict": self.state_dict()}, path)
+
+    def load(self, path: str) -> None:
+        """
+        Load what :meth:`save` wrote, onto this module's device.
+
+        :param path: file to read
+        :raises ValueError: if the file holds another method's module
+        """
+        checkpoint = th.load(path, map_location=self.device, weights_only=True)
+        self.load_checkpoint_state(checkpoint["method"], checkpoint["state_dict"])
+
+    def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:
+        """
+        :param method: the method name stored with ``state_dict``
+        :param state_dict: weights and statistics from ``state_dict()``
+        :raises ValueError: if ``method`` is not this module's method
+        """
+        if method != self.name:
+            raise ValueError(f"the checkpoint holds a {method!r} module, this module is {self.name!r}")
+        self.load_state_dict(state_dict)

@@ -1,0 +1,74 @@
+"""
+Intrinsic Curiosity Module (Pathak et al., 2017; Burda et al., 2019): the reward is the error of a
+latent forward model, in features learned by inverse dynamics (``"idf"``) or frozen at random.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch as th
+from gymnasium import spaces
+
+from sb3_toc.curiosity.base import CuriosityModule, TensorObs
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
+from sb3_toc.networks import PAPER_CNN_CHANNELS
+
+
+class ICM(CuriosityModule):
+    """
+    ICM: reward ``||fdm(phi(s_t), a_t) - phi(s_{t+1})||^2`` (per-sample mean over the features).
+    The forward model reads detached features; ``"idf"`` features are trained by the inverse model
+    only. Works on images (paper CNN) and on vectors (MLP encoder).
+
+    :param observation_space: the env's observation space (``Box``, or ``Dict`` with ``vision_key``)
+    :param action_space: the env's ``Box`` action space
+    :param features: ``"idf"`` (inverse dynamics) or ``"random"`` (frozen encoder)
+    :param vision_key: key of the visual / vector input in a ``Dict`` observation
+    :param features_dim: size of the features
+    :param hidden_dims: hidden widths of the forward and inverse models
+    :param cnn_channels: widths of the four convolutions of an image encoder
+    :param normalize_reward: divide the reward by its running std
+    :param reward_scale: factor applied to the reward
+    """
+
+    name = "icm"
+    feature_types = ("idf", "random")
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        features: str = "idf",
+        vision_key: str = "image",
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__(
+            observation_space, action_space, vision_key, normalize_reward=normalize_reward, reward_scale=reward_scale
+        )
+        self.check_features(features)
+        self.features = LatentFeatures(
+            self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
+        )
+        self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)
+
+    def _encode(self, observations: TensorObs, next_observations: TensorObs) -> tuple[th.Tensor, th.Tensor]:
+        return self.features(self.vision(observations)), self.features(self.vision(next_observations))
+
+    def _losses(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+    ) -> dict[str, th.Tensor]:
+        z, next_z = self._encode(observations, next_observations)
+        losses = {"forward_loss": self.forward_model.error(z, actions, next_z).mean()}
+        if self.features.features == "idf":
+            losses["inverse_loss"] = self.features.inverse_loss(z, next_z, actions)
+        losses["loss"] = th.stack(list(losses.values())).sum()
+        return losses
+
+    def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
+        z, next_z = self._encode(observations, next_observations)
+        return self.forward_model.error(z, actions, next_z)

@@ -1,0 +1,288 @@
+"""
+Touch-based Curiosity (ToC) and its variants.
+
+* :class:`ToC`: an image encoder ``z = enc(x)``, a touch decoder ``h_hat = dec(z)`` trained on the
+  force/torque part ``h`` of the touch vector, and a latent forward model ``z_hat' = fdm(z, a)``.
+  ``L_touch = ||dec(enc(x_{t+1})) - h_{t+1}||^2`` and ``L_fdm = ||fdm(enc(x_t), a_t) - enc(x_{t+1})||^2``
+  (per-sample means over the dimensions, the forward target detached); the reward is
+  ``(1 - forward_weight) * L_touch + forward_weight * L_fdm``.
+* :class:`ToCPure`: ``forward_weight = 0``: touch prediction alone (no forward model is built).
+* :class:`ToCFuture`: the cross-modal term replaced by a touch forward model ``h_{t+1} = g(h_t, a_t)``,
+  next to the visual forward term (the paper's "touch-based future prediction" ablation).
+
+The touch term is measured on ``s_{t+1}``: the reward of an action is the surprise of what it led to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch as th
+from gymnasium import spaces
+
+from sb3_toc.curiosity.base import CuriosityModule, TensorObs
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, squared_error
+from sb3_toc.networks import PAPER_CNN_CHANNELS, mlp
+
+#: Default touch target: the last 6 entries of the touch vector (MiniTouch: force/torque, indices 5:11).
+DEFAULT_TOUCH_TARGET = slice(-6, None)
+
+
+def resolve_touch_target(touch_target: slice | Sequence[int], touch_dim: int) -> list[int]:
+    """
+    :param touch_target: a slice or a list of indices of the touch vector
+    :param touch_dim: size of the touch vector
+    :return: the selected indices
+    :raises ValueError: if the selection is empty or out of range
+    """
+    if isinstance(touch_target, slice):
+        indices = list(range(touch_dim))[touch_target]
+    else:
+        indices = [int(index) for index in touch_target]
+    if not indices or any(not -touch_dim <= index < touch_dim for index in indices):
+        raise ValueError(
+            f"touch_target {touch_target!r} must select at least one of the {touch_dim} touch entries "
+            f"(indices 0..{touch_dim - 1})"
+        )
+    return [index % touch_dim for index in indices]
+
+
+class _TouchCuriosity(CuriosityModule):
+    """
+    What ToC and ToC-future share: the visual features, the touch target, the visual forward term
+    and the weighting of the two terms. Subclasses define the touch term.
+    """
+
+    requires_touch = True
+    touch_loss_name = "touch_loss"
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        forward_weight: float,
+        features: str,
+        touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
+        vision_key: str = "image",
+        touch_key: str = "touch",
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
+        if not 0.0 <= forward_weight <= 1.0:
+            raise ValueError(f"forward_weight must be in [0, 1], got {forward_weight}")
+        self.check_features(features)
+        self.forward_weight = float(forward_weight)
+        self.touch_indices: th.Tensor
+        self.register_buffer("touch_indices", th.tensor(resolve_touch_target(touch_target, self.touch_dim)))
+        self.features = LatentFeatures(
+            self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
+        )
+        self.forward_model = (
+            ForwardModel(features_dim, self.action_dim, hidden_dims) if self.forward_weight > 0 else None
+        )
+
+    def touch_target(self, observations: TensorObs) -> th.Tensor:
+        """
+        :param observations: a batch of observations
+        :return: the part of their touch vectors the touch term predicts
+        """
+        return self.touch(observations)[:, self.touch_indices]
+
+    def _touch_error(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
+    ) -> th.Tensor:
+        """Per-sample error of the touch term ``(B,)``; ``next_z`` are the features of ``x_{t+1}``."""
+        raise NotImplementedError
+
+    def _terms(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, with_inverse: bool
+    ) -> tuple[dict[str, th.Tensor], th.Tensor | None, th.Tensor]:
+        """Per-sample errors of the touch and forward terms; features of ``x_t`` (if needed) and ``x_{t+1}``."""
+        next_z = self.features(self.vision(next_observations))
+        terms = {self.touch_loss_name: self._touch_error(observations, actions, next_observations, next_z)}
+        z = None
+        if self.forward_model is not None or with_inverse:
+            z = self.features(self.vision(observations))
+        if self.forward_model is not None:
+            terms["forward_loss"] = self.forward_model.error(z, actions, next_z)
+        return terms, z, next_z
+
+    def _losses(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+    ) -> dict[str, th.Tensor]:
+        with_inverse = self.features.features == "idf"
+        terms, z, next_z = self._terms(observations, actions, next_observations, with_inverse)
+        losses = {name: error.mean() for name, error in terms.items()}
+        if with_inverse:
+            losses["inverse_loss"] = self.features.inverse_loss(z, next_z, actions)
+        losses["loss"] = th.stack(list(losses.values())).sum()
+        return losses
+
+    def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
+        terms, _, _ = self._terms(observations, actions, next_observations, with_inverse=False)
+        reward = (1.0 - self.forward_weight) * terms[self.touch_loss_name]
+        if self.forward_model is not None:
+            reward = reward + self.forward_weight * terms["forward_loss"]
+        return reward
+
+
+class ToC(_TouchCuriosity):
+    """
+    Touch-based Curiosity: reward ``(1 - forward_weight) * L_touch + forward_weight * L_fdm``.
+
+    :param observation_space: a ``Dict`` space with an image (``vision_key``) and a touch vector (``touch_key``)
+    :param action_space: the env's ``Box`` action space
+    :param forward_weight: the paper's ``lambda`` in [0, 1]
+    :param features: how the encoder is trained: ``"learned"`` (by touch prediction), ``"random"``
+        (frozen) or ``"idf"`` (inverse dynamics; the touch decoder then reads detached features)
+    :param touch_target: entries of the touch vector the decoder predicts (default: the last 6,
+        MiniTouch's force/torque)
+    :param vision_key: key of the image
+    :param touch_key: key of the touch vector
+    :param features_dim: size of ``z`` (256 in the paper)
+    :param hidden_dims: hidden widths of the decoder and forward model (two layers of 128 in the paper)
+    :param cnn_channels: widths of the four convolutions (the paper's by default)
+    :param normalize_reward: divide the reward by its running std
+    :param reward_scale: factor applied to the reward
+    """
+
+    name = "toc"
+    feature_types = ("learned", "random", "idf")
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        forward_weight: float = 0.5,
+        features: str = "learned",
+        touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
+        vision_key: str = "image",
+        touch_key: str = "touch",
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            forward_weight,
+            features,
+            touch_target,
+            vision_key,
+            touch_key,
+            features_dim,
+            hidden_dims,
+            cnn_channels,
+            normalize_reward,
+            reward_scale,
+        )
+        self.touch_decoder = mlp(features_dim, len(self.touch_indices), hidden_dims)
+
+    def predict_touch(self, observations: TensorObs) -> th.Tensor:
+        """
+        :param observations: a batch of observations
+        :return: the touch target predicted from their images
+        """
+        return self.touch_decoder(self.features.for_objective(self.features(self.vision(observations))))
+
+    def _touch_error(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
+    ) -> th.Tensor:
+        predicted = self.touch_decoder(self.features.for_objective(next_z))
+        return squared_error(predicted, self.touch_target(next_observations))
+
+
+class ToCPure(ToC):
+    """
+    ToC-Pure: touch prediction alone (``forward_weight = 0``, no forward model).
+    Parameters as :class:`ToC`, without ``forward_weight``.
+    """
+
+    name = "toc-pure"
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        features: str = "learned",
+        touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
+        vision_key: str = "image",
+        touch_key: str = "touch",
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            0.0,
+            features,
+            touch_target,
+            vision_key,
+            touch_key,
+            features_dim,
+            hidden_dims,
+            cnn_channels,
+            normalize_reward,
+            reward_scale,
+        )
+
+
+class ToCFuture(_TouchCuriosity):
+    """
+    ToC-future: a touch forward model ``g(h_t, a_t)`` predicting the touch target of ``s_{t+1}``
+    from the whole touch vector of ``s_t``, plus the visual forward term; reward
+    ``(1 - forward_weight) * L_touch_forward + forward_weight * L_fdm``.
+
+    Its visual features are ``"idf"`` (as ICM's) or ``"random"``: with no cross-modal term there is
+    no touch objective to learn them from. Other parameters as :class:`ToC`.
+    """
+
+    name = "toc-future"
+    feature_types = ("idf", "random")
+    touch_loss_name = "touch_forward_loss"
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        forward_weight: float = 0.5,
+        features: str = "idf",
+        touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
+        vision_key: str = "image",
+        touch_key: str = "touch",
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        normalize_reward: bool = True,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            forward_weight,
+            features,
+            touch_target,
+            vision_key,
+            touch_key,
+            features_dim,
+            hidden_dims,
+            cnn_channels,
+            normalize_reward,
+            reward_scale,
+        )
+        self.touch_forward_model = mlp(self.touch_dim + self.action_dim, len(self.touch_indices), hidden_dims)
+
+    def _touch_error(
+        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
+    ) -> th.Tensor:
+        predicted = self.touch_forward_model(th.cat([self.touch(observations), actions], dim=-1))
+        return squared_error(predicted, self.touch_target(next_observations))

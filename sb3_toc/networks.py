@@ -1,0 +1,174 @@
+"""
+Network building blocks shared by the curiosity modules.
+
+* :class:`ConvEncoder`: the paper's visual encoder (four strided convolutions and a fully connected
+  layer, LeakyReLU everywhere) for SB3-style channel-first ``uint8`` images.
+* :class:`MlpEncoder`: the same role for flat ``Box`` observations, so that the vision-only baselines
+  (ICM, RND, Disagreement) also run on state-vector environments.
+* :func:`mlp`: a LeakyReLU multi-layer perceptron (decoders, forward and inverse models).
+* :func:`make_encoder`: picks the encoder that fits an observation space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
+from torch import nn
+
+#: Output channels, kernel sizes and strides of the paper's encoder (supplementary "Visual network" table).
+PAPER_CNN_CHANNELS = (32, 64, 128, 256)
+PAPER_CNN_KERNELS = (8, 4, 3, 2)
+PAPER_CNN_STRIDES = (4, 2, 1, 1)
+
+
+def mlp(
+    input_dim: int,
+    output_dim: int,
+    hidden_dims: Sequence[int] = (128, 128),
+    output_activation: bool = False,
+) -> nn.Sequential:
+    """
+    Build a fully connected network with LeakyReLU activations.
+
+    :param input_dim: size of the input vector
+    :param output_dim: size of the output vector
+    :param hidden_dims: width of each hidden layer (the paper uses two layers of 128)
+    :param output_activation: whether a LeakyReLU also follows the last linear layer
+    :return: the network
+    """
+    if input_dim < 1 or output_dim < 1 or any(width < 1 for width in hidden_dims):
+        raise ValueError(
+            f"mlp sizes must be positive integers, got input_dim={input_dim}, output_dim={output_dim}, "
+            f"hidden_dims={tuple(hidden_dims)}"
+        )
+    layers: list[nn.Module] = []
+    last_dim = input_dim
+    for width in hidden_dims:
+        layers += [nn.Linear(last_dim, width), nn.LeakyReLU()]
+        last_dim = width
+    layers.append(nn.Linear(last_dim, output_dim))
+    if output_activation:
+        layers.append(nn.LeakyReLU())
+    return nn.Sequential(*layers)
+
+
+def is_uint8_image(space: spaces.Space) -> bool:
+    """
+    :param space: an observation space
+    :return: whether the space holds SB3-style ``uint8`` images in [0, 255] (scaled by 1/255 by the encoders)
+    """
+    return isinstance(space, spaces.Box) and is_image_space(space, check_channels=False)
+
+
+class ConvEncoder(nn.Module):
+    """
+    The paper's visual encoder: conv 8x8/4 (32), 4x4/2 (64), 3x3/1 (128), 2x2/1 (256), then a fully
+    connected layer of ``features_dim`` units, LeakyReLU after every layer.
+
+    The input is a channel-first image batch; ``uint8`` images are scaled to [0, 1] inside. The
+    flattened size is computed with a dummy pass, so any image large enough for the four
+    convolutions works (44 x 44 and up with the paper's kernels).
+
+    :param observation_space: channel-first image space ``(C, H, W)``
+    :param features_dim: size of the latent vector ``z`` (256 in the paper)
+    :param channels: output channels of the four convolutions (narrower ones keep tests fast)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        features_dim: int = 256,
+        channels: Sequence[int] = PAPER_CNN_CHANNELS,
+    ) -> None:
+        super().__init__()
+        if len(observation_space.shape) != 3:
+            raise ValueError(
+                f"ConvEncoder needs a channel-first image space (C, H, W), got shape {observation_space.shape}"
+            )
+        if len(channels) != len(PAPER_CNN_KERNELS):
+            raise ValueError(f"ConvEncoder needs {len(PAPER_CNN_KERNELS)} channel counts, got {tuple(channels)}")
+        self.scale_input = is_uint8_image(observation_space)
+        self.features_dim = features_dim
+        layers: list[nn.Module] = []
+        in_channels = observation_space.shape[0]
+        for out_channels, kernel, stride in zip(channels, PAPER_CNN_KERNELS, PAPER_CNN_STRIDES):
+            layers += [nn.Conv2d(in_channels, out_channels, kernel, stride), nn.LeakyReLU()]
+            in_channels = out_channels
+        layers.append(nn.Flatten())
+        self.cnn = nn.Sequential(*layers)
+        try:
+            with th.no_grad():
+                n_flatten = self.cnn(th.zeros(1, *observation_space.shape)).shape[1]
+        except RuntimeError as error:
+            raise ValueError(
+                f"image of shape {observation_space.shape} is too small for the encoder's kernels "
+                f"{PAPER_CNN_KERNELS} and strides {PAPER_CNN_STRIDES}: use images of at least 44 x 44"
+            ) from error
+        self.linear = nn.Sequential(nn.Linear(n_flatten, features_dim), nn.LeakyReLU())
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: image batch ``(B, C, H, W)``, ``uint8`` or float
+        :return: latent features ``(B, features_dim)``
+        """
+        x = observations.float()
+        if self.scale_input:
+            x = x / 255.0
+        return self.linear(self.cnn(x))
+
+
+class MlpEncoder(nn.Module):
+    """
+    Encoder for flat vector observations: an MLP with LeakyReLU after every layer.
+
+    :param observation_space: a ``Box`` space (flattened if it has several dimensions)
+    :param features_dim: size of the latent vector
+    :param hidden_dims: widths of the hidden layers
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        features_dim: int = 256,
+        hidden_dims: Sequence[int] = (128, 128),
+    ) -> None:
+        super().__init__()
+        self.features_dim = features_dim
+        self.net = nn.Sequential(
+            nn.Flatten(),
+            mlp(int(np.prod(observation_space.shape)), features_dim, hidden_dims, output_activation=True),
+        )
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: batch ``(B, *shape)``
+        :return: latent features ``(B, features_dim)``
+        """
+        return self.net(observations.float())
+
+
+def make_encoder(
+    observation_space: spaces.Space,
+    features_dim: int = 256,
+    cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+    hidden_dims: Sequence[int] = (128, 128),
+) -> ConvEncoder | MlpEncoder:
+    """
+    Build the encoder that fits ``observation_space``: :class:`ConvEncoder` for channel-first images
+    (``uint8`` images or any 3-d ``Box``), :class:`MlpEncoder` for other ``Box`` spaces.
+
+    :param observation_space: the space of the encoder's input
+    :param features_dim: size of the latent vector
+    :param cnn_channels: convolution widths of the image encoder
+    :param hidden_dims: hidden widths of the vector encoder
+    :return: the encoder
+    """
+    if not isinstance(observation_space, spaces.Box):
+        raise ValueError(f"curiosity encoders accept Box observations (images or vectors), got {observation_space}")
+    if is_uint8_image(observation_space) or len(observation_space.shape) == 3:
+        return ConvEncoder(observation_space, features_dim, cnn_channels)
+    return MlpEncoder(observation_space, features_dim, hidden_dims)

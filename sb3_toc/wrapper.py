@@ -1,0 +1,133 @@
+"""The env side of curiosity: :class:`CuriosityWrapper` keeps the task reward and says how to mix it."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+
+from sb3_toc.curiosity.base import CuriosityModule
+
+#: ``info`` key of the env's own (task) reward.
+EXTRINSIC_REWARD_KEY = "extrinsic_reward"
+#: ``info`` keys of the weights of the extrinsic and intrinsic rewards for this step.
+EXTRINSIC_COEF_KEY = "extrinsic_coef"
+INTRINSIC_COEF_KEY = "intrinsic_coef"
+
+REWARD_MODES = ("intrinsic", "extrinsic", "mixed")
+
+
+class CuriosityWrapper(gym.Wrapper):
+    """
+    Prepare an env for curiosity-driven training with :class:`sb3_toc.CuriosityCallback`.
+
+    Observations pass through unchanged. Each step records the env's own reward as
+    ``info["extrinsic_reward"]`` and the weights of the two rewards as ``info["extrinsic_coef"]`` and
+    ``info["intrinsic_coef"]``, and returns ``extrinsic_coef * extrinsic_reward`` as the reward. The
+    callback adds ``intrinsic_coef * intrinsic_reward`` before the transition is stored: the
+    intrinsic reward needs the module that the callback trains, on the model's device, batched over
+    the envs (so it also works in ``SubprocVecEnv`` workers, which hold no module).
+
+    Reward modes: ``"intrinsic"`` (exploration phase: intrinsic only), ``"extrinsic"`` (task
+    reward only) and ``"mixed"`` (``extrinsic_coef * r_e + intrinsic_coef * r_i``). Switch between
+    phases with :meth:`set_reward_mode`, through a VecEnv with
+    ``vec_env.env_method("set_reward_mode", "extrinsic")``.
+
+    .. code-block:: python
+
+        curiosity = make_curiosity("toc", env.observation_space, env.action_space)
+        env = CuriosityWrapper(env, curiosity, vision_key="image", touch_key="touch")
+
+    :param env: the env to wrap
+    :param curiosity: the module that will reward this env; its spaces must be the env's
+    :param vision_key: if given, checked against the module's vision key
+    :param touch_key: if given, checked against the module's touch key
+    :param reward_mode: ``"intrinsic"``, ``"extrinsic"`` or ``"mixed"``
+    :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
+    :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        curiosity: CuriosityModule,
+        vision_key: str | None = None,
+        touch_key: str | None = None,
+        reward_mode: str = "intrinsic",
+        extrinsic_coef: float = 1.0,
+        intrinsic_coef: float = 1.0,
+    ) -> None:
+        super().__init__(env)
+        for name, space in (("observation", env.observation_space), ("action", env.action_space)):
+            expected = getattr(curiosity, f"{name}_space")
+            if space != expected:
+                raise ValueError(
+                    f"the env's {name} space {space} is not the curiosity module's {expected}: "
+                    f"build the module with make_curiosity(method, env.observation_space, env.action_space)"
+                )
+        keys = list(getattr(env.observation_space, "spaces", {}))
+        for role, key, module_key in (
+            ("vision_key", vision_key, curiosity.vision_key),
+            ("touch_key", touch_key, curiosity.touch_key),
+        ):
+            if key is None:
+                continue
+            if key not in keys:
+                raise ValueError(f"{role} {key!r} is not in the observation, whose keys are {keys}")
+            if key != module_key:
+                raise ValueError(
+                    f"{role} {key!r} differs from the curiosity module's {module_key!r}: "
+                    f"pass {role}={key!r} to make_curiosity"
+                )
+        self.curiosity_method = curiosity.name
+        self._extrinsic_coef = 0.0
+        self._intrinsic_coef = 1.0
+        self._reward_mode = "intrinsic"
+        self.set_reward_mode(reward_mode, extrinsic_coef, intrinsic_coef)
+
+    @property
+    def reward_mode(self) -> str:
+        """:return: the current reward mode"""
+        return self._reward_mode
+
+    @property
+    def extrinsic_coef(self) -> float:
+        """:return: the current weight of the env's reward"""
+        return self._extrinsic_coef
+
+    @property
+    def intrinsic_coef(self) -> float:
+        """:return: the current weight of the intrinsic reward"""
+        return self._intrinsic_coef
+
+    def set_reward_mode(self, reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0) -> None:
+        """
+        :param reward_mode: ``"intrinsic"`` (weights 0 and 1), ``"extrinsic"`` (weights 1 and 0)
+            or ``"mixed"`` (the weights given)
+        :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
+        :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
+        """
+        if reward_mode == "intrinsic":
+            extrinsic_coef, intrinsic_coef = 0.0, 1.0
+        elif reward_mode == "extrinsic":
+            extrinsic_coef, intrinsic_coef = 1.0, 0.0
+        elif reward_mode != "mixed":
+            raise ValueError(f"unknown reward_mode {reward_mode!r}: accepted are {REWARD_MODES}")
+        self._reward_mode = reward_mode
+        self._extrinsic_coef = float(extrinsic_coef)
+        self._intrinsic_coef = float(intrinsic_coef)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """
+        :param action: the action
+        :return: the env's step, with the reward weighted by ``extrinsic_coef`` and the info
+            extended by the extrinsic reward and both weights
+        """
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        info = {
+            **info,
+            EXTRINSIC_REWARD_KEY: float(reward),
+            EXTRINSIC_COEF_KEY: self._extrinsic_coef,
+            INTRINSIC_COEF_KEY: self._intrinsic_coef,
+        }
+        return observation, self._extrinsic_coef * float(reward), terminated, truncated, info
