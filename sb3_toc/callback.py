@@ -2,7 +2,8 @@
 :class:`CuriosityCallback`: trains a curiosity module on replay samples and keeps the rewards in
 the replay buffer equal to the current module's intrinsic rewards.
 
-How the rewards SAC trains on are kept fresh:
+How the rewards SAC trains on are kept fresh (each ``_on_step`` trains the module if due, then
+labels the new transitions, then refreshes the stored ones if due):
 
 1. **New transitions.** SB3's ``collect_rollouts`` calls ``callback.on_step()`` after ``env.step()``
    and before storing the transition. ``_on_step`` computes the intrinsic reward of the new
@@ -14,7 +15,7 @@ How the rewards SAC trains on are kept fresh:
    normaliser, in chunks of ``refresh_batch_size``, and the buffer's rewards are rewritten.
 
 Staleness bound: while ``learn()`` runs, every reward in the buffer was computed by the module
-(weights and normaliser) as it was at most ``refresh_freq`` timesteps earlier; after ``learn()``
+(weights and normaliser) as it was less than ``refresh_freq`` timesteps earlier; after ``learn()``
 returns they are exactly the current module's. ``refresh_freq=None`` turns refreshing off
 (rewards then stay as computed at insertion).
 
@@ -191,9 +192,9 @@ class CuriosityCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
             self.train()
+        self._label_new_transitions()
         if self.refresh_freq is not None and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:
             self.refresh_rewards()
-        self._label_new_transitions()
         return True
 
     def _on_training_end(self) -> None:

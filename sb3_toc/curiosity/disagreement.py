@@ -13,7 +13,7 @@ from gymnasium import spaces
 from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
-from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, normalize_features
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 
@@ -73,7 +73,7 @@ class Disagreement(CuriosityModule):
     ) -> dict[str, th.Tensor]:
         z = self.features(self.vision(observations))
         next_z = self.features(self.vision(next_observations))
-        errors = (self._predict(z, actions) - next_z.detach()).square().mean(dim=(1, 2))
+        errors = (self._predict(z, actions) - normalize_features(next_z)).square().mean(dim=(1, 2))
         # Each model minimises its own error: the sum trains them independently.
         losses = {"forward_loss": errors.mean(), "ensemble_loss": errors.sum()}
         if self.features.features == "idf":

@@ -9,7 +9,10 @@ Feature types (the paper's latent-feature ablation, after Burda et al., 2019):
 * ``"idf"``: the encoder is trained by inverse dynamics, predicting ``a_t`` from ``(z_t, z_{t+1})``.
 
 Forward models never train the encoder: their input and target features are detached, so the
-features cannot collapse to make the future trivially predictable.
+features cannot collapse to make the future trivially predictable. They also predict in
+layer-normalised feature space (each feature vector standardised over its dimensions, no learned
+affine), as Burda et al. (2019) normalise features: learned features (``"idf"`` especially) grow in
+scale while they train, and the forward error should measure surprise, not that growth.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
@@ -100,10 +104,19 @@ class LatentFeatures(nn.Module):
         return squared_error(predicted, actions).mean()
 
 
+def normalize_features(z: th.Tensor) -> th.Tensor:
+    """
+    :param z: features ``(B, D)``
+    :return: the features standardised over their dimensions, detached from the encoder
+    """
+    return F.layer_norm(z.detach(), z.shape[-1:])
+
+
 class ForwardModel(nn.Module):
     """
-    Latent forward dynamics ``z_hat_{t+1} = fdm(z_t, a_t)``. It does not train the encoder: both
-    its input and its target are detached.
+    Latent forward dynamics ``z_hat_{t+1} = fdm(z_t, a_t)`` in layer-normalised feature space
+    (:func:`normalize_features`). It does not train the encoder: both its input and its target
+    are detached.
 
     :param features_dim: size of ``z``
     :param action_dim: size of the flattened action
@@ -116,17 +129,17 @@ class ForwardModel(nn.Module):
 
     def forward(self, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
-        :param z: features of ``x_t`` (detached here)
+        :param z: features of ``x_t`` (detached and normalised here)
         :param actions: flattened actions ``a_t``
-        :return: the predicted features of ``x_{t+1}``
+        :return: the predicted normalised features of ``x_{t+1}``
         """
-        return self.net(th.cat([z.detach(), actions], dim=-1))
+        return self.net(th.cat([normalize_features(z), actions], dim=-1))
 
     def error(self, z: th.Tensor, actions: th.Tensor, next_z: th.Tensor) -> th.Tensor:
         """
         :param z: features of ``x_t``
         :param actions: flattened actions ``a_t``
-        :param next_z: features of ``x_{t+1}`` (the target, detached)
+        :param next_z: features of ``x_{t+1}`` (the target, detached and normalised here)
         :return: per-sample squared prediction error ``(B,)``
         """
-        return squared_error(self(z, actions), next_z.detach())
+        return squared_error(self(z, actions), normalize_features(next_z))

@@ -1,0 +1,265 @@
+"""Curiosity modules: losses fall, ToC's reward tracks cross-modal surprise, normalisation, errors, save/load."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from sb3_toc import METHODS, make_curiosity
+from sb3_toc.curiosity import CuriosityModule, ToC
+from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
+from sb3_toc.networks import ConvEncoder, MlpEncoder, make_encoder
+
+TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
+
+#: Every (method, features) pair; ``None`` is the method's default.
+TOUCH_COMBOS = [
+    ("toc", "learned"),
+    ("toc", "random"),
+    ("toc", "idf"),
+    ("toc-pure", "learned"),
+    ("toc-pure", "random"),
+    ("toc-pure", "idf"),
+    ("toc-future", "idf"),
+    ("toc-future", "random"),
+    ("icm", "idf"),
+    ("icm", "random"),
+    ("rnd", None),
+    ("disagreement", "random"),
+    ("disagreement", "idf"),
+]
+VISION_ONLY_COMBOS = [combo for combo in TOUCH_COMBOS if not METHODS[combo[0]].requires_touch]
+
+
+def collect_transitions(env: gym.Env, n_transitions: int, seed: int = 0) -> tuple[Any, th.Tensor, Any]:
+    """Random-action transitions as batched tensors, with the true next observation where an episode ended."""
+    env.action_space.seed(seed)
+    observation, _ = env.reset(seed=seed)
+    rows: list[tuple[Any, np.ndarray, Any]] = []
+    for _ in range(n_transitions):
+        action = env.action_space.sample()
+        next_observation, _, terminated, truncated, _ = env.step(action)
+        rows.append((observation, action, next_observation))
+        observation = env.reset()[0] if terminated or truncated else next_observation
+
+    def stack(items: list[Any]) -> Any:
+        if isinstance(items[0], dict):
+            return {key: th.as_tensor(np.stack([item[key] for item in items])) for key in items[0]}
+        return th.as_tensor(np.stack(items))
+
+    observations, actions, next_observations = zip(*rows)
+    return stack(list(observations)), th.as_tensor(np.stack(actions)), stack(list(next_observations))
+
+
+@pytest.fixture(scope="module")
+def touch_data() -> tuple[Any, th.Tensor, Any]:
+    return collect_transitions(TouchImageEnv(), 256)
+
+
+@pytest.fixture(scope="module")
+def point_data() -> tuple[Any, th.Tensor, Any]:
+    return collect_transitions(PointEnv(), 256)
+
+
+def build(method: str, env: gym.Env, features: str | None = None, seed: int = 0, **kwargs: Any) -> CuriosityModule:
+    th.manual_seed(seed)
+    return make_curiosity(method, env.observation_space, env.action_space, features=features, **TINY, **kwargs)
+
+
+def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int, lr: float = 1e-3) -> list[float]:
+    optimizer = th.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr)
+    history = []
+    for _ in range(steps):
+        losses = module.compute_loss(*data)
+        optimizer.zero_grad()
+        losses["loss"].backward()
+        optimizer.step()
+        history.append(losses["loss"].item())
+    return history
+
+
+@pytest.mark.parametrize(("method", "features"), TOUCH_COMBOS)
+def test_loss_falls_on_images(method: str, features: str | None, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv(), features)
+    history = train(module, touch_data, steps=150)
+    assert np.mean(history[-5:]) < 0.6 * history[0]
+
+
+@pytest.mark.parametrize(("method", "features"), VISION_ONLY_COMBOS)
+def test_loss_falls_on_vectors(method: str, features: str | None, point_data: tuple) -> None:
+    module = build(method, PointEnv(), features)
+    assert any(isinstance(layer, MlpEncoder) for layer in module.modules())
+    assert not any(isinstance(layer, ConvEncoder) for layer in module.modules())
+    history = train(module, point_data, steps=150)
+    assert np.mean(history[-5:]) < 0.6 * history[0]
+
+
+@pytest.mark.parametrize("method", ["toc", "toc-pure"])
+def test_toc_reward_is_larger_when_touch_contradicts_image(method: str, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv())
+    train(module, touch_data, steps=200)
+    familiar = collect_transitions(TouchImageEnv(), 128, seed=1)
+    observations, actions, next_observations = familiar
+    # Same images, touch of a square elsewhere: force/torque no longer matches what the image shows.
+    contradicting_next = dict(next_observations)
+    contradicting_next["touch"] = next_observations["touch"].clone()
+    contradicting_next["touch"][:, 5:] = th.as_tensor(
+        np.stack([touch_force(1.0 - touch[:2].numpy()) for touch in next_observations["touch"]])
+    )
+    familiar_reward = module.intrinsic_reward(observations, actions, next_observations)
+    surprising_reward = module.intrinsic_reward(observations, actions, contradicting_next)
+    assert surprising_reward.mean() > 3 * familiar_reward.mean()
+    assert (surprising_reward > familiar_reward).float().mean() > 0.8
+
+
+def test_toc_reward_is_the_weighted_sum_of_its_terms(touch_data: tuple) -> None:
+    module = build("toc", TouchImageEnv(), forward_weight=0.3, normalize_reward=False)
+    losses = module.compute_loss(*touch_data)
+    # The losses are the batch means of the per-transition terms the reward mixes.
+    expected = 0.7 * losses["touch_loss"] + 0.3 * losses["forward_loss"]
+    th.testing.assert_close(module.intrinsic_reward(*touch_data).mean(), expected.detach())
+    pure = build("toc-pure", TouchImageEnv(), normalize_reward=False)
+    touch_loss = pure.compute_loss(*touch_data)["touch_loss"]
+    th.testing.assert_close(pure.intrinsic_reward(*touch_data).mean(), touch_loss.detach())
+
+
+def test_touch_target_selects_the_decoded_entries(touch_data: tuple) -> None:
+    env = TouchImageEnv()
+    default = build("toc", env)
+    assert isinstance(default, ToC)
+    assert default.touch_indices.tolist() == [5, 6, 7, 8, 9, 10]
+    custom = build("toc", env, touch_target=[0, 1])
+    assert custom.predict_touch(touch_data[0]).shape == (256, 2)
+    with pytest.raises(ValueError, match="touch_target"):
+        build("toc", env, touch_target=[11])
+
+
+def test_reward_normalisation_and_scale(touch_data: tuple) -> None:
+    env = TouchImageEnv()
+    raw = build("icm", env, normalize_reward=False).intrinsic_reward(*touch_data)
+    scaled = build("icm", env, normalize_reward=False, reward_scale=3.0).intrinsic_reward(*touch_data)
+    th.testing.assert_close(scaled, 3.0 * raw)
+    normalised = build("icm", env)
+    first = normalised.intrinsic_reward(*touch_data, update_stats=True)
+    th.testing.assert_close(first, raw / raw.double().std(unbiased=False).float(), rtol=1e-4, atol=1e-6)
+    assert normalised.reward_rms.count.item() == 256
+    # Without update_stats the statistics stay put.
+    normalised.intrinsic_reward(*touch_data)
+    assert normalised.reward_rms.count.item() == 256
+
+
+def test_running_mean_std_matches_numpy() -> None:
+    rng = np.random.default_rng(0)
+    data = rng.normal(3.0, 2.0, size=(300, 4))
+    rms = RunningMeanStd((4,))
+    for chunk in np.array_split(data, 7):
+        rms.update(th.as_tensor(chunk))
+    np.testing.assert_allclose(rms.mean.numpy(), data.mean(axis=0), rtol=1e-10)
+    np.testing.assert_allclose(rms.var.numpy(), data.var(axis=0), rtol=1e-10)
+    assert rms.count.item() == 300
+
+
+def test_rnd_normalises_observations(touch_data: tuple) -> None:
+    module = build("rnd", TouchImageEnv())
+    module.intrinsic_reward(*touch_data, update_stats=True)
+    pixels = touch_data[2]["image"].double() / 255.0
+    np.testing.assert_allclose(module.obs_rms.mean.numpy(), pixels.mean(dim=0).numpy(), atol=1e-9)
+
+
+@pytest.mark.parametrize(("method", "features"), TOUCH_COMBOS)
+def test_save_load_gives_identical_rewards(method: str, features: str | None, touch_data: tuple, tmp_path) -> None:
+    env = TouchImageEnv()
+    trained = build(method, env, features, seed=0)
+    train(trained, touch_data, steps=3)
+    expected = trained.intrinsic_reward(*touch_data, update_stats=True)
+    path = str(tmp_path / "curiosity.pt")
+    trained.save(path)
+    fresh = build(method, env, features, seed=1)
+    assert not th.allclose(fresh.intrinsic_reward(*touch_data), expected)
+    fresh.load(path)
+    th.testing.assert_close(fresh.intrinsic_reward(*touch_data), expected)
+    th.testing.assert_close(fresh.reward_rms.var, trained.reward_rms.var)
+
+
+def test_load_rejects_another_method(tmp_path) -> None:
+    env = TouchImageEnv()
+    path = str(tmp_path / "icm.pt")
+    build("icm", env).save(path)
+    with pytest.raises(ValueError, match="'icm' module, this module is 'toc'"):
+        build("toc", env).load(path)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_nan_observation_raises(method: str, touch_data: tuple, point_data: tuple) -> None:
+    """Touch methods get a NaN touch reading, the vision-only ones a NaN state vector."""
+    if METHODS[method].requires_touch:
+        module = build(method, TouchImageEnv())
+        observations, actions, next_observations = touch_data
+        poisoned = [{"image": obs["image"], "touch": obs["touch"].clone()} for obs in (observations, next_observations)]
+        for obs in poisoned:
+            obs["touch"][0, 5] = float("nan")
+    else:
+        module = build(method, PointEnv())
+        observations, actions, next_observations = point_data
+        poisoned = [observations.clone(), next_observations.clone()]
+        for obs in poisoned:
+            obs[0, 0] = float("nan")
+    with pytest.raises(FloatingPointError, match="NaN or inf"):
+        module.intrinsic_reward(poisoned[0], actions, poisoned[1])
+    with pytest.raises(FloatingPointError, match="non-finite curiosity loss"):
+        module.compute_loss(poisoned[0], actions, poisoned[1])
+
+
+def test_unknown_method_lists_the_accepted_ones() -> None:
+    env = TouchImageEnv()
+    with pytest.raises(ValueError, match=r"unknown curiosity method 'tok'.*'toc', 'toc-pure'.*'disagreement'"):
+        make_curiosity("tok", env.observation_space, env.action_space)
+
+
+def test_unknown_features_lists_the_accepted_ones() -> None:
+    env = TouchImageEnv()
+    with pytest.raises(ValueError, match=r"icm accepts features \('idf', 'random'\), got 'learned'"):
+        make_curiosity("icm", env.observation_space, env.action_space, features="learned")
+    with pytest.raises(ValueError, match="rnd takes no features"):
+        make_curiosity("rnd", env.observation_space, env.action_space, features="random")
+
+
+def test_missing_vision_key_lists_the_observation_keys() -> None:
+    env = TouchImageEnv()
+    with pytest.raises(ValueError, match=r"vision_key 'rgb' is not in the observation, whose keys are \['image', 't"):
+        make_curiosity("icm", env.observation_space, env.action_space, vision_key="rgb")
+
+
+@pytest.mark.parametrize("method", ["toc", "toc-pure", "toc-future"])
+def test_touch_methods_need_a_touch_signal(method: str) -> None:
+    box = PointEnv()
+    with pytest.raises(ValueError, match=r"needs a touch signal.*keys are \[\]"):
+        make_curiosity(method, box.observation_space, box.action_space)
+    image_only = spaces.Dict({"image": TouchImageEnv().observation_space["image"]})
+    with pytest.raises(ValueError, match=r"touch_key 'touch'.*keys are \['image'\]"):
+        make_curiosity(method, image_only, box.action_space)
+
+
+def test_discrete_actions_are_rejected() -> None:
+    with pytest.raises(ValueError, match="continuous Box action space"):
+        make_curiosity("icm", PointEnv().observation_space, spaces.Discrete(3))
+
+
+def test_encoders_fit_the_space() -> None:
+    image = spaces.Box(0, 255, (1, 84, 84), np.uint8)
+    encoder = make_encoder(image)
+    assert isinstance(encoder, ConvEncoder)
+    assert [layer.out_channels for layer in encoder.cnn if isinstance(layer, th.nn.Conv2d)] == [32, 64, 128, 256]
+    batch = th.full((2, 1, 84, 84), 255, dtype=th.uint8)
+    # uint8 images are scaled by 1/255 inside.
+    th.testing.assert_close(encoder(batch), encoder.linear(encoder.cnn(th.ones(2, 1, 84, 84))))
+    assert encoder(batch).shape == (2, 256)
+    assert isinstance(make_encoder(spaces.Box(-1, 1, (4,))), MlpEncoder)
+    with pytest.raises(ValueError, match="at least 44 x 44"):
+        make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
