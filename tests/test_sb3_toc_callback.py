@@ -1,0 +1,327 @@
+"""CuriosityCallback with SAC: stored rewards, terminal observations, staleness, relabelling, save/resume, errors."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_toc import CuriosityCallback, CuriosityWrapper, load_reward_ledger, make_curiosity
+from sb3_toc.curiosity import CuriosityModule
+from sb3_toc.envs import PointEnv, TouchImageEnv
+from sb3_toc.replay import read_transitions, stored_slots
+
+TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
+SAC_TINY: dict[str, Any] = {
+    "buffer_size": 500,
+    "batch_size": 16,
+    "policy_kwargs": {"net_arch": [32, 32]},
+}
+CALLBACK_TINY: dict[str, Any] = {"batch_size": 16, "learning_starts": 16, "learning_rate": 1e-3}
+
+COMBOS = [
+    ("toc", "learned"),
+    ("toc", "random"),
+    ("toc", "idf"),
+    ("toc-pure", "learned"),
+    ("toc-pure", "random"),
+    ("toc-pure", "idf"),
+    ("toc-future", "idf"),
+    ("toc-future", "random"),
+    ("icm", "idf"),
+    ("icm", "random"),
+    ("rnd", None),
+    ("disagreement", "random"),
+    ("disagreement", "idf"),
+]
+
+
+class RecordingWriter(KVWriter):
+    """Keeps every dump of the logger."""
+
+    def __init__(self) -> None:
+        self.dumps: list[dict[str, Any]] = []
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, Any], step: int = 0) -> None:
+        self.dumps.append(dict(key_values))
+
+
+def build_sac(
+    method: str = "toc",
+    features: str | None = None,
+    n_envs: int = 1,
+    env_class: type = TouchImageEnv,
+    sac_learning_starts: int = 10_000,
+    seed: int = 0,
+    curiosity_kwargs: dict[str, Any] | None = None,
+    wrapper_kwargs: dict[str, Any] | None = None,
+    **sac_kwargs: Any,
+) -> tuple[SAC, CuriosityModule, RecordingWriter]:
+    """SAC on wrapped synthetic envs; by default SAC itself does not train (fast), the curiosity module does."""
+    th.manual_seed(seed)
+    probe = env_class()
+    curiosity = make_curiosity(
+        method, probe.observation_space, probe.action_space, features=features, **TINY, **(curiosity_kwargs or {})
+    )
+    env = make_vec_env(
+        lambda: CuriosityWrapper(env_class(), curiosity, **(wrapper_kwargs or {})), n_envs=n_envs, seed=seed
+    )
+    policy = "MultiInputPolicy" if env_class is TouchImageEnv else "MlpPolicy"
+    kwargs = {**SAC_TINY, **sac_kwargs}
+    if env_class is TouchImageEnv:
+        kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], "features_extractor_kwargs": {"cnn_output_dim": 16}}
+    model = SAC(policy, env, learning_starts=sac_learning_starts, seed=seed, **kwargs)
+    writer = RecordingWriter()
+    model.set_logger(Logger(folder=None, output_formats=[writer]))
+    return model, curiosity, writer
+
+
+def module_rewards(model: SAC, curiosity: CuriosityModule) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The module's current intrinsic reward of every stored transition, and the slots."""
+    buffer = model.replay_buffer
+    slots = stored_slots(buffer)
+    observations, actions, next_observations = read_transitions(buffer, *slots)
+    device = curiosity.device
+    to_tensor = (
+        (lambda x: {k: th.as_tensor(v, device=device) for k, v in x.items()})
+        if isinstance(observations, dict)
+        else (lambda x: th.as_tensor(x, device=device))
+    )
+    rewards = curiosity.intrinsic_reward(
+        to_tensor(observations), th.as_tensor(actions, device=device), to_tensor(next_observations)
+    )
+    return rewards.cpu().numpy(), slots
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+@pytest.mark.parametrize(("method", "features"), COMBOS)
+def test_learn_trains_the_module_and_leaves_fresh_rewards(method: str, features: str | None, n_envs: int) -> None:
+    model, curiosity, writer = build_sac(method, features, n_envs)
+    callback = CuriosityCallback(curiosity, refresh_freq=20, **CALLBACK_TINY)
+    model.learn(40 * n_envs, callback=callback, log_interval=1)
+    buffer = model.replay_buffer
+    assert buffer.size() == 40
+    # One update per env step once 16 transitions are stored.
+    assert callback.n_updates == sum(1 for step in range(40) if step * n_envs >= 16)
+    expected, slots = module_rewards(model, curiosity)
+    # After learn() the stored rewards are exactly the current module's (intrinsic mode).
+    np.testing.assert_allclose(buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+    # The env's own reward is the square's x position after the step, kept aside for relabelling.
+    assert callback.rewards is not None
+    np.testing.assert_allclose(
+        callback.rewards.extrinsic[slots], buffer.next_observations["touch"][(*slots, 0)], rtol=1e-6
+    )
+    logged = {key: value for dump in writer.dumps for key, value in dump.items()}  # the latest value of each key
+    loss_names = set(curiosity.compute_loss(*_first_batch(model, curiosity)))
+    assert {f"curiosity/{name}" for name in loss_names} <= set(logged)
+    assert logged["curiosity/intrinsic_reward_std"] > 0
+    assert logged["curiosity/intrinsic_reward_mean"] > 0
+
+
+def _first_batch(model: SAC, curiosity: CuriosityModule) -> tuple[Any, th.Tensor, Any]:
+    batch = model.replay_buffer.sample(4)
+    return batch.observations, batch.actions, batch.next_observations
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_new_transitions_use_the_terminal_observation(n_envs: int) -> None:
+    """Frozen module, no refresh: what is stored is what the callback computed when the step happened."""
+    model, curiosity, _ = build_sac("toc", None, n_envs, curiosity_kwargs={"normalize_reward": False})
+    callback = CuriosityCallback(curiosity, refresh_freq=None, gradient_steps=0, **CALLBACK_TINY)
+    model.learn(25 * n_envs, callback=callback)
+    buffer = model.replay_buffer
+    expected, slots = module_rewards(model, curiosity)
+    np.testing.assert_allclose(buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+    ends = np.flatnonzero(buffer.dones[: buffer.size() - 1, 0])
+    assert len(ends) >= 2
+    # At an episode end SB3 stores the terminal observation, not the reset one the env returned.
+    assert not np.array_equal(buffer.next_observations["touch"][ends, 0], buffer.observations["touch"][ends + 1, 0])
+
+
+def test_rewards_stay_within_the_staleness_bound_while_sac_trains() -> None:
+    refresh_freq = 12
+
+    class Probe(BaseCallback):
+        def __init__(self, curiosity_callback: CuriosityCallback) -> None:
+            super().__init__()
+            self.curiosity_callback = curiosity_callback
+            self.checked_refreshes = 0
+
+        def _on_step(self) -> bool:
+            assert self.num_timesteps - self.curiosity_callback.last_refresh_timestep < refresh_freq
+            if self.curiosity_callback.last_refresh_timestep == self.num_timesteps:
+                expected, slots = module_rewards(self.model, self.curiosity_callback.curiosity)
+                np.testing.assert_allclose(self.model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+                self.checked_refreshes += 1
+            return True
+
+    model, curiosity, _ = build_sac("toc", None, n_envs=2, sac_learning_starts=20)
+    callback = CuriosityCallback(curiosity, refresh_freq=refresh_freq, **CALLBACK_TINY)
+    probe = Probe(callback)
+    model.learn(60, callback=CallbackList([callback, probe]))
+    assert probe.checked_refreshes >= 4
+    assert model._n_updates > 0
+
+
+def test_without_refresh_rewards_go_stale() -> None:
+    model, curiosity, _ = build_sac("toc", None)
+    callback = CuriosityCallback(curiosity, refresh_freq=None, **CALLBACK_TINY)
+    model.learn(40, callback=callback)
+    expected, slots = module_rewards(model, curiosity)
+    assert not np.allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-3)
+    callback.refresh_rewards()
+    np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+
+
+def test_mixed_mode_and_relabelling_with_the_extrinsic_reward() -> None:
+    model, curiosity, _ = build_sac(
+        "icm", None, n_envs=2, wrapper_kwargs={"reward_mode": "mixed", "extrinsic_coef": 0.5, "intrinsic_coef": 2.0}
+    )
+    callback = CuriosityCallback(curiosity, refresh_freq=10, **CALLBACK_TINY)
+    model.learn(40, callback=callback)
+    buffer = model.replay_buffer
+    intrinsic, slots = module_rewards(model, curiosity)
+    extrinsic = buffer.next_observations["touch"][(*slots, 0)]
+    np.testing.assert_allclose(buffer.rewards[slots], 0.5 * extrinsic + 2.0 * intrinsic, rtol=1e-5, atol=1e-5)
+    assert callback.rewards is not None
+    callback.rewards.relabel(buffer)
+    np.testing.assert_allclose(buffer.rewards[slots], extrinsic, rtol=1e-6)
+    # Later refreshes keep the relabelled coefficients: the task reward stays.
+    callback.refresh_rewards()
+    np.testing.assert_allclose(buffer.rewards[slots], extrinsic, rtol=1e-6)
+
+
+def test_switching_the_wrapper_to_extrinsic_stores_the_task_reward() -> None:
+    model, curiosity, _ = build_sac("rnd", None, n_envs=2)
+    callback = CuriosityCallback(curiosity, refresh_freq=10, **CALLBACK_TINY)
+    model.learn(20, callback=callback)
+    model.get_env().env_method("set_reward_mode", "extrinsic")
+    model.learn(20, callback=callback, reset_num_timesteps=False)
+    buffer = model.replay_buffer
+    intrinsic, slots = module_rewards(model, curiosity)
+    extrinsic = buffer.next_observations["touch"][(*slots, 0)]
+    np.testing.assert_allclose(buffer.rewards[:10], intrinsic[:20].reshape(10, 2), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffer.rewards[10:20], extrinsic[20:].reshape(10, 2), rtol=1e-6)
+
+
+def test_box_env_with_a_memory_optimised_buffer() -> None:
+    model, curiosity, _ = build_sac(
+        "disagreement",
+        None,
+        env_class=PointEnv,
+        optimize_memory_usage=True,
+        replay_buffer_kwargs={"handle_timeout_termination": False},
+        sac_learning_starts=20,
+    )
+    callback = CuriosityCallback(curiosity, refresh_freq=15, **CALLBACK_TINY)
+    model.learn(50, callback=callback)
+    expected, slots = module_rewards(model, curiosity)
+    np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+    assert callback.n_updates > 0
+
+
+def test_save_and_resume(tmp_path) -> None:
+    model, curiosity, _ = build_sac("toc", None, n_envs=2)
+    callback = CuriosityCallback(curiosity, refresh_freq=10, **CALLBACK_TINY)
+    model.learn(40, callback=callback)
+    model.save(tmp_path / "model")
+    model.save_replay_buffer(tmp_path / "buffer")
+    callback.save(str(tmp_path / "model_curiosity.pt"))
+    expected, _ = module_rewards(model, curiosity)
+    assert callback.optimizer is not None
+    saved_adam_steps = [state["step"].item() for state in callback.optimizer.state.values()]
+
+    _, fresh_curiosity, _ = build_sac("toc", None, n_envs=2, seed=1)
+    assert not np.allclose(module_rewards(model, fresh_curiosity)[0], expected)
+    env = model.get_env()
+    resumed = SAC.load(tmp_path / "model", env=env)
+    resumed.load_replay_buffer(tmp_path / "buffer")
+    resumed_callback = CuriosityCallback(fresh_curiosity, refresh_freq=10, **CALLBACK_TINY)
+    resumed_callback.load(str(tmp_path / "model_curiosity.pt"))
+    np.testing.assert_allclose(module_rewards(resumed, fresh_curiosity)[0], expected, rtol=1e-6)
+    assert resumed_callback.n_updates == callback.n_updates
+    resumed.learn(0, callback=resumed_callback, reset_num_timesteps=False)
+    assert resumed_callback.optimizer is not None
+    assert [s["step"].item() for s in resumed_callback.optimizer.state.values()] == saved_adam_steps
+    assert resumed_callback.rewards is not None and callback.rewards is not None
+    np.testing.assert_array_equal(resumed_callback.rewards.extrinsic, callback.rewards.extrinsic)
+    resumed.learn(10, callback=resumed_callback, reset_num_timesteps=False)
+    assert resumed_callback.n_updates == callback.n_updates + 5
+    ledger = load_reward_ledger(str(tmp_path / "model_curiosity.pt"))
+    assert ledger is not None
+    np.testing.assert_array_equal(ledger.extrinsic, callback.rewards.extrinsic)
+
+
+def test_resume_without_the_saved_buffer_is_refused(tmp_path) -> None:
+    model, curiosity, _ = build_sac("icm", None)
+    callback = CuriosityCallback(curiosity, **CALLBACK_TINY)
+    model.learn(20, callback=callback)
+    callback.save(str(tmp_path / "curiosity.pt"))
+    fresh_model, fresh_curiosity, _ = build_sac("icm", None)
+    fresh_callback = CuriosityCallback(fresh_curiosity, **CALLBACK_TINY)
+    fresh_callback.load(str(tmp_path / "curiosity.pt"))
+    with pytest.raises(ValueError, match="does not match the replay buffer"):
+        fresh_model.learn(10, callback=fresh_callback)
+    other_callback = CuriosityCallback(fresh_curiosity, **CALLBACK_TINY)
+    model.save_replay_buffer(tmp_path / "buffer")
+    fresh_model.load_replay_buffer(tmp_path / "buffer")
+    with pytest.raises(ValueError, match="20 transitions whose rewards this callback did not label"):
+        fresh_model.learn(10, callback=other_callback)
+
+
+def test_needs_wrapped_envs() -> None:
+    probe = TouchImageEnv()
+    curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **TINY)
+    model = SAC("MultiInputPolicy", make_vec_env(TouchImageEnv, n_envs=1), **SAC_TINY)
+    with pytest.raises(ValueError, match="wrapped in CuriosityWrapper"):
+        model.learn(5, callback=CuriosityCallback(curiosity))
+
+
+def test_needs_an_off_policy_model() -> None:
+    probe = PointEnv()
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    model = PPO("MlpPolicy", make_vec_env(lambda: CuriosityWrapper(PointEnv(), curiosity)), n_steps=8, batch_size=8)
+    with pytest.raises(ValueError, match=r"off-policy model with a ReplayBuffer \(SAC, TD3, ...\), got PPO"):
+        model.learn(8, callback=CuriosityCallback(curiosity))
+
+
+def test_rejects_vec_normalize() -> None:
+    probe = PointEnv()
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    env = VecNormalize(make_vec_env(lambda: CuriosityWrapper(PointEnv(), curiosity)))
+    model = SAC("MlpPolicy", env, **SAC_TINY)
+    with pytest.raises(ValueError, match="does not support VecNormalize"):
+        model.learn(5, callback=CuriosityCallback(curiosity))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"batch_size": 0}, "batch_size must be a positive integer, got 0"),
+        ({"refresh_freq": 0}, "refresh_freq must be a positive integer, got 0"),
+        ({"learning_rate": -1.0}, "learning_rate must be positive, got -1.0"),
+    ],
+)
+def test_rejects_bad_arguments(kwargs: dict[str, Any], message: str) -> None:
+    probe = PointEnv()
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    with pytest.raises(ValueError, match=message):
+        CuriosityCallback(curiosity, **kwargs)
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="needs CUDA")
+def test_runs_on_cuda_with_the_model() -> None:
+    model, curiosity, _ = build_sac("toc", None, n_envs=2, sac_learning_starts=20, device="cuda")
+    callback = CuriosityCallback(curiosity, refresh_freq=10, **CALLBACK_TINY)
+    model.learn(40, callback=callback)
+    assert curiosity.device.type == "cuda"
+    assert all(state["exp_avg"].is_cuda for state in callback.optimizer.state.values())
+    expected, slots = module_rewards(model, curiosity)
+    np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-4, atol=1e-5)

@@ -1,0 +1,79 @@
+"""CuriosityWrapper: space checks, the extrinsic reward in info, reward modes."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from sb3_toc import CuriosityWrapper, make_curiosity
+from sb3_toc.envs import PointEnv, TouchImageEnv
+
+TINY = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
+
+
+def wrap(env: TouchImageEnv | PointEnv, method: str = "toc", **kwargs) -> CuriosityWrapper:
+    curiosity = make_curiosity(method, env.observation_space, env.action_space, **TINY)
+    return CuriosityWrapper(env, curiosity, **kwargs)
+
+
+def test_passes_the_gymnasium_env_checker() -> None:
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(different from the unwrapped|infinity)")
+        check_env(wrap(TouchImageEnv(), vision_key="image", touch_key="touch"), skip_render_check=True)
+
+
+@pytest.mark.parametrize(
+    ("mode", "coefs", "expected_factor"),
+    [("intrinsic", {}, 0.0), ("extrinsic", {}, 1.0), ("mixed", {"extrinsic_coef": 0.5, "intrinsic_coef": 2.0}, 0.5)],
+)
+def test_records_the_env_reward_and_weights_it_by_mode(mode: str, coefs: dict, expected_factor: float) -> None:
+    inner, reference = TouchImageEnv(), TouchImageEnv()
+    env = wrap(inner, reward_mode=mode, **coefs)
+    observation, _ = env.reset(seed=3)
+    expected_observation, _ = reference.reset(seed=3)
+    action = np.array([0.5, -0.2, 0.0, 1.0], dtype=np.float32)
+    observation, reward, *_, info = env.step(action)
+    expected_observation, expected_reward, *_ = reference.step(action)
+    np.testing.assert_array_equal(observation["image"], expected_observation["image"])
+    np.testing.assert_array_equal(observation["touch"], expected_observation["touch"])
+    assert info["extrinsic_reward"] == pytest.approx(expected_reward)
+    assert reward == pytest.approx(expected_factor * expected_reward)
+    assert (info["extrinsic_coef"], info["intrinsic_coef"]) == (env.extrinsic_coef, env.intrinsic_coef)
+    assert info["is_success"] is False
+
+
+def test_set_reward_mode_switches_phases() -> None:
+    env = wrap(TouchImageEnv())
+    assert (env.reward_mode, env.extrinsic_coef, env.intrinsic_coef) == ("intrinsic", 0.0, 1.0)
+    env.set_reward_mode("extrinsic")
+    assert (env.reward_mode, env.extrinsic_coef, env.intrinsic_coef) == ("extrinsic", 1.0, 0.0)
+    env.set_reward_mode("mixed", extrinsic_coef=1.0, intrinsic_coef=0.1)
+    assert (env.extrinsic_coef, env.intrinsic_coef) == (1.0, 0.1)
+    with pytest.raises(ValueError, match=r"unknown reward_mode 'task': accepted are \('intrinsic', 'extrinsic', 'mix"):
+        env.set_reward_mode("task")
+
+
+def test_rejects_a_module_built_for_other_spaces() -> None:
+    point = PointEnv()
+    curiosity = make_curiosity("icm", point.observation_space, point.action_space, **TINY)
+    with pytest.raises(ValueError, match=r"observation space .* is not the curiosity module's"):
+        CuriosityWrapper(TouchImageEnv(), curiosity)
+
+
+def test_rejects_keys_missing_from_the_observation_or_the_module() -> None:
+    with pytest.raises(ValueError, match=r"touch_key 'force' is not in the observation, whose keys are \['image', 'to"):
+        wrap(TouchImageEnv(), touch_key="force")
+    env = TouchImageEnv()
+    curiosity = make_curiosity("icm", env.observation_space, env.action_space, vision_key="touch", **TINY)
+    with pytest.raises(ValueError, match="vision_key 'image' differs from the curiosity module's 'touch'"):
+        CuriosityWrapper(env, curiosity, vision_key="image")
+
+
+def test_works_on_a_plain_box_env() -> None:
+    env = wrap(PointEnv(), method="rnd", reward_mode="extrinsic")
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert reward == info["extrinsic_reward"] < 0
