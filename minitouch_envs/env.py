@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+import os
+import sys
+import warnings
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +34,18 @@ IMAGE_SIZE = 84
 TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
 
 
+def _display_available() -> bool:
+    """:return: whether a GUI window can open; warns when ``render_mode="human"`` has to fall back to headless."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        warnings.warn(
+            "render_mode='human' needs a display (DISPLAY is not set); the PyBullet GUI is not opened and the "
+            "environment runs headless. Use render_mode='rgb_array' to record frames.",
+            stacklevel=3,
+        )
+        return False
+    return True
+
+
 class MiniTouchEnv(gym.Env):
     """
     A MiniTouch task: a Franka Panda at a table, seen by a static grayscale camera, with touch sensing.
@@ -53,7 +68,7 @@ class MiniTouchEnv(gym.Env):
     :param render_size: edge of the ``rgb_array`` frame (pixels).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(
         self,
@@ -72,14 +87,19 @@ class MiniTouchEnv(gym.Env):
         self.render_mode = render_mode
         self.render_size = int(render_size)
 
-        self.sim = Simulator(gui=render_mode == "human")
-        self.sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5)
-        self.robot = Panda(self.sim, finger_force=self.task.finger_force, rest_pose=self.task.rest_pose)
-        self.task.build(self.sim)
+        self.sim = Simulator(gui=render_mode == "human" and _display_available())
+        self._opening = 1.0
+        self._yaw = 0.0
+        self._forces = np.zeros(6)
         camera = self.task.camera
         self._view, self._projection = self.sim.camera_matrices(
             camera.target, camera.distance, camera.yaw, camera.pitch, camera.fov, camera.near, camera.far
         )
+        table = self.sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5)
+        self.sim.use_as_backdrop(table, self._view, self._projection)
+        self.robot = Panda(self.sim, finger_force=self.task.finger_force, rest_pose=self.task.rest_pose)
+        self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2, self._orientation())
+        self.task.build(self.sim)
 
         bound = self.task.force_bound
         low = np.concatenate([self.task.hand_low - 0.1, np.zeros(2), np.full(6, -bound)]).astype(np.float32)
@@ -91,13 +111,15 @@ class MiniTouchEnv(gym.Env):
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, (5 if self.task.yaw_control else 4,), np.float32)
-        self._opening = 1.0
-        self._yaw = 0.0
-        self._forces = np.zeros(6)
 
     # ----------------------------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
+        # Move everything apart and drop the old contacts, so the episode does not depend on the previous one.
+        self.robot.go_home()
+        for body in self.task.movable_bodies:
+            self.sim.park(body)
+        self.sim.update_contacts()
         start = self.task.reset(self.sim, self.np_random)
         self._opening = float(start.finger_opening)
         self._yaw = float(start.yaw)

@@ -38,8 +38,8 @@ class Panda:
             raise ValueError(f"rest_pose needs {len(ARM_JOINTS)} joint angles, got {len(rest_pose)}")
         self.sim = sim
         self.finger_force = float(finger_force)
-        self.rest_pose = tuple(float(q) for q in rest_pose) + (FINGER_TRAVEL, FINGER_TRAVEL)
-        self.body = sim.load_urdf(assets.lowpoly_panda_urdf(), fixed_base=True)
+        self.rest_pose = (*(float(q) for q in rest_pose), FINGER_TRAVEL, FINGER_TRAVEL)
+        self.body = sim.load_urdf(assets.lowpoly_panda_urdf(), fixed_base=True, inertia_from_file=True)
         for link in FINGER_LINKS:
             sim.set_dynamics(self.body, link, lateralFriction=1.5, spinningFriction=0.05)
         self._arm_targets = np.array(self.rest_pose[:7])
@@ -94,6 +94,10 @@ class Panda:
         return (forces @ rotation).reshape(6)
 
     # ----------------------------------------------------------------------------------------------- control
+    def go_home(self) -> None:
+        """Put the arm at its rest pose with open fingers instantly (no inverse kinematics)."""
+        self.sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, self.rest_pose)
+
     def reset(self, position: Sequence[float], orientation: Sequence[float], finger_opening: float) -> None:
         """
         Put the end effector at a pose instantly, with zero velocities, and hold it there.
@@ -104,15 +108,31 @@ class Panda:
         """
         sim = self.sim
         fingers = float(np.clip(finger_opening, 0.0, 1.0)) * FINGER_TRAVEL
-        sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, self.rest_pose[:7] + (fingers, fingers))
-        for _ in range(2):
-            solution = sim.inverse_kinematics(
-                self.body, EE_LINK, position, orientation, _LOWER, _UPPER, self.rest_pose, iterations=50
-            )
-            sim.reset_joints(self.body, ARM_JOINTS, solution[:7])
-        self._arm_targets = solution[:7]
+        sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, (*self.rest_pose[:7], fingers, fingers))
+        self._arm_targets = self._solve_exactly(position, orientation, passes=3)
         self._finger_target = fingers
         self._send_commands()
+        self._finger_target = fingers
+        self._send_commands()
+
+    def calibrate(self, position: Sequence[float], orientation: Sequence[float]) -> None:
+        """
+        Replace the rest pose by the joint angles that hold the end effector at a pose (the task's centre).
+
+        Inverse kinematics starting near the workspace converges in a few iterations, which keeps resets fast.
+        """
+        self.sim.reset_joints(self.body, ARM_JOINTS, self.rest_pose[:7])
+        self.rest_pose = (*self._solve_exactly(position, orientation, passes=10), FINGER_TRAVEL, FINGER_TRAVEL)
+        self._arm_targets = np.array(self.rest_pose[:7])
+
+    def _solve_exactly(self, position: Sequence[float], orientation: Sequence[float], passes: int) -> np.ndarray:
+        """Solve inverse kinematics ``passes`` times, moving the arm to each solution. :return: the arm joints."""
+        for _ in range(passes):
+            solution = self.sim.inverse_kinematics(
+                self.body, EE_LINK, position, orientation, _LOWER, _UPPER, self.rest_pose, iterations=30
+            )[:7]
+            self.sim.reset_joints(self.body, ARM_JOINTS, solution)
+        return solution
 
     def command(self, position: Sequence[float], orientation: Sequence[float], finger_opening: float) -> None:
         """
@@ -122,9 +142,15 @@ class Panda:
         :param orientation: target hand orientation (quaternion).
         :param finger_opening: target finger opening in 0..1.
         """
-        solution = self.sim.inverse_kinematics(
+        # Inverse kinematics is solved from the last commanded joints, not the measured ones: while an object blocks
+        # the hand, solutions found from the strained arm drift (the wrist turns), and the arm jumps when released.
+        sim, joints = self.sim, ARM_JOINTS
+        measured, velocities = sim.joint_positions(self.body, joints), sim.joint_velocities(self.body, joints)
+        sim.reset_joints(self.body, joints, self._arm_targets)
+        solution = sim.inverse_kinematics(
             self.body, EE_LINK, position, orientation, _LOWER, _UPPER, self.rest_pose, iterations=20
         )
+        sim.reset_joints(self.body, joints, measured, velocities)
         self._arm_targets = solution[:7]
         self._finger_target = float(np.clip(finger_opening, 0.0, 1.0)) * FINGER_TRAVEL
         self._send_commands()

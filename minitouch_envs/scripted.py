@@ -63,7 +63,7 @@ class PickingController:
 
 
 class OpeningController:
-    """Approach the handle, grasp it, pull it along the door's arc."""
+    """Approach the handle, grasp it, pull it along the door's arc; start over if the handle slips out."""
 
     def __init__(self) -> None:
         self.phase = "approach"
@@ -75,9 +75,8 @@ class OpeningController:
         base = sim.base_position(cabinet)
         hinge = base + np.array([0.0, -0.12, 0.13])
         offset = np.array([-0.055, 0.20])
-        rotated = np.array(
-            [np.cos(angle) * offset[0] - np.sin(angle) * offset[1], np.sin(angle) * offset[0] + np.cos(angle) * offset[1]]
-        )
+        cos, sin = np.cos(angle), np.sin(angle)
+        rotated = np.array([cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]])
         return np.array([hinge[0] + rotated[0], hinge[1] + rotated[1], hinge[2]])
 
     def __call__(self, env: MiniTouchEnv) -> np.ndarray:
@@ -97,14 +96,20 @@ class OpeningController:
             if self.closed_steps >= 3:
                 self.phase = "pull"
             return _move(env, hand, -1.0)
-        return _move(env, self._handle(env, angle + 0.25), -1.0)
+        if np.linalg.norm(hand - handle) > 0.02:
+            self.phase, self.closed_steps = "approach", 0
+            return _move(env, hand - [0.03, 0, 0], 1.0)
+        return _move(env, self._handle(env, angle + 0.12), -1.0)
 
 
 class PlayingController:
-    """Go to the cube and press on it (Playing has no success to reach; this shows the touch signal)."""
+    """Hover above the cube with closed fingers, then press down on it (Playing has no success to reach)."""
 
     def __call__(self, env: MiniTouchEnv) -> np.ndarray:
         cube = env.task.object.position
+        hand = env.robot.ee_position
+        if np.linalg.norm(hand[:2] - cube[:2]) > 0.01:
+            return _move(env, [cube[0], cube[1], env.task.hand_high[2]], -1.0)
         return _move(env, [cube[0], cube[1], env.task.hand_low[2]], -1.0)
 
 

@@ -39,6 +39,7 @@ class Simulator:
         bc.setGravity(0.0, 0.0, -9.81)
         # Bit-exact replays need a deterministic order of overlapping pairs.
         bc.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=solver_iterations)
+        self._backdrop: np.ndarray | None = None
 
     @property
     def client(self) -> BulletClient:
@@ -66,9 +67,13 @@ class Simulator:
         orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
         fixed_base: bool = False,
         scale: float = 1.0,
+        inertia_from_file: bool = False,
     ) -> int:
-        """:return: the id of a body loaded from a URDF file."""
-        flags = p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES | p.URDF_USE_INERTIA_FROM_FILE
+        """
+        :param inertia_from_file: use the URDF's inertia tensors instead of computing them from the collision shape.
+        :return: the id of a body loaded from a URDF file.
+        """
+        flags = p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES | (p.URDF_USE_INERTIA_FROM_FILE if inertia_from_file else 0)
         return self.client.loadURDF(
             path, list(position), list(orientation), useFixedBase=fixed_base, globalScaling=scale, flags=flags
         )
@@ -102,6 +107,10 @@ class Simulator:
         if collision:
             bc.changeDynamics(body, -1, lateralFriction=lateral_friction)
         return body
+
+    def park(self, body: int) -> None:
+        """Teleport a body far from the scene, each body to its own spot, until it is placed again."""
+        self.set_base_pose(body, [10.0 + 2.0 * body, 10.0, 10.0])
 
     def remove_body(self, body: int) -> None:
         """Remove a body from the world."""
@@ -141,15 +150,26 @@ class Simulator:
         """:return: the number of joints of a body."""
         return self.client.getNumJoints(body)
 
-    def reset_joints(self, body: int, joints: Sequence[int], positions: Sequence[float]) -> None:
-        """Set joint positions instantly, with zero velocity."""
+    def reset_joints(
+        self,
+        body: int,
+        joints: Sequence[int],
+        positions: Sequence[float],
+        velocities: Sequence[float] | None = None,
+    ) -> None:
+        """Set joint positions (and velocities, default zero) instantly."""
         bc = self.client
-        for joint, position in zip(joints, positions):
-            bc.resetJointState(body, joint, float(position), 0.0)
+        velocities = [0.0] * len(joints) if velocities is None else velocities
+        for joint, position, velocity in zip(joints, positions, velocities):
+            bc.resetJointState(body, joint, float(position), float(velocity))
 
     def joint_positions(self, body: int, joints: Sequence[int]) -> np.ndarray:
         """:return: the positions of the given joints."""
         return np.array([state[0] for state in self.client.getJointStates(body, list(joints))])
+
+    def joint_velocities(self, body: int, joints: Sequence[int]) -> np.ndarray:
+        """:return: the velocities of the given joints."""
+        return np.array([state[1] for state in self.client.getJointStates(body, list(joints))])
 
     def control_joints(
         self,
@@ -210,13 +230,15 @@ class Simulator:
         """Advance the physics by one step of ``1 / PHYSICS_HZ`` seconds."""
         self.client.stepSimulation()
 
-    def save_state(self) -> int:
-        """:return: an id of the current world state (bodies, joints, velocities) kept in memory."""
-        return self.client.saveState()
+    def update_contacts(self) -> None:
+        """
+        Recompute overlapping pairs and contact points without advancing time.
 
-    def restore_state(self, state_id: int) -> None:
-        """Return the world to a state saved by :meth:`save_state` (the same bodies must exist)."""
-        self.client.restoreState(stateId=state_id)
+        Contact points persist between physics steps and warm-start the solver. After teleporting bodies apart,
+        this drops the contacts of the previous episode, so that an episode replays bit-exactly whatever came
+        before it (``restoreState`` keeps them and does not).
+        """
+        self.client.performCollisionDetection()
 
     def contact_forces(self, body: int) -> list[tuple[int, int, np.ndarray]]:
         """
@@ -229,7 +251,8 @@ class Simulator:
         contacts = []
         for point in self.client.getContactPoints(bodyA=body):
             # contactNormalOnB points from B to A, so normal force * normal is the push on A.
-            force = point[9] * np.asarray(point[7]) + point[10] * np.asarray(point[11]) + point[12] * np.asarray(point[13])
+            normal, friction1, friction2 = np.asarray(point[7]), np.asarray(point[11]), np.asarray(point[13])
+            force = point[9] * normal + point[10] * friction1 + point[12] * friction2
             contacts.append((point[3], point[2], force))
         return contacts
 
@@ -256,6 +279,27 @@ class Simulator:
         projection = bc.computeProjectionMatrixFOV(fov, 1.0, near, far)
         return view, projection
 
+    def use_as_backdrop(self, body: int, view: Sequence[float], projection: Sequence[float]) -> None:
+        """
+        Draw a large flat body (the table) as the image background instead of rasterising it.
+
+        TinyRenderer's cost grows with the pixels it shades: a table filling the view costs about 1 ms of an
+        84 x 84 image, more than the whole robot. Without shadows a flat box renders in one uniform colour, so
+        this reads that colour once, hides the body's visual shape and paints every pixel that nothing else
+        covers with it: the images are the same, pixel for pixel, at a fraction of the cost. The body still
+        collides as before. Skipped in the GUI, which should show the table.
+
+        :param body: a body that alone fills the view of the camera given by ``view`` and ``projection``.
+        """
+        if self.gui:
+            return
+        colours = self.render(16, 16, view, projection).reshape(-1, 3)
+        if np.any(colours != colours[0]):
+            raise ValueError(f"body {body} does not render in one uniform colour; it cannot be a backdrop")
+        self._backdrop = colours[0].copy()
+        rgba = self.client.getVisualShapeData(body)[0][7]
+        self.client.changeVisualShape(body, -1, rgbaColor=[*rgba[:3], 0.0])
+
     def render(
         self, width: int, height: int, view: Sequence[float], projection: Sequence[float], gray: bool = False
     ) -> np.ndarray:
@@ -264,7 +308,7 @@ class Simulator:
 
         :return: ``(height, width, 3)`` RGB or ``(height, width)`` grayscale ``uint8`` image.
         """
-        _, _, pixels, _, _ = self.client.getCameraImage(
+        _, _, pixels, depth, _ = self.client.getCameraImage(
             width,
             height,
             viewMatrix=view,
@@ -274,6 +318,9 @@ class Simulator:
             shadow=0,
         )
         rgb = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+        if self._backdrop is not None:
+            rgb = rgb.copy()
+            rgb[np.asarray(depth).reshape(height, width) >= 1.0] = self._backdrop
         if not gray:
             return rgb
         return np.clip(rgb.astype(np.float32) @ _GRAY_WEIGHTS + 0.5, 0, 255).astype(np.uint8)

@@ -1,104 +1,18 @@
-"""Shared fixtures: small synthetic envs for the sb3_toc tests, which must not depend on MiniTouch."""
+"""Shared pytest set-up: ``--runslow`` enables tests marked ``slow``."""
 
 from __future__ import annotations
 
-from typing import Any
-
-import gymnasium as gym
-import numpy as np
 import pytest
-from gymnasium import spaces
-
-#: Network sizes that keep the curiosity tests fast on two CPU cores.
-TINY_NETWORKS: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
 
 
-def touch_force(position: np.ndarray) -> np.ndarray:
-    """The 'force/torque' a :class:`TouchImageEnv` reports: a fixed function of the square's position."""
-    x, y = position
-    return np.array([np.sin(3 * x), np.cos(3 * y), x * y, x - y, x**2, y**2], dtype=np.float32)
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--runslow", action="store_true", default=False, help="also run tests marked slow")
 
 
-class TouchImageEnv(gym.Env):
-    """
-    A bright square moves on a dark ``(1, size, size)`` image. The 11-d touch vector is laid out as
-    MiniTouch's: position (3), finger openings (2), force/torque (6), where the force/torque is
-    :func:`touch_force` of the square's position, i.e. a known function of the image.
-    The reward is the square's x position; episodes are truncated after ``max_steps``.
-    """
-
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
-
-    def __init__(self, size: int = 44, max_steps: int = 10, square: int = 8) -> None:
-        self.size, self.max_steps, self.square = size, max_steps, square
-        self.observation_space = spaces.Dict(
-            {
-                "image": spaces.Box(0, 255, (1, size, size), np.uint8),
-                "touch": spaces.Box(-np.inf, np.inf, (11,), np.float32),
-            }
-        )
-        self.action_space = spaces.Box(-1, 1, (4,), np.float32)
-        self._position = np.zeros(2)
-        self._fingers = np.zeros(2)
-        self._steps = 0
-
-    def render_observation(self, position: np.ndarray, fingers: np.ndarray) -> dict[str, np.ndarray]:
-        image = np.zeros((1, self.size, self.size), dtype=np.uint8)
-        row, col = (position * (self.size - self.square)).astype(int)
-        image[0, row : row + self.square, col : col + self.square] = 255
-        touch = np.concatenate([position, [0.0], fingers, touch_force(position)]).astype(np.float32)
-        return {"image": image, "touch": touch}
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
-        super().reset(seed=seed)
-        self._position = self.np_random.uniform(0.1, 0.9, size=2)
-        self._fingers = np.full(2, 0.5)
-        self._steps = 0
-        return self.render_observation(self._position, self._fingers), {}
-
-    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
-        action = np.clip(action, -1, 1)
-        self._position = np.clip(self._position + 0.15 * action[:2], 0.0, 1.0)
-        self._fingers = np.full(2, (action[3] + 1) / 2)
-        self._steps += 1
-        observation = self.render_observation(self._position, self._fingers)
-        return observation, float(self._position[0]), False, self._steps >= self.max_steps, {"is_success": False}
-
-
-class PointEnv(gym.Env):
-    """A point on a plane: observation (x, y, vx, vy), 2-d action; reward -||(x, y)||; terminates far away."""
-
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
-
-    def __init__(self, max_steps: int = 10) -> None:
-        self.max_steps = max_steps
-        self.observation_space = spaces.Box(-np.inf, np.inf, (4,), np.float32)
-        self.action_space = spaces.Box(-1, 1, (2,), np.float32)
-        self._state = np.zeros(4)
-        self._steps = 0
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
-        super().reset(seed=seed)
-        self._state = np.concatenate([self.np_random.uniform(-1, 1, size=2), np.zeros(2)])
-        self._steps = 0
-        return self._state.astype(np.float32), {}
-
-    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
-        velocity = 0.5 * self._state[2:] + 0.2 * np.clip(action, -1, 1)
-        self._state = np.concatenate([self._state[:2] + velocity, velocity])
-        self._steps += 1
-        distance = float(np.linalg.norm(self._state[:2]))
-        terminated = distance > 3.0
-        return self._state.astype(np.float32), -distance, terminated, self._steps >= self.max_steps, {}
-
-
-@pytest.fixture
-def touch_env() -> TouchImageEnv:
-    """A fresh :class:`TouchImageEnv`."""
-    return TouchImageEnv()
-
-
-@pytest.fixture
-def point_env() -> PointEnv:
-    """A fresh :class:`PointEnv`."""
-    return PointEnv()
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--runslow"):
+        return
+    skip_slow = pytest.mark.skip(reason="slow: run with --runslow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip_slow)

@@ -85,6 +85,11 @@ class Task(ABC):
     def build(self, sim: Simulator) -> None:
         """Create the task's bodies once, when the environment is made."""
 
+    @property
+    def movable_bodies(self) -> tuple[int, ...]:
+        """:return: the bodies :meth:`reset` teleports; they are parked apart before every reset."""
+        return (self.object_body,)
+
     @abstractmethod
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         """Place the task's bodies for a new episode; all randomness from ``rng``. :return: the hand's start."""

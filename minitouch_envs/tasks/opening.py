@@ -44,6 +44,10 @@ class Opening(Task):
     def object_body(self) -> int:
         return self.cabinet
 
+    @property
+    def movable_bodies(self) -> tuple[int, ...]:
+        return ()
+
     def door_angle(self, sim: Simulator) -> float:
         """:return: the door's opening angle (rad)."""
         return float(sim.joint_positions(self.cabinet, [DOOR_JOINT])[0])

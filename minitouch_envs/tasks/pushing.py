@@ -27,7 +27,8 @@ class Pushing(Task):
     def build(self, sim: Simulator) -> None:
         self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.5)
         half = self.cube_size / 2
-        self.target = sim.create_box([half] * 3, [0.55, 0.0, TABLE_Z + half], rgba=(0.75, 0.75, 0.75, 1), collision=False)
+        grey = (0.75, 0.75, 0.75, 1.0)
+        self.target = sim.create_box([half] * 3, [0.55, 0.0, TABLE_Z + half], rgba=grey, collision=False)
 
     @property
     def object_body(self) -> int:
