@@ -1,0 +1,65 @@
+"""sb3_toc on the MiniTouch envs: the default touch target is their force/torque, and learn() keeps rewards fresh."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
+from sb3_toc.replay import read_transitions, stored_slots
+
+minitouch_envs = pytest.importorskip("minitouch_envs")
+
+TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
+
+
+def test_default_touch_target_is_the_force_torque() -> None:
+    env = gym.make("MiniTouch/Pushing-v0")
+    curiosity = make_curiosity("toc", env.observation_space, env.action_space)
+    observation, _ = env.reset(seed=0)
+    for _ in range(3):
+        observation, _, _, _, info = env.step(env.action_space.sample())
+    batch = {key: th.as_tensor(value[None]) for key, value in observation.items()}
+    np.testing.assert_array_equal(curiosity.touch_target(batch)[0].numpy(), info["force_torque"])
+    env.close()
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_learn_on_minitouch(method: str) -> None:
+    probe = gym.make("MiniTouch/Pushing-v0")
+    th.manual_seed(0)
+    # ToC with the paper's encoder (84 x 84 input), the others with tiny networks.
+    kwargs = {} if method == "toc" else TINY
+    curiosity = make_curiosity(method, probe.observation_space, probe.action_space, **kwargs)
+    probe.close()
+    env = make_vec_env(lambda: CuriosityWrapper(gym.make("MiniTouch/Pushing-v0"), curiosity), n_envs=2, seed=0)
+    model = SAC(
+        "MultiInputPolicy",
+        env,
+        buffer_size=200,
+        learning_starts=10_000,
+        policy_kwargs={"net_arch": [32, 32], "features_extractor_kwargs": {"cnn_output_dim": 16}},
+        seed=0,
+    )
+    callback = CuriosityCallback(curiosity, batch_size=16, learning_starts=16, refresh_freq=20)
+    model.learn(40, callback=callback)
+    assert callback.n_updates > 0
+    buffer = model.replay_buffer
+    slots = stored_slots(buffer)
+    observations, actions, next_observations = read_transitions(buffer, *slots)
+    expected = curiosity.intrinsic_reward(
+        {k: th.as_tensor(v) for k, v in observations.items()},
+        th.as_tensor(actions),
+        {k: th.as_tensor(v) for k, v in next_observations.items()},
+    )
+    np.testing.assert_allclose(buffer.rewards[slots], expected.numpy(), rtol=1e-5, atol=1e-6)
+    assert callback.rewards is not None
+    # The sparse task reward (0 until success) is kept aside.
+    assert set(np.unique(callback.rewards.extrinsic[slots])) <= {0.0, 25.0}
+    env.close()
