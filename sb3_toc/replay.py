@@ -91,18 +91,28 @@ class RewardLedger:
         self.pos = 0
         self.full = False
 
+    def check_shape(self, buffer: ReplayBuffer) -> None:
+        """
+        :param buffer: a replay buffer
+        :raises ValueError: if its ``(buffer_size, n_envs)`` is not the ledger's
+        """
+        if (buffer.buffer_size, buffer.n_envs) != (self.buffer_size, self.n_envs):
+            raise ValueError(
+                f"the reward ledger is for a buffer of (buffer_size, n_envs) = {(self.buffer_size, self.n_envs)}, "
+                f"got one of {(buffer.buffer_size, buffer.n_envs)}"
+            )
+
     def check_aligned(self, buffer: ReplayBuffer) -> None:
         """
-        :param buffer: the replay buffer this ledger describes
-        :raises ValueError: if the buffer's shape or fill state does not match the ledger's when saved
+        :param buffer: the replay buffer this ledger was saved with, reloaded
+        :raises ValueError: if the buffer's shape or fill state is not the one saved with the ledger
         """
         mine = (self.buffer_size, self.n_envs, self.pos, self.full)
         theirs = (buffer.buffer_size, buffer.n_envs, buffer.pos, buffer.full)
         if mine != theirs:
             raise ValueError(
                 f"the reward ledger (buffer_size, n_envs, pos, full) = {mine} does not match the replay buffer's "
-                f"{theirs}: load the replay buffer saved together with the curiosity state "
-                f"(model.load_replay_buffer) or load the curiosity state with load_rewards=False"
+                f"{theirs}: load the replay buffer saved together with the curiosity state (model.load_replay_buffer)"
             )
 
     def record(
@@ -156,11 +166,7 @@ class RewardLedger:
         :param extrinsic_coef: new weight of the extrinsic rewards
         :param intrinsic_coef: new weight of the intrinsic rewards
         """
-        if (buffer.buffer_size, buffer.n_envs) != (self.buffer_size, self.n_envs):
-            raise ValueError(
-                f"the reward ledger is for a buffer of shape {(self.buffer_size, self.n_envs)}, "
-                f"got one of shape {(buffer.buffer_size, buffer.n_envs)}"
-            )
+        self.check_shape(buffer)
         batch_inds, env_inds = stored_slots(buffer)
         self.extrinsic_coef[batch_inds, env_inds] = extrinsic_coef
         self.intrinsic_coef[batch_inds, env_inds] = intrinsic_coef
@@ -171,8 +177,8 @@ class RewardLedger:
         :param buffer: the replay buffer this ledger describes, whose fill state is saved with it
         :return: the arrays (as tensors, for ``torch.load(weights_only=True)``) and the fill state
         """
+        self.check_shape(buffer)
         self.pos, self.full = buffer.pos, buffer.full
-        self.check_aligned(buffer)
         state: dict[str, Any] = {name: th.from_numpy(getattr(self, name).copy()) for name in self.ARRAYS}
         state.update(buffer_size=self.buffer_size, n_envs=self.n_envs, pos=self.pos, full=self.full)
         return state

@@ -1,0 +1,83 @@
+"""Reading stored transitions by slot, and the reward ledger that sits beside the replay buffer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+
+from sb3_toc import RewardLedger
+from sb3_toc.replay import read_transitions, stored_slots
+
+OBS = spaces.Box(-10, 10, (3,), np.float32)
+ACTIONS = spaces.Box(-1, 1, (2,), np.float32)
+
+
+def filled_buffer(n_steps: int, n_envs: int = 2, **kwargs) -> ReplayBuffer:
+    # SB3 splits buffer_size over the envs: 8 positions per env.
+    buffer = ReplayBuffer(8 * n_envs, OBS, ACTIONS, n_envs=n_envs, **kwargs)
+    for step in range(n_steps):
+        obs = np.full((n_envs, 3), step, np.float32) + np.arange(n_envs)[:, None] / 10
+        buffer.add(
+            obs, obs + 1, np.full((n_envs, 2), step / 10, np.float32), np.zeros(n_envs), np.zeros(n_envs), [{}] * n_envs
+        )
+    return buffer
+
+
+@pytest.mark.parametrize("optimize_memory_usage", [False, True])
+def test_read_transitions_by_slot(optimize_memory_usage: bool) -> None:
+    buffer = filled_buffer(5, optimize_memory_usage=optimize_memory_usage, handle_timeout_termination=False)
+    observations, actions, next_observations = read_transitions(buffer, np.array([1, 3]), np.array([1, 0]))
+    np.testing.assert_allclose(observations, [[1.1] * 3, [3.0] * 3])
+    np.testing.assert_allclose(next_observations, [[2.1] * 3, [4.0] * 3])
+    np.testing.assert_allclose(actions, [[0.1] * 2, [0.3] * 2])
+
+
+def test_read_transitions_from_a_dict_buffer_and_a_custom_layout() -> None:
+    buffer = DictReplayBuffer(4, spaces.Dict({"x": OBS}), ACTIONS, n_envs=1)
+    buffer.add({"x": np.ones((1, 3))}, {"x": np.full((1, 3), 2.0)}, np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{}])
+    observations, _, next_observations = read_transitions(buffer, np.array([0]), np.array([0]))
+    assert observations["x"][0, 0] == 1.0 and next_observations["x"][0, 0] == 2.0
+
+    class FrameOnceBuffer(ReplayBuffer):
+        def transitions(self, batch_inds: np.ndarray, env_inds: np.ndarray) -> tuple:
+            return "obs", "actions", "next_obs"
+
+    assert read_transitions(FrameOnceBuffer(4, OBS, ACTIONS), np.array([0]), np.array([0])) == (
+        "obs",
+        "actions",
+        "next_obs",
+    )
+    with pytest.raises(TypeError, match="give the buffer a transitions"):
+        read_transitions(object(), np.array([0]), np.array([0]))  # type: ignore[arg-type]
+
+
+def test_stored_slots_cover_every_transition_once() -> None:
+    batch_inds, env_inds = stored_slots(filled_buffer(3))
+    assert list(zip(batch_inds.tolist(), env_inds.tolist())) == [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1)]
+    assert len(stored_slots(filled_buffer(11))[0]) == 16  # full: every slot
+
+
+def test_ledger_records_relabels_and_round_trips() -> None:
+    buffer = ReplayBuffer(16, OBS, ACTIONS, n_envs=2)
+    ledger = RewardLedger(buffer.buffer_size, buffer.n_envs)
+    assert ledger.extrinsic.shape == (8, 2)
+    stored = ledger.record(
+        buffer, np.array([1.0, 2.0]), np.array([10.0, 20.0]), np.array([0.5, 0.5]), np.array([2.0, 2.0])
+    )
+    np.testing.assert_allclose(stored, [20.5, 41.0])
+    buffer.add(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 2)), stored, np.zeros(2), [{}, {}])
+    ledger.rewrite_intrinsic(buffer, np.array([0]), np.array([1]), np.array([30.0]))
+    np.testing.assert_allclose(buffer.rewards[0], [20.5, 61.0])
+    ledger.relabel(buffer)
+    np.testing.assert_allclose(buffer.rewards[0], [1.0, 2.0])
+    restored = RewardLedger.from_state_dict(ledger.state_dict(buffer))
+    for name in RewardLedger.ARRAYS:
+        np.testing.assert_array_equal(getattr(restored, name), getattr(ledger, name))
+    restored.check_aligned(buffer)
+    buffer.add(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 2)), np.zeros(2), np.zeros(2), [{}, {}])
+    with pytest.raises(ValueError, match=r"\(8, 2, 1, False\) does not match the replay buffer's \(8, 2, 2, False\)"):
+        restored.check_aligned(buffer)
+    with pytest.raises(ValueError, match=r"buffer of \(buffer_size, n_envs\) = \(8, 2\), got one of \(4, 1\)"):
+        ledger.relabel(ReplayBuffer(4, OBS, ACTIONS))
