@@ -224,7 +224,9 @@ class CuriosityCallback(BaseCallback):
         if missing:
             raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
         next_observations = self._true_next_observations(self.locals["new_obs"], self.locals["dones"], infos)
-        intrinsic = self._reward(self.model._last_obs, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
+        # s_t: SB3 moves ``_last_obs`` on to ``new_obs`` only when it stores the transition, after this callback.
+        observations = self.model._last_obs
+        intrinsic = self._reward(observations, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
         extrinsic, extrinsic_coef, intrinsic_coef = (
             np.array([info[key] for info in infos], dtype=np.float32)
             for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -17,6 +18,15 @@ from sb3_toc.replay import read_transitions, stored_slots
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
 TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread() -> Iterator[None]:
+    """Tiny networks gain nothing from two threads, and idle OpenMP threads spin on the shared CPUs."""
+    threads = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(threads)
 
 
 def test_default_touch_target_is_the_force_torque() -> None:
