@@ -13,6 +13,7 @@ import hashlib
 import os
 import re
 import tempfile
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pybullet_data
@@ -84,3 +85,18 @@ def random_object_urdf(index: int) -> str:
     if not 0 <= index < NUM_RANDOM_OBJECTS:
         raise ValueError(f"random object index {index} out of range; accepted: 0..{NUM_RANDOM_OBJECTS - 1}")
     return str(data_path() / "random_urdfs" / f"{index:03d}" / f"{index:03d}.urdf")
+
+
+def random_object_mesh(index: int) -> tuple[str, float]:
+    """
+    Read the collision mesh of a ``random_urdfs`` object from its URDF.
+
+    :param index: object index, 0..999.
+    :return: the path of the ``.obj`` mesh and its scale in the URDF.
+    """
+    urdf = Path(random_object_urdf(index))
+    mesh = ET.parse(urdf).getroot().find("link/collision/geometry/mesh")
+    if mesh is None:
+        raise ValueError(f"{urdf} has no collision mesh")
+    scale = float(mesh.get("scale", "1").split()[0])
+    return str(urdf.parent / mesh.get("filename")), scale

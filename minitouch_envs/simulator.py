@@ -108,6 +108,25 @@ class Simulator:
             bc.changeDynamics(body, -1, lateralFriction=lateral_friction)
         return body
 
+    def create_mesh_shapes(self, mesh: str, scale: float, rgba: Sequence[float]) -> tuple[int, int]:
+        """
+        Create a collision shape (convex hull) and a visual shape from an ``.obj`` mesh, without a body.
+
+        Shapes are kept by PyBullet and can be instanced by :meth:`create_body` many times.
+
+        :return: the collision and the visual shape ids.
+        """
+        bc = self.client
+        collision = bc.createCollisionShape(p.GEOM_MESH, fileName=mesh, meshScale=[scale] * 3)
+        visual = bc.createVisualShape(p.GEOM_MESH, fileName=mesh, meshScale=[scale] * 3, rgbaColor=list(rgba))
+        return collision, visual
+
+    def create_body(self, mass: float, collision: int, visual: int, position: Sequence[float]) -> int:
+        """:return: the id of a new single-link body made of existing shapes."""
+        return self.client.createMultiBody(
+            baseMass=mass, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual, basePosition=list(position)
+        )
+
     def park(self, body: int) -> None:
         """Teleport a body far from the scene, each body to its own spot, until it is placed again."""
         self.set_base_pose(body, [10.0 + 2.0 * body, 10.0, 10.0])

@@ -18,7 +18,9 @@ class ObjectSlot:
     Holds the task's one movable object and swaps it between episodes.
 
     With ``object_set="cube"`` the cube is built once. Otherwise each reset samples an index of the set from the
-    episode's generator and loads that shape (about 2 ms, cached by PyBullet) in place of the previous one.
+    episode's generator and puts that shape in place of the previous one. The shapes of each object (convex hull
+    and visual mesh) are made the first time it is drawn (about 0.7 ms) and kept, so a swap costs one body
+    creation (about 0.4 ms) instead of a URDF load (about 2 ms).
 
     :param sim: the simulator.
     :param object_set: ``"cube"``, ``"train"``, ``"test"`` or ``"all"`` (see :func:`assets.object_indices`).
@@ -41,6 +43,7 @@ class ObjectSlot:
         self.rgba = rgba
         self.indices = None if object_set == "cube" else assets.object_indices(object_set)
         self.object_index: int | None = None
+        self._shapes: dict[int, tuple[int, int]] = {}
         if self.indices is None:
             half = cube_size / 2
             self.body = sim.create_box([half] * 3, [0.0, 0.0, -1.0], mass=mass, rgba=rgba, lateral_friction=0.6)
@@ -48,9 +51,12 @@ class ObjectSlot:
             self.body = self._load(self.indices[0])
 
     def _load(self, index: int) -> int:
-        body = self.sim.load_urdf(assets.random_object_urdf(index), (0.0, 0.0, -1.0), scale=RANDOM_OBJECT_SCALE)
-        self.sim.set_dynamics(body, -1, mass=self.mass, lateralFriction=1.0)
-        self.sim.set_color(body, self.rgba)
+        if index not in self._shapes:
+            mesh, scale = assets.random_object_mesh(index)
+            self._shapes[index] = self.sim.create_mesh_shapes(mesh, scale * RANDOM_OBJECT_SCALE, self.rgba)
+        collision, visual = self._shapes[index]
+        body = self.sim.create_body(self.mass, collision, visual, (0.0, 0.0, -1.0))
+        self.sim.set_dynamics(body, -1, lateralFriction=1.0)
         self.object_index = index
         return body
 
