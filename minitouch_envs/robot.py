@@ -109,7 +109,7 @@ class Panda:
         sim = self.sim
         fingers = float(np.clip(finger_opening, 0.0, 1.0)) * FINGER_TRAVEL
         sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, (*self.rest_pose[:7], fingers, fingers))
-        self._arm_targets = self._solve_exactly(position, orientation, passes=3)
+        self._arm_targets = self._solve_exactly(position, orientation, passes=2)
         self._finger_target = fingers
         self._send_commands()
         self._finger_target = fingers
