@@ -1,0 +1,39 @@
+"""The example scripts run and write what they promise."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(script: str, *args: str) -> str:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), *args], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout
+
+
+def test_rollout_writes_a_png(tmp_path):
+    out = tmp_path / "rollout.png"
+    stdout = _run("minitouch_rollout.py", "--env", "MiniTouch/Picking-v0", "--out", str(out))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "success True" in stdout
+
+
+def test_toc_run_writes_tensorboard_scalars(tmp_path):
+    event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+    stdout = _run("toc_minitouch.py", "--steps", "410", "--logdir", str(tmp_path))
+    assert "TensorBoard logs in" in stdout
+    (run_dir,) = list(tmp_path.iterdir())
+    accumulator = event_accumulator.EventAccumulator(str(run_dir))
+    accumulator.Reload()
+    tags = set(accumulator.Tags()["scalars"])
+    assert {"curiosity/touch_loss", "curiosity/forward_loss", "curiosity/intrinsic_reward_mean"} <= tags
+    assert "explore/contact_rate" in tags
+    assert accumulator.Scalars("curiosity/n_updates")[-1].value > 0
