@@ -52,20 +52,10 @@ class Panda:
         return self.sim.link_pose(self.body, EE_LINK)[0]
 
     @property
-    def ee_orientation(self) -> np.ndarray:
-        """:return: world orientation (quaternion) of the hand."""
-        return self.sim.link_pose(self.body, EE_LINK)[1]
-
-    @property
     def finger_openings(self) -> np.ndarray:
         """:return: each finger's opening in 0 (closed) .. 1 (open)."""
         positions = self.sim.joint_positions(self.body, FINGER_JOINTS)
         return np.clip(positions / FINGER_TRAVEL, 0.0, 1.0)
-
-    @property
-    def finger_target(self) -> float:
-        """:return: the commanded opening of each finger joint (m)."""
-        return self._finger_target
 
     def read_contacts(self) -> tuple[np.ndarray, set[int]]:
         """

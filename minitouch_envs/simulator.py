@@ -155,20 +155,12 @@ class Simulator:
         """:return: the world position of a body's base."""
         return np.array(self.client.getBasePositionAndOrientation(body)[0])
 
-    def base_orientation(self, body: int) -> np.ndarray:
-        """:return: the world orientation (quaternion x, y, z, w) of a body's base."""
-        return np.array(self.client.getBasePositionAndOrientation(body)[1])
-
     def aabb(self, body: int, link: int = -1) -> tuple[np.ndarray, np.ndarray]:
         """:return: lower and upper corners of a link's axis-aligned bounding box."""
         low, high = self.client.getAABB(body, link)
         return np.array(low), np.array(high)
 
     # ----------------------------------------------------------------------------------------------- joints
-    def num_joints(self, body: int) -> int:
-        """:return: the number of joints of a body."""
-        return self.client.getNumJoints(body)
-
     def reset_joints(
         self,
         body: int,
@@ -279,10 +271,6 @@ class Simulator:
     def quaternion_from_euler(self, euler: Sequence[float]) -> np.ndarray:
         """:return: the quaternion (x, y, z, w) of roll, pitch, yaw angles (rad)."""
         return np.array(self.client.getQuaternionFromEuler(list(euler)))
-
-    def multiply_quaternions(self, first: Sequence[float], second: Sequence[float]) -> np.ndarray:
-        """:return: the quaternion of rotation ``first`` applied after ``second``."""
-        return np.array(self.client.multiplyTransforms([0, 0, 0], list(first), [0, 0, 0], list(second))[1])
 
     def rotation_matrix(self, quaternion: Sequence[float]) -> np.ndarray:
         """:return: the 3 x 3 rotation matrix of a quaternion."""

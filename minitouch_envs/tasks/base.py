@@ -103,9 +103,6 @@ class Task(ABC):
     def object_body(self) -> int:
         """:return: the body whose contact with the robot counts as an interaction."""
 
-    def close(self) -> None:  # noqa: B027 - optional hook
-        """Release what :meth:`build` created outside the simulator (nothing by default)."""
-
 
 def inside(position: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
     """:return: whether the x, y of ``position`` lie within the x, y of the box ``low``..``high``."""
