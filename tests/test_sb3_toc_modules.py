@@ -1,4 +1,7 @@
-"""Curiosity modules: losses fall, ToC's reward tracks cross-modal surprise, normalisation, errors, save/load."""
+"""
+Curiosity modules: losses fall, ToC's reward tracks cross-modal surprise, reward and touch
+normalisation, errors, save/load.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +13,13 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_toc import METHODS, make_curiosity
-from sb3_toc.curiosity import CuriosityModule, ToC
+from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
+from sb3_toc.curiosity import CuriosityModule, ToC, ToCFuture
 from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
 from sb3_toc.networks import ConvEncoder, MlpEncoder, make_encoder
 
@@ -95,9 +101,15 @@ def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int,
     return history
 
 
+#: ToC-Pure on random features trains only a decoder on features that, with the tiny random encoder, barely vary
+#: between images (std ~1e-3): it learns no more than the mean of its target, and a standardised target has none.
+RAW_TOUCH_FOR_LOSS_FALLS = {("toc-pure", "random")}
+
+
 @pytest.mark.parametrize(("method", "features"), TOUCH_COMBOS)
 def test_loss_falls_on_images(method: str, features: str | None, touch_data: tuple) -> None:
-    module = build(method, TouchImageEnv(), features)
+    kwargs = {"normalize_touch": False} if (method, features) in RAW_TOUCH_FOR_LOSS_FALLS else {}
+    module = build(method, TouchImageEnv(), features, **kwargs)
     history = train(module, touch_data, steps=150)
     assert np.mean(history[-5:]) < 0.6 * history[0]
 
@@ -195,7 +207,8 @@ def test_save_load_gives_identical_rewards(method: str, features: str | None, to
     assert not th.allclose(fresh.intrinsic_reward(*touch_data), expected)
     fresh.load(path)
     th.testing.assert_close(fresh.intrinsic_reward(*touch_data), expected)
-    th.testing.assert_close(fresh.reward_rms.var, trained.reward_rms.var)
+    # Weights and every running statistic (reward, observation, touch) are restored.
+    th.testing.assert_close(fresh.state_dict(), trained.state_dict())
 
 
 def test_load_rejects_another_method(tmp_path) -> None:
@@ -274,3 +287,203 @@ def test_encoders_fit_the_space() -> None:
     assert isinstance(make_encoder(spaces.Box(-1, 1, (4,))), MlpEncoder)
     with pytest.raises(ValueError, match="at least 44 x 44"):
         make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
+
+
+# Touch normalisation (ToC, ToC-Pure, ToC-future).
+
+TOUCH_METHODS = ["toc", "toc-pure", "toc-future"]
+#: Force/torque entries of :class:`TouchImageEnv`'s touch vector.
+FORCES = slice(5, None)
+
+
+def with_forces_scaled(
+    data: tuple[Any, th.Tensor, Any], factor: float, rows: slice = slice(None)
+) -> tuple[Any, th.Tensor, Any]:
+    """A copy of the transitions, the force/torque of the touch vectors in ``rows`` multiplied by ``factor``."""
+    observations, actions, next_observations = data
+    scaled = []
+    for obs in (observations, next_observations):
+        touch = obs["touch"].clone()
+        touch[rows, FORCES] *= factor
+        scaled.append({**obs, "touch": touch})
+    return scaled[0], actions, scaled[1]
+
+
+def touch_rms_state(module: CuriosityModule) -> dict[str, th.Tensor]:
+    """A copy of the module's touch statistics."""
+    return {key: value.clone() for key, value in module.state_dict().items() if "touch" in key and "rms" in key}
+
+
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_normalised_touch_loss_does_not_depend_on_the_force_units(method: str, touch_data: tuple) -> None:
+    """Forces in centinewtons instead of newtons: the raw loss grows 10^4 times, the normalised one does not."""
+    losses: dict[tuple[bool, float], float] = {}
+    for normalize_touch in (True, False):
+        for factor in (1.0, 100.0):
+            data = with_forces_scaled(touch_data, factor)
+            module = build(method, TouchImageEnv(), normalize_touch=normalize_touch)
+            train(module, data, steps=10)
+            losses[normalize_touch, factor] = module.compute_loss(*data, update_stats=False)[
+                module.touch_loss_name
+            ].item()
+    assert 0.1 < losses[True, 1.0] < 10.0
+    assert 0.5 < losses[True, 100.0] / losses[True, 1.0] < 2.0
+    assert 3e3 < losses[False, 100.0] / losses[False, 1.0] < 3e4
+
+
+def test_normalised_touch_term_is_of_the_order_of_the_forward_term(touch_data: tuple) -> None:
+    newtons = with_forces_scaled(touch_data, 100.0)
+    ratios = {}
+    for normalize_touch in (True, False):
+        module = build("toc", TouchImageEnv(), normalize_touch=normalize_touch)
+        losses = module.compute_loss(*newtons)
+        ratios[normalize_touch] = (losses["touch_loss"] / losses["forward_loss"]).item()
+    assert 0.1 < ratios[True] < 10.0
+    assert ratios[False] > 1e3
+
+
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_without_normalisation_the_touch_loss_is_the_raw_mse(method: str, touch_data: tuple) -> None:
+    observations, actions, next_observations = touch_data
+    module = build(method, TouchImageEnv(), normalize_touch=False)
+    train(module, touch_data, steps=2)
+    assert not touch_rms_state(module)
+    target = next_observations["touch"][:, FORCES]
+    if isinstance(module, ToCFuture):
+        predicted = module.touch_forward_model(th.cat([observations["touch"], actions], dim=-1))
+    else:
+        assert isinstance(module, ToC)
+        predicted = module.predict_touch(next_observations)
+    expected = (predicted - target).square().mean()
+    th.testing.assert_close(module.compute_loss(*touch_data)[module.touch_loss_name], expected)
+
+
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_normalised_touch_loss_uses_the_running_statistics(method: str, touch_data: tuple) -> None:
+    # A few large forces, so that some standardised readings are clipped.
+    data = with_forces_scaled(touch_data, 200.0, rows=slice(8))
+    observations, actions, next_observations = data
+    module = build(method, TouchImageEnv())
+    module.compute_loss(*data)
+
+    def moments(touch: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        return touch.double().mean(dim=0), th.sqrt(touch.double().var(dim=0, unbiased=False) + 1e-8)
+
+    def standardised(touch: th.Tensor) -> th.Tensor:
+        mean, std = moments(touch)
+        return ((touch.double() - mean) / std).clamp(-TOUCH_CLIP, TOUCH_CLIP).float()
+
+    assert module.touch_rms is not None
+    mean, std = moments(next_observations["touch"][:, FORCES])
+    np.testing.assert_allclose(module.touch_rms.mean.numpy(), mean.numpy(), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(module.touch_rms.std.numpy(), std.numpy(), rtol=1e-10, atol=1e-12)
+    target = standardised(next_observations["touch"][:, FORCES])
+    assert (target.abs() == TOUCH_CLIP).any()
+    if isinstance(module, ToCFuture):
+        predicted = module.touch_forward_model(th.cat([standardised(observations["touch"]), actions], dim=-1))
+    else:
+        assert isinstance(module, ToC)
+        predicted = module.touch_decoder(module.features(next_observations["image"]))
+        # predict_touch answers in the touch vector's units.
+        th.testing.assert_close(module.predict_touch(next_observations), predicted * std.float() + mean.float())
+    expected = (predicted - target).square().mean()
+    losses = module.compute_loss(*data, update_stats=False)
+    th.testing.assert_close(losses[module.touch_loss_name], expected, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_touch_statistics_are_fitted_to_training_batches_only(method: str, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv())
+    untouched = touch_rms_state(module)
+    assert untouched and all(key.endswith(("mean", "var", "count")) for key in untouched)
+    # Rewards, new or recomputed, and evaluated losses leave the statistics as they are.
+    module.intrinsic_reward(*touch_data, update_stats=True)
+    module.intrinsic_reward(*touch_data)
+    module.compute_loss(*touch_data, update_stats=False)
+    th.testing.assert_close(touch_rms_state(module), untouched)
+    # Before TOUCH_NORM_MIN_COUNT readings the std is 1: the target is only centred.
+    few = tuple(
+        {key: value[:8] for key, value in obs.items()} if isinstance(obs, dict) else obs[:8] for obs in touch_data
+    )
+    module.compute_loss(*few)
+    assert module.touch_rms is not None
+    assert module.touch_rms.count.item() == 8 < TOUCH_NORM_MIN_COUNT
+    assert (module.touch_rms.std == 1).all()
+    train(module, touch_data, steps=2)
+    counts = [value.item() for key, value in touch_rms_state(module).items() if key.endswith("count")]
+    assert counts == [8 + 2 * 256] * (2 if method == "toc-future" else 1)
+
+
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_inf_touch_raises_and_leaves_the_statistics_clean(method: str, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv())
+    train(module, touch_data, steps=1)
+    state = touch_rms_state(module)
+    observations, actions, next_observations = touch_data
+    poisoned = [{**obs, "touch": obs["touch"].clone()} for obs in (observations, next_observations)]
+    for obs in poisoned:
+        obs["touch"][3, 7] = float("inf")
+    # The clip of the standardised touch does not turn the inf into a finite value.
+    with pytest.raises(FloatingPointError, match="non-finite curiosity loss"):
+        module.compute_loss(poisoned[0], actions, poisoned[1])
+    th.testing.assert_close(touch_rms_state(module), state)
+    with pytest.raises(FloatingPointError, match="NaN or inf"):
+        module.intrinsic_reward(poisoned[0], actions, poisoned[1], update_stats=True)
+
+
+def test_load_rejects_another_touch_normalisation(tmp_path) -> None:
+    path = str(tmp_path / "toc.pt")
+    build("toc", TouchImageEnv()).save(path)
+    with pytest.raises(ValueError, match="normalize_touch=True, this module has normalize_touch=False"):
+        build("toc", TouchImageEnv(), normalize_touch=False).load(path)
+    build("toc", TouchImageEnv(), normalize_touch=False).save(path)
+    with pytest.raises(ValueError, match="build it with normalize_touch=False"):
+        build("toc", TouchImageEnv()).load(path)
+
+
+def sac_with_curiosity(method: str, seed: int) -> tuple[SAC, CuriosityModule]:
+    """SAC (not training itself) on two wrapped synthetic envs, with a tiny curiosity module."""
+    th.manual_seed(seed)
+    probe = TouchImageEnv()
+    curiosity = make_curiosity(method, probe.observation_space, probe.action_space, **TINY)
+    env = make_vec_env(lambda: CuriosityWrapper(TouchImageEnv(), curiosity), n_envs=2, seed=seed)
+    policy_kwargs = {"net_arch": [32, 32], "features_extractor_kwargs": {"cnn_output_dim": 16}}
+    model = SAC(
+        "MultiInputPolicy", env, buffer_size=500, batch_size=16, learning_starts=10_000, policy_kwargs=policy_kwargs
+    )
+    return model, curiosity
+
+
+def test_callback_fits_the_statistics_to_its_training_batches_and_saves_them(tmp_path) -> None:
+    model, curiosity = sac_with_curiosity("toc-future", seed=0)
+    callback = CuriosityCallback(curiosity, batch_size=16, learning_starts=16, learning_rate=1e-3, refresh_freq=10)
+    model.learn(40, callback=callback)
+    # Only the training batches count: not the new transitions, nor the refreshed rewards.
+    counts = [value.item() for key, value in touch_rms_state(curiosity).items() if key.endswith("count")]
+    assert callback.n_updates > 0
+    assert counts == [16 * callback.n_updates] * 2
+    path = str(tmp_path / "model_curiosity.pt")
+    callback.save(path)
+    _, fresh = sac_with_curiosity("toc-future", seed=1)
+    CuriosityCallback(fresh).load(path)
+    th.testing.assert_close(touch_rms_state(fresh), touch_rms_state(curiosity))
+    observations, actions, next_observations = collect_transitions(TouchImageEnv(), 32, seed=2)
+    th.testing.assert_close(
+        fresh.intrinsic_reward(observations, actions, next_observations),
+        curiosity.intrinsic_reward(observations, actions, next_observations),
+    )
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="needs CUDA")
+@pytest.mark.parametrize("method", TOUCH_METHODS)
+def test_touch_statistics_stay_on_the_module_device(method: str, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv()).to("cuda")
+    data = [
+        {key: value.cuda() for key, value in obs.items()} if isinstance(obs, dict) else obs.cuda() for obs in touch_data
+    ]
+    losses = module.compute_loss(*data)
+    rewards = module.intrinsic_reward(*data, update_stats=True)
+    assert losses["loss"].is_cuda and rewards.is_cuda
+    state = touch_rms_state(module)
+    assert state and all(value.is_cuda for value in state.values())
+    assert next(iter(state.values())).dtype == th.float64

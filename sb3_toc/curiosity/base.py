@@ -155,18 +155,38 @@ class CuriosityModule(nn.Module, ABC):
         :param next_observations: batch of ``s_{t+1}``
         """
 
+    def observe_training_batch(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
+        """
+        Update the statistics of the training targets with a training batch (ToC's touch normaliser).
+        Called by :meth:`compute_loss` with ``update_stats=True``, before the losses; nothing to do by default.
+
+        :param observations: batch of ``s_t``
+        :param actions: batch of flattened ``a_t``
+        :param next_observations: batch of ``s_{t+1}``
+        """
+
     def compute_loss(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        update_stats: bool = True,
     ) -> dict[str, th.Tensor]:
         """
         :param observations: batch of ``s_t``
         :param actions: batch of ``a_t`` (buffer actions)
         :param next_observations: batch of ``s_{t+1}``
+        :param update_stats: fold this training batch into the running statistics of the training
+            targets first (:meth:`observe_training_batch`: ToC's touch statistics); pass ``False`` to
+            evaluate the losses without changing the module
         :return: scalar losses: ``"loss"`` (the total to minimise) and the method's named parts,
             e.g. ``"touch_loss"`` and ``"forward_loss"``
         :raises FloatingPointError: if a loss is NaN or infinite
         """
-        losses = self._losses(observations, actions.flatten(1).float(), next_observations)
+        actions = actions.flatten(1).float()
+        if update_stats:
+            self.observe_training_batch(observations, actions, next_observations)
+        losses = self._losses(observations, actions, next_observations)
         bad = {key: value.item() for key, value in losses.items() if not th.isfinite(value).all()}
         if bad:
             raise FloatingPointError(

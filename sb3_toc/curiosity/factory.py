@@ -41,8 +41,8 @@ def make_curiosity(
     :param features: ``"learned"``, ``"random"`` or ``"idf"`` for the methods that take it
         (``None``: the method's default; see each class's ``feature_types``)
     :param kwargs: the method's other parameters (e.g. ``forward_weight``, ``touch_target``,
-        ``vision_key``, ``touch_key``, ``features_dim``, ``normalize_reward``, ``reward_scale``);
-        see the classes in :mod:`sb3_toc.curiosity`
+        ``normalize_touch``, ``vision_key``, ``touch_key``, ``features_dim``, ``normalize_reward``,
+        ``reward_scale``); see the classes in :mod:`sb3_toc.curiosity`
     :return: the module, on the CPU (``CuriosityCallback`` moves it to the model's device)
     :raises ValueError: for an unknown method or feature type, a missing observation key, or a
         method that needs touch on observations without it

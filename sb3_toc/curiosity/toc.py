@@ -11,6 +11,25 @@ Touch-based Curiosity (ToC) and its variants.
   next to the visual forward term (the paper's "touch-based future prediction" ablation).
 
 The touch term is measured on ``s_{t+1}``: the reward of an action is the surprise of what it led to.
+
+Touch normalisation (``normalize_touch=True``, the default): the touch term predicts its target
+standardised per entry by running statistics, ``(h - mean) / std`` clipped to
+``[-TOUCH_CLIP, TOUCH_CLIP]`` (as RND standardises its observations); ToC-future's touch forward
+model also reads the touch vector of ``s_t`` standardised by statistics of its own. Why: the paper
+does not say how the forces are scaled, and raw forces are in the sensor's units. MiniTouch reports
+newtons clipped to ±50 N (±200 N in Pick-up), which puts ``L_touch`` around 80 against an ``L_fdm`` of
+order 1 (the forward model predicts layer-normalised features), so ``forward_weight`` would barely
+matter and ToC would behave as ToC-Pure. Standardised, both terms are of order 1 and
+``forward_weight`` weighs them as the paper's ``lambda`` ablation intends.
+
+The touch statistics are fitted to the training batches: :meth:`~CuriosityModule.compute_loss`
+(``update_stats=True``, as ``CuriosityCallback.train`` calls it) folds each batch in before computing
+its losses; rewards, of new transitions or recomputed, do not change them. Until
+``TOUCH_NORM_MIN_COUNT`` readings have been seen the std is 1 (the target is only centred), and
+before the first training batch the touch is used as it is. A batch with NaN / inf touch readings is
+not folded in (its loss is then non-finite and ``compute_loss`` raises as before). The statistics
+are buffers: they follow the module's device and are saved in its ``state_dict()``.
+``normalize_touch=False`` predicts the raw touch.
 """
 
 from __future__ import annotations
@@ -20,12 +39,36 @@ from collections.abc import Sequence
 import torch as th
 from gymnasium import spaces
 
-from sb3_toc.curiosity.base import CuriosityModule, TensorObs
+from sb3_toc.curiosity.base import REWARD_NORM_MIN_COUNT, CuriosityModule, TensorObs
 from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, squared_error
+from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS, mlp
 
 #: Default touch target: the last 6 entries of the touch vector (MiniTouch: force/torque, indices 5:11).
 DEFAULT_TOUCH_TARGET = slice(-6, None)
+#: Clip range of the standardised touch (RND's default observation clip).
+TOUCH_CLIP = 5.0
+#: Readings seen before the running touch std is used (as many as for the reward's).
+TOUCH_NORM_MIN_COUNT = REWARD_NORM_MIN_COUNT
+#: Prefix of the touch target statistics in the ``state_dict()``.
+_TOUCH_RMS_PREFIX = "touch_rms."
+
+
+def _touch_statistics(shape: tuple[int, ...], normalize_touch: bool) -> RunningMeanStd | None:
+    return RunningMeanStd(shape, min_count=TOUCH_NORM_MIN_COUNT) if normalize_touch else None
+
+
+def standardize_touch(touch: th.Tensor, rms: RunningMeanStd | None) -> th.Tensor:
+    """
+    :param touch: a batch of touch readings ``(B, D)``
+    :param rms: their running statistics (``None``: no normalisation)
+    :return: the readings standardised by ``rms`` and clipped to ``[-TOUCH_CLIP, TOUCH_CLIP]``, NaN and
+        inf readings left as they are so that the checks of the losses and rewards still see them
+    """
+    if rms is None:
+        return touch
+    standardised = (touch - rms.mean.float()) / rms.std.float()
+    return th.where(standardised.isfinite(), standardised.clamp(-TOUCH_CLIP, TOUCH_CLIP), standardised)
 
 
 def resolve_touch_target(touch_target: slice | Sequence[int], touch_dim: int) -> list[int]:
@@ -70,6 +113,7 @@ class _TouchCuriosity(CuriosityModule):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
+        normalize_touch: bool = True,
     ) -> None:
         super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
         if not 0.0 <= forward_weight <= 1.0:
@@ -78,6 +122,9 @@ class _TouchCuriosity(CuriosityModule):
         self.forward_weight = float(forward_weight)
         self.touch_indices: th.Tensor
         self.register_buffer("touch_indices", th.tensor(resolve_touch_target(touch_target, self.touch_dim)))
+        self.normalize_touch = normalize_touch
+        #: Running per-entry statistics of the touch target (``None`` without ``normalize_touch``).
+        self.touch_rms = _touch_statistics((len(self.touch_indices),), normalize_touch)
         self.features = LatentFeatures(
             self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
         )
@@ -85,12 +132,57 @@ class _TouchCuriosity(CuriosityModule):
             ForwardModel(features_dim, self.action_dim, hidden_dims) if self.forward_weight > 0 else None
         )
 
+    def raw_touch_target(self, observations: TensorObs) -> th.Tensor:
+        """
+        :param observations: a batch of observations
+        :return: the selected entries of their touch vectors, in the touch vector's units
+        """
+        return self.touch(observations)[:, self.touch_indices]
+
     def touch_target(self, observations: TensorObs) -> th.Tensor:
         """
         :param observations: a batch of observations
-        :return: the part of their touch vectors the touch term predicts
+        :return: what the touch term predicts: :meth:`raw_touch_target`, standardised with ``normalize_touch``
         """
-        return self.touch(observations)[:, self.touch_indices]
+        return standardize_touch(self.raw_touch_target(observations), self.touch_rms)
+
+    def _touch_batches(
+        self, observations: TensorObs, next_observations: TensorObs
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        """Each touch statistic with the raw readings of a training batch it is kept over."""
+        if self.touch_rms is None:
+            return []
+        return [(self.touch_rms, self.raw_touch_target(next_observations))]
+
+    def observe_training_batch(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
+        """
+        Fold a training batch into the touch statistics (with ``normalize_touch``; nothing to do without).
+
+        :param observations: batch of ``s_t``
+        :param actions: batch of flattened ``a_t`` (unused)
+        :param next_observations: batch of ``s_{t+1}``
+        """
+        batches = self._touch_batches(observations, next_observations)
+        # NaN / inf readings must not reach the statistics; the batch's loss is then non-finite and compute_loss raises.
+        if all(bool(th.isfinite(batch).all()) for _, batch in batches):
+            for rms, batch in batches:
+                rms.update(batch)
+
+    def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:
+        """
+        :param method: the method name stored with ``state_dict``
+        :param state_dict: weights and statistics from ``state_dict()``
+        :raises ValueError: if ``method`` is not this module's method, or if the checkpoint was saved
+            with another ``normalize_touch`` setting
+        """
+        saved_with_stats = any(key.startswith(_TOUCH_RMS_PREFIX) for key in state_dict)
+        if method == self.name and saved_with_stats != self.normalize_touch:
+            raise ValueError(
+                f"the checkpoint was saved by a {method!r} module with normalize_touch={saved_with_stats}, "
+                f"this module has normalize_touch={self.normalize_touch}: build it with "
+                f"normalize_touch={saved_with_stats} to load the checkpoint"
+            )
+        super().load_checkpoint_state(method, state_dict)
 
     def _touch_error(
         self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
@@ -148,6 +240,8 @@ class ToC(_TouchCuriosity):
     :param cnn_channels: widths of the four convolutions (the paper's by default)
     :param normalize_reward: divide the reward by its running std
     :param reward_scale: factor applied to the reward
+    :param normalize_touch: predict the touch target standardised by running statistics (see the
+        module docstring) rather than in the touch vector's raw units
     """
 
     name = "toc"
@@ -167,6 +261,7 @@ class ToC(_TouchCuriosity):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
+        normalize_touch: bool = True,
     ) -> None:
         super().__init__(
             observation_space,
@@ -181,15 +276,20 @@ class ToC(_TouchCuriosity):
             cnn_channels,
             normalize_reward,
             reward_scale,
+            normalize_touch,
         )
         self.touch_decoder = mlp(features_dim, len(self.touch_indices), hidden_dims)
 
     def predict_touch(self, observations: TensorObs) -> th.Tensor:
         """
         :param observations: a batch of observations
-        :return: the touch target predicted from their images
+        :return: the touch target predicted from their images, in the touch vector's units (the
+            decoder's standardised prediction mapped back through the running statistics)
         """
-        return self.touch_decoder(self.features.for_objective(self.features(self.vision(observations))))
+        predicted = self.touch_decoder(self.features.for_objective(self.features(self.vision(observations))))
+        if self.touch_rms is None:
+            return predicted
+        return predicted * self.touch_rms.std.float() + self.touch_rms.mean.float()
 
     def _touch_error(
         self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
@@ -219,6 +319,7 @@ class ToCPure(ToC):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
+        normalize_touch: bool = True,
     ) -> None:
         super().__init__(
             observation_space,
@@ -233,6 +334,7 @@ class ToCPure(ToC):
             cnn_channels,
             normalize_reward,
             reward_scale,
+            normalize_touch,
         )
 
 
@@ -240,7 +342,9 @@ class ToCFuture(_TouchCuriosity):
     """
     ToC-future: a touch forward model ``g(h_t, a_t)`` predicting the touch target of ``s_{t+1}``
     from the whole touch vector of ``s_t``, plus the visual forward term; reward
-    ``(1 - forward_weight) * L_touch_forward + forward_weight * L_fdm``.
+    ``(1 - forward_weight) * L_touch_forward + forward_weight * L_fdm``. With ``normalize_touch`` the
+    input touch vector is standardised too, by running statistics of the touch vectors of ``s_t``
+    (:attr:`touch_input_rms`).
 
     Its visual features are ``"idf"`` (as ICM's) or ``"random"``: with no cross-modal term there is
     no touch objective to learn them from. Other parameters as :class:`ToC`.
@@ -264,6 +368,7 @@ class ToCFuture(_TouchCuriosity):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
+        normalize_touch: bool = True,
     ) -> None:
         super().__init__(
             observation_space,
@@ -278,11 +383,23 @@ class ToCFuture(_TouchCuriosity):
             cnn_channels,
             normalize_reward,
             reward_scale,
+            normalize_touch,
         )
         self.touch_forward_model = mlp(self.touch_dim + self.action_dim, len(self.touch_indices), hidden_dims)
+        #: Running per-entry statistics of the input touch vector (``None`` without ``normalize_touch``).
+        self.touch_input_rms = _touch_statistics((self.touch_dim,), normalize_touch)
+
+    def _touch_batches(
+        self, observations: TensorObs, next_observations: TensorObs
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        batches = super()._touch_batches(observations, next_observations)
+        if self.touch_input_rms is not None:
+            batches.append((self.touch_input_rms, self.touch(observations)))
+        return batches
 
     def _touch_error(
         self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
     ) -> th.Tensor:
-        predicted = self.touch_forward_model(th.cat([self.touch(observations), actions], dim=-1))
+        touch = standardize_touch(self.touch(observations), self.touch_input_rms)
+        predicted = self.touch_forward_model(th.cat([touch, actions], dim=-1))
         return squared_error(predicted, self.touch_target(next_observations))
