@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pytest
 import torch as th
+from curiosity_cases import COMBOS, TINY
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
@@ -19,40 +19,12 @@ from sb3_toc.curiosity import CuriosityModule
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.replay import read_transitions, stored_slots
 
-TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """Tiny networks gain nothing from two threads, and idle OpenMP threads spin on the shared CPUs."""
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
 SAC_TINY: dict[str, Any] = {
     "buffer_size": 500,
     "batch_size": 16,
     "policy_kwargs": {"net_arch": [32, 32]},
 }
 CALLBACK_TINY: dict[str, Any] = {"batch_size": 16, "learning_starts": 16, "learning_rate": 1e-3}
-
-COMBOS = [
-    ("toc", "learned"),
-    ("toc", "random"),
-    ("toc", "idf"),
-    ("toc-pure", "learned"),
-    ("toc-pure", "random"),
-    ("toc-pure", "idf"),
-    ("toc-future", "idf"),
-    ("toc-future", "random"),
-    ("icm", "idf"),
-    ("icm", "random"),
-    ("rnd", None),
-    ("disagreement", "random"),
-    ("disagreement", "idf"),
-]
 
 
 class RecordingWriter(KVWriter):

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Any
-
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from curiosity_cases import TINY
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
@@ -16,17 +14,6 @@ from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
 from sb3_toc.replay import read_transitions, stored_slots
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
-
-TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """Tiny networks gain nothing from two threads, and idle OpenMP threads spin on the shared CPUs."""
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
 
 
 def test_default_touch_target_is_the_force_torque() -> None:

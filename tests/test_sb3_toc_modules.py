@@ -5,13 +5,13 @@ normalisation, errors, save/load.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from curiosity_cases import COMBOS, TINY
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
@@ -23,35 +23,7 @@ from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
 from sb3_toc.networks import ConvEncoder, MlpEncoder, make_encoder
 
-TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """Tiny networks gain nothing from two threads, and idle OpenMP threads spin on the shared CPUs."""
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
-#: Every (method, features) pair; ``None`` is the method's default.
-TOUCH_COMBOS = [
-    ("toc", "learned"),
-    ("toc", "random"),
-    ("toc", "idf"),
-    ("toc-pure", "learned"),
-    ("toc-pure", "random"),
-    ("toc-pure", "idf"),
-    ("toc-future", "idf"),
-    ("toc-future", "random"),
-    ("icm", "idf"),
-    ("icm", "random"),
-    ("rnd", None),
-    ("disagreement", "random"),
-    ("disagreement", "idf"),
-]
-VISION_ONLY_COMBOS = [combo for combo in TOUCH_COMBOS if not METHODS[combo[0]].requires_touch]
+VISION_ONLY_COMBOS = [combo for combo in COMBOS if not METHODS[combo[0]].requires_touch]
 
 
 def collect_transitions(env: gym.Env, n_transitions: int, seed: int = 0) -> tuple[Any, th.Tensor, Any]:
@@ -106,7 +78,7 @@ def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int,
 RAW_TOUCH_FOR_LOSS_FALLS = {("toc-pure", "random")}
 
 
-@pytest.mark.parametrize(("method", "features"), TOUCH_COMBOS)
+@pytest.mark.parametrize(("method", "features"), COMBOS)
 def test_loss_falls_on_images(method: str, features: str | None, touch_data: tuple) -> None:
     kwargs = {"normalize_touch": False} if (method, features) in RAW_TOUCH_FOR_LOSS_FALLS else {}
     module = build(method, TouchImageEnv(), features, **kwargs)
@@ -195,7 +167,7 @@ def test_rnd_normalises_observations(touch_data: tuple) -> None:
     np.testing.assert_allclose(module.obs_rms.mean.numpy(), pixels.mean(dim=0).numpy(), atol=1e-9)
 
 
-@pytest.mark.parametrize(("method", "features"), TOUCH_COMBOS)
+@pytest.mark.parametrize(("method", "features"), COMBOS)
 def test_save_load_gives_identical_rewards(method: str, features: str | None, touch_data: tuple, tmp_path) -> None:
     env = TouchImageEnv()
     trained = build(method, env, features, seed=0)

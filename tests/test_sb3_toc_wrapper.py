@@ -6,12 +6,11 @@ import warnings
 
 import numpy as np
 import pytest
+from curiosity_cases import TINY
 from gymnasium.utils.env_checker import check_env
 
 from sb3_toc import CuriosityWrapper, make_curiosity
 from sb3_toc.envs import PointEnv, TouchImageEnv
-
-TINY = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
 
 
 def wrap(env: TouchImageEnv | PointEnv, method: str = "toc", **kwargs) -> CuriosityWrapper:
