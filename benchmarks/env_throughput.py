@@ -1,9 +1,12 @@
 """Steps per second and reset time of every MiniTouch task, single process, camera on.
 
-    python benchmarks/env_throughput.py [--steps 2000] [--resets 200]
+    python benchmarks/env_throughput.py [--steps 2000] [--resets 200] [--repeats 3]
 
 Random actions (seeded); an episode that ends is reset. ``steps/s`` counts only ``env.step`` time, ``reset ms``
-is the mean over ``--resets`` back-to-back resets plus the resets of the rollout. Prints a Markdown table.
+is the mean over ``--resets`` back-to-back resets plus the resets of the rollout. Each env is measured
+``--repeats`` times in a fresh process state (a new env, so random shapes are created anew); the table gives the
+median of the repeats and, in brackets, the lowest and highest: shared 2-core machines vary by tens of percent
+from run to run. Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -49,15 +52,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--resets", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--env", nargs="*", default=TASK_IDS, choices=minitouch_envs.ENV_IDS)
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
-    print(f"{args.steps} random-action steps and {args.resets} extra resets per env, 84 x 84 camera on\n")
+    print(
+        f"{args.steps} random-action steps and {args.resets} extra resets per env, 84 x 84 camera on; "
+        f"median [min-max] of {args.repeats} repeats\n"
+    )
     print("| env | steps/s | reset ms (mean) | reset ms (p95) |")
     print("| --- | ---: | ---: | ---: |")
     for env_id in args.env:
-        result = measure(env_id, args.steps, args.resets)
-        print(f"| {env_id} | {result['steps_per_s']:.0f} | {result['reset_ms']:.2f} | {result['reset_p95_ms']:.2f} |")
+        runs = [measure(env_id, args.steps, args.resets, seed=repeat) for repeat in range(args.repeats)]
+        cells = []
+        for key, digits in (("steps_per_s", 0), ("reset_ms", 2), ("reset_p95_ms", 2)):
+            values = np.array([run[key] for run in runs])
+            cells.append(f"{np.median(values):.{digits}f} [{values.min():.{digits}f}-{values.max():.{digits}f}]")
+        print(f"| {env_id} | {' | '.join(cells)} |")
 
 
 if __name__ == "__main__":

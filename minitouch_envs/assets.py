@@ -9,6 +9,7 @@ PyBullet resolves mesh files only relative to the URDF file or as absolute paths
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -16,12 +17,18 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pybullet_data
 
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 
 #: Number of procedurally generated objects in ``pybullet_data/random_urdfs``.
 NUM_RANDOM_OBJECTS = 1000
+
+#: Package data: simplified collision hulls of the ``random_urdfs`` shapes (see :mod:`minitouch_envs.hulls`).
+HULLS_FILE = ASSETS_DIR / "random_object_hulls.npz"
+#: Objects of ``random_urdfs`` that are left out of every set: the mesh of 168 has only NaN vertices.
+BROKEN_OBJECTS = (168,)
 
 #: The accepted values of ``object_set``.
 OBJECT_SETS = ("cube", "train", "test", "all")
@@ -66,17 +73,19 @@ def object_indices(object_set: str) -> list[int]:
     Indices of ``pybullet_data/random_urdfs`` objects in a set.
 
     The split is deterministic and spread over the whole collection: object ``i`` is in the test set when
-    ``i % 5 == 4`` (200 objects: 004, 009, ..., 999) and in the train set otherwise (800 objects).
+    ``i % 5 == 4`` (200 objects: 004, 009, ..., 999) and in the train set otherwise (800 objects, of which
+    :data:`BROKEN_OBJECTS` are left out: 799 are used).
 
     :param object_set: ``"train"``, ``"test"`` or ``"all"``.
     :return: sorted object indices.
     """
+    usable = [i for i in range(NUM_RANDOM_OBJECTS) if i not in BROKEN_OBJECTS]
     if object_set == "train":
-        return [i for i in range(NUM_RANDOM_OBJECTS) if i % 5 != 4]
+        return [i for i in usable if i % 5 != 4]
     if object_set == "test":
-        return [i for i in range(NUM_RANDOM_OBJECTS) if i % 5 == 4]
+        return [i for i in usable if i % 5 == 4]
     if object_set == "all":
-        return list(range(NUM_RANDOM_OBJECTS))
+        return usable
     raise ValueError(f"object_set={object_set!r} has no random objects; accepted: 'train', 'test', 'all'")
 
 
@@ -100,3 +109,22 @@ def random_object_mesh(index: int) -> tuple[str, float]:
         raise ValueError(f"{urdf} has no collision mesh")
     scale = float(mesh.get("scale", "1").split()[0])
     return str(urdf.parent / mesh.get("filename")), scale
+
+
+@functools.lru_cache(maxsize=1)
+def _hulls() -> tuple[np.ndarray, np.ndarray]:
+    with np.load(HULLS_FILE) as data:
+        return data["points"], data["offsets"]
+
+
+def random_object_hull(index: int) -> np.ndarray:
+    """
+    :param index: object index, 0..999, not in :data:`BROKEN_OBJECTS`.
+    :return: the simplified collision hull of a ``random_urdfs`` object in its mesh's units (before the URDF's
+        scale), ``(M, 3)`` float32, from the package data written by ``python -m minitouch_envs.hulls``.
+    """
+    random_object_urdf(index)  # validates the index
+    if index in BROKEN_OBJECTS:
+        raise ValueError(f"random object {index} has no valid geometry (its mesh's vertices are NaN); it is not used")
+    points, offsets = _hulls()
+    return points[offsets[index] : offsets[index + 1]]

@@ -108,16 +108,21 @@ class Simulator:
             bc.changeDynamics(body, -1, lateralFriction=lateral_friction)
         return body
 
-    def create_mesh_shapes(self, mesh: str, scale: float, rgba: Sequence[float]) -> tuple[int, int]:
+    def create_mesh_shapes(self, mesh: str, hull: np.ndarray, scale: float, rgba: Sequence[float]) -> tuple[int, int]:
         """
-        Create a collision shape (convex hull) and a visual shape from an ``.obj`` mesh, without a body.
+        Create the shapes of a body without the body: a visual shape from an ``.obj`` mesh and a collision shape
+        that is the convex hull of ``hull``. Shapes are kept by PyBullet and can be instanced by
+        :meth:`create_body` many times.
 
-        Shapes are kept by PyBullet and can be instanced by :meth:`create_body` many times.
-
+        :param mesh: the visual mesh file.
+        :param hull: points ``(M, 3)`` whose convex hull collides, in the mesh's units.
+        :param scale: scale of both.
+        :param rgba: colour.
         :return: the collision and the visual shape ids.
         """
         bc = self.client
-        collision = bc.createCollisionShape(p.GEOM_MESH, fileName=mesh, meshScale=[scale] * 3)
+        points = (np.asarray(hull, dtype=np.float64) * scale).tolist()
+        collision = bc.createCollisionShape(p.GEOM_MESH, vertices=points)
         visual = bc.createVisualShape(p.GEOM_MESH, fileName=mesh, meshScale=[scale] * 3, rgbaColor=list(rgba))
         return collision, visual
 

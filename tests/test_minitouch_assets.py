@@ -1,16 +1,41 @@
 import os
 
+import numpy as np
 import pytest
 
-from minitouch_envs import assets
+from minitouch_envs import assets, hulls
 
 
-def test_split_is_800_train_200_test_disjoint_and_complete():
+def test_split_is_800_train_200_test_disjoint_without_the_broken_shape():
     train, test = assets.object_indices("train"), assets.object_indices("test")
-    assert len(train) == 800 and len(test) == 200
+    assert assets.BROKEN_OBJECTS == (168,)
+    assert len(train) == 799 and len(test) == 200  # 800 training shapes less the broken one
     assert not set(train) & set(test)
-    assert sorted(train + test) == assets.object_indices("all") == list(range(1000))
+    assert sorted(train + test) == assets.object_indices("all") == [i for i in range(1000) if i != 168]
     assert test[:3] == [4, 9, 14] and test[-1] == 999
+
+
+def test_the_left_out_shape_really_is_broken():
+    vertices = hulls.mesh_vertices(assets.random_object_mesh(168)[0])
+    assert len(vertices) > 0 and np.all(np.isnan(vertices))
+    with pytest.raises(ValueError, match="NaN"):
+        assets.random_object_hull(168)
+
+
+def test_shipped_hulls_match_a_recomputation_and_are_valid():
+    for index in [0, 4, 123, 500, 997, 999]:
+        np.testing.assert_allclose(assets.random_object_hull(index), hulls.object_hull(index), rtol=1e-6)
+    for index in assets.object_indices("all"):
+        hull = assets.random_object_hull(index)
+        assert len(hull) >= 4 and np.all(np.isfinite(hull))
+
+
+def test_support_points_are_extreme_vertices():
+    rng = np.random.default_rng(0)
+    cube = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    inside = rng.uniform(-0.5, 0.5, (200, 3))
+    kept = hulls.support_points(np.concatenate([inside, cube]))
+    assert sorted(map(tuple, kept)) == sorted(map(tuple, cube))
 
 
 def test_every_object_file_exists():

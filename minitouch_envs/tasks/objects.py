@@ -18,9 +18,9 @@ class ObjectSlot:
     Holds the task's one movable object and swaps it between episodes.
 
     With ``object_set="cube"`` the cube is built once. Otherwise each reset samples an index of the set from the
-    episode's generator and puts that shape in place of the previous one. The shapes of each object (convex hull
-    and visual mesh) are made the first time it is drawn (about 0.7 ms) and kept, so a swap costs one body
-    creation (about 0.4 ms) instead of a URDF load (about 2 ms).
+    episode's generator and puts that shape in place of the previous one. The shapes of each object (its visual
+    mesh and a simplified collision hull from package data, see :mod:`minitouch_envs.hulls`) are made the first
+    time it is drawn and kept, so a swap costs about 0.3-0.8 ms instead of a URDF load (about 2 ms).
 
     :param sim: the simulator.
     :param object_set: ``"cube"``, ``"train"``, ``"test"`` or ``"all"`` (see :func:`assets.object_indices`).
@@ -53,7 +53,8 @@ class ObjectSlot:
     def _load(self, index: int) -> int:
         if index not in self._shapes:
             mesh, scale = assets.random_object_mesh(index)
-            self._shapes[index] = self.sim.create_mesh_shapes(mesh, scale * RANDOM_OBJECT_SCALE, self.rgba)
+            hull = assets.random_object_hull(index)
+            self._shapes[index] = self.sim.create_mesh_shapes(mesh, hull, scale * RANDOM_OBJECT_SCALE, self.rgba)
         collision, visual = self._shapes[index]
         body = self.sim.create_body(self.mass, collision, visual, (0.0, 0.0, -1.0))
         self.sim.set_dynamics(body, -1, lateralFriction=1.0)
