@@ -18,6 +18,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
 from sb3_toc.curiosity import CuriosityModule, ToC, ToCFuture
+from sb3_toc.curiosity.features import LatentFeatures
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
@@ -73,16 +74,15 @@ def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int,
     return history
 
 
-#: ToC-Pure on random features trains only a decoder on features that, with the tiny random encoder, barely vary
-#: between images (std ~1e-3): it learns no more than the mean of its target, and a standardised target has none.
-RAW_TOUCH_FOR_LOSS_FALLS = {("toc-pure", "random")}
+#: Standardised random features have no part common to all images for a forward model to fit first: it has to learn
+#: the square's motion itself, which takes the tiny networks about twice as many steps.
+SLOW_FORWARD_COMBOS = {("toc", "random"), ("icm", "random"), ("disagreement", "random")}
 
 
 @pytest.mark.parametrize(("method", "features"), COMBOS)
 def test_loss_falls_on_images(method: str, features: str | None, touch_data: tuple) -> None:
-    kwargs = {"normalize_touch": False} if (method, features) in RAW_TOUCH_FOR_LOSS_FALLS else {}
-    module = build(method, TouchImageEnv(), features, **kwargs)
-    history = train(module, touch_data, steps=150)
+    module = build(method, TouchImageEnv(), features)
+    history = train(module, touch_data, steps=300 if (method, features) in SLOW_FORWARD_COMBOS else 150)
     assert np.mean(history[-5:]) < 0.6 * history[0]
 
 
@@ -179,8 +179,10 @@ def test_save_load_gives_identical_rewards(method: str, features: str | None, to
     assert not th.allclose(fresh.intrinsic_reward(*touch_data), expected)
     fresh.load(path)
     th.testing.assert_close(fresh.intrinsic_reward(*touch_data), expected)
-    # Weights and every running statistic (reward, observation, touch) are restored.
+    # Weights and every running statistic (reward, observation, touch, features) are restored.
     th.testing.assert_close(fresh.state_dict(), trained.state_dict())
+    feature_counts = [value.item() for key, value in trained.state_dict().items() if key.endswith("feature_rms.count")]
+    assert feature_counts == ([] if method == "rnd" else [3 * 256])
 
 
 def test_load_rejects_another_method(tmp_path) -> None:
@@ -261,6 +263,57 @@ def test_encoders_fit_the_space() -> None:
         make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
 
 
+# Feature standardisation (every method with latent features).
+
+
+@pytest.mark.parametrize("method", ["toc", "toc-pure", "icm", "disagreement"])
+def test_random_features_are_standardised_by_the_training_batches(method: str, touch_data: tuple) -> None:
+    module = build(method, TouchImageEnv(), "random")
+    features = module.features
+    assert isinstance(features, LatentFeatures)
+    images = touch_data[2]["image"]
+    assert len(th.unique(images.flatten(1), dim=0)) > 200
+    raw = features.encoder(images)
+    # The frozen random encoder barely tells the images apart; before any training batch z is its output as it is.
+    assert raw.std(dim=0).max() < 0.05 * raw.abs().mean()
+    th.testing.assert_close(features(images), raw)
+    # Rewards and evaluated losses leave the statistics as they are.
+    module.intrinsic_reward(*touch_data, update_stats=True)
+    module.compute_loss(*touch_data, update_stats=False)
+    assert features.feature_rms.count.item() == 0
+    module.compute_loss(*touch_data)
+    assert features.feature_rms.count.item() == 256
+    z = features(images)
+    assert ((z.std(dim=0, unbiased=False) - 1).abs() < 1e-2).all()
+    assert (z.mean(dim=0).abs() < 1e-3).all()
+    # A batch with a non-finite image folds nothing in.
+    poisoned = {**touch_data[2], "image": touch_data[2]["image"].float()}
+    poisoned["image"][0, 0, 0, 0] = float("nan")
+    with pytest.raises(FloatingPointError, match="non-finite curiosity loss"):
+        module.compute_loss(touch_data[0], touch_data[1], poisoned)
+    assert features.feature_rms.count.item() == 256
+
+
+@pytest.mark.parametrize(("method", "features"), [("toc", "learned"), ("toc", "idf"), ("icm", "idf")])
+def test_trained_encoders_get_gradients_through_the_standardisation(
+    method: str, features: str, touch_data: tuple
+) -> None:
+    module = build(method, TouchImageEnv(), features)
+    train(module, touch_data, steps=1)
+    losses = module.compute_loss(*touch_data)
+    encoder = module.features.encoder
+
+    def encoder_gradient(loss: th.Tensor) -> float:
+        encoder.zero_grad()
+        loss.backward(retain_graph=True)
+        return sum(float(p.grad.abs().sum()) for p in encoder.parameters() if p.grad is not None)
+
+    trained_by = "touch_loss" if features == "learned" else "inverse_loss"
+    assert encoder_gradient(losses[trained_by]) > 0
+    # The forward targets and inputs stay detached.
+    assert encoder_gradient(losses["forward_loss"]) == 0
+
+
 # Touch normalisation (ToC, ToC-Pure, ToC-future).
 
 TOUCH_METHODS = ["toc", "toc-pure", "toc-future"]
@@ -327,7 +380,8 @@ def test_without_normalisation_the_touch_loss_is_the_raw_mse(method: str, touch_
         assert isinstance(module, ToC)
         predicted = module.predict_touch(next_observations)
     expected = (predicted - target).square().mean()
-    th.testing.assert_close(module.compute_loss(*touch_data)[module.touch_loss_name], expected)
+    # update_stats=False: a training batch would move the feature statistics the prediction above was made with.
+    th.testing.assert_close(module.compute_loss(*touch_data, update_stats=False)[module.touch_loss_name], expected)
 
 
 @pytest.mark.parametrize("method", TOUCH_METHODS)
@@ -459,3 +513,4 @@ def test_touch_statistics_stay_on_the_module_device(method: str, touch_data: tup
     state = touch_rms_state(module)
     assert state and all(value.is_cuda for value in state.values())
     assert next(iter(state.values())).dtype == th.float64
+    assert module.features.feature_rms.mean.is_cuda and module.features.feature_rms.count.item() == 256

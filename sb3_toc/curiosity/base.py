@@ -155,15 +155,27 @@ class CuriosityModule(nn.Module, ABC):
         :param next_observations: batch of ``s_{t+1}``
         """
 
+    def _training_batches(
+        self, observations: TensorObs, next_observations: TensorObs
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        """Each statistic fitted to the training batches (features, touch) with this batch's samples for it."""
+        return []
+
     def observe_training_batch(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
         """
-        Update the statistics of the training targets with a training batch (ToC's touch normaliser).
-        Called by :meth:`compute_loss` with ``update_stats=True``, before the losses; nothing to do by default.
+        Update the statistics fitted to the training batches (the latent-feature normaliser of
+        :mod:`sb3_toc.curiosity.features`, ToC's touch normaliser) with a training batch. Called by
+        :meth:`compute_loss` with ``update_stats=True``, before the losses. A batch with a NaN / inf
+        sample changes none of them (its loss is then non-finite and :meth:`compute_loss` raises).
 
         :param observations: batch of ``s_t``
-        :param actions: batch of flattened ``a_t``
+        :param actions: batch of flattened ``a_t`` (unused)
         :param next_observations: batch of ``s_{t+1}``
         """
+        batches = self._training_batches(observations, next_observations)
+        if all(bool(th.isfinite(batch).all()) for _, batch in batches):
+            for rms, batch in batches:
+                rms.update(batch)
 
     def compute_loss(
         self,
@@ -176,9 +188,9 @@ class CuriosityModule(nn.Module, ABC):
         :param observations: batch of ``s_t``
         :param actions: batch of ``a_t`` (buffer actions)
         :param next_observations: batch of ``s_{t+1}``
-        :param update_stats: fold this training batch into the running statistics of the training
-            targets first (:meth:`observe_training_batch`: ToC's touch statistics); pass ``False`` to
-            evaluate the losses without changing the module
+        :param update_stats: fold this training batch into the running statistics fitted to the
+            training batches first (:meth:`observe_training_batch`: the feature and touch statistics);
+            pass ``False`` to evaluate the losses without changing the module
         :return: scalar losses: ``"loss"`` (the total to minimise) and the method's named parts,
             e.g. ``"touch_loss"`` and ``"forward_loss"``
         :raises FloatingPointError: if a loss is NaN or infinite

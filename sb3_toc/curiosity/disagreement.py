@@ -14,6 +14,7 @@ from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
 from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, normalize_features
+from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 
@@ -63,6 +64,11 @@ class Disagreement(CuriosityModule):
         self.forward_models = nn.ModuleList(
             ForwardModel(features_dim, self.action_dim, hidden_dims) for _ in range(ensemble_size)
         )
+
+    def _training_batches(
+        self, observations: TensorObs, next_observations: TensorObs
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        return self.features.training_batches(self.vision(next_observations))
 
     def _predict(self, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """:return: the ensemble's predictions ``(ensemble_size, B, features_dim)``"""

@@ -8,11 +8,36 @@ Feature types (the paper's latent-feature ablation, after Burda et al., 2019):
 * ``"random"``: the encoder is frozen at its random initialisation;
 * ``"idf"``: the encoder is trained by inverse dynamics, predicting ``a_t`` from ``(z_t, z_{t+1})``.
 
+Feature standardisation. Every consumer (the touch decoder, the forward models' inputs and targets,
+the inverse model) reads ``z = (enc(x) - mean) / std``: the encoder output standardised per dimension
+by running statistics of the training images, like a batch normalisation without affine in inference
+mode (Burda et al., 2019, batch-normalise the features of their random networks). Why: with PyTorch's
+default initialisation the paper's CNN, frozen at random, maps MiniTouch images (which differ only
+where the cube and the hand are) to features whose std across images is about 6e-4 per dimension
+against a mean ``|enc(x)|`` of about 5e-3: the part shared by all images dwarfs the part that tells
+them apart, and a decoder reading those features learns little more than the mean of its target. A
+per-sample layer norm removes the scale but not the shared part (about 1% of its output's second
+moment varies across images); the running standardisation removes both (per-dimension std of about 1).
+
+The statistics are fitted to the next observations of the training batches:
+:meth:`~sb3_toc.curiosity.base.CuriosityModule.compute_loss` (``update_stats=True``) folds each batch
+in before computing its losses, like the touch statistics; rewards, of new transitions or
+recomputed, do not change them. Until ``FEATURE_NORM_MIN_COUNT`` images have been seen the std is 1
+(the features are only centred), and before the first training batch the encoder output is used as
+it is. A batch with non-finite features is not folded in. The statistics are constants for the
+gradient: ``"learned"`` and ``"idf"`` encoders are trained through the standardisation. They are
+buffers: they follow the module's device and are saved in its ``state_dict()``. The variance floor
+``FEATURE_NORM_EPSILON`` is below the smallest per-dimension variance of random MiniTouch features
+(about 5e-11 with the paper's network), so that every dimension comes out with a std of about 1.
+
 Forward models never train the encoder: their input and target features are detached, so the
 features cannot collapse to make the future trivially predictable. They also predict in
-layer-normalised feature space (each feature vector standardised over its dimensions, no learned
-affine), as Burda et al. (2019) normalise features: learned features (``"idf"`` especially) grow in
-scale while they train, and the forward error should measure surprise, not that growth.
+layer-normalised standardised feature space (each standardised feature vector normalised over its
+dimensions, no learned affine), as Burda et al. (2019) normalise features: learned features (``"idf"``
+especially) grow in scale while they train, faster than the cumulative running statistics follow,
+and the forward error should measure surprise, not that growth. On random MiniTouch features the
+layer norm keeps 99.8% of the standardised features' second moment in the part that varies across
+images (against 1% for the layer norm of the raw features).
 """
 
 from __future__ import annotations
@@ -24,9 +49,15 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from torch import nn
 
+from sb3_toc.curiosity.base import REWARD_NORM_MIN_COUNT
+from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS, make_encoder, mlp
 
 FEATURE_TYPES = ("learned", "random", "idf")
+#: Images seen before the running feature std is used (as many readings as for the reward's).
+FEATURE_NORM_MIN_COUNT = REWARD_NORM_MIN_COUNT
+#: Added to the running feature variance before the square root (see the module docstring).
+FEATURE_NORM_EPSILON = 1e-12
 
 
 def squared_error(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
@@ -40,7 +71,8 @@ def squared_error(prediction: th.Tensor, target: th.Tensor) -> th.Tensor:
 
 class LatentFeatures(nn.Module):
     """
-    An encoder ``z = enc(x)`` and the way it is trained.
+    An encoder ``enc(x)`` and the way it is trained; the features ``z`` are its output standardised
+    per dimension by running statistics (:attr:`feature_rms`, see the module docstring).
 
     :param observation_space: space of the encoder input (image or vector)
     :param action_dim: size of the (flattened) action, for the inverse model of ``"idf"`` features
@@ -70,16 +102,46 @@ class LatentFeatures(nn.Module):
             self.encoder.requires_grad_(False)
         elif features == "idf":
             self.inverse_model = mlp(2 * features_dim, action_dim, hidden_dims)
+        #: Running per-dimension statistics of the encoder output over the training images.
+        self.feature_rms = RunningMeanStd(
+            (features_dim,), epsilon=FEATURE_NORM_EPSILON, min_count=FEATURE_NORM_MIN_COUNT
+        )
 
-    def forward(self, observations: th.Tensor) -> th.Tensor:
+    def encode(self, observations: th.Tensor) -> th.Tensor:
         """
         :param observations: encoder input batch
-        :return: features ``(B, features_dim)``; gradients reach the encoder unless it is frozen
+        :return: the raw encoder output ``enc(x)`` ``(B, features_dim)``; gradients reach the encoder
+            unless it is frozen
         """
         if self.features == "random":
             with th.no_grad():
                 return self.encoder(observations)
         return self.encoder(observations)
+
+    def standardize(self, raw: th.Tensor) -> th.Tensor:
+        """
+        :param raw: encoder output ``(B, features_dim)``
+        :return: ``raw`` standardised per dimension by the running statistics (constants for the
+            gradient); NaN and inf stay non-finite, for the checks of the losses and rewards
+        """
+        return (raw - self.feature_rms.mean.float()) / self.feature_rms.std.float()
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        """
+        :param observations: encoder input batch
+        :return: the standardised features ``z`` ``(B, features_dim)``; gradients reach the encoder
+            unless it is frozen
+        """
+        return self.standardize(self.encode(observations))
+
+    def training_batches(self, observations: th.Tensor) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        """
+        :param observations: the images of a training batch the statistics are fitted to (the
+            next observations, as for the touch statistics)
+        :return: the feature statistics with the raw encoder output of ``observations`` (no gradient)
+        """
+        with th.no_grad():
+            return [(self.feature_rms, self.encoder(observations))]
 
     def for_objective(self, z: th.Tensor) -> th.Tensor:
         """
@@ -106,15 +168,15 @@ class LatentFeatures(nn.Module):
 
 def normalize_features(z: th.Tensor) -> th.Tensor:
     """
-    :param z: features ``(B, D)``
-    :return: the features standardised over their dimensions, detached from the encoder
+    :param z: standardised features ``(B, D)``
+    :return: the features normalised over their dimensions (layer norm), detached from the encoder
     """
     return F.layer_norm(z.detach(), z.shape[-1:])
 
 
 class ForwardModel(nn.Module):
     """
-    Latent forward dynamics ``z_hat_{t+1} = fdm(z_t, a_t)`` in layer-normalised feature space
+    Latent forward dynamics ``z_hat_{t+1} = fdm(z_t, a_t)`` in layer-normalised standardised feature space
     (:func:`normalize_features`). It does not train the encoder: both its input and its target
     are detached.
 

@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
 from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
+from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 
@@ -55,6 +56,11 @@ class ICM(CuriosityModule):
             self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
         )
         self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)
+
+    def _training_batches(
+        self, observations: TensorObs, next_observations: TensorObs
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        return self.features.training_batches(self.vision(next_observations))
 
     def _encode(self, observations: TensorObs, next_observations: TensorObs) -> tuple[th.Tensor, th.Tensor]:
         return self.features(self.vision(observations)), self.features(self.vision(next_observations))

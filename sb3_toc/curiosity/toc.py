@@ -26,10 +26,13 @@ The touch statistics are fitted to the training batches: :meth:`~CuriosityModule
 (``update_stats=True``, as ``CuriosityCallback.train`` calls it) folds each batch in before computing
 its losses; rewards, of new transitions or recomputed, do not change them. Until
 ``TOUCH_NORM_MIN_COUNT`` readings have been seen the std is 1 (the target is only centred), and
-before the first training batch the touch is used as it is. A batch with NaN / inf touch readings is
-not folded in (its loss is then non-finite and ``compute_loss`` raises as before). The statistics
-are buffers: they follow the module's device and are saved in its ``state_dict()``.
-``normalize_touch=False`` predicts the raw touch.
+before the first training batch the touch is used as it is. A batch with NaN / inf touch readings (or
+features) is not folded into any statistic (its loss is then non-finite and ``compute_loss`` raises as
+before). The statistics are buffers: they follow the module's device and are saved in its
+``state_dict()``. ``normalize_touch=False`` predicts the raw touch.
+
+The touch decoder, like the forward model, reads the image features standardised per dimension by
+running statistics fitted the same way (see :mod:`sb3_toc.curiosity.features`).
 """
 
 from __future__ import annotations
@@ -146,27 +149,14 @@ class _TouchCuriosity(CuriosityModule):
         """
         return standardize_touch(self.raw_touch_target(observations), self.touch_rms)
 
-    def _touch_batches(
+    def _training_batches(
         self, observations: TensorObs, next_observations: TensorObs
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        """Each touch statistic with the raw readings of a training batch it is kept over."""
-        if self.touch_rms is None:
-            return []
-        return [(self.touch_rms, self.raw_touch_target(next_observations))]
-
-    def observe_training_batch(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
-        """
-        Fold a training batch into the touch statistics (with ``normalize_touch``; nothing to do without).
-
-        :param observations: batch of ``s_t``
-        :param actions: batch of flattened ``a_t`` (unused)
-        :param next_observations: batch of ``s_{t+1}``
-        """
-        batches = self._touch_batches(observations, next_observations)
-        # NaN / inf readings must not reach the statistics; the batch's loss is then non-finite and compute_loss raises.
-        if all(bool(th.isfinite(batch).all()) for _, batch in batches):
-            for rms, batch in batches:
-                rms.update(batch)
+        """The feature statistics, and each touch statistic with the raw readings it is kept over."""
+        batches = self.features.training_batches(self.vision(next_observations))
+        if self.touch_rms is not None:
+            batches.append((self.touch_rms, self.raw_touch_target(next_observations)))
+        return batches
 
     def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:
         """
@@ -389,10 +379,10 @@ class ToCFuture(_TouchCuriosity):
         #: Running per-entry statistics of the input touch vector (``None`` without ``normalize_touch``).
         self.touch_input_rms = _touch_statistics((self.touch_dim,), normalize_touch)
 
-    def _touch_batches(
+    def _training_batches(
         self, observations: TensorObs, next_observations: TensorObs
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        batches = super()._touch_batches(observations, next_observations)
+        batches = super()._training_batches(observations, next_observations)
         if self.touch_input_rms is not None:
             batches.append((self.touch_input_rms, self.touch(observations)))
         return batches
