@@ -48,7 +48,8 @@ def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     """
     Return the path of a Panda URDF whose visual meshes are its collision meshes.
 
-    :param cache_dir: folder to write the URDF into; default: ``<tmp>/minitouch_envs``.
+    :param cache_dir: folder to write the URDF into; default: ``<tmp>/minitouch_envs_cache`` (not named like the
+        package, which a script run from the temp folder would import instead).
     :return: the path of the URDF file (written atomically on first use).
     """
     panda_dir = data_path() / "franka_panda"
@@ -57,7 +58,7 @@ def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     text = re.sub(r"package://meshes/visual/(\w+)\.obj", rf"{collision_dir}/\1.obj", source)
     text = text.replace("package://meshes/collision/", f"{collision_dir}/")
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "minitouch_envs"
+    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "minitouch_envs_cache"
     target = folder / f"panda_lowpoly_{digest}.urdf"
     if not target.exists():
         folder.mkdir(parents=True, exist_ok=True)
