@@ -21,25 +21,17 @@ def _zero(env):
     return np.zeros(env.action_space.shape, dtype=np.float32)
 
 
-def test_pushing_success_gives_reward_and_ends():
+@pytest.mark.parametrize(("offset", "success"), [(0.02, True), (0.068, True), (0.072, False), (0.09, False)])
+def test_pushing_succeeds_within_7_cm_and_ends(offset, success):
     env = gym.make("MiniTouch/Pushing-v0")
     env.reset(seed=0)
     inner = env.unwrapped
     goal = inner.task.goal
-    inner.sim.set_base_pose(inner.task.object_body, [goal[0] + 0.02, goal[1], goal[2]])
+    inner.sim.set_base_pose(inner.task.object_body, [goal[0] + offset, goal[1], goal[2]])
     _, reward, terminated, truncated, info = env.step(_zero(env))
-    assert reward == SUCCESS_REWARD and terminated and not truncated and info["is_success"]
-    assert info["goal_distance"] < 0.07
-
-
-def test_pushing_not_yet_at_target_gives_nothing():
-    env = gym.make("MiniTouch/Pushing-v0")
-    env.reset(seed=0)
-    inner = env.unwrapped
-    goal = inner.task.goal
-    inner.sim.set_base_pose(inner.task.object_body, [goal[0] + 0.09, goal[1], goal[2]])
-    _, reward, terminated, _, info = env.step(_zero(env))
-    assert reward == 0.0 and not terminated and not info["is_success"]
+    assert info["is_success"] == success and terminated == success and not truncated
+    assert reward == (SUCCESS_REWARD if success else 0.0)
+    assert (info["goal_distance"] < 0.07) == success
 
 
 @pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v0", "MiniTouch/Picking-v0"])
