@@ -1,3 +1,8 @@
+import os
+import shutil
+import subprocess
+import sys
+import time
 import warnings
 
 import gymnasium as gym
@@ -215,3 +220,43 @@ def test_unseen_variants_sample_only_their_split(object_set):
     allowed = set(minitouch_envs.assets.object_indices(object_set))
     seen = {env.reset(seed=seed)[1]["object_index"] for seed in range(12)}
     assert seen <= allowed and len(seen) > 5
+
+
+def test_human_mode_without_a_display_warns_and_runs_headless(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.warns(UserWarning, match="needs a display"):
+        env = gym.make("MiniTouch/Pushing-v0", render_mode="human")
+    obs, _ = env.reset(seed=0)
+    assert not env.unwrapped.sim.gui and env.render() is None
+    reference, _ = gym.make("MiniTouch/Pushing-v0").reset(seed=0)
+    np.testing.assert_array_equal(obs["image"], reference["image"])
+
+
+_GUI_CHECK = """
+import gymnasium as gym, numpy as np, minitouch_envs
+env = gym.make("MiniTouch/Pushing-v0", render_mode="human")
+obs, _ = env.reset(seed=0)
+assert env.unwrapped.sim.gui and env.render() is None
+reference, _ = gym.make("MiniTouch/Pushing-v0").reset(seed=0)
+assert np.array_equal(obs["image"], reference["image"])  # the GUI draws the real table, not the backdrop
+env.close()
+env.close()
+print("GUI OK")
+"""
+
+
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb for a virtual display")
+def test_human_mode_opens_the_gui_and_observes_the_same():
+    display = ":87"
+    server = subprocess.Popen(["Xvfb", display, "-screen", "0", "640x480x24"], stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        # In a child process: a GUI that cannot start aborts its process.
+        result = subprocess.run(
+            [sys.executable, "-c", _GUI_CHECK], env={**os.environ, "DISPLAY": display}, capture_output=True, text=True
+        )
+        assert result.returncode == 0 and "GUI OK" in result.stdout, result.stderr[-2000:]
+    finally:
+        server.terminate()
+        server.wait()
