@@ -13,6 +13,7 @@ Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
     model.learn(2_000, callback=CuriosityCallback(curiosity))
 """
 
+from sb3_toc.buffers import FrameOnceDictReplayBuffer
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
 from sb3_toc.replay import RewardLedger
@@ -25,6 +26,7 @@ __all__ = [
     "CuriosityCallback",
     "CuriosityModule",
     "CuriosityWrapper",
+    "FrameOnceDictReplayBuffer",
     "RewardLedger",
     "__version__",
     "load_reward_ledger",
