@@ -125,7 +125,7 @@ class MiniTouchEnv(gym.Env):
         self._yaw = float(start.yaw)
         self.robot.reset(start.position, self._orientation(), self._opening)
         self._forces = np.zeros(6)
-        outcome = self.task.evaluate(self.sim, self.robot.ee_position)
+        outcome = self.task.evaluate(self.sim)
         return self._observation(), self._info(outcome.success, contact=False, extra=outcome.info)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
@@ -154,7 +154,7 @@ class MiniTouchEnv(gym.Env):
             contact = contact or self.task.object_body in touched
         self._forces = robot.to_hand_frame(forces / SUBSTEPS)
 
-        outcome = self.task.evaluate(sim, robot.ee_position)
+        outcome = self.task.evaluate(sim)
         info = self._info(outcome.success, contact=contact, extra=outcome.info)
         return self._observation(), float(outcome.reward), bool(outcome.terminated), False, info
 
@@ -180,10 +180,14 @@ class MiniTouchEnv(gym.Env):
         roll, pitch = self.task.hand_roll_pitch
         return self.sim.quaternion_from_euler([roll, pitch, self._yaw])
 
-    def _touch(self) -> np.ndarray:
+    def _force_reading(self) -> np.ndarray:
+        """:return: the six finger forces of the last step, clipped to the task's bound (float32)."""
         bound = self.task.force_bound
-        forces = np.clip(self._forces, -bound, bound)
-        return np.concatenate([self.robot.ee_position, self.robot.finger_openings, forces]).astype(np.float32)
+        return np.clip(self._forces, -bound, bound).astype(np.float32)
+
+    def _touch(self) -> np.ndarray:
+        position, openings = self.robot.ee_position, self.robot.finger_openings
+        return np.concatenate([position, openings, self._force_reading()]).astype(np.float32)
 
     def _observation(self) -> dict[str, np.ndarray]:
         image = self.sim.render(IMAGE_SIZE, IMAGE_SIZE, self._view, self._projection, gray=True)
@@ -191,10 +195,9 @@ class MiniTouchEnv(gym.Env):
         return {"image": image[None], "touch": touch}
 
     def _info(self, success: bool, contact: bool, extra: dict) -> dict[str, Any]:
-        bound = self.task.force_bound
         info = {
             "is_success": bool(success),
-            "force_torque": np.clip(self._forces, -bound, bound).astype(np.float32),
+            "force_torque": self._force_reading(),
             "ee_position": self.robot.ee_position,
             "contact": bool(contact),
         }

@@ -135,7 +135,7 @@ class Panda:
         # Inverse kinematics is solved from the last commanded joints, not the measured ones: while an object blocks
         # the hand, solutions found from the strained arm drift (the wrist turns), and the arm jumps when released.
         sim, joints = self.sim, ARM_JOINTS
-        measured, velocities = sim.joint_positions(self.body, joints), sim.joint_velocities(self.body, joints)
+        measured, velocities = sim.joint_states(self.body, joints)
         sim.reset_joints(self.body, joints, self._arm_targets)
         solution = sim.inverse_kinematics(
             self.body, EE_LINK, position, orientation, _LOWER, _UPPER, self.rest_pose, iterations=20

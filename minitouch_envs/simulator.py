@@ -179,13 +179,14 @@ class Simulator:
         for joint, position, velocity in zip(joints, positions, velocities):
             bc.resetJointState(body, joint, float(position), float(velocity))
 
+    def joint_states(self, body: int, joints: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """:return: the positions and the velocities of the given joints."""
+        states = self.client.getJointStates(body, list(joints))
+        return np.array([state[0] for state in states]), np.array([state[1] for state in states])
+
     def joint_positions(self, body: int, joints: Sequence[int]) -> np.ndarray:
         """:return: the positions of the given joints."""
-        return np.array([state[0] for state in self.client.getJointStates(body, list(joints))])
-
-    def joint_velocities(self, body: int, joints: Sequence[int]) -> np.ndarray:
-        """:return: the velocities of the given joints."""
-        return np.array([state[1] for state in self.client.getJointStates(body, list(joints))])
+        return self.joint_states(body, joints)[0]
 
     def control_joints(
         self,

@@ -59,7 +59,7 @@ def test_opening_succeeds_at_30_degrees():
 def test_picking_lift_threshold():
     env = gym.make("MiniTouch/Picking-v0", object_set="cube")
     env.reset(seed=0)
-    assert env.unwrapped.task.evaluate(env.unwrapped.sim, np.zeros(3)).success is False
+    assert env.unwrapped.task.evaluate(env.unwrapped.sim).success is False
     result = run_episode("MiniTouch/Picking-v0", seed=0, object_set="cube")
     assert result["success"] and result["info"]["object_height"] >= 0.05
 

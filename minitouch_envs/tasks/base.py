@@ -95,7 +95,7 @@ class Task(ABC):
         """Place the task's bodies for a new episode; all randomness from ``rng``. :return: the hand's start."""
 
     @abstractmethod
-    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+    def evaluate(self, sim: Simulator) -> Outcome:
         """:return: reward, success, termination and the metric values after a step."""
 
     @property

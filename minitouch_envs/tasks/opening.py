@@ -60,7 +60,7 @@ class Opening(Task):
         hand[0] = rng.uniform(0.50, 0.58)
         return HandStart(position=hand)
 
-    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+    def evaluate(self, sim: Simulator) -> Outcome:
         angle = self.door_angle(sim)
         success = angle >= self.success_angle
         return Outcome(SUCCESS_REWARD if success else 0.0, success, success, {"door_angle": angle})

@@ -37,7 +37,7 @@ class Picking(Task):
         hand[2] = self.hand_high[2]
         return HandStart(position=hand)
 
-    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+    def evaluate(self, sim: Simulator) -> Outcome:
         position = self.object.position
         height = self.object.bottom
         success = height >= self.lift_height

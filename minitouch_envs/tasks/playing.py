@@ -32,7 +32,7 @@ class Playing(Task):
         hand[2] = self.hand_high[2]
         return HandStart(position=hand)
 
-    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+    def evaluate(self, sim: Simulator) -> Outcome:
         position = self.object.position
         displacement = float(np.linalg.norm(position[:2] - self.start[:2]))
         return Outcome(0.0, False, False, {"object_position": position, "object_displacement": displacement})

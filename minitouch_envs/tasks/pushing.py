@@ -52,7 +52,7 @@ class Pushing(Task):
         self.object.reset(rng, cube)
         return HandStart(position=np.array([hand[0], hand[1], self.hand_high[2]]))
 
-    def evaluate(self, sim: Simulator, ee_position: np.ndarray) -> Outcome:
+    def evaluate(self, sim: Simulator) -> Outcome:
         position = self.object.position
         distance = float(np.linalg.norm(position[:2] - self.goal[:2]))
         success = distance < self.success_distance
