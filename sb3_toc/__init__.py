@@ -16,18 +16,25 @@ Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
 from sb3_toc.buffers import FrameOnceDictReplayBuffer
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
+from sb3_toc.policies import ImageTouchExtractor, SharedEncoderSACPolicy
+from sb3_toc.presets import PRESETS
 from sb3_toc.replay import RewardLedger
+from sb3_toc.sac import SharedEncoderSAC
 from sb3_toc.wrapper import CuriosityWrapper
 
 __version__ = "0.1.0"
 
 __all__ = [
     "METHODS",
+    "PRESETS",
     "CuriosityCallback",
     "CuriosityModule",
     "CuriosityWrapper",
     "FrameOnceDictReplayBuffer",
+    "ImageTouchExtractor",
     "RewardLedger",
+    "SharedEncoderSAC",
+    "SharedEncoderSACPolicy",
     "__version__",
     "load_reward_ledger",
     "make_curiosity",

@@ -21,6 +21,8 @@ from torch import nn
 
 #: Output channels, kernel sizes and strides of the paper's encoder (supplementary "Visual network" table).
 PAPER_CNN_CHANNELS = (32, 64, 128, 256)
+#: A light encoder for 2-core CPUs: the paper's first two convolutions, half as wide (see the ``cpu`` preset).
+LIGHT_CNN_CHANNELS = (16, 32)
 PAPER_CNN_KERNELS = (8, 4, 3, 2)
 PAPER_CNN_STRIDES = (4, 2, 1, 1)
 
@@ -67,7 +69,8 @@ def is_uint8_image(space: spaces.Space) -> bool:
 class ConvEncoder(nn.Module):
     """
     The paper's visual encoder: conv 8x8/4 (32), 4x4/2 (64), 3x3/1 (128), 2x2/1 (256), then a fully
-    connected layer of ``features_dim`` units, LeakyReLU after every layer.
+    connected layer of ``features_dim`` units, LeakyReLU after every layer. Fewer channel counts
+    give a shallower encoder made of the paper's first convolutions (e.g. :data:`LIGHT_CNN_CHANNELS`).
 
     The input is a channel-first image batch; ``uint8`` images are scaled to [0, 1] inside. The
     flattened size is computed with a dummy pass, so any image large enough for the four
@@ -75,7 +78,10 @@ class ConvEncoder(nn.Module):
 
     :param observation_space: channel-first image space ``(C, H, W)``
     :param features_dim: size of the latent vector ``z`` (256 in the paper)
-    :param channels: output channels of the four convolutions (narrower ones keep tests fast)
+    :param channels: output channels of the convolutions, one to four of them (the paper's kernels and
+        strides are used in order; narrower ones keep tests fast)
+    :param scale_input: divide the input by 255 (``None``: for ``uint8`` image spaces; pass ``False``
+        where SB3's ``preprocess_obs`` has already scaled the images)
     """
 
     def __init__(
@@ -83,15 +89,18 @@ class ConvEncoder(nn.Module):
         observation_space: spaces.Box,
         features_dim: int = 256,
         channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        scale_input: bool | None = None,
     ) -> None:
         super().__init__()
         if len(observation_space.shape) != 3:
             raise ValueError(
                 f"ConvEncoder needs a channel-first image space (C, H, W), got shape {observation_space.shape}"
             )
-        if len(channels) != len(PAPER_CNN_KERNELS):
-            raise ValueError(f"ConvEncoder needs {len(PAPER_CNN_KERNELS)} channel counts, got {tuple(channels)}")
-        self.scale_input = is_uint8_image(observation_space)
+        if not 1 <= len(channels) <= len(PAPER_CNN_KERNELS) or any(width < 1 for width in channels):
+            raise ValueError(
+                f"ConvEncoder needs 1 to {len(PAPER_CNN_KERNELS)} positive channel counts, got {tuple(channels)}"
+            )
+        self.scale_input = is_uint8_image(observation_space) if scale_input is None else scale_input
         self.features_dim = features_dim
         layers: list[nn.Module] = []
         in_channels = observation_space.shape[0]

@@ -1,0 +1,120 @@
+"""The cpu and paper presets: resolving overrides, and learn() end to end on a MiniTouch env."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_toc import FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
+from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
+from sb3_toc.presets import (
+    PRESETS,
+    apply_torch_settings,
+    curiosity_kwargs,
+    make_curiosity_callback,
+    make_sac,
+    preset_config,
+    resolve_config,
+)
+from sb3_toc.wrapper import CuriosityWrapper
+
+minitouch_envs = pytest.importorskip("minitouch_envs")
+
+
+def test_paper_preset_has_the_papers_sac_table() -> None:
+    config = preset_config("paper")
+    sac = config["sac"]
+    assert (sac["learning_rate"], sac["batch_size"], sac["reward_scale"], sac["buffer_size"], sac["gamma"]) == (
+        3e-5,
+        128,
+        100.0,
+        1_000_000,
+        0.99,
+    )
+    assert config["policy"]["net_arch"] == [128, 128]
+    assert tuple(config["policy"]["cnn_channels"]) == PAPER_CNN_CHANNELS
+    assert tuple(preset_config("cpu")["policy"]["cnn_channels"]) == LIGHT_CNN_CHANNELS
+
+
+def test_resolve_config_overrides_a_copy() -> None:
+    config = resolve_config("cpu", {"sac.batch_size": 32, "callback.refresh_freq": None})
+    assert config["sac"]["batch_size"] == 32
+    assert config["callback"]["refresh_freq"] is None
+    assert PRESETS["cpu"]["sac"]["batch_size"] == 64
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides", "match"),
+    [
+        ("gpu", None, "unknown preset 'gpu'"),
+        ("cpu", {"sac.batchsize": 1}, "unknown configuration key 'sac.batchsize'"),
+        ("cpu", {"optimizer.lr": 1}, "accepted are"),
+    ],
+)
+def test_resolve_config_rejects_unknown_names(name, overrides, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        resolve_config(name, overrides)
+
+
+def test_torch_threads() -> None:
+    threads = th.get_num_threads()
+    try:
+        assert apply_torch_settings(resolve_config("cpu", {"torch.num_threads": 1})) == 1
+        with pytest.raises(ValueError, match="num_threads"):
+            apply_torch_settings(resolve_config("cpu", {"torch.num_threads": 0}))
+    finally:
+        th.set_num_threads(threads)
+
+
+def make_run(preset: str, env_id: str, overrides: dict):
+    config = resolve_config(preset, overrides)
+    probe = gym.make(env_id)
+    curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
+    probe.close()
+    env = make_vec_env(env_id, seed=0, wrapper_class=CuriosityWrapper, wrapper_kwargs={"curiosity": curiosity})
+    return make_sac(env, config, seed=0), make_curiosity_callback(curiosity, config), curiosity
+
+
+def test_cpu_preset_learns_on_minitouch() -> None:
+    th.manual_seed(0)
+    overrides = {
+        "sac.buffer_size": 1_000,
+        "sac.learning_starts": 100,
+        "callback.learning_starts": 100,
+        "callback.refresh_freq": 100,
+    }
+    model, callback, _ = make_run("cpu", "MiniTouch/Playing-v0", overrides)
+    assert isinstance(model, SharedEncoderSAC)
+    assert isinstance(model.replay_buffer, FrameOnceDictReplayBuffer)
+    encoder = model.policy.encoder.encoders["image"][0]
+    assert [layer.out_channels for layer in encoder.cnn if isinstance(layer, th.nn.Conv2d)] == list(LIGHT_CNN_CHANNELS)
+    before = {name: p.detach().clone() for name, p in model.policy.state_dict().items()}
+    model.learn(300, callback=callback)
+    # SAC: one gradient step per 2 env steps after learning_starts; curiosity: one per 4.
+    assert model._n_updates == (300 - 100) // 2
+    assert callback.n_updates == pytest.approx((300 - 100) / 4, abs=2)
+    changed = [not th.equal(before[name], value) for name, value in model.policy.state_dict().items()]
+    assert sum(changed) > len(changed) // 2
+    rewards = model.replay_buffer.rewards[:300, 0]
+    assert np.isfinite(rewards).all() and rewards.std() > 0
+    assert callback.rewards is not None
+    np.testing.assert_array_equal(callback.rewards.extrinsic[:300, 0], 0.0)  # Playing has no task reward
+
+
+def test_paper_preset_builds_the_paper_networks_and_learns() -> None:
+    th.manual_seed(0)
+    overrides = {
+        "sac.buffer_size": 200,
+        "sac.learning_starts": 130,
+        "callback.learning_starts": 130,
+        "callback.refresh_freq": None,
+    }
+    model, callback, _ = make_run("paper", "MiniTouch/Pushing-v0", overrides)
+    encoder = model.policy.encoder.encoders["image"][0]
+    assert [layer.out_channels for layer in encoder.cnn if isinstance(layer, th.nn.Conv2d)] == list(PAPER_CNN_CHANNELS)
+    assert model.reward_scale == 100.0
+    model.learn(133, callback=callback)
+    assert model._n_updates == 3 and callback.n_updates == 3

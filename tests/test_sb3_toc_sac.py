@@ -1,0 +1,166 @@
+"""SharedEncoderSAC and its policy: one critic-trained encoder, SB3's SAC losses, save / load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.sac.policies import SACPolicy
+
+from sb3_toc import ImageTouchExtractor, SharedEncoderSAC, SharedEncoderSACPolicy
+from sb3_toc.envs import PointEnv, TouchImageEnv
+from sb3_toc.policies import symlog
+
+POLICY_KWARGS = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_output_dim": 8, "cnn_channels": (4, 8)}}
+
+
+def make_model(**kwargs) -> SharedEncoderSAC:
+    env = make_vec_env(TouchImageEnv, n_envs=1, seed=0)
+    defaults = {"buffer_size": 200, "batch_size": 16, "learning_starts": 20, "policy_kwargs": POLICY_KWARGS, "seed": 0}
+    return SharedEncoderSAC("SharedEncoderPolicy", env, **{**defaults, **kwargs})
+
+
+def parameter_ids(module_or_optimizer) -> set[int]:
+    if isinstance(module_or_optimizer, th.optim.Optimizer):
+        return {id(p) for group in module_or_optimizer.param_groups for p in group["params"]}
+    return {id(p) for p in module_or_optimizer.parameters()}
+
+
+def test_one_encoder_shared_by_actor_and_critic_and_trained_by_the_critic() -> None:
+    policy = make_model().policy
+    assert policy.actor.features_extractor is policy.critic.features_extractor is policy.encoder
+    assert policy.critic_target.features_extractor is not policy.encoder
+    encoder = parameter_ids(policy.encoder)
+    assert encoder <= parameter_ids(policy.critic.optimizer)
+    assert not encoder & parameter_ids(policy.actor.optimizer)
+    heads = parameter_ids(policy.actor) - encoder
+    assert parameter_ids(policy.actor.optimizer) == heads
+
+
+def test_train_updates_encoder_heads_and_target() -> None:
+    model = make_model()
+    model.learn(40)
+    policy = model.policy
+    before = {name: p.detach().clone() for name, p in policy.state_dict().items()}
+    model.train(gradient_steps=3, batch_size=16)
+    after = policy.state_dict()
+    for prefix in ("critic.features_extractor.", "critic.qf0.", "actor.mu.", "critic_target.features_extractor."):
+        changed = [not th.equal(before[name], after[name]) for name in after if name.startswith(prefix)]
+        assert changed and any(changed), prefix
+    # The shared module moved as one: the actor's view of the extractor equals the critic's.
+    for name, value in after.items():
+        if name.startswith("actor.features_extractor."):
+            assert th.equal(value, after[name.replace("actor.", "critic.", 1)])
+
+
+def test_losses_equal_sb3_sac_on_the_same_batch() -> None:
+    """Before any update, the critic and entropy losses are those of SB3's SAC with the same weights and batch."""
+    ours = make_model(learning_starts=1_000)
+    ours.learn(40)
+    sb3 = SAC(
+        SACPolicy,
+        ours.get_env(),
+        buffer_size=200,
+        learning_starts=1_000,
+        policy_kwargs={
+            **POLICY_KWARGS,
+            "features_extractor_class": ImageTouchExtractor,
+            "share_features_extractor": True,
+            "activation_fn": th.nn.LeakyReLU,
+        },
+        seed=0,
+    )
+    sb3.policy.load_state_dict(ours.policy.state_dict())
+    sb3.log_ent_coef.data.copy_(ours.log_ent_coef.data)
+    sb3.replay_buffer = ours.replay_buffer
+    sb3.set_logger(ours.logger)
+    values = {}
+    for name, model in (("ours", ours), ("sb3", sb3)):
+        np.random.seed(1)
+        th.manual_seed(1)
+        model.train(gradient_steps=1, batch_size=16)
+        values[name] = {key: model.logger.name_to_value[key] for key in ("train/critic_loss", "train/ent_coef_loss")}
+    for key, value in values["ours"].items():
+        assert value == pytest.approx(values["sb3"][key], rel=1e-5), key
+
+
+def test_reward_scale_multiplies_the_rewards_in_the_target() -> None:
+    losses = []
+    for scale in (1.0, 100.0):
+        model = make_model(reward_scale=scale, learning_starts=1_000)
+        model.learn(40)
+        np.random.seed(1)
+        th.manual_seed(1)
+        model.train(gradient_steps=1, batch_size=16)
+        losses.append(model.logger.name_to_value["train/critic_loss"])
+    # TouchImageEnv's rewards are in [0, 1]: scaled by 100 the targets, and the squared error, grow.
+    assert losses[1] > 10 * losses[0]
+
+
+def test_save_load_round_trip_keeps_the_shared_encoder(tmp_path) -> None:
+    model = make_model(reward_scale=3.0)
+    model.learn(40)
+    model.save(tmp_path / "model")
+    loaded = SharedEncoderSAC.load(tmp_path / "model", env=model.get_env())
+    assert loaded.reward_scale == 3.0
+    assert loaded.policy.actor.features_extractor is loaded.policy.critic.features_extractor
+    for name, value in model.policy.state_dict().items():
+        assert th.equal(value, loaded.policy.state_dict()[name]), name
+    observation = model.get_env().reset()
+    np.testing.assert_array_equal(
+        model.predict(observation, deterministic=True)[0], loaded.predict(observation, deterministic=True)[0]
+    )
+    loaded.learn(30, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 70
+
+
+def test_vector_observations() -> None:
+    env = make_vec_env(PointEnv, n_envs=2, seed=0)
+    model = SharedEncoderSAC("MlpPolicy", env, buffer_size=100, batch_size=8, learning_starts=10, seed=0)
+    assert model.policy.encoder.features_dim == 4
+    model.learn(40)
+    assert model._n_updates > 0
+
+
+def test_symlog_features_of_the_touch_vector() -> None:
+    env = TouchImageEnv()
+    extractor = ImageTouchExtractor(env.observation_space, cnn_output_dim=8, cnn_channels=(4,))
+    assert extractor.features_dim == 8 + 11
+    observation = {key: th.as_tensor(value[None]) for key, value in env.reset(seed=0)[0].items()}
+    observation["touch"] = th.full((1, 11), -200.0)
+    features = extractor(observation)
+    np.testing.assert_allclose(features[0, 8:].detach().numpy(), np.full(11, -np.log1p(200.0)), rtol=1e-6)
+    assert symlog(th.tensor(0.0)) == 0.0
+
+
+def test_nan_reward_raises() -> None:
+    model = make_model()
+    model.learn(40)
+    model.replay_buffer.rewards[:] = np.nan
+    with pytest.raises(FloatingPointError, match="critic loss"):
+        model.train(gradient_steps=1, batch_size=16)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"reward_scale": 0.0}, "reward_scale"),
+        ({"reward_scale": float("nan")}, "reward_scale"),
+        ({"use_sde": True}, "gSDE"),
+        ({"policy_kwargs": {"share_features_extractor": False}}, "always shares"),
+    ],
+)
+def test_bad_arguments(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        make_model(**kwargs)
+
+
+def test_rejects_other_policies() -> None:
+    with pytest.raises(ValueError, match="SharedEncoderSACPolicy"):
+        SharedEncoderSAC(SACPolicy, make_vec_env(PointEnv, n_envs=1))
+
+
+def test_policy_class_is_an_sb3_sac_policy() -> None:
+    assert issubclass(SharedEncoderSACPolicy, SACPolicy)
