@@ -4,12 +4,13 @@
     tensorboard --logdir runs
 
 SAC learns from the intrinsic reward alone (the paper's exploration phase); the task reward is kept in
-``info["extrinsic_reward"]`` and never used. Besides SB3's and the curiosity module's logs
-(``curiosity/touch_loss``, ``curiosity/forward_loss``, ``curiosity/intrinsic_reward_mean``, ...), the run logs
-``explore/contact_rate``: the share of steps in which the robot touched the task's object.
-
-The networks are sized for a 2-core CPU (SB3's default image encoder for SAC, the paper's encoder for ToC);
-``--device auto`` uses CUDA when present.
+``info["extrinsic_reward"]`` and never used. Networks, batch sizes and update ratios are the ``cpu`` preset's
+(``sb3_toc.presets``: about 45 env steps/s on 2 cores once learning starts), with learning starting after 200
+steps so that a short run trains. Besides SB3's and the curiosity module's logs (``curiosity/touch_loss``,
+``curiosity/forward_loss``, ``curiosity/intrinsic_reward_mean``, ...), the run logs the paper's metrics per
+episode (``explore/touch_interaction``, ``explore/object_movement``, ``explore/touch_contacts``, ...), heat maps
+of the object and hand positions, and ``explore/contact_rate``: the share of steps in which the robot touched
+the object. ``--device auto`` uses CUDA when present.
 """
 
 from __future__ import annotations
@@ -20,12 +21,13 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
 import minitouch_envs
-from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
+from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
+from sb3_toc.metrics import MetricsCallback
+from sb3_toc.presets import apply_torch_settings, curiosity_kwargs, make_curiosity_callback, make_sac, resolve_config
 
 
 class ContactRate(BaseCallback):
@@ -54,27 +56,23 @@ def main() -> None:
     parser.add_argument("--device", default="auto")
     args = parser.parse_args()
 
+    starts = min(200, args.steps // 2)
+    config = resolve_config("cpu", {"sac.learning_starts": starts, "callback.learning_starts": starts})
+    apply_torch_settings(config)
     probe = gym.make(args.env)
-    curiosity = make_curiosity(args.method, probe.observation_space, probe.action_space)
+    curiosity = make_curiosity(args.method, probe.observation_space, probe.action_space, **curiosity_kwargs(config))
     probe.close()
     env = make_vec_env(
         args.env, n_envs=1, seed=args.seed, wrapper_class=CuriosityWrapper, wrapper_kwargs={"curiosity": curiosity}
     )
     run_name = f"{args.env.split('/')[-1]}__{args.method}__{args.seed}__{int(time.time())}"
-    model = SAC(
-        "MultiInputPolicy",
-        env,
-        buffer_size=10_000,
-        batch_size=64,
-        learning_starts=200,
-        train_freq=2,
-        seed=args.seed,
-        device=args.device,
-        tensorboard_log=args.logdir,
-    )
-    callback = CuriosityCallback(curiosity, batch_size=64, train_freq=2, learning_starts=200, refresh_freq=500)
+    model = make_sac(env, config, seed=args.seed, device=args.device, tensorboard_log=args.logdir)
+    callback = make_curiosity_callback(curiosity, config)
+    metrics = MetricsCallback(prefix="explore", log_window=10)
     start = time.perf_counter()
-    model.learn(args.steps, callback=CallbackList([callback, ContactRate()]), tb_log_name=run_name, log_interval=1)
+    model.learn(
+        args.steps, callback=CallbackList([callback, metrics, ContactRate()]), tb_log_name=run_name, log_interval=1
+    )
     elapsed = time.perf_counter() - start
     log_dir = Path(model.logger.get_dir())
     print(f"{args.method} on {args.env}: {args.steps} steps in {elapsed:.0f} s ({args.steps / elapsed:.1f} steps/s)")

@@ -16,10 +16,12 @@ Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
 from sb3_toc.buffers import FrameOnceDictReplayBuffer
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
+from sb3_toc.metrics import MetricsCallback
 from sb3_toc.policies import ImageTouchExtractor, SharedEncoderSACPolicy
 from sb3_toc.presets import PRESETS
 from sb3_toc.replay import RewardLedger
 from sb3_toc.sac import SharedEncoderSAC
+from sb3_toc.training import evaluate_run, explore_then_adapt
 from sb3_toc.wrapper import CuriosityWrapper
 
 __version__ = "0.1.0"
@@ -32,10 +34,13 @@ __all__ = [
     "CuriosityWrapper",
     "FrameOnceDictReplayBuffer",
     "ImageTouchExtractor",
+    "MetricsCallback",
     "RewardLedger",
     "SharedEncoderSAC",
     "SharedEncoderSACPolicy",
     "__version__",
+    "evaluate_run",
+    "explore_then_adapt",
     "load_reward_ledger",
     "make_curiosity",
 ]

@@ -1,0 +1,7 @@
+"""``python -m sb3_toc``: the ``sb3-toc`` command line (see :mod:`sb3_toc.cli`)."""
+
+import sys
+
+from sb3_toc.cli import main
+
+sys.exit(main())

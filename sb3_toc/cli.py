@@ -1,0 +1,178 @@
+"""
+The ``sb3-toc`` command line (also ``python -m sb3_toc``).
+
+.. code-block:: text
+
+    sb3-toc train --env MiniTouch/Pushing-v0 --method toc --explore-steps 50000 --total-steps 100000 \\
+        --seed 0 --logdir runs/
+    sb3-toc train ... --resume                 # go on from the run's latest checkpoint
+    sb3-toc evaluate runs/Pushing-v0__toc__0 --episodes 20
+    sb3-toc plot runs/Playing-v0__* --out playing.png
+
+``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
+name; see :mod:`sb3_toc.training` for its contents). Every value of the preset can be changed with
+``--set group.key=value`` (``--set sac.batch_size=128 --set adapt.ent_coef=auto``; values are read as
+JSON, else kept as strings); ``sb3-toc presets`` prints them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from sb3_toc.presets import PRESETS, resolve_config
+from sb3_toc.training import TRAIN_METHODS, RunSpec, TwoPhaseRun, evaluate_run
+
+#: Env module imported before ``gym.make`` by default: it registers the MiniTouch ids.
+DEFAULT_ENV_MODULE = "minitouch_envs"
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """
+    :param items: ``"group.key=value"`` strings
+    :return: ``{"group.key": value}`` with each value read as JSON if it parses (numbers, ``null``,
+        lists), else as a string
+    :raises ValueError: for an item without ``=``
+    """
+    overrides: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set expects group.key=value (e.g. sac.batch_size=128), got {item!r}")
+        try:
+            overrides[key] = json.loads(text)
+        except json.JSONDecodeError:
+            overrides[key] = text
+    return overrides
+
+
+def run_name(env: str, method: str, seed: int) -> str:
+    """:return: the default run folder name ``<env without namespace>__<method>__<seed>``"""
+    return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sb3-toc", description="Touch-based curiosity for Stable-Baselines3.")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    train = commands.add_parser("train", help="two-phase training: explore with curiosity, then adapt to the task")
+    train.add_argument("--env", required=True, help="Gymnasium env id, e.g. MiniTouch/Pushing-v0")
+    train.add_argument("--method", default="toc", choices=TRAIN_METHODS)
+    train.add_argument("--explore-steps", type=int, required=True, help="env steps of the exploration phase")
+    train.add_argument("--total-steps", type=int, required=True, help="env steps of both phases")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--logdir", default="runs", help="folder of the run folders")
+    train.add_argument("--run-name", default=None, help="run folder name (default <env>__<method>__<seed>)")
+    train.add_argument("--preset", default="cpu", choices=list(PRESETS))
+    train.add_argument("--set", dest="overrides", action="append", default=[], metavar="GROUP.KEY=VALUE")
+    train.add_argument("--features", default=None, choices=["learned", "random", "idf"])
+    train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")
+    train.add_argument("--n-envs", type=int, default=1)
+    train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+    train.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    train.add_argument("--resume", action="store_true", help="continue the run folder from its latest checkpoint")
+    train.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default={},
+        help="JSON keyword arguments of gym.make, e.g. '{\"max_episode_steps\": 100}'",
+    )
+    train.add_argument(
+        "--env-module", default=DEFAULT_ENV_MODULE, help="module imported first to register the env ('' for none)"
+    )
+    train.add_argument("--no-progress-bar", action="store_true")
+    train.add_argument("-v", "--verbose", type=int, default=0)
+
+    evaluate = commands.add_parser("evaluate", help="deterministic evaluation of a run's policy")
+    evaluate.add_argument("run_dir")
+    evaluate.add_argument("--episodes", type=int, default=10)
+    evaluate.add_argument("--seed", type=int, default=1_000_000, help="seed of the first evaluation episode")
+    evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    evaluate.add_argument("--device", default="auto")
+
+    plot = commands.add_parser("plot", help="mean and std across seeds per method over training steps")
+    plot.add_argument("run_dirs", nargs="+")
+    plot.add_argument("--out", required=True, help="PNG file to write")
+    plot.add_argument("--metrics", nargs="+", default=None, help="metrics to plot (default: all)")
+    plot.add_argument("--bins", type=int, default=20, help="number of step bins")
+
+    presets = commands.add_parser("presets", help="print the presets' values")
+    presets.add_argument("name", nargs="?", choices=list(PRESETS))
+    return parser
+
+
+def _train(args: argparse.Namespace) -> None:
+    spec = RunSpec(
+        env=args.env,
+        method=args.method,
+        explore_steps=args.explore_steps,
+        total_steps=args.total_steps,
+        seed=args.seed,
+        preset=args.preset,
+        overrides=parse_overrides(args.overrides),
+        features=args.features,
+        forward_weight=args.forward_weight,
+        n_envs=args.n_envs,
+        env_kwargs=args.env_kwargs,
+        env_module=args.env_module or None,
+    )
+    run_dir = Path(args.logdir) / (args.run_name or run_name(args.env, args.method, args.seed))
+    run = TwoPhaseRun(
+        spec,
+        run_dir,
+        device=args.device,
+        checkpoint_freq=args.checkpoint_freq,
+        progress_bar=not args.no_progress_bar,
+        verbose=args.verbose,
+    )
+    print(f"run folder: {run_dir}")
+    model = run.train(resume=args.resume)
+    print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    result = evaluate_run(
+        args.run_dir, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic, device=args.device
+    )
+    for key, value in result.items():
+        print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
+
+
+def _plot(args: argparse.Namespace) -> None:
+    from sb3_toc.plotting import plot_runs
+
+    print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins)}")
+
+
+def _presets(args: argparse.Namespace) -> None:
+    for name in [args.name] if args.name else list(PRESETS):
+        print(f"[{name}]")
+        for group, values in resolve_config(name).items():
+            for key, value in values.items():
+                print(f"{group}.{key} = {json.dumps(value)}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """
+    Run the command line.
+
+    :param argv: the arguments (``None``: ``sys.argv[1:]``)
+    :return: the exit status (2 for a bad argument, with the error on stderr)
+    """
+    parser = _parser()
+    args = parser.parse_args(argv)
+    commands = {"train": _train, "evaluate": _evaluate, "plot": _plot, "presets": _presets}
+    try:
+        commands[args.command](args)
+    except (ValueError, FileExistsError, FileNotFoundError) as error:
+        parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

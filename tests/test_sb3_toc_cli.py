@@ -1,0 +1,114 @@
+"""The sb3-toc command line end to end on a MiniTouch env: train (both phases), resume, refuse, evaluate, plot."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from test_sb3_toc_training import TINY_OVERRIDES
+
+from sb3_toc.cli import main, parse_overrides, run_name
+
+minitouch_envs = pytest.importorskip("minitouch_envs")
+
+TRAIN = [
+    "train",
+    "--env",
+    "MiniTouch/Playing-v0",
+    "--method",
+    "toc",
+    "--explore-steps",
+    "80",
+    "--total-steps",
+    "120",
+    "--seed",
+    "0",
+    "--env-kwargs",
+    '{"max_episode_steps": 20}',
+    "--checkpoint-freq",
+    "40",
+    "--no-progress-bar",
+] + [item for key, value in TINY_OVERRIDES.items() for item in ("--set", f"{key}={json.dumps(value)}")]
+
+
+def tags(folder) -> dict[str, list[str]]:
+    accumulator = EventAccumulator(str(folder), size_guidance={"scalars": 0, "images": 0, "tensors": 0})
+    accumulator.Reload()
+    return accumulator.Tags()
+
+
+def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
+    assert main([*TRAIN, "--logdir", str(tmp_path)]) == 0
+    run_dir = tmp_path / "Playing-v0__toc__0"
+    assert f"run folder: {run_dir}" in capsys.readouterr().out
+    for name in (
+        "config.json",
+        "metrics.csv",
+        "switch/model.zip",
+        "switch/replay_buffer.pkl",
+        "switch/curiosity.pt",
+        "final/model.zip",
+        "checkpoint/model.zip",
+        "heatmaps_explore.npz",
+        "heatmaps_adapt.npz",
+    ):
+        assert (run_dir / name).exists(), name
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["method"] == "toc" and config["resolved"]["sac"]["buffer_size"] == 400
+    rows = (run_dir / "metrics.csv").read_text().splitlines()
+    phases = [row.split(",")[0] for row in rows[1:]]
+    assert phases.count("explore") == 80 // 20 and phases.count("adapt") == 40 // 20
+    found = tags(run_dir / "tb")
+    for tag in (
+        "explore/touch_interaction",
+        "explore/object_movement",
+        "explore/success",
+        "adapt/success",
+        "curiosity/touch_loss",
+        "train/critic_loss",
+    ):
+        assert tag in found["scalars"], tag
+    assert "explore/heatmap_object_early" in found["images"]
+    assert any(tag.startswith("config") for tag in found["tensors"])
+
+    # The same command again refuses the existing folder; with --resume it finds the run complete.
+    with pytest.raises(SystemExit) as refused:
+        main([*TRAIN, "--logdir", str(tmp_path)])
+    assert refused.value.code == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert main([*TRAIN, "--logdir", str(tmp_path), "--resume"]) == 0
+    assert "done: 120 env steps" in capsys.readouterr().out
+
+    assert main(["evaluate", str(run_dir), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "success_rate: 0" in out and "mean_episode_steps: 20" in out
+
+    assert main(["plot", str(run_dir), "--out", str(tmp_path / "plot.png")]) == 0
+    assert (tmp_path / "plot.png").stat().st_size > 1_000
+
+
+def test_bad_arguments_exit_with_a_message(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as bad:
+        main([*TRAIN, "--logdir", str(tmp_path), "--set", "sac.batchsize=3"])
+    assert bad.value.code == 2
+    assert "unknown configuration key 'sac.batchsize'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"group\.key=value"):
+        parse_overrides(["sac.batch_size"])
+
+
+def test_parse_overrides_reads_json_values() -> None:
+    assert parse_overrides(["sac.batch_size=128", "adapt.ent_coef=auto", "callback.refresh_freq=null"]) == {
+        "sac.batch_size": 128,
+        "adapt.ent_coef": "auto",
+        "callback.refresh_freq": None,
+    }
+    assert run_name("MiniTouch/Pushing-v0", "toc", 3) == "Pushing-v0__toc__3"
+
+
+def test_python_m_sb3_toc_presets() -> None:
+    result = subprocess.run([sys.executable, "-m", "sb3_toc", "presets", "paper"], capture_output=True, text=True)
+    assert result.returncode == 0
+    assert "sac.learning_rate = 3e-05" in result.stdout and "sac.reward_scale = 100.0" in result.stdout
