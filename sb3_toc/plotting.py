@@ -1,0 +1,333 @@
+"""
+Learning curves and summary tables of runs written with :class:`~sb3_toc.metrics.MetricsCallback`.
+
+A run folder holds ``config.json`` (a JSON object with at least ``"method"`` (str), ``"seed"``
+(int) and ``"env"`` (str)) and ``metrics.csv`` (one row per episode, columns
+:data:`~sb3_toc.metrics.CSV_COLUMNS`, rows of several phases allowed). Runs of the same env and
+method are the seeds of one curve / table row.
+
+.. code-block:: python
+
+    from sb3_toc.plotting import learning_curves, plot_runs, summarize_runs
+
+    plot_runs(["runs/toc_0", "runs/toc_1", "runs/icm_0", "runs/icm_1"], "curves.png", metrics=["success"])
+    summarize_runs(["runs/toc_0", "runs/toc_1"], phase="adapt")  # [{"method": "toc", "success_mean": ...}]
+
+Across seeds, the standard deviation is the population one (``ddof=0``: 0 for a single seed).
+Episodes whose metric is NaN (e.g. ``steps_to_success`` of a failed episode) are left out of the means.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_toc.metrics import METRIC_NAMES
+
+#: The file of a run folder holding the run's settings.
+CONFIG_FILE = "config.json"
+#: The file of a run folder holding the episodes' metrics.
+METRICS_FILE = "metrics.csv"
+
+_CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
+
+
+@dataclass
+class Run:
+    """
+    One run folder, read.
+
+    :param path: the folder
+    :param method: ``config["method"]``
+    :param seed: ``config["seed"]``
+    :param env: ``config["env"]``
+    :param phases: per phase, in order of first appearance in the CSV: ``"timestep"`` and each
+        metric of :data:`~sb3_toc.metrics.METRIC_NAMES` as float arrays over the phase's episodes
+        (NaN where the CSV has no value)
+    """
+
+    path: Path
+    method: str
+    seed: int
+    env: str
+    phases: dict[str, dict[str, np.ndarray]]
+
+
+def _float(text: str | None) -> float:
+    return math.nan if text is None or text == "" else float(text)
+
+
+def load_run(run_dir: str | Path) -> Run:
+    """
+    Read a run folder.
+
+    :param run_dir: a folder holding ``config.json`` and ``metrics.csv``
+    :return: the run
+    :raises FileNotFoundError: if a file is missing
+    :raises ValueError: if ``config.json`` lacks a setting or ``metrics.csv`` lacks a column
+    """
+    path = Path(run_dir)
+    for name in (CONFIG_FILE, METRICS_FILE):
+        if not (path / name).is_file():
+            raise FileNotFoundError(
+                f"run folder {path} has no {name}: a run folder holds {CONFIG_FILE} and {METRICS_FILE} "
+                f"(written by MetricsCallback)"
+            )
+    config = json.loads((path / CONFIG_FILE).read_text())
+    if not isinstance(config, dict):
+        raise ValueError(f"{path / CONFIG_FILE} must hold a JSON object, got {type(config).__name__}")
+    for key, kind in _CONFIG_TYPES.items():
+        value = config.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise ValueError(
+                f"{path / CONFIG_FILE} needs {key!r} as a {kind.__name__}, got {value!r}; "
+                f"required settings: {list(_CONFIG_TYPES)}"
+            )
+    rows: dict[str, list[dict[str, str]]] = {}
+    with (path / METRICS_FILE).open(newline="") as file:
+        reader = csv.DictReader(file)
+        missing = [column for column in ("phase", "timestep") if column not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path / METRICS_FILE} lacks the columns {missing}: write it with MetricsCallback")
+        for row in reader:
+            rows.setdefault(row["phase"], []).append(row)
+    phases = {
+        phase: {
+            column: np.array([_float(row.get(column)) for row in phase_rows]) for column in ("timestep", *METRIC_NAMES)
+        }
+        for phase, phase_rows in rows.items()
+    }
+    return Run(path, config["method"], config["seed"], config["env"], phases)
+
+
+def _load_runs(run_dirs: Sequence[str | Path], phase: str | None) -> tuple[list[Run], list[str]]:
+    """:return: the runs, checked to be distinct, and the phases to report (``[phase]`` or all, in order)"""
+    if isinstance(run_dirs, (str, Path)) or len(run_dirs) == 0:
+        raise ValueError(f"run_dirs must be a non-empty list of run folders, got {run_dirs!r}")
+    runs = [load_run(run_dir) for run_dir in run_dirs]
+    seen: dict[tuple[str, str, int], Path] = {}
+    for run in runs:
+        key = (run.env, run.method, run.seed)
+        if key in seen:
+            raise ValueError(
+                f"{seen[key]} and {run.path} are both env {run.env!r}, method {run.method!r}, seed {run.seed}"
+            )
+        seen[key] = run.path
+    phases = list(dict.fromkeys(name for run in runs for name in run.phases))
+    if phase is not None and phase not in phases:
+        raise ValueError(f"no run has episodes of phase {phase!r}; phases found: {phases}")
+    if not phases:
+        raise ValueError(f"the metrics.csv files of {[str(run.path) for run in runs]} hold no episode")
+    return runs, phases if phase is None else [phase]
+
+
+def _groups(runs: list[Run], phase: str) -> dict[tuple[str, str], list[Run]]:
+    """:return: the runs with episodes of ``phase``, grouped by (env, method) in order of first appearance"""
+    groups: dict[tuple[str, str], list[Run]] = {}
+    for run in runs:
+        if phase in run.phases:
+            groups.setdefault((run.env, run.method), []).append(run)
+    return groups
+
+
+def _nan_mean_std(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:return: mean and population std over axis 0 of the finite values (NaN where there is none)"""
+    finite = np.isfinite(values)
+    count = finite.sum(axis=0)
+    filled = np.where(finite, values, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = filled.sum(axis=0) / count
+        variance = np.where(finite, (values - mean) ** 2, 0.0).sum(axis=0) / count
+    return mean, np.sqrt(variance)
+
+
+def summarize_runs(run_dirs: Sequence[str | Path], phase: str | None = None) -> list[dict[str, Any]]:
+    """
+    The results table: per phase and per (env, method), the mean and std across seeds of each
+    run's mean over its episodes.
+
+    :param run_dirs: run folders (see the module docstring)
+    :param phase: the phase to report (e.g. ``"adapt"``); ``None``: every phase found
+    :return: one dict per (phase, env, method), in order of first appearance, with ``"phase"``,
+        ``"env"``, ``"method"``, ``"n_seeds"``, ``"seeds"`` (sorted), ``"episodes"`` (over all
+        seeds) and, for each metric ``m`` of :data:`~sb3_toc.metrics.METRIC_NAMES`,
+        ``f"{m}_mean"`` and ``f"{m}_std"`` (NaN if no episode has the metric)
+    """
+    runs, phases = _load_runs(run_dirs, phase)
+    table = []
+    for name in phases:
+        for (env, method), group in _groups(runs, name).items():
+            run_means = np.array(
+                [[_nan_mean_std(run.phases[name][metric])[0] for metric in METRIC_NAMES] for run in group]
+            )
+            mean, std = _nan_mean_std(run_means)
+            row: dict[str, Any] = {
+                "phase": name,
+                "env": env,
+                "method": method,
+                "n_seeds": len(group),
+                "seeds": sorted(run.seed for run in group),
+                "episodes": sum(len(run.phases[name]["timestep"]) for run in group),
+            }
+            for index, metric in enumerate(METRIC_NAMES):
+                row[f"{metric}_mean"] = float(mean[index])
+                row[f"{metric}_std"] = float(std[index])
+            table.append(row)
+    return table
+
+
+def _binned_means(timesteps: np.ndarray, values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """:return: the mean of the finite values of each timestep bin (NaN for a bin without any)"""
+    bins = len(edges) - 1
+    indices = np.clip(np.floor((timesteps - edges[0]) / (edges[-1] - edges[0]) * bins).astype(int), 0, bins - 1)
+    finite = np.isfinite(values)
+    sums = np.bincount(indices[finite], weights=values[finite], minlength=bins)
+    counts = np.bincount(indices[finite], minlength=bins)
+    return np.where(counts > 0, sums / np.maximum(counts, 1), math.nan)
+
+
+@dataclass
+class Curve:
+    """
+    One learning curve: a metric of one (env, method) in one phase, over timestep bins.
+
+    :param phase: the phase
+    :param env: the env
+    :param method: the method
+    :param metric: the metric
+    :param seeds: the seeds of the runs averaged (sorted)
+    :param steps: the centre of each timestep bin
+    :param mean: per bin, the mean across seeds of each run's mean over its episodes in the bin
+        (NaN where no run has an episode with the metric)
+    :param std: per bin, the std across seeds of those run means
+    """
+
+    phase: str
+    env: str
+    method: str
+    metric: str
+    seeds: list[int]
+    steps: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+
+
+def learning_curves(
+    run_dirs: Sequence[str | Path], metrics: Sequence[str] | None = None, bins: int = 20, phase: str | None = None
+) -> list[Curve]:
+    """
+    The curves :func:`plot_runs` draws. Each run's episodes of a phase are binned by ``timestep``
+    into ``bins`` equal bins over the phase's span, ``[smallest, largest]`` timestep of its
+    episodes over all runs, and averaged per bin; then the runs (seeds) of each (env, method) are
+    averaged per bin. The span of a first phase is about ``[0, its length]``; a phase that
+    continues the timestep count of an earlier one (the adapt phase after exploring) gets all its
+    bins over its own steps.
+
+    :param run_dirs: run folders (see the module docstring)
+    :param metrics: names of :data:`~sb3_toc.metrics.METRIC_NAMES`; ``None``: every metric some
+        episode of the reported phases has
+    :param bins: number of timestep bins
+    :param phase: the phase to report; ``None``: every phase found
+    :return: the curves, by phase, then metric (in the order given), then (env, method) in order
+        of first appearance
+    """
+    if bins < 1:
+        raise ValueError(f"bins must be a positive integer, got {bins}")
+    if metrics is not None:
+        unknown = [metric for metric in metrics if metric not in METRIC_NAMES]
+        if unknown or len(metrics) == 0:
+            raise ValueError(f"unknown metrics {unknown or list(metrics)}; accepted: {list(METRIC_NAMES)}")
+    runs, phases = _load_runs(run_dirs, phase)
+    if metrics is None:
+        metrics = [
+            metric
+            for metric in METRIC_NAMES
+            if any(np.isfinite(run.phases[name][metric]).any() for run in runs for name in phases if name in run.phases)
+        ]
+        if not metrics:
+            raise ValueError(
+                f"no episode of the phases {phases} has a value for any of the metrics {list(METRIC_NAMES)}"
+            )
+    curves = []
+    for name in phases:
+        groups = _groups(runs, name)
+        timesteps = np.concatenate([run.phases[name]["timestep"] for group in groups.values() for run in group])
+        low, high = float(np.min(timesteps)), float(np.max(timesteps))
+        edges = np.linspace(low, max(high, low + 1.0), bins + 1)
+        for metric in metrics:
+            for (env, method), group in groups.items():
+                per_run = np.array(
+                    [_binned_means(run.phases[name]["timestep"], run.phases[name][metric], edges) for run in group]
+                )
+                mean, std = _nan_mean_std(per_run)
+                seeds = sorted(run.seed for run in group)
+                curves.append(Curve(name, env, method, metric, seeds, (edges[:-1] + edges[1:]) / 2, mean, std))
+    return curves
+
+
+def plot_runs(
+    run_dirs: Sequence[str | Path],
+    out: str | Path,
+    metrics: Sequence[str] | None = None,
+    bins: int = 20,
+    phase: str | None = None,
+) -> Path:
+    """
+    Draw learning curves like the paper's figures (the :func:`learning_curves`): one subplot per
+    metric, one row of subplots per phase, one line per (env, method) with the mean across seeds
+    and a band of ± one std; x is env steps. Needs matplotlib (``pip install sb3-toc[plots]``).
+
+    :param run_dirs: run folders (see the module docstring)
+    :param out: the PNG file to write (its folder is created)
+    :param metrics: metrics to draw (names of :data:`~sb3_toc.metrics.METRIC_NAMES`); ``None``:
+        every metric some episode has
+    :param bins: number of timestep bins
+    :param phase: the phase to draw; ``None``: every phase found
+    :return: the path of the PNG
+    """
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as error:
+        raise ImportError(
+            "plot_runs needs matplotlib: pip install 'sb3-toc[plots]' (or pip install matplotlib)"
+        ) from error
+    curves = learning_curves(run_dirs, metrics, bins, phase)
+    phases = list(dict.fromkeys(curve.phase for curve in curves))
+    names = list(dict.fromkeys(curve.metric for curve in curves))
+    several_envs = len({curve.env for curve in curves}) > 1
+
+    figure = Figure(figsize=(4.5 * len(names), 3.2 * len(phases)), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(len(phases), len(names), squeeze=False)
+    for curve in curves:
+        row, column = phases.index(curve.phase), names.index(curve.metric)
+        ax = axes[row][column]
+        method = f"{curve.method} ({curve.env})" if several_envs else curve.method
+        n_seeds = len(curve.seeds)
+        label = f"{method}, {n_seeds} seed{'s' * (n_seeds > 1)}"
+        (line,) = ax.plot(curve.steps, curve.mean, marker="o", markersize=3, label=label)
+        ax.fill_between(
+            curve.steps, curve.mean - curve.std, curve.mean + curve.std, color=line.get_color(), alpha=0.25, linewidth=0
+        )
+    for row, phase_name in enumerate(phases):
+        for column, metric in enumerate(names):
+            ax = axes[row][column]
+            ax.set_title(f"{phase_name}: {metric}")
+            ax.set_xlabel("env steps")
+            ax.grid(alpha=0.3)
+            drawn = [curve for curve in curves if (curve.phase, curve.metric) == (phase_name, metric)]
+            if not any(np.isfinite(curve.mean).any() for curve in drawn):
+                ax.text(0.5, 0.5, "no episode has this metric", ha="center", va="center", transform=ax.transAxes)
+        axes[row][0].legend(fontsize="small")
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, format="png", dpi=100)
+    return path

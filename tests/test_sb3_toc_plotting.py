@@ -1,0 +1,173 @@
+"""Run folders to summary tables and learning curves: values computed by hand, the PNG, errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_toc.metrics import CSV_COLUMNS, METRIC_NAMES
+from sb3_toc.plotting import learning_curves, load_run, plot_runs, summarize_runs
+
+ENV = "MiniTouch/Pushing-v0"
+NAN = math.nan
+# Per (method, seed): explore episodes at timesteps 5, 15, 25, 35 as (success, steps_to_success, touch_interaction),
+# then adapt episodes at timesteps 40, 50 as (success,).
+EXPLORE_TIMESTEPS = (5, 15, 25, 35)
+ADAPT_TIMESTEPS = (40, 50)
+RUNS = {
+    ("toc", 0): ([(1, 5, 2.0), (0, NAN, 4.0), (1, 7, 6.0), (1, 9, 8.0)], [1, 1]),
+    ("toc", 1): ([(0, NAN, 1.0), (0, NAN, 1.0), (1, 3, 1.0), (1, 5, 1.0)], [1, 0]),
+    ("icm", 0): ([(0, NAN, 0.5), (0, NAN, 0.5), (0, NAN, 0.5), (1, 20, 0.5)], [0, 0]),
+    ("icm", 1): ([(0, NAN, 0.0), (0, NAN, 0.0), (0, NAN, 0.0), (0, NAN, 0.0)], [1, 0]),
+}
+
+
+def write_run(folder: Path, method: str, seed: int, env: str = ENV) -> Path:
+    """A run folder like the training command writes: config.json and a metrics.csv with both phases."""
+    explore, adapt = RUNS[(method, seed)]
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"method": method, "seed": seed, "env": env, "steps": 40}))
+    with (folder / "metrics.csv").open("w", newline="") as file:
+        writer = csv.DictWriter(file, CSV_COLUMNS, restval="nan")
+        writer.writeheader()
+        for episode, (timestep, (success, to_success, touch)) in enumerate(zip(EXPLORE_TIMESTEPS, explore)):
+            writer.writerow(
+                {"phase": "explore", "timestep": timestep, "episode": episode, "env": 0, "success": float(success)}
+                | {"steps_to_success": to_success, "touch_interaction": touch}
+            )
+        for episode, (timestep, success) in enumerate(zip(ADAPT_TIMESTEPS, adapt)):
+            writer.writerow(
+                {"phase": "adapt", "timestep": timestep, "episode": episode, "env": 0, "success": float(success)}
+            )
+    return folder
+
+
+@pytest.fixture
+def run_dirs(tmp_path: Path) -> list[Path]:
+    return [write_run(tmp_path / f"{method}_{seed}", method, seed) for method, seed in RUNS]
+
+
+def test_load_run_reads_config_and_phases(run_dirs: list[Path]) -> None:
+    run = load_run(run_dirs[0])
+    assert (run.method, run.seed, run.env) == ("toc", 0, ENV)
+    assert list(run.phases) == ["explore", "adapt"]
+    np.testing.assert_array_equal(run.phases["explore"]["timestep"], EXPLORE_TIMESTEPS)
+    np.testing.assert_array_equal(run.phases["explore"]["steps_to_success"], [5, NAN, 7, 9])
+    assert np.isnan(run.phases["adapt"]["touch_interaction"]).all()
+
+
+def test_summarize_runs_means_and_stds_across_seeds(run_dirs: list[Path]) -> None:
+    table = summarize_runs(run_dirs)
+    assert [(row["phase"], row["method"]) for row in table] == [
+        ("explore", "toc"),
+        ("explore", "icm"),
+        ("adapt", "toc"),
+        ("adapt", "icm"),
+    ]
+    toc, icm, toc_adapt, icm_adapt = table
+    assert (toc["env"], toc["n_seeds"], toc["seeds"], toc["episodes"]) == (ENV, 2, [0, 1], 8)
+    # success: run means 0.75 and 0.5; steps_to_success over successful episodes: 7 and 4; touch: 5 and 1.
+    assert (toc["success_mean"], toc["success_std"]) == pytest.approx((0.625, 0.125))
+    assert (toc["steps_to_success_mean"], toc["steps_to_success_std"]) == pytest.approx((5.5, 1.5))
+    assert (toc["touch_interaction_mean"], toc["touch_interaction_std"]) == pytest.approx((3.0, 2.0))
+    # icm seed 1 never succeeds: steps_to_success comes from seed 0 alone.
+    assert (icm["success_mean"], icm["success_std"]) == pytest.approx((0.125, 0.125))
+    assert (icm["steps_to_success_mean"], icm["steps_to_success_std"]) == pytest.approx((20.0, 0.0))
+    assert (toc_adapt["success_mean"], toc_adapt["success_std"]) == pytest.approx((0.75, 0.25))
+    assert (icm_adapt["success_mean"], icm_adapt["success_std"]) == pytest.approx((0.25, 0.25))
+    assert math.isnan(toc_adapt["touch_interaction_mean"]) and math.isnan(toc_adapt["object_movement_std"])
+    adapt_only = summarize_runs(run_dirs, phase="adapt")
+    assert [(row["phase"], row["method"], row["success_mean"]) for row in adapt_only] == [
+        ("adapt", "toc", 0.75),
+        ("adapt", "icm", 0.25),
+    ]
+    assert {f"{name}_{stat}" for name in METRIC_NAMES for stat in ("mean", "std")} <= set(toc)
+
+
+def test_learning_curves_bin_by_timestep(run_dirs: list[Path]) -> None:
+    curves = learning_curves(run_dirs, metrics=["success"], bins=2)
+    explore_toc, explore_icm, adapt_toc, adapt_icm = curves
+    # explore: bins over the phase's span [5, 35]: [5, 20) and [20, 35]: timesteps 5, 15 | 25, 35.
+    np.testing.assert_allclose(explore_toc.steps, [12.5, 27.5])
+    np.testing.assert_allclose(explore_toc.mean, [0.25, 1.0])  # seed 0: 0.5, 1; seed 1: 0, 1
+    np.testing.assert_allclose(explore_toc.std, [0.25, 0.0])
+    np.testing.assert_allclose(explore_icm.mean, [0.0, 0.25])
+    assert (explore_icm.method, explore_icm.seeds) == ("icm", [0, 1])
+    # adapt continues the timestep count: bins over its own span [40, 50], one episode in each.
+    np.testing.assert_allclose(adapt_toc.steps, [42.5, 47.5])
+    np.testing.assert_allclose(adapt_toc.mean, [1.0, 0.5])  # seed 0: 1, 1; seed 1: 1, 0
+    np.testing.assert_allclose(adapt_toc.std, [0.0, 0.5])
+    np.testing.assert_allclose(adapt_icm.mean, [0.5, 0.0])
+    three = learning_curves(run_dirs, metrics=["success"], bins=3, phase="adapt")[0]
+    assert np.isnan(three.mean[1]) and np.isnan(three.std[1])  # the middle bin holds no episode
+    np.testing.assert_allclose(three.mean[[0, 2]], [1.0, 0.5])
+    default = learning_curves(run_dirs, phase="explore")
+    assert list(dict.fromkeys(curve.metric for curve in default)) == [
+        "success",
+        "steps_to_success",
+        "touch_interaction",
+    ]  # the metrics some episode has, in METRIC_NAMES order
+
+
+def test_plot_runs_writes_a_png(run_dirs: list[Path], tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    out = plot_runs(run_dirs, tmp_path / "figures" / "curves.png", metrics=["success", "touch_interaction"], bins=4)
+    assert out == tmp_path / "figures" / "curves.png"
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5_000
+    width, height = struct.unpack(">II", data[16:24])
+    assert (width, height) == (900, 640)  # 2 metrics x 4.5 in, 2 phases x 3.2 in, at 100 dpi
+
+
+def test_plot_runs_without_matplotlib_says_how_to_install(
+    run_dirs: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    with pytest.raises(ImportError, match=r"sb3-toc\[plots\]"):
+        plot_runs(run_dirs, tmp_path / "curves.png")
+
+
+def test_missing_files_raise(run_dirs: list[Path], tmp_path: Path) -> None:
+    (run_dirs[0] / "metrics.csv").unlink()
+    with pytest.raises(FileNotFoundError, match=r"toc_0 has no metrics\.csv"):
+        summarize_runs(run_dirs)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(FileNotFoundError, match=r"has no config\.json"):
+        learning_curves([empty])
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [({"method": "toc", "env": ENV}, "'seed' as a int"), ({"method": "toc", "seed": 0, "env": 3}, "'env' as a str")],
+)
+def test_bad_config_raises(run_dirs: list[Path], config: dict, message: str) -> None:
+    (run_dirs[0] / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=message):
+        summarize_runs(run_dirs)
+
+
+def test_bad_arguments_raise(run_dirs: list[Path], tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="non-empty list"):
+        summarize_runs([])
+    with pytest.raises(ValueError, match="non-empty list"):
+        learning_curves(str(run_dirs[0]))
+    with pytest.raises(ValueError, match=r"unknown metrics \['reward'\]; accepted: \['success'"):
+        learning_curves(run_dirs, metrics=["success", "reward"])
+    with pytest.raises(ValueError, match="bins must be a positive integer, got 0"):
+        learning_curves(run_dirs, bins=0)
+    with pytest.raises(ValueError, match=r"phase 'test'; phases found: \['explore', 'adapt'\]"):
+        summarize_runs(run_dirs, phase="test")
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for name in ("config.json", "metrics.csv"):
+        (copy / name).write_bytes((run_dirs[0] / name).read_bytes())
+    with pytest.raises(ValueError, match="are both env"):
+        summarize_runs([run_dirs[0], copy])
