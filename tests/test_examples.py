@@ -37,3 +37,21 @@ def test_toc_run_writes_tensorboard_scalars(tmp_path):
     assert {"curiosity/touch_loss", "curiosity/forward_loss", "curiosity/intrinsic_reward_mean"} <= tags
     assert "explore/contact_rate" in tags
     assert accumulator.Scalars("curiosity/n_updates")[-1].value > 0
+
+
+def test_two_phase_pushing_writes_a_run_folder(tmp_path):
+    run_dir = tmp_path / "pushing"
+    stdout = _run("two_phase_pushing.py", "--explore-steps", "150", "--total-steps", "250", "--run-dir", str(run_dir))
+    assert "trained 250 env steps" in stdout
+    assert "success_rate:" in stdout
+    for name in ("switch/model.zip", "switch/replay_buffer.pkl", "switch/curiosity.pt", "final/model.zip"):
+        assert (run_dir / name).exists(), name
+    phases = [row.split(",")[0] for row in (run_dir / "metrics.csv").read_text().splitlines()[1:]]
+    assert set(phases) <= {"explore", "adapt"}
+
+
+def test_custom_env_trains_curiosity_on_a_gymnasium_env(tmp_path):
+    stdout = _run("custom_env.py", "--steps", "800", "--logdir", str(tmp_path))
+    assert "rnd on Pendulum-v1: 800 steps" in stdout
+    updates = int(stdout.split("steps, ")[1].split(" curiosity updates")[0])
+    assert updates == 800 - 500

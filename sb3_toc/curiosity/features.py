@@ -102,6 +102,7 @@ class LatentFeatures(nn.Module):
             self.encoder.requires_grad_(False)
         elif features == "idf":
             self.inverse_model = mlp(2 * features_dim, action_dim, hidden_dims)
+        self._pending: tuple[th.Tensor, th.Tensor] | None = None
         #: Running per-dimension statistics of the encoder output over the training images.
         self.feature_rms = RunningMeanStd(
             (features_dim,), epsilon=FEATURE_NORM_EPSILON, min_count=FEATURE_NORM_MIN_COUNT
@@ -111,8 +112,16 @@ class LatentFeatures(nn.Module):
         """
         :param observations: encoder input batch
         :return: the raw encoder output ``enc(x)`` ``(B, features_dim)``; gradients reach the encoder
-            unless it is frozen
+            unless it is frozen. The batch last given to :meth:`training_batches` is not encoded again:
+            its output from there is returned (once).
         """
+        pending = self._pending
+        if pending is not None and pending[0] is observations:
+            self._pending = None
+            return pending[1]
+        return self._encode(observations)
+
+    def _encode(self, observations: th.Tensor) -> th.Tensor:
         if self.features == "random":
             with th.no_grad():
                 return self.encoder(observations)
@@ -138,10 +147,13 @@ class LatentFeatures(nn.Module):
         """
         :param observations: the images of a training batch the statistics are fitted to (the
             next observations, as for the touch statistics)
-        :return: the feature statistics with the raw encoder output of ``observations`` (no gradient)
+        :return: the feature statistics with the raw encoder output of ``observations`` (detached).
+            The output, with its gradient, is kept for the next :meth:`encode` of the same tensor (the
+            losses that follow), so each training image goes through the encoder once.
         """
-        with th.no_grad():
-            return [(self.feature_rms, self.encoder(observations))]
+        raw = self._encode(observations)
+        self._pending = (observations, raw)
+        return [(self.feature_rms, raw.detach())]
 
     def for_objective(self, z: th.Tensor) -> th.Tensor:
         """

@@ -188,7 +188,9 @@ class _TouchCuriosity(CuriosityModule):
         terms = {self.touch_loss_name: self._touch_error(observations, actions, next_observations, next_z)}
         z = None
         if self.forward_model is not None or with_inverse:
-            z = self.features(self.vision(observations))
+            # Only the inverse model trains the encoder through z_t (the forward model detaches it).
+            with th.set_grad_enabled(with_inverse and th.is_grad_enabled()):
+                z = self.features(self.vision(observations))
         if self.forward_model is not None:
             terms["forward_loss"] = self.forward_model.error(z, actions, next_z)
         return terms, z, next_z
