@@ -1,7 +1,7 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
     python benchmarks/train_throughput.py [--env MiniTouch/Playing-v0] [--presets cpu paper]
-        [--steps 2000] [--paper-steps 200] [--baseline]
+        [--steps 2000] [--paper-steps 200] [--baseline] [--threads N]
 
 For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
@@ -48,9 +48,9 @@ def timed_learn(model: Any, steps: int, callback: Any = None) -> float:
     return time.perf_counter() - start
 
 
-def run(env_id: str, preset: str, variant: str, steps: int, seed: int = 0) -> dict[str, float]:
+def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None, seed: int = 0) -> dict[str, float]:
     """:return: the timed window's steps/s (and, for ToC, the refresh cost) of one variant."""
-    config = resolve_config(preset)
+    config = resolve_config(preset, {"torch.num_threads": threads})
     apply_torch_settings(config)
     th.manual_seed(seed)
     warmup = config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS
@@ -90,17 +90,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000, help="timed env steps with the cpu preset")
     parser.add_argument("--paper-steps", type=int, default=200, help="timed env steps with the paper preset")
     parser.add_argument("--baseline", action="store_true", help="also time SB3's SAC('MultiInputPolicy')")
+    parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")
     args = parser.parse_args()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, device {device}")
-    print(f"env: {args.env}\n")
+    print(f"env: {args.env}; PyTorch threads: {args.threads or th.get_num_threads()}\n")
     print("| preset | variant | timed steps | env steps/s | time vs plain SAC |")
     print("| --- | --- | --- | --- | --- |")
     for preset in args.presets:
         steps = args.steps if preset == "cpu" else args.paper_steps
         variants = ["sac", "toc"] + (["sb3-sac"] if args.baseline else [])
-        results = {variant: run(args.env, preset, variant, steps) for variant in variants}
+        results = {variant: run(args.env, preset, variant, steps, args.threads) for variant in variants}
         base = results["sac"]["steps_per_s"]
         rows = [("SAC (SharedEncoderSAC)", results["sac"]["steps_per_s"])]
         rows.append(("SAC + ToC", results["toc"]["steps_per_s"]))
