@@ -25,7 +25,7 @@ def run_means(run_dirs: list[str], late_fraction: float | None) -> dict[str, dic
         run = load_run(run_dir)
         episodes = run.phases["explore"]
         count = len(episodes["timestep"])
-        start = 0 if late_fraction is None else int(round(count * (1 - late_fraction)))
+        start = 0 if late_fraction is None else round(count * (1 - late_fraction))
         for metric in METRICS:
             means[run.method][metric].append(float(np.nanmean(episodes[metric][start:])))
         means[run.method]["episodes"].append(float(count - start))
