@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The Playing comparison of results/README.md: SAC, ToC-Pure and ToC, 3 seeds each, exploration only
 # (Playing has no task reward), cpu preset, 20k env steps per run, two runs at a time with one PyTorch
-# thread each (2-core machine). Re-running the script resumes unfinished runs from their checkpoints.
+# thread each (2-core machine). The stored intrinsic rewards are refreshed every 1,000 steps instead of the
+# preset's 10,000 (a 20k-step run would otherwise train half its length on rewards of an untrained module; at
+# 20k stored transitions a refresh takes about 1 s). Re-running the script resumes unfinished runs from their
+# checkpoints; JOBS="toc 0;toc-pure 1" runs only those.
 #
 #   bash results/run_playing.sh [STEPS] [LOGDIR]
 set -euo pipefail
@@ -9,17 +12,22 @@ STEPS=${1:-20000}
 LOGDIR=${2:-runs/results}
 mkdir -p "$LOGDIR/logs"
 jobs=()
-for seed in 0 1 2; do
-  for method in sac toc-pure toc; do
-    jobs+=("$method $seed")
+if [ -n "${JOBS:-}" ]; then
+  IFS=';' read -r -a jobs <<< "$JOBS"
+else
+  for seed in 0 1 2; do
+    for method in sac toc-pure toc; do
+      jobs+=("$method $seed")
+    done
   done
-done
+fi
 export LOGDIR STEPS
 printf '%s\n' "${jobs[@]}" | xargs -P 2 -L 1 bash -c '
   method=$1; seed=$2; run="$LOGDIR/Playing-v0__${method}__${seed}"
   resume=(); [ -f "$run/config.json" ] && resume=(--resume)
   python -m sb3_toc train --env MiniTouch/Playing-v0 --method "$method" --seed "$seed" \
     --explore-steps "$STEPS" --total-steps "$STEPS" --logdir "$LOGDIR" --checkpoint-freq 5000 --no-progress-bar \
-    --set torch.num_threads=1 --set sac.buffer_size="$STEPS" "${resume[@]}" > "$LOGDIR/logs/${method}__${seed}.log" 2>&1
+    --set torch.num_threads=1 --set sac.buffer_size="$STEPS" --set callback.refresh_freq=1000 \
+    "${resume[@]}" > "$LOGDIR/logs/${method}__${seed}.log" 2>&1
   echo "$(date +%H:%M:%S) finished $method $seed: $(tail -1 "$LOGDIR/logs/${method}__${seed}.log")"
 ' run
