@@ -1,7 +1,7 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
     python benchmarks/train_throughput.py [--env MiniTouch/Playing-v0] [--presets cpu paper]
-        [--steps 2000] [--paper-steps 200] [--baseline] [--threads N]
+        [--steps 2000] [--paper-steps 200] [--baseline] [--threads N] [--repeats N]
 
 For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
@@ -11,8 +11,13 @@ first collects the preset's ``learning_starts`` steps and trains for 200 more (u
 The refresh of the stored intrinsic rewards (every ``callback.refresh_freq`` steps) rarely falls in a short
 window, so it is timed apart: one refresh at the end, scaled linearly to a full replay buffer and spread over
 ``refresh_freq`` steps, is added to SAC + ToC's time (``toc+refresh``: the worst case, a full buffer).
-``--baseline`` also times SB3's own ``SAC("MultiInputPolicy")`` with the preset's values (its default
-NatureCNN, unshared encoders, SB3's ``DictReplayBuffer``). Prints a Markdown table.
+``--repeats N`` measures every variant N times, interleaved, and prints the median [min-max] of the rates and
+of the time ratios to plain SAC (a shared 2-core machine varies by tens of percent between runs).
+
+``--baseline`` also times SB3's own ``SAC("MultiInputPolicy")`` with the preset's values: once with this
+project's extractor (the preset's encoder, unshared between actor and critics) and frame-once buffer, which
+isolates the effect of ``SharedEncoderSAC``'s update, and once as SB3 ships it (NatureCNN, ``DictReplayBuffer``).
+Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -24,12 +29,13 @@ import time
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
 import minitouch_envs  # noqa: F401  (registers the envs)
-from sb3_toc import CuriosityWrapper, make_curiosity
+from sb3_toc import CuriosityWrapper, FrameOnceDictReplayBuffer, ImageTouchExtractor, make_curiosity
 from sb3_toc.presets import (
     apply_torch_settings,
     curiosity_kwargs,
@@ -63,9 +69,23 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
         callback = make_curiosity_callback(curiosity, config)
     else:
         env = make_vec_env(env_id, seed=seed)
-    if variant == "sb3-sac":
+    if variant.startswith("sb3-sac"):
         sac = {key: value for key, value in config["sac"].items() if key != "reward_scale"}
-        model = SAC("MultiInputPolicy", env, seed=seed, device="auto", **sac)
+        kwargs: dict[str, Any] = {}
+        if variant == "sb3-sac-light":
+            # SB3's SAC.train (unshared encoders, five passes per update) on this project's extractor and buffer.
+            policy = config["policy"]
+            kwargs["policy_kwargs"] = {
+                "net_arch": list(policy["net_arch"]),
+                "activation_fn": th.nn.LeakyReLU,
+                "features_extractor_class": ImageTouchExtractor,
+                "features_extractor_kwargs": {
+                    "cnn_channels": tuple(policy["cnn_channels"]),
+                    "cnn_output_dim": policy["cnn_output_dim"],
+                },
+            }
+            kwargs["replay_buffer_class"] = FrameOnceDictReplayBuffer
+        model = SAC("MultiInputPolicy", env, seed=seed, device="auto", **sac, **kwargs)
     else:
         model = make_sac(env, config, seed=seed)
     model.learn(warmup, callback=callback)
@@ -91,30 +111,44 @@ def main() -> None:
     parser.add_argument("--paper-steps", type=int, default=200, help="timed env steps with the paper preset")
     parser.add_argument("--baseline", action="store_true", help="also time SB3's SAC('MultiInputPolicy')")
     parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")
+    parser.add_argument("--repeats", type=int, default=1, help="measure every variant this many times")
     args = parser.parse_args()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, device {device}")
     print(f"env: {args.env}; PyTorch threads: {args.threads or th.get_num_threads()}\n")
-    print("| preset | variant | timed steps | env steps/s | time vs plain SAC |")
+    print("| preset | variant | timed steps | env steps/s | time / plain SAC time |")
     print("| --- | --- | --- | --- | --- |")
     for preset in args.presets:
         steps = args.steps if preset == "cpu" else args.paper_steps
-        variants = ["sac", "toc"] + (["sb3-sac"] if args.baseline else [])
-        results = {variant: run(args.env, preset, variant, steps, args.threads) for variant in variants}
-        base = results["sac"]["steps_per_s"]
-        rows = [("SAC (SharedEncoderSAC)", results["sac"]["steps_per_s"])]
-        rows.append(("SAC + ToC", results["toc"]["steps_per_s"]))
-        rows.append(("SAC + ToC, refresh at full buffer", results["toc"]["with_refresh"]))
-        if args.baseline:
-            rows.append(("SB3 SAC MultiInputPolicy", results["sb3-sac"]["steps_per_s"]))
-        for name, rate in rows:
-            print(f"| {preset} | {name} | {steps} | {rate:.1f} | {base / rate:.2f}x |")
+        variants = ["sac", "toc"] + (["sb3-sac-light", "sb3-sac"] if args.baseline else [])
+        # Repeats interleave the variants, so that a slow phase of a shared machine hits them alike.
+        repeats = [{v: run(args.env, preset, v, steps, args.threads) for v in variants} for _ in range(args.repeats)]
+        rates = {v: [r[v]["steps_per_s"] for r in repeats] for v in variants}
+        rates["toc+refresh"] = [r["toc"]["with_refresh"] for r in repeats]
+        ratios = {v: [r["sac"]["steps_per_s"] / rate for r, rate in zip(repeats, rates[v])] for v in rates}
+        names = {
+            "sac": "SAC (SharedEncoderSAC)",
+            "toc": "SAC + ToC",
+            "toc+refresh": "SAC + ToC, refresh at full buffer",
+            "sb3-sac-light": "SB3 SAC, same extractor and buffer",
+            "sb3-sac": "SB3 SAC MultiInputPolicy (NatureCNN)",
+        }
+        for variant, name in names.items():
+            if variant in rates:
+                print(f"| {preset} | {name} | {steps} | {spread(rates[variant], 1)} | {spread(ratios[variant], 2)}x |")
+        refresh = np.median([r["toc"]["refresh_s_full_buffer"] for r in repeats])
         print(
-            f"| {preset} | (refresh of a full buffer: {results['toc']['refresh_s_full_buffer']:.1f} s, "
+            f"| {preset} | (refresh of a full buffer: {refresh:.1f} s, "
             f"every {resolve_config(preset)['callback']['refresh_freq']} steps) | | | |",
             flush=True,
         )
+
+
+def spread(values: list[float], digits: int) -> str:
+    """:return: the median of ``values`` and, with several, their range in brackets"""
+    median = f"{np.median(values):.{digits}f}"
+    return median if len(values) == 1 else f"{median} [{min(values):.{digits}f}-{max(values):.{digits}f}]"
 
 
 if __name__ == "__main__":
