@@ -50,6 +50,19 @@ def table(means: dict[str, dict[str, list[float]]], title: str) -> str:
     return "\n".join(lines)
 
 
+def per_seed(run_dirs: list[str]) -> str:
+    """:return: one row per run: its means over all episodes and over the last quarter"""
+    lines = ["**Per run (all episodes / last quarter)**", "", "| method | seed | " + " | ".join(METRICS) + " |"]
+    lines.append("|" + " --- |" * (2 + len(METRICS)))
+    for run_dir in sorted(run_dirs, key=lambda path: (load_run(path).method != "sac", load_run(path).method, path)):
+        run = load_run(run_dir)
+        episodes = run.phases["explore"]
+        late = round(len(episodes["timestep"]) * 0.75)
+        cells = [f"{np.nanmean(episodes[m]):.4g} / {np.nanmean(episodes[m][late:]):.4g}" for m in METRICS]
+        lines.append(f"| {run.method} | {run.seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+")
@@ -57,6 +70,8 @@ def main() -> None:
     print(table(run_means(args.run_dirs, None), "All episodes (mean ± std across seeds; ratio to SAC)"))
     print()
     print(table(run_means(args.run_dirs, 0.25), "Last quarter of the episodes"))
+    print()
+    print(per_seed(args.run_dirs))
 
 
 if __name__ == "__main__":
