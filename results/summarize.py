@@ -13,19 +13,25 @@ from collections import defaultdict
 
 import numpy as np
 
-from sb3_toc.plotting import load_run
+from sb3_toc.plotting import Run, load_run
 
 METRICS = ("touch_interaction", "object_movement", "object_displacement_mm", "touch_contacts")
+#: Share of each run's episodes, at its end, that "late in training" covers.
+LATE_FRACTION = 0.25
 
 
-def run_means(run_dirs: list[str], late_fraction: float | None) -> dict[str, dict[str, list[float]]]:
-    """:return: method -> metric -> per-seed means (over all episodes, or the last ``late_fraction`` of them)"""
+def late_start(count: int) -> int:
+    """:return: the index of the first of the last ``LATE_FRACTION`` of ``count`` episodes"""
+    return round(count * (1 - LATE_FRACTION))
+
+
+def run_means(runs: list[Run], late: bool) -> dict[str, dict[str, list[float]]]:
+    """:return: method -> metric -> per-seed means (over all episodes, or over the late ones)"""
     means: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for run_dir in run_dirs:
-        run = load_run(run_dir)
+    for run in runs:
         episodes = run.phases["explore"]
         count = len(episodes["timestep"])
-        start = 0 if late_fraction is None else round(count * (1 - late_fraction))
+        start = late_start(count) if late else 0
         for metric in METRICS:
             means[run.method][metric].append(float(np.nanmean(episodes[metric][start:])))
         means[run.method]["episodes"].append(float(count - start))
@@ -50,14 +56,13 @@ def table(means: dict[str, dict[str, list[float]]], title: str) -> str:
     return "\n".join(lines)
 
 
-def per_seed(run_dirs: list[str]) -> str:
+def per_seed(runs: list[Run]) -> str:
     """:return: one row per run: its means over all episodes and over the last quarter"""
     lines = ["**Per run (all episodes / last quarter)**", "", "| method | seed | " + " | ".join(METRICS) + " |"]
     lines.append("|" + " --- |" * (2 + len(METRICS)))
-    for run_dir in sorted(run_dirs, key=lambda path: (load_run(path).method != "sac", load_run(path).method, path)):
-        run = load_run(run_dir)
+    for run in runs:
         episodes = run.phases["explore"]
-        late = round(len(episodes["timestep"]) * 0.75)
+        late = late_start(len(episodes["timestep"]))
         cells = [f"{np.nanmean(episodes[m]):.4g} / {np.nanmean(episodes[m][late:]):.4g}" for m in METRICS]
         lines.append(f"| {run.method} | {run.seed} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -67,11 +72,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", nargs="+")
     args = parser.parse_args()
-    print(table(run_means(args.run_dirs, None), "All episodes (mean ± std across seeds; ratio to SAC)"))
+    runs = sorted(map(load_run, args.run_dirs), key=lambda run: (run.method != "sac", run.method, str(run.path)))
+    print(table(run_means(runs, late=False), "All episodes (mean ± std across seeds; ratio to SAC)"))
     print()
-    print(table(run_means(args.run_dirs, 0.25), "Last quarter of the episodes"))
+    print(table(run_means(runs, late=True), "Last quarter of the episodes"))
     print()
-    print(per_seed(args.run_dirs))
+    print(per_seed(runs))
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -239,6 +240,16 @@ class TwoPhaseRun:
         partial.rename(folder)
         shutil.rmtree(old, ignore_errors=True)
 
+    def _link_switch_files(self) -> None:
+        """
+        Make ``switch/`` the checkpoint just written at the end of exploration: hard links to its files
+        (the model, buffer and curiosity state are not serialised twice; the links outlive the checkpoint's
+        later replacement), or copies where the file system has no hard links.
+        """
+        switch = self.path("switch")
+        shutil.rmtree(switch, ignore_errors=True)
+        shutil.copytree(self.path("checkpoint"), switch, copy_function=_link_or_copy)
+
     def save_checkpoint(self, phase: str) -> None:
         """Write the latest checkpoint of ``phase``."""
         self._save_files(self.path("checkpoint"), phase)
@@ -322,7 +333,7 @@ class TwoPhaseRun:
                 self.curiosity_callback.load(str(resume_from / CURIOSITY_FILE))
             callbacks.append(self.curiosity_callback)
         self._learn("explore", self.spec.explore_steps, callbacks)
-        self._save_files(self.path("switch"), "explore")
+        self._link_switch_files()
         self.env.close()
 
     def adapt(self, resume_from: Path | None = None) -> SharedEncoderSAC:
@@ -383,6 +394,13 @@ class TwoPhaseRun:
             self.explore(resume_from=self.path("checkpoint"))
             return self.adapt()
         return self.adapt(resume_from=self.path("checkpoint"))
+
+
+def _link_or_copy(source: str, destination: str) -> None:
+    try:
+        os.link(source, destination)
+    except OSError:
+        shutil.copy2(source, destination)
 
 
 def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> None:
