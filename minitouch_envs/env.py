@@ -56,7 +56,8 @@ class MiniTouchEnv(gym.Env):
 
     Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive
     opens); Opening adds a fifth element that turns the gripper about the vertical axis. Out-of-range values are
-    clipped; a wrong shape or a NaN raises ``ValueError``.
+    clipped; a wrong shape or a NaN raises ``ValueError``; ``step`` before the first ``reset`` raises
+    ``gymnasium.error.ResetNeeded``.
 
     Register ids are in :data:`minitouch_envs.ENV_IDS`; ``gym.make`` adds the 200-step time limit.
 
@@ -88,6 +89,7 @@ class MiniTouchEnv(gym.Env):
         self.render_size = int(render_size)
 
         self.sim = Simulator(gui=render_mode == "human" and _display_available())
+        self._needs_reset = True
         self._opening = 1.0
         self._yaw = 0.0
         self._forces = np.zeros(6)
@@ -126,9 +128,12 @@ class MiniTouchEnv(gym.Env):
         self.robot.reset(start.position, self._orientation(), self._opening)
         self._forces = np.zeros(6)
         outcome = self.task.evaluate(self.sim)
+        self._needs_reset = False
         return self._observation(), self._info(outcome.success, contact=False, extra=outcome.info)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step(): the scene has no episode yet")
         action = self._check_action(action)
         robot, sim = self.robot, self.sim
         target = np.clip(robot.ee_position + action[:3] * MAX_MOVE, self.task.hand_low, self.task.hand_high)

@@ -138,6 +138,8 @@ class CuriosityCallback(BaseCallback):
         self._buffer_id: int | None = None
         self._pending_optimizer_state: dict[str, Any] | None = None
         self._pending_rewards: RewardLedger | None = None
+        # The saved ledger as loaded, written back unchanged by a save() before learn() has applied it.
+        self._pending_rewards_state: dict[str, Any] | None = None
         self._recent_rewards: deque[float] = deque(maxlen=reward_log_window)
 
     @property
@@ -175,7 +177,7 @@ class CuriosityCallback(BaseCallback):
             self._pending_optimizer_state = None
         if self._pending_rewards is not None:
             self._pending_rewards.check_aligned(buffer)
-            self.rewards, self._pending_rewards = self._pending_rewards, None
+            self.rewards, self._pending_rewards, self._pending_rewards_state = self._pending_rewards, None, None
         elif self.rewards is None or self._buffer_id != id(buffer):
             if buffer.size() > 0:
                 raise ValueError(
@@ -289,17 +291,18 @@ class CuriosityCallback(BaseCallback):
     def save(self, path: str) -> None:
         """
         Write the curiosity state: the module's weights and normalisers, the optimizer, the reward
-        ledger (aligned with the replay buffer as it is now: save the buffer at the same time) and
-        the update counters.
+        ledger (aligned with the replay buffer as it is now: save the buffer at the same time; a ledger
+        loaded but not yet applied by ``learn()`` is written back as loaded) and the update counters.
 
         :param path: the companion file, by convention ``<model_path>_curiosity.pt``
         """
+        rewards = self._pending_rewards_state if self.rewards is None else self.rewards.state_dict(self.replay_buffer)
         checkpoint = {
             "format_version": CHECKPOINT_FORMAT_VERSION,
             "method": self.curiosity.name,
             "curiosity": self.curiosity.state_dict(),
             "optimizer": None if self.optimizer is None else self.optimizer.state_dict(),
-            "rewards": None if self.rewards is None else self.rewards.state_dict(self.replay_buffer),
+            "rewards": rewards,
             "n_updates": self.n_updates,
             "last_refresh_timestep": self.last_refresh_timestep,
         }
@@ -324,6 +327,7 @@ class CuriosityCallback(BaseCallback):
         self.n_updates = int(checkpoint["n_updates"])
         self.last_refresh_timestep = int(checkpoint["last_refresh_timestep"])
         self._pending_optimizer_state = checkpoint["optimizer"]
+        self._pending_rewards_state = checkpoint["rewards"]
         self._pending_rewards = (
             None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])
         )

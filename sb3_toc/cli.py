@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -121,7 +122,10 @@ def _train(args: argparse.Namespace) -> None:
         env_kwargs=args.env_kwargs,
         env_module=args.env_module or None,
     )
-    run_dir = Path(args.logdir) / (args.run_name or run_name(args.env, args.method, args.seed))
+    name = run_name(args.env, args.method, args.seed) if args.run_name is None else args.run_name
+    if name in ("", ".", "..") or any(separator in name for separator in ("/", "\\", os.sep)):
+        raise ValueError(f"--run-name must be a folder name inside --logdir, without '/' or '..', got {name!r}")
+    run_dir = Path(args.logdir) / name
     run = TwoPhaseRun(
         spec,
         run_dir,
@@ -162,7 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run the command line.
 
     :param argv: the arguments (``None``: ``sys.argv[1:]``)
-    :return: the exit status (2 for a bad argument, with the error on stderr)
+    :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training (the
+        error on stderr)
     """
     parser = _parser()
     args = parser.parse_args(argv)
@@ -171,6 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         commands[args.command](args)
     except (ValueError, FileExistsError, FileNotFoundError) as error:
         parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
+    except FloatingPointError as error:
+        parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")
     return 0
 
 

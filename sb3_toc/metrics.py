@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -370,6 +371,8 @@ class MetricsCallback(BaseCallback):
         #: The metrics of the last ``log_window`` finished episodes.
         self.recent: deque[dict[str, float]] = deque(maxlen=log_window)
         self.n_episodes = 0
+        #: The number of rows (without the header) in the CSV file, those of earlier callbacks included.
+        self.csv_rows = 0
         self._episodes: list[EpisodeMetrics] = []
         self._files_ready = False
         self._early_logged = False
@@ -388,7 +391,17 @@ class MetricsCallback(BaseCallback):
         self._files_ready = True
 
     def _prepare_csv(self, path: Path) -> None:
-        """Write the header of a new file, or check the one of an existing file and continue its episode count."""
+        """
+        Write the header of a new file, or check the one of an existing file and continue its episode
+        count. A last line without its newline (a row cut short by a kill) is dropped, with a warning.
+        """
+        if path.exists() and path.stat().st_size > 0:
+            text = path.read_bytes()
+            if not text.endswith(b"\n"):
+                cut = text.rfind(b"\n") + 1
+                warnings.warn(f"{path}: dropping an incomplete last row {text[cut:][:80]!r}", stacklevel=2)
+                with path.open("r+b") as file:
+                    file.truncate(cut)
         if path.exists() and path.stat().st_size > 0:
             with path.open(newline="") as file:
                 reader = csv.reader(file)
@@ -398,12 +411,18 @@ class MetricsCallback(BaseCallback):
                         f"{path} has the columns {list(header)}, not the metrics columns {list(CSV_COLUMNS)}: "
                         f"give another csv_path"
                     )
-                episodes = [int(row[2]) for row in reader if row and row[0] == self.prefix]
+                rows = list(reader)
+            bad = next((number for number, row in enumerate(rows, 2) if len(row) != len(CSV_COLUMNS)), None)
+            if bad is not None:
+                raise ValueError(f"{path} line {bad} does not have the {len(CSV_COLUMNS)} metrics columns: repair it")
+            episodes = [int(row[2]) for row in rows if row[0] == self.prefix]
             self.n_episodes = max(self.n_episodes, max(episodes, default=-1) + 1)
+            self.csv_rows = len(rows)
             return
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("w", newline="") as file:
             csv.writer(file).writerow(CSV_COLUMNS)
+        self.csv_rows = 0
 
     def _restore_heatmaps(self, path: Path) -> None:
         """Continue the heat-map windows saved in ``path`` by an earlier callback."""
@@ -453,6 +472,7 @@ class MetricsCallback(BaseCallback):
             if self.csv_path is not None:
                 with self.csv_path.open("a", newline="") as file:
                     csv.writer(file).writerows(rows)
+                self.csv_rows += len(rows)
         if self.heatmaps is not None and not self._early_logged and self.heatmaps["hand"].early_full:
             self._log_heatmaps(("early",))
             self._early_logged = True
@@ -486,24 +506,38 @@ class MetricsCallback(BaseCallback):
                 image = Image(heatmap_image(counts, self.heatmap_scale), "HWC")
                 self.logger.record(f"{self.prefix}/heatmap_{name}", image, exclude=_IMAGE_EXCLUDE)
 
+    def save_heatmaps(self, path: str | Path) -> None:
+        """
+        Write the heat maps (counts, edges, window sizes) and the windows' state to an ``.npz`` file that
+        a callback given it as ``heatmap_path`` continues from (done at the end of training; a checkpoint
+        calls it too).
+
+        :param path: the file
+        :raises ValueError: if the callback was made with ``heatmap_steps=None``
+        """
+        if self.heatmaps is None:
+            raise ValueError("this MetricsCallback has no heat maps (heatmap_steps=None)")
+        hand = self.heatmaps["hand"]
+        states = {
+            f"{name}_state_{key}": value
+            for name, heatmap in self.heatmaps.items()
+            for key, value in heatmap.state_dict().items()
+        }
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as file:
+            np.savez(
+                file,
+                x_edges=hand.x_edges,
+                y_edges=hand.y_edges,
+                early_steps=hand.early_steps,
+                late_steps=hand.late_steps,
+                **self.heatmap_counts(),
+                **states,
+            )
+
     def _on_training_end(self) -> None:
         if self.heatmaps is not None:
             self._log_heatmaps(("early", "late"))
             if self.heatmap_path is not None:
-                hand = self.heatmaps["hand"]
-                states = {
-                    f"{name}_state_{key}": value
-                    for name, heatmap in self.heatmaps.items()
-                    for key, value in heatmap.state_dict().items()
-                }
-                self.heatmap_path.parent.mkdir(parents=True, exist_ok=True)
-                np.savez(
-                    self.heatmap_path,
-                    x_edges=hand.x_edges,
-                    y_edges=hand.y_edges,
-                    early_steps=hand.early_steps,
-                    late_steps=hand.late_steps,
-                    **self.heatmap_counts(),
-                    **states,
-                )
+                self.save_heatmaps(self.heatmap_path)
         self.logger.dump(self.num_timesteps)

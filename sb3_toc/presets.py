@@ -29,7 +29,8 @@ and the learning rate.
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+import math
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -95,6 +96,101 @@ _CPU: Config = {
 PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType({"cpu": _CPU, "paper": _PAPER})
 
 
+def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:
+    kind = "an integer" if integer else "a number"
+    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high == math.inf else ']'}"
+
+    def check(value: Any) -> str:
+        numeric = isinstance(value, int) if integer else isinstance(value, (int, float))
+        if isinstance(value, bool) or not numeric:
+            return f"{kind} in {interval}"
+        inside = (value > low if low_open else value >= low) and value <= high
+        return "" if inside and math.isfinite(value) else f"{kind} in {interval}"
+
+    return check
+
+
+def _sizes(low: int = 1, high: int = 1_000) -> Callable[[Any], str]:
+    def check(value: Any) -> str:
+        accepted = f"a list of {low} to {high} positive integers"
+        if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
+            return accepted
+        ok = all(isinstance(size, int) and not isinstance(size, bool) and size >= 1 for size in value)
+        return "" if ok else accepted
+
+    return check
+
+
+def _ent_coef(value: Any) -> str:
+    accepted = "a positive number, 'auto' or 'auto_<positive number>'"
+    if isinstance(value, str):
+        if value == "auto":
+            return ""
+        head, _, initial = value.partition("_")
+        try:
+            return "" if head == "auto" and 0 < float(initial) < math.inf else accepted
+        except ValueError:
+            return accepted
+    return "" if not _number(0.0)(value) else accepted
+
+
+def _or_none(check: Callable[[Any], str]) -> Callable[[Any], str]:
+    return lambda value: "" if value is None else (check(value) and f"{check(value)} or null")
+
+
+_POSITIVE = _number(0.0)
+_POSITIVE_INT = _number(1, low_open=False, integer=True)
+_COUNT = _number(0, low_open=False, integer=True)
+_UNIT = _number(0.0, 1.0)
+_CNN = _sizes(1, 4)
+
+#: What each configuration value accepts: a function returning ``""`` for a good value, else what is accepted.
+_VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
+    {
+        "sac.learning_rate": _POSITIVE,
+        "sac.buffer_size": _POSITIVE_INT,
+        "sac.batch_size": _POSITIVE_INT,
+        "sac.learning_starts": _COUNT,
+        "sac.train_freq": _POSITIVE_INT,
+        "sac.gradient_steps": _POSITIVE_INT,
+        "sac.gamma": _number(0.0, 1.0, low_open=False),
+        "sac.tau": _UNIT,
+        "sac.ent_coef": _ent_coef,
+        "sac.reward_scale": _POSITIVE,
+        "policy.net_arch": _sizes(),
+        "policy.cnn_channels": _CNN,
+        "policy.cnn_output_dim": _POSITIVE_INT,
+        "curiosity.features_dim": _POSITIVE_INT,
+        "curiosity.hidden_dims": _sizes(),
+        "curiosity.cnn_channels": _CNN,
+        "callback.learning_rate": _POSITIVE,
+        "callback.batch_size": _POSITIVE_INT,
+        "callback.train_freq": _POSITIVE_INT,
+        "callback.gradient_steps": _COUNT,
+        "callback.learning_starts": _COUNT,
+        "callback.refresh_freq": _or_none(_POSITIVE_INT),
+        "callback.refresh_batch_size": _POSITIVE_INT,
+        "adapt.ent_coef": lambda value: "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'",
+        "adapt.learning_rate": _POSITIVE,
+        "torch.num_threads": _or_none(_POSITIVE_INT),
+    }
+)
+
+
+def check_config(config: Config) -> None:
+    """
+    Check the type and range of every value of a configuration.
+
+    :param config: a configuration (:func:`resolve_config` checks the ones it returns)
+    :raises ValueError: naming the first bad value and what it accepts
+    """
+    for group, values in config.items():
+        for key, value in values.items():
+            problem = _VALID[f"{group}.{key}"](value)
+            if problem:
+                raise ValueError(f"bad configuration value {group}.{key}={value!r}: accepted is {problem}")
+
+
 def preset_config(name: str) -> Config:
     """
     :param name: ``"cpu"`` or ``"paper"``
@@ -117,7 +213,8 @@ def resolve_config(name: str, overrides: Mapping[str, Any] | None = None) -> Con
     :param name: the preset
     :param overrides: ``"group.key"`` -> value, for keys the preset has
     :return: the resolved configuration
-    :raises ValueError: for an unknown preset, group or key
+    :raises ValueError: for an unknown preset, group or key, or a value of the wrong type or out of range
+        (:func:`check_config`)
     """
     config = preset_config(name)
     for dotted, value in (overrides or {}).items():
@@ -126,6 +223,7 @@ def resolve_config(name: str, overrides: Mapping[str, Any] | None = None) -> Con
             accepted = [f"{g}.{k}" for g, values in config.items() for k in values]
             raise ValueError(f"unknown configuration key {dotted!r}: accepted are {accepted}")
         config[group][key] = value
+    check_config(config)
     return config
 
 

@@ -33,9 +33,11 @@ that already holds a run is refused.
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
-import os
 import shutil
+import sys
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -46,8 +48,10 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.logger import HumanOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
+from torch.utils.tensorboard import SummaryWriter
 
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
@@ -60,17 +64,54 @@ from sb3_toc.presets import (
     make_sac,
     resolve_config,
 )
+from sb3_toc.run_folder import (
+    BUFFER_FILE,
+    CHECKPOINT,
+    CONFIG_FILE,
+    CURIOSITY_FILE,
+    METRICS_FILE,
+    MODEL_FILE,
+    STATE_FILE,
+    SWITCH,
+    RunFolderError,
+    RunLock,
+    copy_checkpoint,
+    count_rows,
+    find_checkpoint,
+    is_complete,
+    load_file,
+    read_json,
+    rewind_metrics,
+    verify_checkpoint,
+    write_checkpoint,
+)
 from sb3_toc.sac import SharedEncoderSAC
 from sb3_toc.wrapper import CuriosityWrapper
 
 #: ``method`` values: plain SAC or one of the curiosity methods.
 TRAIN_METHODS = ("sac", *METHODS)
 PHASES = ("explore", "adapt")
-CONFIG_FILE = "config.json"
-MODEL_FILE = "model.zip"
-BUFFER_FILE = "replay_buffer.pkl"
-CURIOSITY_FILE = "curiosity.pt"
-STATE_FILE = "state.json"
+#: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
+ADAPT_SEED_OFFSET = 10_000
+_MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
+#: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
+_RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, "final", "tb")
+
+
+def check_device(device: str) -> None:
+    """
+    :param device: ``"auto"`` or a PyTorch device (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ...)
+    :raises ValueError: for a name PyTorch does not know, or a CUDA / MPS device on a machine without one
+    """
+    if device == "auto":
+        return
+    try:
+        kind = th.device(device).type
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"unknown device {device!r}: accepted are 'auto', 'cpu', 'cuda', 'cuda:<index>'") from error
+    available = {"cuda": th.cuda.is_available, "mps": th.backends.mps.is_available}
+    if kind in available and not available[kind]():
+        raise ValueError(f"device {device!r} is not available on this machine: use 'auto' or 'cpu'")
 
 
 @dataclass
@@ -106,15 +147,32 @@ class RunSpec:
     env_module: str | None = None
 
     def make_env(self) -> gym.Env:
-        """:return: a new env: ``gym.make(env, **env_kwargs)`` after importing ``env_module``"""
+        """
+        :return: a new env: ``gym.make(env, **env_kwargs)`` after importing ``env_module``
+        :raises ValueError: if the module cannot be imported or the id is not registered
+        """
         if self.env_module:
-            importlib.import_module(self.env_module)
-        return gym.make(self.env, **self.env_kwargs)
+            try:
+                importlib.import_module(self.env_module)
+            except ImportError as error:
+                raise ValueError(
+                    f"env_module {self.env_module!r} cannot be imported ({error}): install it, or give the module "
+                    f"that registers {self.env!r} ('' for none)"
+                ) from error
+        try:
+            return gym.make(self.env, **self.env_kwargs)
+        except gym.error.Error as error:
+            hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
+            raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error
 
     def check(self) -> None:
         """:raises ValueError: for a bad value, naming it and what is accepted"""
         if self.method not in TRAIN_METHODS:
             raise ValueError(f"unknown method {self.method!r}: accepted are {list(TRAIN_METHODS)}")
+        counts = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
+        for name, value in {**counts, "seed": self.seed}.items():
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{name} must be an integer, got {value!r}")
         if not 0 <= self.explore_steps <= self.total_steps or self.total_steps < 1:
             raise ValueError(
                 f"need 0 <= explore_steps <= total_steps and total_steps >= 1, got explore_steps={self.explore_steps}, "
@@ -122,12 +180,34 @@ class RunSpec:
             )
         if self.n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
-        if self.method == "sac" and (self.features is not None or self.forward_weight is not None):
-            raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
+        if not 0 <= self.seed <= _MAX_SEED:
+            raise ValueError(f"seed must be an integer in [0, {_MAX_SEED}], got {self.seed}")
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"env_kwargs must be a dict of gym.make keyword arguments, got {self.env_kwargs!r}")
+        if not isinstance(self.overrides, dict):
+            raise ValueError(f"overrides must be a dict of 'group.key' -> value, got {self.overrides!r}")
+        if self.method == "sac":
+            if self.features is not None or self.forward_weight is not None:
+                raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
+            return
+        module_class = METHODS[self.method]
+        if self.features is not None and self.features not in module_class.feature_types:
+            accepted = list(module_class.feature_types) or "none (the method has no feature choice)"
+            raise ValueError(f"method {self.method!r} takes features {accepted}, got {self.features!r}")
+        if self.forward_weight is not None:
+            if not _takes_forward_weight(module_class):
+                takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
+                raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
+            if not 0.0 <= self.forward_weight <= 1.0:
+                raise ValueError(f"forward_weight must be in [0, 1], got {self.forward_weight}")
+
+
+def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
+    return "forward_weight" in inspect.signature(module_class).parameters
 
 
 def run_config(spec: RunSpec) -> dict[str, Any]:
-    """:return: what ``config.json`` holds: the run's definition and its resolved preset"""
+    """:return: what ``config.json`` holds: the run's definition and its resolved (and checked) preset"""
     spec.check()
     return {**asdict(spec), "resolved": resolve_config(spec.preset, spec.overrides)}
 
@@ -139,10 +219,22 @@ def _curiosity_arguments(spec: RunSpec, config: Config) -> dict[str, Any]:
     return kwargs
 
 
+def _segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
+    """
+    The seed of a training segment: ``seed`` for the exploration, ``seed + 10,000`` for the downstream
+    phase, and for a segment resumed from a checkpoint one derived from both and the checkpoint's step,
+    so that a resumed run is reproducible too (though not the same as the uninterrupted run).
+    """
+    base = seed if phase == "explore" else seed + ADAPT_SEED_OFFSET
+    if num_timesteps is None:
+        return base
+    return int(np.random.SeedSequence([base, num_timesteps]).generate_state(1)[0])
+
+
 class CheckpointCallback(BaseCallback):
     """
-    Save the model, its replay buffer, the curiosity state and the step counter to
-    ``<run_dir>/checkpoint`` every ``save_freq`` env steps and when training ends.
+    Save the model, its replay buffer, the curiosity state, the metrics' state and the step counter
+    to ``<run_dir>/checkpoint`` every ``save_freq`` env steps.
 
     :param run: the run being trained (owns the files)
     :param phase: ``"explore"`` or ``"adapt"``
@@ -164,10 +256,26 @@ class CheckpointCallback(BaseCallback):
         return True
 
 
+def _tensorboard_logger(folder: str, purge_step: int | None, verbose: int) -> Logger:
+    """SB3's TensorBoard logger; with ``purge_step``, TensorBoard drops earlier events of that step and later ones."""
+    board = TensorBoardOutputFormat(folder)
+    if purge_step is not None:
+        board.writer.close()
+        board.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
+    formats: list[KVWriter] = [board]
+    if verbose:
+        formats.append(HumanOutputFormat(sys.stdout))
+    return Logger(folder, formats)
+
+
 class TwoPhaseRun:
     """
     One run of :func:`explore_then_adapt` in a run folder (see the module docstring). Built by
     :func:`explore_then_adapt`; exposed for tests and for the command line.
+
+    Everything is checked when it is built and when :meth:`train` starts (the configuration's values,
+    the device, the env id and module, the curiosity method's arguments, against a probe env), before
+    anything is written.
 
     :param spec: the run's definition
     :param run_dir: the run folder
@@ -190,8 +298,9 @@ class TwoPhaseRun:
         verbose: int = 0,
         metrics_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
-        if checkpoint_freq < 1:
-            raise ValueError(f"checkpoint_freq must be a positive integer, got {checkpoint_freq}")
+        if isinstance(checkpoint_freq, bool) or not isinstance(checkpoint_freq, int) or checkpoint_freq < 1:
+            raise ValueError(f"checkpoint_freq must be a positive integer, got {checkpoint_freq!r}")
+        check_device(device)
         self.spec = spec
         self.config = run_config(spec)
         self.resolved: Config = self.config["resolved"]
@@ -204,7 +313,9 @@ class TwoPhaseRun:
         self.metrics_kwargs = dict(metrics_kwargs or {})
         self.model: SharedEncoderSAC | None = None
         self.curiosity_callback: CuriosityCallback | None = None
+        self.metrics_callback: MetricsCallback | None = None
         self.env: VecEnv | None = None
+        self._spaces: tuple[gym.Space, gym.Space] | None = None
 
     # -- files -------------------------------------------------------------------------------------
 
@@ -218,89 +329,98 @@ class TwoPhaseRun:
         return self.spec.method != "sac"
 
     def checkpoint_state(self) -> dict[str, Any] | None:
-        """:return: the latest checkpoint's phase and step counter, ``None`` if there is none"""
-        state = self.path("checkpoint", STATE_FILE)
-        return json.loads(state.read_text()) if state.exists() else None
-
-    def _save_files(self, folder: Path, phase: str) -> None:
-        """Write model, buffer, curiosity state and counters into ``folder`` (replacing it atomically)."""
-        assert self.model is not None
-        partial = folder.with_name(folder.name + ".partial")
-        shutil.rmtree(partial, ignore_errors=True)
-        partial.mkdir(parents=True)
-        self.model.save(partial / MODEL_FILE)
-        self.model.save_replay_buffer(partial / BUFFER_FILE)
-        if phase == "explore" and self.curiosity_callback is not None:
-            self.curiosity_callback.save(str(partial / CURIOSITY_FILE))
-        (partial / STATE_FILE).write_text(json.dumps({"phase": phase, "num_timesteps": self.model.num_timesteps}))
-        old = folder.with_name(folder.name + ".old")
-        shutil.rmtree(old, ignore_errors=True)
-        if folder.exists():
-            folder.rename(old)
-        partial.rename(folder)
-        shutil.rmtree(old, ignore_errors=True)
-
-    def _link_switch_files(self) -> None:
-        """
-        Make ``switch/`` the checkpoint just written at the end of exploration: hard links to its files
-        (the model, buffer and curiosity state are not serialised twice; the links outlive the checkpoint's
-        later replacement), or copies where the file system has no hard links.
-        """
-        switch = self.path("switch")
-        shutil.rmtree(switch, ignore_errors=True)
-        shutil.copytree(self.path("checkpoint"), switch, copy_function=_link_or_copy)
+        """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
+        state = self.path(CHECKPOINT, STATE_FILE)
+        return read_json(state) if state.exists() else None
 
     def save_checkpoint(self, phase: str) -> None:
-        """Write the latest checkpoint of ``phase``."""
-        self._save_files(self.path("checkpoint"), phase)
+        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.run_folder`)."""
+        model, metrics = self.model, self.metrics_callback
+        assert model is not None
+
+        def write_files(folder: Path) -> None:
+            model.save(folder / MODEL_FILE)
+            model.save_replay_buffer(folder / BUFFER_FILE)
+            if phase == "explore" and self.curiosity_callback is not None:
+                self.curiosity_callback.save(str(folder / CURIOSITY_FILE))
+            if metrics is not None and metrics.heatmaps is not None:
+                metrics.save_heatmaps(folder / self._heatmap_file(phase))
+
+        state = {
+            "phase": phase,
+            "num_timesteps": model.num_timesteps,
+            "metrics_rows": count_rows(self.path(METRICS_FILE)),
+        }
+        write_checkpoint(self.path(CHECKPOINT), write_files, state)
+
+    @staticmethod
+    def _heatmap_file(phase: str) -> str:
+        return f"heatmaps_{phase}.npz"
 
     # -- building ----------------------------------------------------------------------------------
 
-    def _make_env(self, phase: str, curiosity: CuriosityModule | None) -> VecEnv:
+    def validate(self) -> None:
+        """
+        Check what can only be checked against the env: build a probe env (importing ``env_module``) and,
+        for a curiosity method, the curiosity module (then dropped). Called by :meth:`train` before it
+        writes anything.
+
+        :raises ValueError: for an env that cannot be made or curiosity arguments the method refuses
+        """
+        probe = self.env_fn()
+        try:
+            self._spaces = (probe.observation_space, probe.action_space)
+        finally:
+            probe.close()
+        if self.uses_curiosity:
+            with th.random.fork_rng(devices=[]):
+                self._make_curiosity()
+
+    def _make_env(self, phase: str, curiosity: CuriosityModule | None, seed: int) -> VecEnv:
         wrapper = CuriosityWrapper if phase == "explore" and curiosity is not None else None
-        seed = self.spec.seed if phase == "explore" else self.spec.seed + 10_000
-        return make_vec_env(
+        env = make_vec_env(
             self.env_fn,
             n_envs=self.spec.n_envs,
             seed=seed,
             wrapper_class=wrapper,
             wrapper_kwargs={"curiosity": curiosity} if wrapper is not None else None,
         )
+        # A NaN or inf observation, action or reward stops training where it appears.
+        return VecCheckNan(env, raise_exception=True)
 
     def _make_curiosity(self) -> CuriosityModule:
-        probe = self.env_fn()
+        if self._spaces is None:
+            self.validate()
+        assert self._spaces is not None
         try:
             return make_curiosity(
                 self.spec.method,
-                probe.observation_space,
-                probe.action_space,
+                *self._spaces,
                 features=self.spec.features,
                 **_curiosity_arguments(self.spec, self.resolved),
             )
-        finally:
-            probe.close()
+        except TypeError as error:
+            raise ValueError(f"method {self.spec.method!r} refused its arguments: {error}") from error
 
-    def _attach_logger(self) -> None:
+    def _attach_logger(self, purge_step: int | None) -> None:
         assert self.model is not None
-        self.model.set_logger(configure(str(self.path("tb")), ["tensorboard"] + (["stdout"] if self.verbose else [])))
+        self.model.set_logger(_tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
 
-    def _metrics(self, phase: str) -> MetricsCallback:
-        return MetricsCallback(
-            prefix=phase,
-            csv_path=str(self.path("metrics.csv")),
-            heatmap_path=str(self.path(f"heatmaps_{phase}.npz")),
-            **self.metrics_kwargs,
+    def _load_model(self, source: Path, state: Mapping[str, Any]) -> SharedEncoderSAC:
+        """Load the model and replay buffer of a checkpoint (or the switch) into the current envs."""
+        remedy = f"the checkpoint {source} is damaged; remove it to resume from the stage before"
+        model = load_file(
+            source / MODEL_FILE,
+            lambda path: SharedEncoderSAC.load(path, env=self.env, device=self.device),
+            remedy,
         )
-
-    def _learn(self, phase: str, until: int, callbacks: list[BaseCallback]) -> None:
-        assert self.model is not None
-        steps = until - self.model.num_timesteps
-        callbacks = [*callbacks, self._metrics(phase), CheckpointCallback(self, phase, self.checkpoint_freq)]
-        if steps > 0:
-            self.model.learn(
-                steps, callback=CallbackList(callbacks), reset_num_timesteps=False, progress_bar=self.progress_bar
+        if model.num_timesteps != state["num_timesteps"]:
+            raise RunFolderError(
+                f"{source / MODEL_FILE} is at step {model.num_timesteps} but {source / STATE_FILE} says "
+                f"{state['num_timesteps']}: {remedy}"
             )
-        self.save_checkpoint(phase)
+        load_file(source / BUFFER_FILE, model.load_replay_buffer, remedy)
+        return model
 
     def _log_config(self) -> None:
         assert self.model is not None
@@ -312,42 +432,79 @@ class TwoPhaseRun:
         self.model.logger.record("config", table, exclude=("stdout", "log", "json", "csv"))
         self.model.logger.dump(self.model.num_timesteps)
 
+    def _learn(self, phase: str, until: int, callbacks: list[BaseCallback]) -> None:
+        """Train to ``until`` steps and write the phase's last checkpoint."""
+        assert self.model is not None
+        self.metrics_callback = MetricsCallback(
+            prefix=phase,
+            csv_path=str(self.path(METRICS_FILE)),
+            heatmap_path=str(self.path(self._heatmap_file(phase))),
+            **self.metrics_kwargs,
+        )
+        everything = CallbackList(
+            [*callbacks, self.metrics_callback, CheckpointCallback(self, phase, self.checkpoint_freq)]
+        )
+        steps = until - self.model.num_timesteps
+        if steps > 0:
+            self.model.learn(steps, callback=everything, reset_num_timesteps=False, progress_bar=self.progress_bar)
+        else:
+            # Nothing to train: bind the callbacks anyway, so that the state they restore (the reward ledger,
+            # the heat maps) is what the checkpoint saves.
+            everything.init_callback(self.model)
+        self.save_checkpoint(phase)
+
     # -- phases ------------------------------------------------------------------------------------
 
-    def explore(self, resume_from: Path | None = None) -> None:
-        """Train the exploration phase up to ``explore_steps`` and save the switch files."""
+    def explore(self, resume_from: Path | None = None, state: Mapping[str, Any] | None = None) -> None:
+        """
+        Train the exploration phase up to ``explore_steps`` and save the switch files.
+
+        :param resume_from: a checkpoint of this phase to go on from (``None``: start)
+        :param state: its verified ``state.json``
+        """
+        at = None if resume_from is None else int(state["num_timesteps"])  # type: ignore[index]
+        seed = _segment_seed(self.spec.seed, "explore", at)
+        set_random_seed(seed)  # the curiosity module's initial weights come from the run's seed
         curiosity = self._make_curiosity() if self.uses_curiosity else None
-        self.env = self._make_env("explore", curiosity)
+        self.env = self._make_env("explore", curiosity, seed)
         if resume_from is None:
-            self.model = make_sac(self.env, self.resolved, seed=self.spec.seed, device=self.device)
+            self.model = make_sac(self.env, self.resolved, seed=seed, device=self.device)
         else:
-            self.model = SharedEncoderSAC.load(resume_from / MODEL_FILE, env=self.env, device=self.device)
-            self.model.load_replay_buffer(resume_from / BUFFER_FILE)
-        self._attach_logger()
+            self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
+            self.model.set_random_seed(seed)
+        self._attach_logger(purge_step=0 if at is None else at + 1)
         if resume_from is None:
             self._log_config()
         callbacks: list[BaseCallback] = []
         if curiosity is not None:
             self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
             if resume_from is not None:
-                self.curiosity_callback.load(str(resume_from / CURIOSITY_FILE))
+                remedy = f"the checkpoint {resume_from} is damaged; remove it to resume from the start"
+                load_file(resume_from / CURIOSITY_FILE, lambda path: self.curiosity_callback.load(str(path)), remedy)
             callbacks.append(self.curiosity_callback)
         self._learn("explore", self.spec.explore_steps, callbacks)
-        self._link_switch_files()
+        copy_checkpoint(self.path(CHECKPOINT), self.path(SWITCH))
         self.env.close()
 
-    def adapt(self, resume_from: Path | None = None) -> SharedEncoderSAC:
+    def adapt(self, resume_from: Path | None = None, state: Mapping[str, Any] | None = None) -> SharedEncoderSAC:
         """
         Reload the switch files (or, resuming, the latest downstream checkpoint), relabel the buffer
         with the task reward, switch the entropy coefficient and learning rate, train to ``total_steps``.
+
+        :param resume_from: a downstream checkpoint to go on from (``None``: start from the switch files)
+        :param state: its verified ``state.json``
         """
-        self.env = self._make_env("adapt", None)
-        source = resume_from or self.path("switch")
-        self.model = SharedEncoderSAC.load(source / MODEL_FILE, env=self.env, device=self.device)
-        self.model.load_replay_buffer(source / BUFFER_FILE)
-        self._attach_logger()
+        source = resume_from or self.path(SWITCH)
+        if state is None:
+            state = verify_checkpoint(source, self.uses_curiosity)
+        at = None if resume_from is None else int(state["num_timesteps"])
+        seed = _segment_seed(self.spec.seed, "adapt", at)
+        self.env = self._make_env("adapt", None, seed)
+        self.model = self._load_model(source, state)
+        self.model.set_random_seed(seed)
+        self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
         if resume_from is None:
-            relabel_with_task_reward(self.model, self.path("switch", CURIOSITY_FILE))
+            relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
         self._learn("adapt", self.spec.total_steps, [])
         self.path("final").mkdir(exist_ok=True)
@@ -357,50 +514,111 @@ class TwoPhaseRun:
 
     def train(self, resume: bool = False) -> SharedEncoderSAC:
         """
-        Run both phases, or with ``resume`` go on from the latest checkpoint.
+        Run both phases, or with ``resume`` go on from the latest checkpoint. Everything is validated
+        before anything is written; the run folder is locked while training (one process per run).
+
+        Resuming loses the steps since the latest checkpoint: they are trained again, and the rows they
+        had written to ``metrics.csv`` (and their TensorBoard events) are dropped, so that the metrics stay
+        one timeline.
 
         :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
-        :raises ValueError: if resuming a run folder whose configuration differs from this run's
+        :raises FileNotFoundError: if ``resume`` and the run folder holds no run
+        :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
+            run's, or (:class:`~sb3_toc.run_folder.RunFolderError`) a damaged file in the run folder
         """
         apply_torch_settings(self.resolved)
+        self.validate()
         config_file = self.path(CONFIG_FILE)
-        if not resume:
-            if config_file.exists():
-                raise FileExistsError(
-                    f"{self.run_dir} already holds a run: pass resume=True (--resume) to continue it, or choose "
-                    f"another run folder"
-                )
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            config_file.write_text(json.dumps(self.config, indent=2, sort_keys=True))
+        if resume and not config_file.exists():
+            raise FileNotFoundError(f"nothing to resume: {config_file} does not exist")
+        self._refuse_fresh_start(resume)
+        with RunLock(self.run_dir):
+            if resume:
+                return self._resume()
+            self._refuse_fresh_start(resume)
+            temporary = config_file.with_name(CONFIG_FILE + ".partial")
+            temporary.write_text(json.dumps(self.config, indent=2, sort_keys=True))
+            temporary.replace(config_file)
             self.explore()
             return self.adapt()
-        if not config_file.exists():
-            raise FileNotFoundError(f"nothing to resume: {config_file} does not exist")
-        saved = json.loads(config_file.read_text())
+
+    def _refuse_fresh_start(self, resume: bool) -> None:
+        if resume:
+            return
+        if self.path(CONFIG_FILE).exists():
+            raise FileExistsError(
+                f"{self.run_dir} already holds a run: pass resume=True (--resume) to continue it, or choose "
+                f"another run folder"
+            )
+        leftovers = [name for name in _RUN_FILES if self.path(name).exists()]
+        if leftovers:
+            raise FileExistsError(
+                f"{self.run_dir} holds the files of a run ({leftovers}) but no {CONFIG_FILE}: choose another run "
+                f"folder or empty this one"
+            )
+
+    def _resume(self) -> SharedEncoderSAC:
+        saved = read_json(self.path(CONFIG_FILE))
         if saved != json.loads(json.dumps(self.config)):
+            saved = saved if isinstance(saved, dict) else {}
             differing = sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
             raise ValueError(
                 f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
-                f"the arguments in {config_file}"
+                f"the arguments in {self.path(CONFIG_FILE)}"
             )
-        state = self.checkpoint_state()
-        if self.path("final", MODEL_FILE).exists():
-            self.model = SharedEncoderSAC.load(self.path("final", MODEL_FILE), device=self.device)
+        final = self.path("final", MODEL_FILE)
+        if final.exists():
+            self.model = load_file(
+                final, lambda path: SharedEncoderSAC.load(path, device=self.device), "the run's final model is damaged"
+            )
             return self.model
-        if state is None:
+        checkpoint = find_checkpoint(self.run_dir)
+        if checkpoint is None and is_complete(self.path(SWITCH)):
+            checkpoint = self.path(SWITCH)
+            warnings.warn(
+                f"{self.run_dir} has no checkpoint: resuming the downstream phase from {SWITCH}/", stacklevel=3
+            )
+        if checkpoint is None:
+            self._rewind(None)
             self.explore()
             return self.adapt()
-        if state["phase"] == "explore":
-            self.explore(resume_from=self.path("checkpoint"))
-            return self.adapt()
-        return self.adapt(resume_from=self.path("checkpoint"))
+        state = verify_checkpoint(checkpoint, self.uses_curiosity)
+        self._rewind(checkpoint, state)
+        if state["phase"] == "adapt":
+            return self.adapt(resume_from=checkpoint, state=state)
+        if state["num_timesteps"] < self.spec.explore_steps:
+            self.explore(resume_from=checkpoint, state=state)
+        elif checkpoint != self.path(SWITCH):
+            self._ensure_switch(checkpoint, state)
+        return self.adapt()
 
+    def _ensure_switch(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
+        """The exploration ended at ``checkpoint``: make ``switch/`` its copy unless it already is."""
+        switch = self.path(SWITCH)
+        if is_complete(switch):
+            saved = read_json(switch / STATE_FILE)
+            if saved == dict(state):
+                return
+        copy_checkpoint(checkpoint, switch)
 
-def _link_or_copy(source: str, destination: str) -> None:
-    try:
-        os.link(source, destination)
-    except OSError:
-        shutil.copy2(source, destination)
+    def _rewind(self, checkpoint: Path | None, state: Mapping[str, Any] | None = None) -> None:
+        """Cut the metrics back to ``checkpoint`` (``None``: to the start) and restore its heat maps."""
+        rows = 0 if state is None else int(state["metrics_rows"])
+        dropped = rewind_metrics(self.path(METRICS_FILE), rows)
+        where = "the start" if checkpoint is None else f"step {state['num_timesteps']}"  # type: ignore[index]
+        if dropped:
+            warnings.warn(
+                f"resuming {self.run_dir} from {where}: dropped {dropped} rows of {METRICS_FILE} written after it",
+                stacklevel=3,
+            )
+        later = PHASES if state is None else PHASES[PHASES.index(state["phase"]) :]
+        for phase in later:
+            heatmaps = self.path(self._heatmap_file(phase))
+            saved = None if checkpoint is None else checkpoint / self._heatmap_file(phase)
+            if saved is not None and saved.exists():
+                shutil.copyfile(saved, heatmaps)
+            elif heatmaps.exists():
+                heatmaps.unlink()
 
 
 def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> None:
@@ -413,9 +631,18 @@ def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> N
     """
     if not curiosity_file.exists():
         return
-    ledger = load_reward_ledger(str(curiosity_file))
-    if ledger is not None:
-        ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]
+    ledger = load_file(
+        curiosity_file, lambda path: load_reward_ledger(str(path)), "the switch files are damaged: start the run again"
+    )
+    if ledger is None:
+        stored = model.replay_buffer.size() * model.replay_buffer.n_envs  # type: ignore[union-attr]
+        if stored:
+            raise RunFolderError(
+                f"{curiosity_file} holds no reward ledger, but the replay buffer holds {stored} transitions whose "
+                f"task rewards it should give: the switch files are inconsistent; start the run again"
+            )
+        return
+    ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]
 
 
 def set_adapt_hyperparameters(model: SharedEncoderSAC, ent_coef: float | str, learning_rate: float) -> None:
@@ -546,7 +773,7 @@ def load_run_spec(run_dir: str | Path) -> RunSpec:
     config_file = Path(run_dir) / CONFIG_FILE
     if not config_file.exists():
         raise FileNotFoundError(f"{config_file} does not exist: is {run_dir} a run folder of sb3-toc train?")
-    saved = json.loads(config_file.read_text())
+    saved = read_json(config_file)
     return RunSpec(**{key: value for key, value in saved.items() if key != "resolved"})
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -107,6 +109,9 @@ class CuriosityWrapper(gym.Wrapper):
         :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
         :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
         """
+        for name, value in (("extrinsic_coef", extrinsic_coef), ("intrinsic_coef", intrinsic_coef)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
         if reward_mode == "intrinsic":
             extrinsic_coef, intrinsic_coef = 0.0, 1.0
         elif reward_mode == "extrinsic":
@@ -122,8 +127,14 @@ class CuriosityWrapper(gym.Wrapper):
         :param action: the action
         :return: the env's step, with the reward weighted by ``extrinsic_coef`` and the info
             extended by the extrinsic reward and both weights
+        :raises FloatingPointError: if the env's reward is NaN or infinite
         """
         observation, reward, terminated, truncated, info = self.env.step(action)
+        if not math.isfinite(float(reward)):
+            raise FloatingPointError(
+                f"the env returned a non-finite reward {reward!r}, which would reach the replay buffer (in every "
+                f"reward mode: 0 * nan is nan): fix the env's reward"
+            )
         info = {
             **info,
             EXTRINSIC_REWARD_KEY: float(reward),

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import sb3_toc.training as training
-from sb3_toc import SharedEncoderSAC
-from sb3_toc.envs import PointEnv
+from sb3_toc import SharedEncoderSAC, load_reward_ledger
+from sb3_toc.envs import PointEnv, TouchImageEnv
+from sb3_toc.metrics import CSV_COLUMNS
+from sb3_toc.run_folder import RunFolderError, RunLock
 from sb3_toc.training import RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
@@ -81,7 +86,9 @@ def test_two_phases_reload_the_switch_model_and_relabel_the_buffer(tmp_path, mon
     assert model.ent_coef == 0.01 and model.ent_coef_optimizer is None
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)
     assert (run.path("final", "model.zip")).exists()
-    assert json.loads(run.path("checkpoint", "state.json").read_text()) == {"phase": "adapt", "num_timesteps": 160}
+    state = json.loads(run.path("checkpoint", "state.json").read_text())
+    assert (state["phase"], state["num_timesteps"], state["metrics_rows"]) == ("adapt", 160, 6)
+    assert set(state["files"]) == {"model.zip", "replay_buffer.pkl", "heatmaps_adapt.npz"}
 
 
 def test_sac_method_trains_both_phases_on_the_task_reward(tmp_path) -> None:
@@ -115,7 +122,7 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path, monkeypatch, kill_a
             TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
     run = TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10)
     state = run.checkpoint_state()
-    assert state == {"phase": phase, "num_timesteps": kill_at}
+    assert (state["phase"], state["num_timesteps"]) == (phase, kill_at)
     loaded = []
     load = SharedEncoderSAC.load.__func__
 
@@ -198,3 +205,230 @@ def test_set_adapt_hyperparameters_rejects_bad_values(tmp_path) -> None:
         set_adapt_hyperparameters(model, 0.1, 0.0)
     set_adapt_hyperparameters(model, "auto", 1e-3)
     assert model.ent_coef_optimizer is not None and model.lr_schedule(0.5) == pytest.approx(1e-3)
+
+
+# -- trustworthy runs: kills, resume, seeds, NaN, validation, locking -----------------------------------------------
+
+TOUCH_OVERRIDES = {**TINY_OVERRIDES, "sac.learning_starts": 20, "callback.learning_starts": 20}
+
+
+def touch_run(run_dir, method: str = "toc", checkpoint_freq: int = 1_000, env_fn=None) -> TwoPhaseRun:
+    """A run on TouchImageEnv, whose task reward (the square's x position) is rarely 0."""
+    spec = RunSpec(env="TouchImageEnv", method=method, explore_steps=60, total_steps=100, overrides=TOUCH_OVERRIDES)
+    return TwoPhaseRun(spec, run_dir, env_fn=env_fn or TouchImageEnv, checkpoint_freq=checkpoint_freq)
+
+
+def kill_at_step(monkeypatch, step: int) -> None:
+    """Raise Killed once training reaches ``step``, after the step's metrics rows are written."""
+    on_step = training.CheckpointCallback._on_step
+
+    def killing(self):
+        result = on_step(self)
+        if self.num_timesteps >= step:
+            raise Killed(f"killed at {self.num_timesteps}")
+        return result
+
+    monkeypatch.setattr(training.CheckpointCallback, "_on_step", killing)
+
+
+def kill_at_switch(monkeypatch) -> None:
+    def killed(self, *args, **kwargs):
+        raise Killed("killed right after the switch files were written")
+
+    monkeypatch.setattr(TwoPhaseRun, "adapt", killed)
+
+
+@pytest.mark.parametrize("kill", ["at_switch", "in_adapt_before_its_first_checkpoint"])
+def test_resume_after_the_switch_trains_on_the_task_reward_as_an_uninterrupted_run(tmp_path, monkeypatch, kill) -> None:
+    reference = touch_run(tmp_path / "reference")
+    reference_model = reference.train()
+    with monkeypatch.context() as patch:
+        kill_at_switch(patch) if kill == "at_switch" else kill_at_step(patch, 80)
+        with pytest.raises(Killed):
+            touch_run(tmp_path / "killed").train()
+    run = touch_run(tmp_path / "killed")
+    assert run.checkpoint_state()["phase"] == "explore"
+    model = run.train(resume=True)
+    ledger = load_reward_ledger(str(run.path("switch", "curiosity.pt")))
+    # The exploration's transitions carry their task rewards (rarely 0 here), not the intrinsic ones.
+    task_rewards = ledger.extrinsic[:60, 0]
+    assert np.count_nonzero(task_rewards) > 50
+    np.testing.assert_array_equal(model.replay_buffer.rewards[:60, 0], task_rewards)
+    assert not np.allclose(ledger.intrinsic[:60, 0], task_rewards)
+    # And the resumed run is the uninterrupted one: same rows, same rewards, same weights.
+    assert run.path("metrics.csv").read_bytes() == reference.path("metrics.csv").read_bytes()
+    np.testing.assert_array_equal(model.replay_buffer.rewards[:100], reference_model.replay_buffer.rewards[:100])
+    for name, value in state_of(reference_model).items():
+        assert th.equal(state_of(model)[name], value), name
+
+
+def test_same_seed_curiosity_runs_are_identical(tmp_path) -> None:
+    first = TwoPhaseRun(tiny_spec(explore=80, total=100), tmp_path / "a").train()
+    th.manual_seed(12345)  # whatever the global state before the run, the run is the same
+    np.random.seed(54321)
+    second = TwoPhaseRun(tiny_spec(explore=80, total=100), tmp_path / "b").train()
+    assert (tmp_path / "a" / "metrics.csv").read_bytes() == (tmp_path / "b" / "metrics.csv").read_bytes()
+    for name, value in state_of(first).items():
+        assert th.equal(state_of(second)[name], value), name
+    curiosity = [th.load(tmp_path / run / "switch" / "curiosity.pt", weights_only=True) for run in ("a", "b")]
+    for name, value in curiosity[0]["curiosity"].items():
+        assert th.equal(curiosity[1]["curiosity"][name], value), name
+
+
+class NanRewardAt(gym.Wrapper):
+    def __init__(self, env: gym.Env, step: int, value: float) -> None:
+        super().__init__(env)
+        self.at, self.value, self.count = step, value, 0
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.count += 1
+        return observation, self.value if self.count == self.at else reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize(("method", "error"), [("toc", FloatingPointError), ("sac", ValueError)])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_non_finite_task_reward_stops_training(tmp_path, method, error, value) -> None:
+    run = touch_run(tmp_path / "run", method=method, env_fn=lambda: NanRewardAt(TouchImageEnv(), 25, value))
+    with pytest.raises(error, match=r"inf|nan"):
+        run.train()
+    buffer = run.model.replay_buffer
+    assert np.isfinite(buffer.rewards[: buffer.pos]).all()
+
+
+def metrics_rows(path) -> list[list[str]]:
+    with open(path, newline="") as file:
+        return list(csv.reader(file))[1:]
+
+
+def assert_one_timeline(rows: list[list[str]]) -> None:
+    assert all(len(row) == len(CSV_COLUMNS) for row in rows), [row for row in rows if len(row) != len(CSV_COLUMNS)]
+    assert [row[0] for row in rows] == sorted((row[0] for row in rows), key=["explore", "adapt"].index)
+    for phase in ("explore", "adapt"):
+        steps = [int(row[1]) for row in rows if row[0] == phase]
+        assert steps == sorted(set(steps)), steps  # strictly increasing: no step counted twice
+        assert [int(row[2]) for row in rows if row[0] == phase] == list(range(len(steps)))
+
+
+def scalar_events(run_dir, tag: str) -> list[tuple[int, float]]:
+    accumulator = EventAccumulator(str(run_dir / "tb"), size_guidance={"scalars": 0})
+    accumulator.Reload()
+    return [(event.step, event.value) for event in accumulator.Scalars(tag)]
+
+
+@pytest.mark.parametrize("truncated_row", [False, True])
+def test_resume_after_a_kill_keeps_metrics_one_timeline(tmp_path, monkeypatch, truncated_row) -> None:
+    spec = tiny_spec(explore=150, total=160)
+    spec.env_kwargs = {"max_episode_steps": 10}  # SB3 dumps the logs every 4 episodes
+    run_dir = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        kill_at_step(patch, 125)  # checkpoints at 50 and 100
+        with pytest.raises(Killed):
+            TwoPhaseRun(spec, run_dir, checkpoint_freq=50).train()
+    before = metrics_rows(run_dir / "metrics.csv")
+    kept = [row for row in before if int(row[1]) <= 100]
+    assert len(kept) < len(before)  # the killed run wrote rows after its last checkpoint
+    assert any(step > 100 for step, _ in scalar_events(run_dir, "explore/episodes"))  # and TensorBoard events
+    if truncated_row:
+        with (run_dir / "metrics.csv").open("a") as file:
+            file.write("explore,124,13,0")  # a kill in the middle of writing a row
+    with pytest.warns(UserWarning, match="dropped"):
+        TwoPhaseRun(spec, run_dir, checkpoint_freq=50).train(resume=True)
+    rows = metrics_rows(run_dir / "metrics.csv")
+    assert_one_timeline(rows)
+    assert rows[: len(kept)] == kept
+    # TensorBoard dropped the killed segment's events: each logged episode count is the final timeline's.
+    events = scalar_events(run_dir, "explore/episodes")
+    assert [step for step, _ in events] == sorted({step for step, _ in events})
+    for step, episodes in events:
+        assert episodes == sum(row[0] == "explore" and int(row[1]) <= step for row in rows), (step, episodes)
+
+
+def test_a_checkpoint_lost_between_its_renames_is_recovered(tmp_path, monkeypatch) -> None:
+    with monkeypatch.context() as patch:
+        kill_after_checkpoint_at(patch, 50)
+        with pytest.raises(Killed):
+            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
+    run_dir = tmp_path / "run"
+    (run_dir / "checkpoint").rename(run_dir / "checkpoint.old")  # the kill fell between the two renames
+    run = TwoPhaseRun(tiny_spec(), run_dir, checkpoint_freq=10)
+    loads = []
+    load = training.TwoPhaseRun._load_model
+
+    def spy(self, source, state):
+        loads.append((source.name, state["num_timesteps"]))
+        return load(self, source, state)
+
+    monkeypatch.setattr(training.TwoPhaseRun, "_load_model", spy)
+    assert run.train(resume=True).num_timesteps == 160
+    assert loads[0] == ("checkpoint", 50)
+
+
+def truncate(path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def set_phase_adapt(path) -> None:
+    state = json.loads(path.read_text())
+    path.write_text(json.dumps({**state, "phase": "adapt"}))
+
+
+@pytest.mark.parametrize(
+    ("damage", "match"),
+    [
+        (lambda run: truncate(run / "checkpoint" / "model.zip"), r"model\.zip has \d+ bytes where"),
+        (lambda run: truncate(run / "checkpoint" / "replay_buffer.pkl"), r"replay_buffer\.pkl has"),
+        (lambda run: (run / "checkpoint" / "curiosity.pt").write_bytes(b"junk"), r"curiosity\.pt has 4 bytes"),
+        (lambda run: (run / "checkpoint" / "state.json").write_text("{"), r"state\.json is unreadable"),
+        (lambda run: (run / "config.json").write_text('{"env": '), r"config\.json is unreadable"),
+        (lambda run: set_phase_adapt(run / "checkpoint" / "state.json"), "says phase 'adapt'"),
+        (lambda run: (run / "metrics.csv").write_text("phase,timestep\n"), r"metrics\.csv holds 0 complete rows"),
+    ],
+)
+def test_damaged_run_files_are_refused_with_their_name(tmp_path, monkeypatch, damage, match) -> None:
+    with monkeypatch.context() as patch:
+        kill_after_checkpoint_at(patch, 50)
+        with pytest.raises(Killed):
+            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train()
+    damage(tmp_path / "run")
+    with pytest.raises(RunFolderError, match=match):
+        TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train(resume=True)
+
+
+def test_one_process_per_run_folder(tmp_path) -> None:
+    with RunLock(tmp_path / "run"), pytest.raises(RunFolderError, match="another process"):
+        TwoPhaseRun(tiny_spec("sac", explore=20, total=40), tmp_path / "run").train()
+    assert not (tmp_path / "run" / "config.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"seed": -1}, r"seed must be an integer in \[0"),
+        ({"forward_weight": 2.0}, r"forward_weight must be in \[0, 1\]"),
+        ({"method": "icm", "features": "learned"}, "takes features \\['idf', 'random'\\]"),
+        ({"method": "icm", "forward_weight": 0.5}, "takes no forward_weight"),
+        ({"method": "toc-pure", "forward_weight": 0.5}, "takes no forward_weight"),
+        ({"overrides": {"adapt.ent_coef": -1}}, "adapt.ent_coef=-1"),
+        ({"overrides": {"sac.gamma": 2}}, r"sac\.gamma=2: accepted is a number in \[0, 1\]"),
+        ({"env": "MiniTouch/Missing-v0"}, "cannot make env 'MiniTouch/Missing-v0'"),
+        ({"env_module": "no_such_module"}, "env_module 'no_such_module' cannot be imported"),
+    ],
+)
+def test_bad_runs_are_refused_before_anything_is_written(tmp_path, kwargs, match) -> None:
+    spec = {"env": "MiniTouch/Pushing-v0", "explore_steps": 10, "total_steps": 20, "env_module": "minitouch_envs"}
+    with pytest.raises(ValueError, match=match):
+        TwoPhaseRun(RunSpec(**{**spec, **kwargs}), tmp_path / "run").train()
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("device", "match"),
+    [("bogus", "unknown device 'bogus'"), ("cuda", "not available"), ("cuda:0", "not available")],
+)
+def test_bad_devices_are_refused(tmp_path, device, match) -> None:
+    if device.startswith("cuda") and th.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(ValueError, match=match):
+        TwoPhaseRun(tiny_spec(), tmp_path / "run", device=device)

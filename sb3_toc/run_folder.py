@@ -1,0 +1,274 @@
+"""
+The files of a run folder (see :mod:`sb3_toc.training`) and what keeps them trustworthy.
+
+- **Checkpoints** are written into ``<name>.partial/``, with ``state.json`` written last as the mark
+  of a complete folder (the size of every file in it, the phase, the step counter and the number of
+  ``metrics.csv`` rows at that step), then renamed over ``<name>/``. A run killed at any moment
+  leaves one complete checkpoint: :func:`find_checkpoint` takes ``checkpoint/``, or where a kill fell
+  between the two renames, the complete ``checkpoint.partial/`` or ``checkpoint.old/``.
+- :func:`verify_checkpoint` checks a checkpoint's files against its ``state.json`` before anything
+  is loaded; every file that cannot be read raises :class:`RunFolderError`, one line naming the file
+  and what to do.
+- :func:`rewind_metrics` cuts ``metrics.csv`` back to the rows of the checkpoint a run resumes from,
+  so that the steps after it, which the resumed run trains again, are not counted twice (and a row
+  cut short by a kill is dropped).
+- :class:`RunLock` holds an exclusive lock on ``<run_dir>/.lock`` while a process trains the run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None  # type: ignore[assignment]
+
+CONFIG_FILE = "config.json"
+MODEL_FILE = "model.zip"
+BUFFER_FILE = "replay_buffer.pkl"
+CURIOSITY_FILE = "curiosity.pt"
+STATE_FILE = "state.json"
+METRICS_FILE = "metrics.csv"
+LOCK_FILE = ".lock"
+CHECKPOINT = "checkpoint"
+SWITCH = "switch"
+PARTIAL_SUFFIX = ".partial"
+OLD_SUFFIX = ".old"
+
+T = TypeVar("T")
+
+
+class RunFolderError(ValueError):
+    """A file of a run folder is missing, damaged or inconsistent (the message names it and what to do)."""
+
+
+class RunLock:
+    """
+    An exclusive, non-blocking lock on ``<run_dir>/.lock`` (``fcntl.flock``; released when the process
+    ends, however it ends). Used as a context manager.
+
+    :param run_dir: the run folder (created if needed)
+    :raises RunFolderError: on entering, if another process holds the lock
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / LOCK_FILE
+        self._file: Any = None
+
+    def __enter__(self) -> RunLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("a")
+        if fcntl is not None:
+            try:
+                fcntl.flock(self._file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                self._file.close()
+                self._file = None
+                raise RunFolderError(
+                    f"{self.path.parent} is being trained by another process (it holds {self.path}): wait for it to "
+                    f"end, or stop it, before starting or resuming this run"
+                ) from None
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self._file is not None:
+            self._file.close()  # closing releases the flock
+            self._file = None
+
+
+def read_json(path: Path) -> Any:
+    """
+    :param path: a JSON file of a run folder
+    :return: its content
+    :raises RunFolderError: if it cannot be read or parsed
+    """
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise RunFolderError(f"{path} is unreadable ({error}): restore it or remove the run folder") from error
+
+
+def load_file(path: Path, loader: Callable[[Path], T], remedy: str) -> T:
+    """
+    Load a file of a run folder, turning any failure into one clear error.
+
+    :param path: the file
+    :param loader: reads it
+    :param remedy: what the user can do, for the error message
+    :return: what ``loader`` returned
+    :raises RunFolderError: naming the file, the failure and the remedy
+    """
+    try:
+        return loader(path)
+    except Exception as error:
+        raise RunFolderError(f"{path} could not be loaded ({type(error).__name__}: {error}): {remedy}") from error
+
+
+def write_checkpoint(folder: Path, write_files: Callable[[Path], None], state: dict[str, Any]) -> None:
+    """
+    Write a checkpoint folder atomically: ``write_files(partial)`` fills ``<folder>.partial``, then
+    ``state.json`` (``state`` plus the size of every file) marks it complete and it is renamed over ``folder``.
+
+    :param folder: the checkpoint folder (e.g. ``<run_dir>/checkpoint``)
+    :param write_files: writes the checkpoint's files into the folder it is given
+    :param state: what ``state.json`` records besides the file sizes
+    """
+    partial = folder.with_name(folder.name + PARTIAL_SUFFIX)
+    old = folder.with_name(folder.name + OLD_SUFFIX)
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    write_files(partial)
+    sizes = {path.name: path.stat().st_size for path in sorted(partial.iterdir())}
+    _write_state(partial, {**state, "files": sizes})
+    shutil.rmtree(old, ignore_errors=True)
+    if folder.exists():
+        folder.rename(old)
+    partial.rename(folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def copy_checkpoint(source: Path, destination: Path) -> None:
+    """
+    Make ``destination`` a complete copy of the checkpoint ``source`` (hard links where the file system
+    has them, so that nothing is serialised twice and the copy outlives the source's later replacement),
+    atomically: ``state.json`` last, then a rename.
+
+    :param source: a complete checkpoint folder
+    :param destination: the folder to create or replace
+    """
+
+    def link_files(partial: Path) -> None:
+        for path in source.iterdir():
+            if path.name != STATE_FILE:
+                _link_or_copy(path, partial / path.name)
+
+    state = read_json(source / STATE_FILE)
+    write_checkpoint(destination, link_files, {key: value for key, value in state.items() if key != "files"})
+
+
+def is_complete(folder: Path) -> bool:
+    """:return: whether ``folder`` holds a checkpoint whose ``state.json`` was written (the last file written)"""
+    return (folder / STATE_FILE).is_file()
+
+
+def find_checkpoint(run_dir: Path) -> Path | None:
+    """
+    The latest complete checkpoint of a run folder: ``checkpoint/``, else (a kill between the renames of
+    :func:`write_checkpoint`) the complete ``checkpoint.partial/`` (newer) or ``checkpoint.old/``, which is
+    then renamed to ``checkpoint/``.
+
+    :param run_dir: the run folder
+    :return: the checkpoint folder, ``None`` if there is none
+    :raises RunFolderError: if ``checkpoint/`` exists without its ``state.json``
+    """
+    folder = run_dir / CHECKPOINT
+    if folder.exists():
+        if not is_complete(folder):
+            raise RunFolderError(
+                f"{folder} has no {STATE_FILE}: it is not a checkpoint written by sb3-toc; remove it to resume from "
+                f"the start (or from {SWITCH}/ in the downstream phase)"
+            )
+        return folder
+    for suffix in (PARTIAL_SUFFIX, OLD_SUFFIX):
+        candidate = run_dir / (CHECKPOINT + suffix)
+        if is_complete(candidate):
+            candidate.rename(folder)
+            return folder
+    return None
+
+
+def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
+    """
+    Check a checkpoint's ``state.json`` and its files before they are loaded.
+
+    :param folder: the checkpoint folder
+    :param uses_curiosity: whether the run explores with curiosity (an exploration checkpoint then holds
+        ``curiosity.pt``; a downstream one never does)
+    :return: the state (``phase``, ``num_timesteps``, ``metrics_rows``, ``files``)
+    :raises RunFolderError: for a state that is not one sb3-toc writes, a missing file or a file whose size
+        differs from the one recorded
+    """
+    path = folder / STATE_FILE
+    state = read_json(path)
+    remedy = f"remove {folder} to resume from the previous stage, or start the run again"
+    phase = state.get("phase") if isinstance(state, dict) else None
+    counters = [state.get(key) for key in ("num_timesteps", "metrics_rows")] if isinstance(state, dict) else []
+    if phase not in ("explore", "adapt") or not all(isinstance(value, int) and value >= 0 for value in counters):
+        raise RunFolderError(f"{path} is not a checkpoint state of this version ({state!r}): {remedy}")
+    expected = {MODEL_FILE, BUFFER_FILE} | ({CURIOSITY_FILE} if phase == "explore" and uses_curiosity else set())
+    files: dict[str, int] = state.get("files", {})
+    if phase == "adapt" and CURIOSITY_FILE in files:
+        raise RunFolderError(
+            f"{path} says phase 'adapt' but the checkpoint holds the curiosity state of an exploration checkpoint: "
+            f"{remedy}"
+        )
+    for name in sorted(expected | set(files)):
+        file = folder / name
+        if name not in files:
+            raise RunFolderError(f"{path} does not list {name}, which a {phase} checkpoint holds: {remedy}")
+        if not file.is_file():
+            raise RunFolderError(f"{file} is missing: {remedy}")
+        if file.stat().st_size != files[name]:
+            raise RunFolderError(
+                f"{file} has {file.stat().st_size} bytes where {files[name]} were written (truncated or replaced): "
+                f"{remedy}"
+            )
+    return state
+
+
+def count_rows(path: Path) -> int:
+    """:return: the number of complete rows (lines after the header) of a CSV file, 0 if it does not exist"""
+    if not path.exists():
+        return 0
+    with path.open("rb") as file:
+        lines = sum(chunk.count(b"\n") for chunk in iter(lambda: file.read(1 << 20), b""))
+    return max(lines - 1, 0)
+
+
+def rewind_metrics(path: Path, rows: int) -> int:
+    """
+    Keep the header and the first ``rows`` rows of a metrics CSV (one row per line), dropping the rows
+    written after the checkpoint a run resumes from and any row cut short by a kill.
+
+    :param path: the CSV file
+    :param rows: the number of rows to keep
+    :return: the number of rows dropped
+    :raises RunFolderError: if the file holds fewer complete rows than ``rows``
+    """
+    if not path.exists():
+        if rows:
+            raise RunFolderError(f"{path} is missing but the checkpoint counted {rows} rows in it: restore it")
+        return 0
+    lines = path.read_bytes().split(b"\n")
+    complete = lines[:-1]  # the text after the last newline is empty or a row cut short
+    kept = rows + 1 if complete else 0
+    if len(complete) < kept:
+        raise RunFolderError(
+            f"{path} holds {max(len(complete) - 1, 0)} complete rows but the checkpoint counted {rows}: restore it"
+        )
+    dropped = len(complete) - kept + (1 if lines[-1] else 0)
+    if dropped:
+        temporary = path.with_name(path.name + PARTIAL_SUFFIX)
+        temporary.write_bytes(b"".join(line + b"\n" for line in complete[:kept]))
+        os.replace(temporary, path)
+    return dropped
+
+
+def _write_state(folder: Path, state: dict[str, Any]) -> None:
+    with (folder / STATE_FILE).open("w") as file:
+        json.dump(state, file)
+        file.flush()
+        os.fsync(file.fileno())
+
+
+def _link_or_copy(source: Path, destination: Path) -> None:
+    try:
+        os.link(source, destination)
+    except OSError:
+        shutil.copy2(source, destination)
