@@ -303,7 +303,8 @@ class MetricsCallback(BaseCallback):
       (``phase`` is the prefix, ``timestep`` the model's ``num_timesteps``, ``episode`` a 0-based
       count of the episodes finished in this phase, ``env`` the VecEnv index), missing metrics as
       ``nan``. An existing file is appended to (a resumed run continues it, episode numbers too);
-      the header is written once.
+      the header is written once; a last row cut short (no newline: a kill while writing) is
+      dropped with a warning.
     - Heat maps: histograms over the first ``heatmap_steps`` env steps the callback sees (counting
       each env's step) and over the last ``heatmap_steps`` before the end of training; positions
       outside ``heatmap_range`` are clipped into the border bins. At the end of training the

@@ -20,14 +20,21 @@ The run folder::
     tb/                  TensorBoard logs (train/, curiosity/, explore/, adapt/ tags)
     metrics.csv          one row per finished episode, both phases (see sb3_toc.metrics)
     heatmaps_<phase>.npz object and hand x-y histograms, early and late in each phase
-    checkpoint/          the latest checkpoint (model, replay buffer, curiosity state, step counter)
-    switch/              the model, buffer and curiosity state at the end of exploration
+    checkpoint/          the latest checkpoint (model, replay buffer, curiosity state, heat maps, state.json)
+    switch/              the checkpoint at the end of exploration (hard links)
     final/model.zip      the model at the end of training
+    .lock                held by the process training the run
 
-Checkpoints are written every ``checkpoint_freq`` steps (into a temporary folder renamed over the
-previous one, so a run killed while writing keeps its last complete checkpoint). ``resume=True``
-continues from the latest checkpoint and loses only the steps since it; without it a run folder
-that already holds a run is refused.
+Checkpoints are written every ``checkpoint_freq`` steps and at the end of each phase, atomically
+(:mod:`sb3_toc.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
+are trained again, and the ``metrics.csv`` rows and TensorBoard events they had written are dropped,
+so that the metrics stay one timeline. A run killed after the exploration resumes in the downstream
+phase from the switch files, exactly as the uninterrupted run. Without ``resume`` a run folder that
+already holds a run is refused. Everything is validated before anything is written.
+
+Seeding: the exploration is seeded with ``seed`` (the curiosity module's initial weights included),
+the downstream phase afresh with ``seed + 10_000`` at the switch; a segment resumed from a checkpoint
+in the middle of a phase with a seed derived from those and the checkpoint's step.
 """
 
 from __future__ import annotations

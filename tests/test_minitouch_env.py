@@ -74,6 +74,16 @@ def test_bad_actions_raise(env_id):
     env.close()
 
 
+@pytest.mark.parametrize("env_id", BASE_IDS)
+def test_the_raw_env_refuses_a_step_before_reset(env_id):
+    env = gym.make(env_id).unwrapped
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    env.close()
+
+
 def test_actions_are_clipped_and_not_modified():
     envs = [gym.make("MiniTouch/Pushing-v0") for _ in range(2)]
     for env in envs:

@@ -112,3 +112,43 @@ def test_python_m_sb3_toc_presets() -> None:
     result = subprocess.run([sys.executable, "-m", "sb3_toc", "presets", "paper"], capture_output=True, text=True)
     assert result.returncode == 0
     assert "sac.learning_rate = 3e-05" in result.stdout and "sac.reward_scale = 100.0" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (["--forward-weight", "2"], "forward_weight must be in [0, 1]"),
+        (["--method", "icm", "--features", "learned"], "takes features ['idf', 'random']"),
+        (["--method", "icm", "--forward-weight", "0.5"], "takes no forward_weight"),
+        (["--env", "MiniTouch/Nothing-v0"], "cannot make env 'MiniTouch/Nothing-v0'"),
+        (["--seed", "-1"], "seed must be an integer in [0"),
+        (["--env-module", "not_a_module"], "env_module 'not_a_module' cannot be imported"),
+        (["--device", "bogus"], "unknown device 'bogus'"),
+        (["--set", "sac.gamma=2"], "sac.gamma=2: accepted is a number in [0, 1]"),
+        (["--set", "sac.buffer_size=0"], "sac.buffer_size=0"),
+        (["--set", "sac.batch_size=abc"], "sac.batch_size='abc'"),
+        (["--set", "callback.learning_rate=fast"], "callback.learning_rate='fast'"),
+        (["--set", "adapt.ent_coef=-1"], "adapt.ent_coef=-1"),
+        (["--set", "adapt.learning_rate=0"], "adapt.learning_rate=0"),
+        (["--checkpoint-freq", "0"], "checkpoint_freq must be a positive integer"),
+        (["--run-name", "../../escaped"], "--run-name must be a folder name inside --logdir"),
+    ],
+)
+def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, change, message) -> None:
+    arguments = [*TRAIN, "--logdir", str(tmp_path / "logs"), *change]
+    with pytest.raises(SystemExit) as refused:
+        main(arguments)
+    assert refused.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+    assert not (tmp_path / "escaped").exists()
+
+
+def test_device_cuda_without_cuda_is_refused(tmp_path, capsys) -> None:
+    th = pytest.importorskip("torch")
+    if th.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(SystemExit):
+        main([*TRAIN, "--logdir", str(tmp_path / "logs"), "--device", "cuda"])
+    assert "device 'cuda' is not available on this machine" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()

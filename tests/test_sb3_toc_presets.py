@@ -13,6 +13,7 @@ from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.presets import (
     PRESETS,
     apply_torch_settings,
+    check_config,
     curiosity_kwargs,
     make_curiosity_callback,
     make_sac,
@@ -118,3 +119,54 @@ def test_paper_preset_builds_the_paper_networks_and_learns() -> None:
     assert model.reward_scale == 100.0
     model.learn(133, callback=callback)
     assert model._n_updates == 3 and callback.n_updates == 3
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"sac.gamma": 2}, r"sac\.gamma=2: accepted is a number in \[0, 1\]"),
+        ({"sac.buffer_size": 0}, r"sac\.buffer_size=0: accepted is an integer"),
+        ({"sac.batch_size": "abc"}, r"sac\.batch_size='abc'"),
+        ({"sac.batch_size": 64.5}, r"sac\.batch_size=64\.5"),
+        ({"sac.train_freq": True}, r"sac\.train_freq=True"),
+        ({"sac.tau": 0}, r"sac\.tau=0: accepted is a number in \(0, 1\]"),
+        ({"sac.learning_rate": float("nan")}, r"sac\.learning_rate=nan"),
+        ({"sac.ent_coef": "automatic"}, r"'auto' or 'auto_<positive number>'"),
+        ({"sac.ent_coef": "auto_-1"}, r"sac\.ent_coef='auto_-1'"),
+        ({"callback.learning_rate": "fast"}, r"callback\.learning_rate='fast'"),
+        ({"callback.refresh_freq": 0}, r"callback\.refresh_freq=0: accepted is an integer in \[1, inf\) or null"),
+        ({"policy.cnn_channels": [16, 32, 64, 128, 256]}, r"a list of 1 to 4 positive integers"),
+        ({"policy.net_arch": [128, -1]}, r"policy\.net_arch"),
+        ({"adapt.ent_coef": "fixed"}, r"adapt\.ent_coef='fixed': accepted is a positive number or 'auto'"),
+        ({"adapt.learning_rate": 0}, r"adapt\.learning_rate=0"),
+        ({"torch.num_threads": 0}, r"torch\.num_threads=0"),
+    ],
+)
+def test_resolve_config_rejects_bad_values(overrides, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        resolve_config("cpu", overrides)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"sac.ent_coef": "auto_0.1"},
+        {"sac.ent_coef": 0.2},
+        {"sac.learning_rate": 1},
+        {"sac.gamma": 1.0},
+        {"callback.refresh_freq": None},
+        {"callback.gradient_steps": 0},
+        {"torch.num_threads": 1},
+        {"adapt.ent_coef": "auto"},
+    ],
+)
+def test_resolve_config_accepts_good_values(overrides) -> None:
+    config = resolve_config("cpu", overrides)
+    ((dotted, value),) = overrides.items()
+    group, key = dotted.split(".")
+    assert config[group][key] == value
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_every_preset_value_has_a_check(name) -> None:
+    check_config(preset_config(name))  # a key without a check would raise KeyError

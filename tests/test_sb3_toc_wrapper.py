@@ -76,3 +76,30 @@ def test_works_on_a_plain_box_env() -> None:
     env.reset(seed=0)
     _, reward, _, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert reward == info["extrinsic_reward"] < 0
+
+
+class RewardOf(TouchImageEnv):
+    def __init__(self, reward: float) -> None:
+        super().__init__()
+        self.fixed = reward
+
+    def step(self, action):
+        observation, _, terminated, truncated, info = super().step(action)
+        return observation, self.fixed, terminated, truncated, info
+
+
+@pytest.mark.parametrize("mode", ["intrinsic", "extrinsic", "mixed"])
+@pytest.mark.parametrize("reward", [float("nan"), float("inf"), -float("inf")])
+def test_a_non_finite_env_reward_raises_in_every_mode(mode: str, reward: float) -> None:
+    env = wrap(RewardOf(reward), reward_mode=mode)
+    env.reset(seed=0)
+    with pytest.raises(FloatingPointError, match="non-finite reward"):
+        env.step(env.action_space.sample())
+
+
+@pytest.mark.parametrize(
+    "coefs", [{"extrinsic_coef": float("nan")}, {"intrinsic_coef": float("inf")}, {"intrinsic_coef": "1"}]
+)
+def test_rejects_non_finite_coefficients(coefs: dict) -> None:
+    with pytest.raises(ValueError, match="must be a finite number"):
+        wrap(TouchImageEnv(), reward_mode="mixed", **coefs)

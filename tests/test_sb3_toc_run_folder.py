@@ -1,0 +1,148 @@
+"""The run folder's files: atomic checkpoints, their recovery and verification, the metrics rewind, the lock."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sb3_toc.run_folder import (
+    RunFolderError,
+    RunLock,
+    copy_checkpoint,
+    count_rows,
+    find_checkpoint,
+    load_file,
+    read_json,
+    rewind_metrics,
+    verify_checkpoint,
+    write_checkpoint,
+)
+
+STATE = {"phase": "explore", "num_timesteps": 40, "metrics_rows": 2}
+
+
+def write_files(folder) -> None:
+    (folder / "model.zip").write_bytes(b"model")
+    (folder / "replay_buffer.pkl").write_bytes(b"buffer!")
+    (folder / "curiosity.pt").write_bytes(b"c")
+
+
+def test_write_checkpoint_records_state_and_sizes_and_replaces_the_folder(tmp_path) -> None:
+    folder = tmp_path / "checkpoint"
+    write_checkpoint(folder, write_files, STATE)
+    write_checkpoint(folder, write_files, {**STATE, "num_timesteps": 80})
+    state = read_json(folder / "state.json")
+    assert state == {**STATE, "num_timesteps": 80, "files": {"curiosity.pt": 1, "model.zip": 5, "replay_buffer.pkl": 7}}
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["checkpoint"]
+    assert verify_checkpoint(folder, uses_curiosity=True) == state
+
+
+def test_copy_checkpoint_links_the_files(tmp_path) -> None:
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    copy_checkpoint(tmp_path / "checkpoint", tmp_path / "switch")
+    assert read_json(tmp_path / "switch" / "state.json") == read_json(tmp_path / "checkpoint" / "state.json")
+    write_checkpoint(tmp_path / "checkpoint", write_files, {**STATE, "num_timesteps": 80})
+    assert (tmp_path / "switch" / "model.zip").read_bytes() == b"model"  # outlives the checkpoint's replacement
+
+
+@pytest.mark.parametrize("survivor", ["checkpoint.partial", "checkpoint.old"])
+def test_find_checkpoint_recovers_a_kill_between_the_renames(tmp_path, survivor) -> None:
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    (tmp_path / "checkpoint").rename(tmp_path / survivor)
+    assert find_checkpoint(tmp_path) == tmp_path / "checkpoint"
+    assert read_json(tmp_path / "checkpoint" / "state.json")["num_timesteps"] == 40
+
+
+def test_find_checkpoint_ignores_an_incomplete_partial_and_refuses_a_foreign_folder(tmp_path) -> None:
+    (tmp_path / "checkpoint.partial").mkdir()
+    (tmp_path / "checkpoint.partial" / "model.zip").write_bytes(b"half")
+    assert find_checkpoint(tmp_path) is None
+    (tmp_path / "checkpoint").mkdir()
+    with pytest.raises(RunFolderError, match=r"has no state\.json"):
+        find_checkpoint(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("state", "uses_curiosity", "match"),
+    [
+        ({**STATE, "phase": "later"}, True, "not a checkpoint state"),
+        ({**STATE, "num_timesteps": -1}, True, "not a checkpoint state"),
+        ({**STATE, "phase": "adapt"}, True, "says phase 'adapt'"),
+        ({**STATE, "files": {"model.zip": 5, "replay_buffer.pkl": 7}}, True, "does not list curiosity.pt"),
+        ({**STATE, "files": {"model.zip": 4, "replay_buffer.pkl": 7, "curiosity.pt": 1}}, True, "5 bytes where 4"),
+    ],
+)
+def test_verify_checkpoint_refuses_inconsistent_states(tmp_path, state, uses_curiosity, match) -> None:
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    recorded = read_json(tmp_path / "checkpoint" / "state.json")
+    (tmp_path / "checkpoint" / "state.json").write_text(json.dumps({**recorded, **state}))
+    with pytest.raises(RunFolderError, match=match):
+        verify_checkpoint(tmp_path / "checkpoint", uses_curiosity)
+
+
+def test_verify_checkpoint_refuses_a_missing_file(tmp_path) -> None:
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    (tmp_path / "checkpoint" / "replay_buffer.pkl").unlink()
+    with pytest.raises(RunFolderError, match=r"replay_buffer\.pkl is missing"):
+        verify_checkpoint(tmp_path / "checkpoint", uses_curiosity=True)
+
+
+@pytest.mark.parametrize(
+    ("text", "rows", "kept", "dropped"),
+    [
+        ("h\n1\n2\n3\n", 3, "h\n1\n2\n3\n", 0),
+        ("h\n1\n2\n3\n", 1, "h\n1\n", 2),
+        ("h\n1\n2\n3", 2, "h\n1\n2\n", 1),  # a row cut short by a kill
+        ("h\n1\n2,", 1, "h\n1\n", 1),
+        ("h\n1\n", 0, "h\n", 1),
+        ("he", 0, "", 1),  # a header cut short
+    ],
+)
+def test_rewind_metrics(tmp_path, text, rows, kept, dropped) -> None:
+    path = tmp_path / "metrics.csv"
+    path.write_text(text)
+    assert rewind_metrics(path, rows) == dropped
+    assert path.read_text() == kept
+    assert count_rows(path) == max(kept.count("\n") - 1, 0)
+
+
+def test_rewind_metrics_refuses_a_file_shorter_than_the_checkpoint(tmp_path) -> None:
+    path = tmp_path / "metrics.csv"
+    path.write_text("h\n1\n")
+    with pytest.raises(RunFolderError, match="holds 1 complete rows but the checkpoint counted 3"):
+        rewind_metrics(path, 3)
+    with pytest.raises(RunFolderError, match="is missing"):
+        rewind_metrics(tmp_path / "none.csv", 1)
+    assert rewind_metrics(tmp_path / "none.csv", 0) == 0
+
+
+def test_read_json_and_load_file_name_the_file(tmp_path) -> None:
+    (tmp_path / "config.json").write_text("{")
+    with pytest.raises(RunFolderError, match=r"config\.json is unreadable"):
+        read_json(tmp_path / "config.json")
+
+    def explode(path):
+        raise MemoryError("garbage length")
+
+    with pytest.raises(RunFolderError, match=r"buffer\.pkl could not be loaded \(MemoryError: garbage length\): redo"):
+        load_file(tmp_path / "buffer.pkl", explode, "redo")
+
+
+def test_run_lock_excludes_another_process(tmp_path) -> None:
+    holder = (
+        "import sys, time\nfrom sb3_toc.run_folder import RunLock\n"
+        "with RunLock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(30)"
+    )
+    process = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == "held"
+        with pytest.raises(RunFolderError, match="being trained by another process"), RunLock(tmp_path):
+            pass
+    finally:
+        process.kill()
+        process.wait()
+    with RunLock(tmp_path):  # released when its holder died
+        pass
