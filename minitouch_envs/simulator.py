@@ -6,6 +6,7 @@ world. Robots and tasks talk to PyBullet only through this class.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,6 +19,17 @@ from minitouch_envs import assets
 PHYSICS_HZ = 240
 
 _GRAY_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+@functools.cache
+def _vertex_rows(points: bytes, scale: float) -> list[list[float]]:
+    """
+    The vertex lists given to ``createCollisionShape``, one per distinct hull and scale, for the life of the
+    process: PyBullet (3.2.7) keeps two references to every row of ``vertices`` it is given and never releases
+    them, so fresh lists leaked about 13 KB per shape created (measured over 200 env creations of Pick-up).
+    Handing it the same lists again leaks only reference counts; the memory is bounded by the distinct shapes.
+    """
+    return (np.frombuffer(points, dtype=np.float64).reshape(-1, 3) * scale).tolist()
 
 
 class Simulator:
@@ -121,8 +133,8 @@ class Simulator:
         :return: the collision and the visual shape ids.
         """
         bc = self.client
-        points = (np.asarray(hull, dtype=np.float64) * scale).tolist()
-        collision = bc.createCollisionShape(p.GEOM_MESH, vertices=points)
+        points = np.ascontiguousarray(hull, dtype=np.float64)
+        collision = bc.createCollisionShape(p.GEOM_MESH, vertices=_vertex_rows(points.tobytes(), float(scale)))
         visual = bc.createVisualShape(p.GEOM_MESH, fileName=mesh, meshScale=[scale] * 3, rgbaColor=list(rgba))
         return collision, visual
 

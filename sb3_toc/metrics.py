@@ -413,9 +413,15 @@ class MetricsCallback(BaseCallback):
                         f"give another csv_path"
                     )
                 rows = list(reader)
-            bad = next((number for number, row in enumerate(rows, 2) if len(row) != len(CSV_COLUMNS)), None)
+            bad = next(
+                (line for line, row in enumerate(rows, 2) if len(row) != len(CSV_COLUMNS) or not row[2].isdigit()),
+                None,
+            )
             if bad is not None:
-                raise ValueError(f"{path} line {bad} does not have the {len(CSV_COLUMNS)} metrics columns: repair it")
+                raise ValueError(
+                    f"{path} line {bad} is not a row of the {len(CSV_COLUMNS)} metrics columns with an episode number: "
+                    f"repair or remove it"
+                )
             episodes = [int(row[2]) for row in rows if row[0] == self.prefix]
             self.n_episodes = max(self.n_episodes, max(episodes, default=-1) + 1)
             self.csv_rows = len(rows)

@@ -107,7 +107,8 @@ def load_file(path: Path, loader: Callable[[Path], T], remedy: str) -> T:
     try:
         return loader(path)
     except Exception as error:
-        raise RunFolderError(f"{path} could not be loaded ({type(error).__name__}: {error}): {remedy}") from error
+        reason = (str(error).strip().splitlines() or [""])[0][:200]
+        raise RunFolderError(f"{path} could not be loaded ({type(error).__name__}: {reason}): {remedy}") from error
 
 
 def write_checkpoint(folder: Path, write_files: Callable[[Path], None], state: dict[str, Any]) -> None:

@@ -91,3 +91,20 @@ def test_hand_stays_in_bounds():
             env.step(np.array(action, dtype=np.float32))
         position = env.unwrapped.robot.ee_position
         assert np.all(position >= low - 0.02) and np.all(position <= high + 0.02)
+
+
+def test_pick_up_hands_pybullet_the_same_vertex_lists_for_a_shape():
+    """PyBullet keeps references to the vertex rows it is given: new lists per env would leak (see simulator)."""
+    from minitouch_envs import simulator
+
+    gym.make("MiniTouch/Picking-v0").close()  # the shape drawn at construction
+    for _ in range(2):
+        env = gym.make("MiniTouch/Picking-v0")
+        env.reset(seed=7)
+        before = simulator._vertex_rows.cache_info()
+        env.close()
+    again = gym.make("MiniTouch/Picking-v0")
+    again.reset(seed=7)
+    after = simulator._vertex_rows.cache_info()
+    again.close()
+    assert after.currsize == before.currsize and after.hits > before.hits

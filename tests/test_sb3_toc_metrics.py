@@ -284,6 +284,23 @@ def test_existing_csv_with_other_columns_raises(tmp_path: Path) -> None:
         run_sac(tmp_path, 2, MetricsCallback(csv_path=csv_path))
 
 
+def test_a_row_cut_short_is_dropped_and_a_broken_row_refused(tmp_path: Path) -> None:
+    csv_path = tmp_path / "metrics.csv"
+    model = run_sac(tmp_path, 24, MetricsCallback("explore", csv_path=csv_path, heatmap_steps=None))
+    complete = csv_path.read_text()
+    with csv_path.open("a") as file:
+        file.write("explore,40,5,0,0.0")  # a kill while writing a row
+    with pytest.warns(UserWarning, match="dropping an incomplete last row"):
+        run_sac(tmp_path, 12, MetricsCallback("explore", csv_path=csv_path), model=model, reset_num_timesteps=False)
+    assert csv_path.read_text().startswith(complete)
+    _, rows = read_csv(csv_path)
+    assert all(None not in row.values() and len(row) == len(CSV_COLUMNS) for row in rows)
+    assert [int(row["episode"]) for row in rows] == list(range(len(rows)))
+    csv_path.write_text(complete + "explore,40,five,0,0,0,0,0,0,0,0\n")
+    with pytest.raises(ValueError, match=r"metrics\.csv line \d+ is not a row"):
+        run_sac(tmp_path, 2, MetricsCallback(csv_path=csv_path))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
