@@ -52,7 +52,8 @@ class MiniTouchEnv(gym.Env):
 
     Observation ``Dict(image=Box(0, 255, (1, 84, 84), uint8), touch=Box((11,), float32))``; ``touch`` is the
     end-effector position (3), the two finger openings in 0..1 (2) and the contact forces on the left and the
-    right finger in the hand frame (3 + 3, N, averaged over the step's physics steps, clipped to the task's bound).
+    right finger in the hand frame (3 + 3, N, clipped to the task's bound), read at the last physics step of the
+    action, as the reference does: the touch of the state the step ends in.
 
     Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive
     opens); Opening adds a fifth element that turns the gripper about the vertical axis. Out-of-range values are
@@ -67,6 +68,9 @@ class MiniTouchEnv(gym.Env):
     :param render_mode: ``None``, ``"rgb_array"`` (a colour frame of ``render_size`` pixels from the observation
         camera) or ``"human"`` (the PyBullet GUI).
     :param render_size: edge of the ``rgb_array`` frame (pixels).
+    :param touch_window: the physics steps at the end of each action whose contact forces are averaged into the
+        force reading, and whose contacts set ``info["contact"]`` and ``info["table_contact"]`` (1: the last one,
+        as the reference; up to 24, the whole action, for comparison).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -77,11 +81,15 @@ class MiniTouchEnv(gym.Env):
         object_set: str | None = None,
         render_mode: str | None = None,
         render_size: int = 256,
+        touch_window: int = 1,
     ) -> None:
         if task not in TASKS:
             raise ValueError(f"task={task!r} is not known; accepted: {', '.join(TASKS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array', 'human'")
+        if isinstance(touch_window, bool) or not isinstance(touch_window, int) or not 1 <= touch_window <= SUBSTEPS:
+            raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
+        self.touch_window = touch_window
         if object_set is None:
             object_set = "all" if task == "picking" else "cube"
         self.task: Task = TASKS[task](object_set=object_set)
@@ -97,8 +105,10 @@ class MiniTouchEnv(gym.Env):
         self._view, self._projection = self.sim.camera_matrices(
             camera.target, camera.distance, camera.yaw, camera.pitch, camera.fov, camera.near, camera.far
         )
-        table = self.sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5)
-        self.sim.use_as_backdrop(table, self._view, self._projection)
+        self.table = self.sim.create_box(
+            [0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5
+        )
+        self.sim.use_as_backdrop(self.table, self._view, self._projection)
         self.robot = Panda(self.sim, finger_force=self.task.finger_force, rest_pose=self.task.rest_pose)
         self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2, self._orientation())
         self.task.build(self.sim)
@@ -129,7 +139,8 @@ class MiniTouchEnv(gym.Env):
         self._forces = np.zeros(6)
         outcome = self.task.evaluate(self.sim)
         self._needs_reset = False
-        return self._observation(), self._info(outcome.success, contact=False, extra=outcome.info)
+        contacts = {"contact": False, "table_contact": False}
+        return self._observation(), self._info(outcome.success, extra={**contacts, **outcome.info})
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         if self._needs_reset:
@@ -149,18 +160,20 @@ class MiniTouchEnv(gym.Env):
         orientation = self._orientation()
 
         forces = np.zeros((2, 3))
-        contact = False
+        touched: set[int] = set()
         for substep in range(SUBSTEPS):
             if substep % (SUBSTEPS // IK_UPDATES) == 0:
                 robot.command(target, orientation, self._opening)
             sim.step()
-            step_forces, touched = robot.read_contacts()
-            forces += step_forces
-            contact = contact or self.task.object_body in touched
-        self._forces = robot.to_hand_frame(forces / SUBSTEPS)
+            if substep >= SUBSTEPS - self.touch_window:  # the touch of the state the step ends in
+                step_forces, step_touched = robot.read_contacts()
+                forces += step_forces
+                touched |= step_touched
+        self._forces = robot.to_hand_frame(forces / self.touch_window)
 
         outcome = self.task.evaluate(sim)
-        info = self._info(outcome.success, contact=contact, extra=outcome.info)
+        contacts = {"contact": self.task.object_body in touched, "table_contact": self.table in touched}
+        info = self._info(outcome.success, extra={**contacts, **outcome.info})
         return self._observation(), float(outcome.reward), bool(outcome.terminated), False, info
 
     def render(self) -> np.ndarray | None:
@@ -199,12 +212,11 @@ class MiniTouchEnv(gym.Env):
         touch = np.clip(self._touch(), self.observation_space["touch"].low, self.observation_space["touch"].high)
         return {"image": image[None], "touch": touch}
 
-    def _info(self, success: bool, contact: bool, extra: dict) -> dict[str, Any]:
+    def _info(self, success: bool, extra: dict) -> dict[str, Any]:
         info = {
             "is_success": bool(success),
             "force_torque": self._force_reading(),
             "ee_position": self.robot.ee_position,
-            "contact": bool(contact),
         }
         info.update(extra)
         return info

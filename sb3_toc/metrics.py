@@ -17,7 +17,11 @@ Per episode (:meth:`EpisodeMetrics.summary`; names in :data:`METRIC_NAMES`):
 - ``object_displacement_mm``: the Euclidean (3-D) distance in millimetres between the object
   position at the episode's last step and at its first step;
 - ``touch_contacts``: the number of contact onsets: steps where ``info["contact"]`` is true and
-  was false at the previous step (or it is the first step).
+  was false at the previous step (or it is the first step);
+- ``object_touch_interaction``: ``touch_interaction`` of the force/torque with the steps that do not
+  touch the object (``info["contact"]`` false) set to 0: the part of the touch signal the object
+  makes, so that touching the table cannot raise it (a step touching both counts whole);
+- ``table_contacts``: the number of onsets of ``info["table_contact"]``, counted as ``touch_contacts``.
 
 Variances are population variances (``ddof=0``) over the steps that report the signal; a
 one-step episode has variance 0. A metric whose info key no step of the episode reported is left
@@ -50,6 +54,8 @@ METRIC_NAMES: tuple[str, ...] = (
     "object_movement",
     "object_displacement_mm",
     "touch_contacts",
+    "object_touch_interaction",
+    "table_contacts",
 )
 #: The CSV columns written before the metrics.
 CSV_INDEX_COLUMNS: tuple[str, ...] = ("phase", "timestep", "episode", "env")
@@ -70,6 +76,7 @@ class InfoKeys:
     :param force_torque: the force/torque reading (any number of components; MiniTouch: 6, newtons)
     :param hand_position: the hand position (at least x, y; metres), for the hand heat map
     :param contact: bool, the robot touches the task's object
+    :param table_contact: bool, the robot touches the table (or whatever else the env reports there)
     :param object_position: the object position (metres), for movement, displacement and the object heat map
     :param door_angle: a scalar (radians) measured instead of the object position for ``object_movement``
     """
@@ -78,6 +85,7 @@ class InfoKeys:
     force_torque: str = "force_torque"
     hand_position: str = "ee_position"
     contact: str = "contact"
+    table_contact: str = "table_contact"
     object_position: str = "object_position"
     door_angle: str = "door_angle"
 
@@ -111,8 +119,10 @@ class EpisodeMetrics:
         self.steps = 0
         self.first_success: int | None = None
         self.contact_onsets: int | None = None
-        self._previous_contact = False
+        self.table_onsets: int | None = None
+        self._previous = {"contact": False, "table_contact": False}
         self._forces: list[np.ndarray] = []
+        self._object_forces: list[np.ndarray] = []
         self._objects: list[np.ndarray] = []
         self._door_angles: list[float] = []
 
@@ -137,15 +147,25 @@ class EpisodeMetrics:
         if self.first_success is None and bool(info.get(keys.success, False)):
             self.first_success = self.steps
         if keys.contact in info:
-            contact = bool(info[keys.contact])
-            self.contact_onsets = (self.contact_onsets or 0) + int(contact and not self._previous_contact)
-            self._previous_contact = contact
+            self.contact_onsets = (self.contact_onsets or 0) + self._onset("contact", info[keys.contact])
+        if keys.table_contact in info:
+            self.table_onsets = (self.table_onsets or 0) + self._onset("table_contact", info[keys.table_contact])
         if keys.force_torque in info:
             self._forces.append(self._vector(info, keys.force_torque, self._forces))
+            if keys.contact in info:
+                touching = bool(info[keys.contact])
+                self._object_forces.append(self._forces[-1] if touching else np.zeros_like(self._forces[-1]))
         if keys.object_position in info:
             self._objects.append(self._vector(info, keys.object_position, self._objects))
         if keys.door_angle in info:
             self._door_angles.append(float(info[keys.door_angle]))
+
+    def _onset(self, name: str, value: Any) -> int:
+        """:return: 1 if the flag ``name`` turned true at this step, else 0"""
+        now = bool(value)
+        onset = int(now and not self._previous[name])
+        self._previous[name] = now
+        return onset
 
     def summary(self) -> dict[str, float]:
         """
@@ -170,6 +190,10 @@ class EpisodeMetrics:
             metrics["object_displacement_mm"] = 1000.0 * float(np.linalg.norm(self._objects[-1] - self._objects[0]))
         if self.contact_onsets is not None:
             metrics["touch_contacts"] = float(self.contact_onsets)
+        if self._object_forces:
+            metrics["object_touch_interaction"] = _summed_variance(self._object_forces)
+        if self.table_onsets is not None:
+            metrics["table_contacts"] = float(self.table_onsets)
         return metrics
 
 

@@ -47,6 +47,7 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
     :param observation_space: the observation space (as SB3 hands it to the policy)
     :param cnn_output_dim: size of each image's features
     :param cnn_channels: output channels of the convolutions (1 to 4; the paper's kernels and strides)
+    :param keys: the keys of a ``Dict`` observation to read (``None``: all of them); the others are ignored
     """
 
     def __init__(
@@ -54,9 +55,15 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
         observation_space: spaces.Space,
         cnn_output_dim: int = 256,
         cnn_channels: Sequence[int] = LIGHT_CNN_CHANNELS,
+        keys: Sequence[str] | None = None,
     ) -> None:
         if isinstance(observation_space, spaces.Dict):
             subspaces = dict(observation_space.spaces)
+            if keys is not None:
+                unknown = [key for key in keys if key not in subspaces]
+                if unknown or not keys:
+                    raise ValueError(f"keys {list(keys)} must be a non-empty subset of {list(subspaces)}")
+                subspaces = {key: subspaces[key] for key in subspaces if key in keys}
         elif isinstance(observation_space, spaces.Box):
             subspaces = {"": observation_space}
         else:

@@ -36,6 +36,7 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
@@ -46,6 +47,11 @@ from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.sac import SharedEncoderSAC
 
 Config = dict[str, dict[str, Any]]
+
+#: What SAC's policy reads (``policy.input``): ``"image"``, the image keys of a ``Dict`` observation alone (the
+#: paper: "the input to RL agent consists of visual features alone"; touch goes to the curiosity module only), or
+#: ``"image+touch"``, every key. A ``Box`` observation is read whole either way.
+POLICY_INPUTS = ("image", "image+touch")
 
 _PAPER: Config = {
     "sac": {
@@ -60,7 +66,12 @@ _PAPER: Config = {
         "ent_coef": "auto",
         "reward_scale": 100.0,
     },
-    "policy": {"net_arch": [128, 128], "cnn_channels": list(PAPER_CNN_CHANNELS), "cnn_output_dim": 256},
+    "policy": {
+        "net_arch": [128, 128],
+        "cnn_channels": list(PAPER_CNN_CHANNELS),
+        "cnn_output_dim": 256,
+        "input": "image",
+    },
     "curiosity": {"features_dim": 256, "hidden_dims": [128, 128], "cnn_channels": list(PAPER_CNN_CHANNELS)},
     "callback": {
         "learning_rate": 1e-4,
@@ -85,7 +96,7 @@ _CPU: Config = {
         "tau": 0.01,
         "reward_scale": 1.0,
     },
-    "policy": {"net_arch": [128, 128], "cnn_channels": list(LIGHT_CNN_CHANNELS), "cnn_output_dim": 128},
+    "policy": {**_PAPER["policy"], "cnn_channels": list(LIGHT_CNN_CHANNELS), "cnn_output_dim": 128},
     "curiosity": {"features_dim": 128, "hidden_dims": [128, 128], "cnn_channels": list(LIGHT_CNN_CHANNELS)},
     "callback": {**_PAPER["callback"], "batch_size": 64, "train_freq": 4},
     "adapt": {"ent_coef": 0.01, "learning_rate": 3e-4},
@@ -160,6 +171,7 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
         "policy.net_arch": _sizes(),
         "policy.cnn_channels": _CNN,
         "policy.cnn_output_dim": _POSITIVE_INT,
+        "policy.input": lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}",
         "curiosity.features_dim": _POSITIVE_INT,
         "curiosity.hidden_dims": _sizes(),
         "curiosity.cnn_channels": _CNN,
@@ -260,14 +272,24 @@ def make_sac(
     :return: the SAC model
     """
     policy = config["policy"]
-    policy_kwargs = {
-        "net_arch": list(policy["net_arch"]),
-        "activation_fn": nn.LeakyReLU,
-        "features_extractor_kwargs": {
-            "cnn_channels": tuple(policy["cnn_channels"]),
-            "cnn_output_dim": int(policy["cnn_output_dim"]),
-        },
+    extractor_kwargs: dict[str, Any] = {
+        "cnn_channels": tuple(policy["cnn_channels"]),
+        "cnn_output_dim": int(policy["cnn_output_dim"]),
     }
+    if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
+        images = [
+            key
+            for key, space in env.observation_space.spaces.items()
+            if is_image_space(space, check_channels=False, normalized_image=False)
+        ]
+        if not images:
+            raise ValueError(
+                f"policy.input='image' but the observation has no image key ({list(env.observation_space.spaces)}): "
+                f"set policy.input='image+touch' to read every key"
+            )
+        extractor_kwargs["keys"] = images
+    policy_kwargs = {"net_arch": list(policy["net_arch"]), "activation_fn": nn.LeakyReLU}
+    policy_kwargs["features_extractor_kwargs"] = extractor_kwargs
     buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else None
     return SharedEncoderSAC(
         "SharedEncoderPolicy",

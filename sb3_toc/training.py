@@ -807,10 +807,11 @@ def evaluate_run(
     if episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes}")
     check_device(device)
+    make_env = env_fn or load_run_spec(run_dir).make_env
     model = load_file(
         find_model(run_dir), lambda path: SharedEncoderSAC.load(path, device=device), "the run's model is damaged"
     )
-    env = (env_fn or load_run_spec(run_dir).make_env)()
+    env = make_env()
     successes, lengths, success_lengths, returns = [], [], [], []
     try:
         for index in range(episodes):

@@ -51,7 +51,7 @@ def test_spaces(env_id):
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     obs, info = env.reset(seed=0)
     assert space.contains(obs)
-    for key in ("is_success", "force_torque", "ee_position", "contact"):
+    for key in ("is_success", "force_torque", "ee_position", "contact", "table_contact"):
         assert key in info
     assert ("door_angle" if "Opening" in env_id else "object_position") in info
     np.testing.assert_allclose(obs["touch"][:3], info["ee_position"], atol=1e-6)

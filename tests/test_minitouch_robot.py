@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from minitouch_envs.scripted import PickingController, PlayingController
@@ -68,3 +69,67 @@ def test_forces_are_clipped_to_the_task_bound():
     assert np.all(space.high[5:] == inner.task.force_bound) and np.all(space.low[5:] == -inner.task.force_bound)
     inner._forces = np.full(6, 1e4)
     assert np.all(inner._touch()[5:] == inner.task.force_bound)
+
+
+TABLE_TASKS = ["MiniTouch/Playing-v0", "MiniTouch/Pushing-v0", "MiniTouch/Picking-v0"]
+
+
+def _down_pushing_steps(env_id: str, steps: int, seed: int = 0, floor: float | None = None, **kwargs):
+    """A random policy that mostly pushes down (with the hand's lowest z set to ``floor``): yields each step's info."""
+    env = gym.make(env_id, **kwargs)
+    if floor is not None:
+        env.unwrapped.task.hand_low = np.array([*env.unwrapped.task.hand_low[:2], floor])
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        action[2] = rng.uniform(-1.0, 0.2)
+        _, _, terminated, truncated, info = env.step(action)
+        yield info
+        if terminated or truncated:
+            env.reset()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", TABLE_TASKS)
+def test_the_hand_floor_keeps_the_fingers_off_the_table(env_id):
+    """The reference's clearance: at the lowest hand height the fingertips stay above the table top."""
+    infos = list(_down_pushing_steps(env_id, 300))
+    heights = [info["ee_position"][2] for info in infos]
+    low = gym.make(env_id).unwrapped.task.hand_low[2]
+    assert min(heights) < low + 0.005  # the policy does reach the floor
+    assert not any(info["table_contact"] for info in infos)
+    # Every force reading comes from the object.
+    assert all(info["contact"] for info in infos if np.any(info["force_torque"] != 0))
+
+
+def test_touch_is_read_at_the_end_of_the_step():
+    """
+    With the hand let down to 1 cm (fingertips about 1 mm over the table, where they scrape it in sideways moves),
+    a reading over the whole action (touch_window=24) sees contacts that the state the step ends in does not have.
+    """
+    env_id = "MiniTouch/Playing-v0"
+    end = list(_down_pushing_steps(env_id, 200, floor=0.01))
+    whole = list(_down_pushing_steps(env_id, 200, floor=0.01, touch_window=24))
+    # The same actions: the reading's window does not change the physics, only what is read.
+    np.testing.assert_allclose([i["ee_position"] for i in end], [i["ee_position"] for i in whole])
+    table_end, table_whole = (sum(i["table_contact"] for i in infos) for infos in (end, whole))
+    assert 0 < table_end < table_whole / 2
+    # At the end of the step, a force reading always comes with a contact at that moment.
+    assert all(i["contact"] or i["table_contact"] for i in end if np.any(i["force_torque"] != 0))
+    with pytest.raises(ValueError, match="touch_window"):
+        gym.make(env_id, touch_window=0)
+
+
+def test_pressing_the_table_shows_as_table_contact_not_object_contact():
+    env = gym.make("MiniTouch/Playing-v0")
+    env.reset(seed=0)
+    inner = env.unwrapped
+    inner.sim.park(inner.task.object_body)
+    inner.task.hand_low = inner.task.hand_low - np.array([0, 0, 0.03])  # let the hand reach the table
+    table = []
+    for _ in range(12):
+        _, _, _, _, info = env.step(np.array([0, 0, -1, 1], dtype=np.float32))
+        table.append(info["table_contact"])
+        assert not info["contact"]
+    assert any(table) and np.any(info["force_torque"] != 0)

@@ -60,6 +60,7 @@ class ScriptedInfoEnv(gym.Env):
             "object_position": np.array([0.05 * t, 0.0, 0.02]),
             "ee_position": np.array([0.5, 0.1 * t - 0.3, 0.1]),
             "contact": t in (1, 3),
+            "table_contact": t == 2,
         }
         return np.zeros(1, np.float32), 0.0, False, t >= self.max_steps, info
 
@@ -75,6 +76,8 @@ def expected_metrics(length: int) -> dict[str, float]:
         "object_movement": float(np.var(0.05 * steps)),
         "object_displacement_mm": 50.0 * (length - 1),
         "touch_contacts": 2.0,
+        "object_touch_interaction": float(np.var(np.where(np.isin(steps, (1, 3)), steps, 0))),
+        "table_contacts": float(length >= 2),
     }
 
 
@@ -101,10 +104,10 @@ def test_episode_metrics_exact_values() -> None:
     forces = [[1, 0, 0, 0, 0, 2], [2, 0, 0, 0, 0, 4], [3, 0, 0, 0, 0, 6], [4, 0, 0, 0, 0, 8]]
     objects = [[0.10, 0.0, 0.0], [0.10, 0.0, 0.0], [0.13, 0.04, 0.0], [0.13, 0.04, 0.0]]
     episode = EpisodeMetrics()
-    for force, position, contact, success in zip(forces, objects, [True, False, True, True], [0, 0, 1, 0]):
-        episode.add(
-            {"is_success": bool(success), "force_torque": force, "object_position": position, "contact": contact}
-        )
+    contacts, tables = [True, False, True, True], [False, True, True, False]
+    for force, position, contact, table, success in zip(forces, objects, contacts, tables, [0, 0, 1, 0]):
+        info = {"is_success": bool(success), "force_torque": force, "object_position": position}
+        episode.add({**info, "contact": contact, "table_contact": table})
     metrics = episode.summary()
     assert list(metrics) == list(METRIC_NAMES)
     assert metrics["success"] == 1.0
@@ -114,6 +117,9 @@ def test_episode_metrics_exact_values() -> None:
     assert metrics["object_movement"] == pytest.approx(0.015**2 + 0.02**2)
     assert metrics["object_displacement_mm"] == pytest.approx(50.0)  # (0.03, 0.04, 0) m
     assert metrics["touch_contacts"] == 2.0  # onsets at steps 1 and 3
+    # The force of step 2 (no object contact) counts as 0: var(1, 0, 3, 4) + var(2, 0, 6, 8).
+    assert metrics["object_touch_interaction"] == pytest.approx(2.5 + 10.0)
+    assert metrics["table_contacts"] == 1.0
 
 
 @pytest.mark.parametrize(

@@ -170,3 +170,32 @@ def test_resolve_config_accepts_good_values(overrides) -> None:
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_every_preset_value_has_a_check(name) -> None:
     check_config(preset_config(name))  # a key without a check would raise KeyError
+
+
+@pytest.mark.parametrize(("policy_input", "reads_touch"), [("image", False), ("image+touch", True)])
+def test_policy_input_chooses_what_sac_reads(policy_input: str, reads_touch: bool) -> None:
+    from sb3_toc.envs import TouchImageEnv
+
+    env = make_vec_env(TouchImageEnv)
+    config = resolve_config("cpu", {"policy.input": policy_input, "sac.buffer_size": 100})
+    model = make_sac(env, config, seed=0, device="cpu")
+    observation = env.reset()
+    changed = {**observation, "touch": observation["touch"] + 5.0}
+    same = np.array_equal(
+        model.predict(observation, deterministic=True)[0], model.predict(changed, deterministic=True)[0]
+    )
+    assert same != reads_touch
+    assert model.policy.actor.features_extractor.keys == (["image"] if policy_input == "image" else ["image", "touch"])
+
+
+def test_policy_input_image_needs_an_image() -> None:
+    from sb3_toc.envs import PointEnv
+
+    config = resolve_config("cpu", {"sac.buffer_size": 100})
+    make_sac(make_vec_env(PointEnv), config, device="cpu")  # a Box observation is read whole
+    space = gym.spaces.Dict({"state": PointEnv().observation_space})
+    dict_env = make_vec_env(lambda: gym.wrappers.TransformObservation(PointEnv(), lambda x: {"state": x}, space))
+    with pytest.raises(ValueError, match=r"policy\.input='image' but the observation has no image key"):
+        make_sac(dict_env, config, device="cpu")
+    with pytest.raises(ValueError, match=r"policy\.input='touch'"):
+        resolve_config("cpu", {"policy.input": "touch"})

@@ -12,6 +12,10 @@ from minitouch_envs.simulator import Simulator
 
 #: Height of the table top (m); every task's bounds are measured from it.
 TABLE_Z = 0.0
+#: The reference's table top lies 2.4 cm below its z = 0, where it bounds the end effector (table URDF at z -0.65,
+#: top of its collision box at -0.024): its z bounds, measured from its table top, are 2.4 cm higher than they
+#: read. MiniTouch's table top is at ``TABLE_Z``, so it raises the reference's z bounds by this.
+REFERENCE_TABLE_DEPTH = 0.024
 #: The sparse reward on success.
 SUCCESS_REWARD = 25.0
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from minitouch_envs.simulator import Simulator
-from minitouch_envs.tasks.base import SUCCESS_REWARD, HandStart, Outcome, Task, inside
+from minitouch_envs.tasks.base import REFERENCE_TABLE_DEPTH, SUCCESS_REWARD, HandStart, Outcome, Task, inside
 from minitouch_envs.tasks.objects import ObjectSlot
 
 
@@ -15,8 +15,11 @@ class Picking(Task):
     ends when the object leaves the hand's x-y bounds. Fingers are discretised (latched open or closed).
     """
 
-    hand_low = np.array([0.50, -0.20, 0.01])
-    hand_high = np.array([0.75, 0.20, 0.15])
+    # The reference's bounds (z 0-0.15 over its table top at -0.024), but for the floor: the reference's fingertips
+    # stop about 12.7 mm above the table over shapes at scale 0.8; ours are at 0.5 (about 2 cm tall), so the
+    # clearance is scaled with them (about 8 mm; at the reference's the scripted grasp failed 9 of 12 episodes).
+    hand_low = np.array([0.50, -0.20, 0.018])
+    hand_high = np.array([0.75, 0.20, 0.15 + REFERENCE_TABLE_DEPTH])
     finger_force = 40.0
     force_bound = 200.0
     discrete_fingers = True

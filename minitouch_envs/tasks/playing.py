@@ -5,15 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from minitouch_envs.simulator import Simulator
-from minitouch_envs.tasks.base import HandStart, Outcome, Task
+from minitouch_envs.tasks.base import REFERENCE_TABLE_DEPTH, HandStart, Outcome, Task
 from minitouch_envs.tasks.objects import ObjectSlot
 
 
 class Playing(Task):
     """The paper's toy task: the agent should find and interact with a cube placed at random each episode."""
 
-    hand_low = np.array([0.50, -0.20, 0.01])
-    hand_high = np.array([0.75, 0.25, 0.10])
+    # The reference's bounds (z 0-0.10 over its table top at -0.024: fingertips about 1.3 cm above the table).
+    hand_low = np.array([0.50, -0.20, 0.0 + REFERENCE_TABLE_DEPTH])
+    hand_high = np.array([0.75, 0.25, 0.10 + REFERENCE_TABLE_DEPTH])
     cube_size = 0.055  # the reference's cube scaled by 1.1
 
     def build(self, sim: Simulator) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from minitouch_envs.simulator import Simulator
-from minitouch_envs.tasks.base import SUCCESS_REWARD, TABLE_Z, HandStart, Outcome, Task, inside
+from minitouch_envs.tasks.base import REFERENCE_TABLE_DEPTH, SUCCESS_REWARD, TABLE_Z, HandStart, Outcome, Task, inside
 from minitouch_envs.tasks.objects import ObjectSlot
 
 
@@ -19,8 +19,8 @@ class Pushing(Task):
     """
 
     # The reference's x range (0.10-0.55) assumed a robot base further back; ours is shifted to the Panda's reach.
-    hand_low = np.array([0.35, -0.25, 0.01])
-    hand_high = np.array([0.75, 0.25, 0.035])
+    hand_low = np.array([0.35, -0.25, 0.0 + REFERENCE_TABLE_DEPTH])
+    hand_high = np.array([0.75, 0.25, 0.035 + REFERENCE_TABLE_DEPTH])
     cube_size = 0.05
     success_distance = 0.07
 
