@@ -21,7 +21,15 @@ Per episode (:meth:`EpisodeMetrics.summary`; names in :data:`METRIC_NAMES`):
 - ``object_touch_interaction``: ``touch_interaction`` of the force/torque with the steps that do not
   touch the object (``info["contact"]`` false) set to 0: the part of the touch signal the object
   makes, so that touching the table cannot raise it (a step touching both counts whole);
-- ``table_contacts``: the number of onsets of ``info["table_contact"]``, counted as ``touch_contacts``.
+- ``table_contacts``: the number of onsets of ``info["table_contact"]``, counted as ``touch_contacts``;
+- ``task_return``: the sum of the env's own rewards (``info["extrinsic_reward"]`` under
+  :class:`~sb3_toc.CuriosityWrapper`, else the reward), and ``trained_return``: the sum of the rewards
+  stored for training (during exploration the intrinsic rewards as labelled when the transitions were
+  stored; later refreshes are not counted);
+- ``reward_object_contact``, ``reward_table_contact``, ``reward_free_motion``: the mean stored reward
+  of the episode's steps touching the object (``info["contact"]``), touching the table
+  (``info["table_contact"]``), and touching neither: what curiosity pays for (NaN where no step
+  was of that kind).
 
 Variances are population variances (``ddof=0``) over the steps that report the signal; a
 one-step episode has variance 0. A metric whose info key no step of the episode reported is left
@@ -45,6 +53,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_toc.wrapper import EXTRINSIC_REWARD_KEY
+
 #: Every per-episode metric, in CSV column order.
 METRIC_NAMES: tuple[str, ...] = (
     "success",
@@ -56,6 +66,11 @@ METRIC_NAMES: tuple[str, ...] = (
     "touch_contacts",
     "object_touch_interaction",
     "table_contacts",
+    "task_return",
+    "trained_return",
+    "reward_object_contact",
+    "reward_table_contact",
+    "reward_free_motion",
 )
 #: The CSV columns written before the metrics.
 CSV_INDEX_COLUMNS: tuple[str, ...] = ("phase", "timestep", "episode", "env")
@@ -125,6 +140,9 @@ class EpisodeMetrics:
         self._object_forces: list[np.ndarray] = []
         self._objects: list[np.ndarray] = []
         self._door_angles: list[float] = []
+        self._returns = {"task": 0.0, "trained": 0.0}
+        self._rewards: dict[str, list[float]] = {"object": [], "table": [], "free": []}
+        self._has_rewards = False
 
     @staticmethod
     def _vector(info: Mapping[str, Any], key: str, previous: list[np.ndarray]) -> np.ndarray:
@@ -136,14 +154,17 @@ class EpisodeMetrics:
             )
         return value
 
-    def add(self, info: Mapping[str, Any]) -> None:
+    def add(self, info: Mapping[str, Any], reward: float | None = None) -> None:
         """
         Add one step.
 
         :param info: the info dict ``env.step`` returned
+        :param reward: the reward stored for training (``None``: unknown, the reward metrics are left out)
         """
         keys = self.info_keys
         self.steps += 1
+        if reward is not None:
+            self._add_reward(info, float(reward))
         if self.first_success is None and bool(info.get(keys.success, False)):
             self.first_success = self.steps
         if keys.contact in info:
@@ -159,6 +180,18 @@ class EpisodeMetrics:
             self._objects.append(self._vector(info, keys.object_position, self._objects))
         if keys.door_angle in info:
             self._door_angles.append(float(info[keys.door_angle]))
+
+    def _add_reward(self, info: Mapping[str, Any], reward: float) -> None:
+        self._has_rewards = True
+        self._returns["trained"] += reward
+        self._returns["task"] += float(info.get(EXTRINSIC_REWARD_KEY, reward))
+        touching, table = bool(info.get(self.info_keys.contact)), bool(info.get(self.info_keys.table_contact))
+        if touching:
+            self._rewards["object"].append(reward)
+        if table:
+            self._rewards["table"].append(reward)
+        if not touching and not table:
+            self._rewards["free"].append(reward)
 
     def _onset(self, name: str, value: Any) -> int:
         """:return: 1 if the flag ``name`` turned true at this step, else 0"""
@@ -194,6 +227,11 @@ class EpisodeMetrics:
             metrics["object_touch_interaction"] = _summed_variance(self._object_forces)
         if self.table_onsets is not None:
             metrics["table_contacts"] = float(self.table_onsets)
+        if self._has_rewards:
+            metrics["task_return"], metrics["trained_return"] = self._returns["task"], self._returns["trained"]
+            for kind, name in (("object", "object_contact"), ("table", "table_contact"), ("free", "free_motion")):
+                values = self._rewards[kind]
+                metrics[f"reward_{name}"] = float(np.mean(values)) if values else math.nan
         return metrics
 
 
@@ -484,10 +522,12 @@ class MetricsCallback(BaseCallback):
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals["infos"]
         dones: np.ndarray = self.locals["dones"]
+        # The rewards about to be stored (a curiosity callback before this one has labelled them).
+        rewards = self.locals.get("rewards")
         rows = []
         for index, (info, done) in enumerate(zip(infos, dones)):
             episode = self._episodes[index]
-            episode.add(info)
+            episode.add(info, None if rewards is None else float(rewards[index]))
             if self.heatmaps is not None:
                 self.heatmaps["object"].add(info.get(self.info_keys.object_position))
                 self.heatmaps["hand"].add(info.get(self.info_keys.hand_position))

@@ -78,6 +78,11 @@ def expected_metrics(length: int) -> dict[str, float]:
         "touch_contacts": 2.0,
         "object_touch_interaction": float(np.var(np.where(np.isin(steps, (1, 3)), steps, 0))),
         "table_contacts": float(length >= 2),
+        "task_return": 0.0,
+        "trained_return": 0.0,
+        "reward_object_contact": 0.0,
+        "reward_table_contact": 0.0,
+        "reward_free_motion": 0.0,
     }
 
 
@@ -105,9 +110,11 @@ def test_episode_metrics_exact_values() -> None:
     objects = [[0.10, 0.0, 0.0], [0.10, 0.0, 0.0], [0.13, 0.04, 0.0], [0.13, 0.04, 0.0]]
     episode = EpisodeMetrics()
     contacts, tables = [True, False, True, True], [False, True, True, False]
-    for force, position, contact, table, success in zip(forces, objects, contacts, tables, [0, 0, 1, 0]):
+    rewards, task_rewards = [1.0, 2.0, 4.0, 8.0], [0.0, 0.0, 25.0, 0.0]
+    steps = zip(forces, objects, contacts, tables, [0, 0, 1, 0], rewards, task_rewards)
+    for force, position, contact, table, success, reward, task in steps:
         info = {"is_success": bool(success), "force_torque": force, "object_position": position}
-        episode.add({**info, "contact": contact, "table_contact": table})
+        episode.add({**info, "contact": contact, "table_contact": table, "extrinsic_reward": task}, reward)
     metrics = episode.summary()
     assert list(metrics) == list(METRIC_NAMES)
     assert metrics["success"] == 1.0
@@ -120,6 +127,10 @@ def test_episode_metrics_exact_values() -> None:
     # The force of step 2 (no object contact) counts as 0: var(1, 0, 3, 4) + var(2, 0, 6, 8).
     assert metrics["object_touch_interaction"] == pytest.approx(2.5 + 10.0)
     assert metrics["table_contacts"] == 1.0
+    assert (metrics["task_return"], metrics["trained_return"]) == (25.0, 15.0)
+    assert metrics["reward_object_contact"] == pytest.approx((1.0 + 4.0 + 8.0) / 3)
+    assert metrics["reward_table_contact"] == pytest.approx((2.0 + 4.0) / 2)
+    assert math.isnan(metrics["reward_free_motion"])  # every step touched something
 
 
 @pytest.mark.parametrize(

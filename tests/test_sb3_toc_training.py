@@ -255,6 +255,14 @@ def test_resume_after_the_switch_trains_on_the_task_reward_as_an_uninterrupted_r
     assert np.count_nonzero(task_rewards) > 50
     np.testing.assert_array_equal(model.replay_buffer.rewards[:60, 0], task_rewards)
     assert not np.allclose(ledger.intrinsic[:60, 0], task_rewards)
+    # metrics.csv tells the two rewards apart: exploration trains on curiosity, the downstream phase on the task.
+    with open(run.path("metrics.csv"), newline="") as file:
+        rows = list(csv.DictReader(file))
+    explore = [row for row in rows if row["phase"] == "explore"]
+    adapt = [row for row in rows if row["phase"] == "adapt"]
+    assert explore and adapt
+    assert all(float(row["task_return"]) > 0 and row["trained_return"] != row["task_return"] for row in explore)
+    assert all(float(row["trained_return"]) == pytest.approx(float(row["task_return"])) for row in adapt)
     # And the resumed run is the uninterrupted one: same rows, same rewards, same weights.
     assert run.path("metrics.csv").read_bytes() == reference.path("metrics.csv").read_bytes()
     np.testing.assert_array_equal(model.replay_buffer.rewards[:100], reference_model.replay_buffer.rewards[:100])
