@@ -87,6 +87,11 @@ class CuriosityCallback(BaseCallback):
         timesteps (``None``: never)
     :param refresh_batch_size: chunk size of that recomputation
     :param reward_log_window: number of recent intrinsic rewards the logged mean and std are over
+    :param episodic: ``False`` (default): the intrinsic return is non-episodic, as in RND: an episode that
+        terminates (a success, an object out of bounds) is stored as a time-out, so SAC bootstraps through it
+        and ending an episode does not forfeit the curiosity to come; the true termination is kept in the
+        ledger (:meth:`RewardLedger.relabel` restores it for the task reward). ``True``: terminations stay
+        terminations. Time limits are time-outs either way.
     :param verbose: verbosity level
     """
 
@@ -101,9 +106,12 @@ class CuriosityCallback(BaseCallback):
         refresh_freq: int | None = 1_000,
         refresh_batch_size: int = 256,
         reward_log_window: int = 1_000,
+        episodic: bool = False,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
+        if not isinstance(episodic, bool):
+            raise ValueError(f"episodic must be True or False, got {episodic!r}")
         if not isinstance(curiosity, CuriosityModule):
             raise ValueError(f"curiosity must be a CuriosityModule (see make_curiosity), got {type(curiosity)}")
         positive = {
@@ -130,6 +138,7 @@ class CuriosityCallback(BaseCallback):
         self.learning_starts = learning_starts
         self.refresh_freq = refresh_freq
         self.refresh_batch_size = refresh_batch_size
+        self.episodic = episodic
         self.optimizer: th.optim.Adam | None = None
         #: Per-slot rewards of the replay buffer (extrinsic ones included); set when training starts.
         self.rewards: RewardLedger | None = None
@@ -164,6 +173,11 @@ class CuriosityCallback(BaseCallback):
                 f"the model's observation space {self.model.observation_space} is not the curiosity module's "
                 f"{self.curiosity.observation_space} (SB3 transposes channel-last images: give the env "
                 f"channel-first images)"
+            )
+        if not self.episodic and not getattr(buffer, "handle_timeout_termination", False):
+            raise ValueError(
+                "a non-episodic curiosity (episodic=False) stores terminations as time-outs, which needs a replay "
+                "buffer with handle_timeout_termination=True (SB3's default); or pass episodic=True"
             )
         wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
         if not all(wrapped):
@@ -233,9 +247,21 @@ class CuriosityCallback(BaseCallback):
             np.array([info[key] for info in infos], dtype=np.float32)
             for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
         )
+        # A true termination (not a time limit, which VecEnvs mark "TimeLimit.truncated").
+        terminated = np.array(
+            [
+                bool(done) and not info.get("TimeLimit.truncated", False)
+                for done, info in zip(self.locals["dones"], infos)
+            ]
+        )
+        if not self.episodic:
+            for index in np.flatnonzero(terminated):
+                infos[index]["TimeLimit.truncated"] = True  # stored as a time-out: SAC bootstraps through it
         assert self.rewards is not None
         rewards: np.ndarray = self.locals["rewards"]
-        rewards[:] = self.rewards.record(self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
+        rewards[:] = self.rewards.record(
+            self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
+        )
         self._recent_rewards.extend(intrinsic.tolist())
         self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
         self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))

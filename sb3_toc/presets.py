@@ -23,7 +23,11 @@ the actor). A configuration is a nested dict ``{"sac": ..., "policy": ..., "curi
 "callback": ..., "adapt": ...}``; :func:`resolve_config` applies overrides to a preset and checks
 their names, :func:`make_sac` and :func:`make_curiosity_callback` build the pieces from it.
 "adapt" holds the two values the paper changes for the downstream phase: the entropy coefficient
-and the learning rate.
+and the learning rate. The paper gives neither value; in both presets ``adapt.learning_rate`` equals
+the SAC learning rate, so only the entropy coefficient changes at the switch (nothing measured here
+yet says which other learning rate to use). ``callback.episodic=False`` makes the exploration's
+intrinsic return non-episodic (see :class:`~sb3_toc.CuriosityCallback`); ``policy.input`` chooses
+what SAC reads (:data:`POLICY_INPUTS`).
 """
 
 from __future__ import annotations
@@ -81,6 +85,7 @@ _PAPER: Config = {
         "learning_starts": 1_000,
         "refresh_freq": 10_000,
         "refresh_batch_size": 512,
+        "episodic": False,
     },
     "adapt": {"ent_coef": 0.01, "learning_rate": 3e-5},
     "torch": {"num_threads": None},
@@ -182,6 +187,7 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
         "callback.learning_starts": _COUNT,
         "callback.refresh_freq": _or_none(_POSITIVE_INT),
         "callback.refresh_batch_size": _POSITIVE_INT,
+        "callback.episodic": lambda value: "" if isinstance(value, bool) else "true or false",
         "adapt.ent_coef": lambda value: "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'",
         "adapt.learning_rate": _POSITIVE,
         "torch.num_threads": _or_none(_POSITIVE_INT),

@@ -67,7 +67,9 @@ class RewardLedger:
 
     For every stored transition it keeps the env's own reward (``extrinsic``), the latest
     intrinsic reward computed for it (``intrinsic``) and the coefficients it was stored with, so
-    that the buffer's reward is always ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``.
+    that the buffer's reward is always ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``,
+    and whether the episode truly terminated there (``terminated``: a non-episodic exploration stores
+    terminations as time-outs, and :meth:`relabel` restores them).
     Relabelling the buffer for a new phase is one call, e.g. with the task reward only:
 
     .. code-block:: python
@@ -78,7 +80,7 @@ class RewardLedger:
     :param n_envs: the buffer's ``n_envs``
     """
 
-    ARRAYS = ("extrinsic", "intrinsic", "extrinsic_coef", "intrinsic_coef")
+    ARRAYS = ("extrinsic", "intrinsic", "extrinsic_coef", "intrinsic_coef", "terminated")
 
     def __init__(self, buffer_size: int, n_envs: int) -> None:
         self.buffer_size = buffer_size
@@ -87,6 +89,7 @@ class RewardLedger:
         self.intrinsic = np.zeros((buffer_size, n_envs), dtype=np.float32)
         self.extrinsic_coef = np.zeros((buffer_size, n_envs), dtype=np.float32)
         self.intrinsic_coef = np.zeros((buffer_size, n_envs), dtype=np.float32)
+        self.terminated = np.zeros((buffer_size, n_envs), dtype=bool)
         # Buffer position and fill state saved with the ledger (checked against the buffer on load).
         self.pos = 0
         self.full = False
@@ -122,6 +125,7 @@ class RewardLedger:
         intrinsic: np.ndarray,
         extrinsic_coef: np.ndarray,
         intrinsic_coef: np.ndarray,
+        terminated: np.ndarray | None = None,
     ) -> np.ndarray:
         """
         Record the rewards of the transitions about to be added at ``buffer.pos`` (one per env).
@@ -131,9 +135,11 @@ class RewardLedger:
         :param intrinsic: the intrinsic rewards ``(n_envs,)``
         :param extrinsic_coef: weight of the extrinsic rewards ``(n_envs,)``
         :param intrinsic_coef: weight of the intrinsic rewards ``(n_envs,)``
+        :param terminated: whether each episode truly terminated with this transition ``(n_envs,)`` (``None``: no)
         :return: the reward to store, ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``
         """
         pos = buffer.pos
+        self.terminated[pos] = False if terminated is None else terminated
         self.extrinsic[pos] = extrinsic
         self.intrinsic[pos] = intrinsic
         self.extrinsic_coef[pos] = extrinsic_coef
@@ -157,7 +163,13 @@ class RewardLedger:
             + self.intrinsic_coef[batch_inds, env_inds] * intrinsic
         )
 
-    def relabel(self, buffer: ReplayBuffer, extrinsic_coef: float = 1.0, intrinsic_coef: float = 0.0) -> None:
+    def relabel(
+        self,
+        buffer: ReplayBuffer,
+        extrinsic_coef: float = 1.0,
+        intrinsic_coef: float = 0.0,
+        restore_terminations: bool = True,
+    ) -> None:
         """
         Give every stored transition the reward ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``
         (by default the env's own reward), and keep these coefficients for later rewrites.
@@ -165,12 +177,17 @@ class RewardLedger:
         :param buffer: the replay buffer this ledger describes
         :param extrinsic_coef: new weight of the extrinsic rewards
         :param intrinsic_coef: new weight of the intrinsic rewards
+        :param restore_terminations: make the true terminations that a non-episodic exploration stored as
+            time-outs terminations again (``buffer.timeouts`` cleared there), as the task reward needs
         """
         self.check_shape(buffer)
         batch_inds, env_inds = stored_slots(buffer)
         self.extrinsic_coef[batch_inds, env_inds] = extrinsic_coef
         self.intrinsic_coef[batch_inds, env_inds] = intrinsic_coef
         self.rewrite_intrinsic(buffer, batch_inds, env_inds, self.intrinsic[batch_inds, env_inds])
+        if restore_terminations:
+            ended = self.terminated[batch_inds, env_inds]
+            buffer.timeouts[batch_inds[ended], env_inds[ended]] = 0.0
 
     def state_dict(self, buffer: ReplayBuffer) -> dict[str, Any]:
         """
@@ -191,6 +208,7 @@ class RewardLedger:
         """
         ledger = cls(int(state["buffer_size"]), int(state["n_envs"]))
         for name in cls.ARRAYS:
-            getattr(ledger, name)[...] = state[name].numpy()
+            if name in state:  # ledgers saved before "terminated" existed have none
+                getattr(ledger, name)[...] = state[name].numpy()
         ledger.pos, ledger.full = int(state["pos"]), bool(state["full"])
         return ledger

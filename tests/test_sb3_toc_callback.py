@@ -57,9 +57,9 @@ def build_sac(
     env = make_vec_env(
         lambda: CuriosityWrapper(env_class(), curiosity, **(wrapper_kwargs or {})), n_envs=n_envs, seed=seed
     )
-    policy = "MultiInputPolicy" if env_class is TouchImageEnv else "MlpPolicy"
+    policy = "MultiInputPolicy" if issubclass(env_class, TouchImageEnv) else "MlpPolicy"
     kwargs = {**SAC_TINY, **sac_kwargs}
-    if env_class is TouchImageEnv:
+    if issubclass(env_class, TouchImageEnv):
         kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], "features_extractor_kwargs": {"cnn_output_dim": 16}}
     model = SAC(policy, env, learning_starts=sac_learning_starts, seed=seed, **kwargs)
     writer = RecordingWriter()
@@ -204,7 +204,10 @@ def test_box_env_with_a_memory_optimised_buffer() -> None:
         replay_buffer_kwargs={"handle_timeout_termination": False},
         sac_learning_starts=20,
     )
-    callback = CuriosityCallback(curiosity, refresh_freq=15, **CALLBACK_TINY)
+    # SB3's memory-optimised buffer has no time-outs to store non-episodic terminations with.
+    with pytest.raises(ValueError, match="handle_timeout_termination=True"):
+        model.learn(10, callback=CuriosityCallback(curiosity, **CALLBACK_TINY))
+    callback = CuriosityCallback(curiosity, refresh_freq=15, episodic=True, **CALLBACK_TINY)
     model.learn(50, callback=callback)
     expected, slots = module_rewards(model, curiosity)
     np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
@@ -309,3 +312,37 @@ def test_runs_on_cuda_with_the_model() -> None:
     assert all(state["exp_avg"].is_cuda for state in callback.optimizer.state.values())
     expected, slots = module_rewards(model, curiosity)
     np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-4, atol=1e-5)
+
+
+class TerminatesAtStep3(TouchImageEnv):
+    """Episodes terminate at step 3 (a "success"), with a task reward of 25 there."""
+
+    def step(self, action):
+        observation, _, _, _, info = super().step(action)
+        ended = self._steps == 3
+        return observation, 25.0 if ended else 0.0, ended, False, info
+
+
+@pytest.mark.parametrize("episodic", [False, True])
+def test_terminations_are_time_outs_during_a_non_episodic_exploration(episodic: bool) -> None:
+    model, curiosity, _ = build_sac("toc", "random", env_class=TerminatesAtStep3)
+    callback = CuriosityCallback(curiosity, episodic=episodic, **CALLBACK_TINY)
+    model.learn(30, callback=callback)
+    buffer, ledger = model.replay_buffer, callback.rewards
+    ends = np.flatnonzero(buffer.dones[:30, 0])
+    np.testing.assert_array_equal(ends, np.arange(2, 30, 3))  # every third transition ends an episode
+    np.testing.assert_array_equal(np.flatnonzero(ledger.terminated[:30, 0]), ends)
+    # Non-episodic: stored as time-outs, so the critic target bootstraps through them (done = 0 in samples).
+    assert np.all(buffer.timeouts[ends, 0] == (0.0 if episodic else 1.0))
+    # The switch to the task reward restores the terminations with the reward of 25 they carry.
+    ledger.relabel(buffer)
+    assert np.all(buffer.timeouts[ends, 0] == 0.0) and np.all(buffer.rewards[ends, 0] == 25.0)
+    samples = buffer.sample(200)
+    ended = samples.rewards.flatten() == 25.0
+    assert ended.any() and th.all(samples.dones.flatten()[ended] == 1.0)
+
+
+def test_episodic_must_be_a_bool() -> None:
+    _, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)
+    with pytest.raises(ValueError, match="episodic must be True or False"):
+        CuriosityCallback(curiosity, episodic="no")

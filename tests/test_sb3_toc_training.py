@@ -440,3 +440,22 @@ def test_bad_devices_are_refused(tmp_path, device, match) -> None:
         pytest.skip("this machine has CUDA")
     with pytest.raises(ValueError, match=match):
         TwoPhaseRun(tiny_spec(), tmp_path / "run", device=device)
+
+
+class SucceedsAtStep3(TouchImageEnv):
+    def step(self, action):
+        observation, _, _, _, info = super().step(action)
+        ended = self._steps == 3
+        return observation, 25.0 if ended else 0.0, ended, False, {**info, "is_success": ended}
+
+
+def test_exploration_is_non_episodic_and_the_switch_restores_the_terminations(tmp_path) -> None:
+    run = touch_run(tmp_path / "run", env_fn=SucceedsAtStep3)
+    run.run_dir.mkdir()
+    run.explore()
+    explored = run.model.replay_buffer
+    ends = np.flatnonzero(explored.dones[:60, 0])
+    assert len(ends) == 20 and np.all(explored.timeouts[ends, 0] == 1.0)  # bootstrapped through during exploration
+    model = run.adapt()
+    assert np.all(model.replay_buffer.timeouts[ends, 0] == 0.0)  # terminations again, with the task reward
+    assert np.all(model.replay_buffer.rewards[ends, 0] == 25.0)
