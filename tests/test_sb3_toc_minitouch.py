@@ -60,3 +60,24 @@ def test_learn_on_minitouch(method: str) -> None:
     # The sparse task reward (0 until success) is kept aside.
     assert set(np.unique(callback.rewards.extrinsic[slots])) <= {0.0, 25.0}
     env.close()
+
+
+def test_scripted_pressing_episode_touches_the_cube_not_the_table() -> None:
+    """The metrics of a scripted Playing episode that presses the cube: all touch is the cube's, none the table's."""
+    from minitouch_envs.scripted import PlayingController
+    from sb3_toc.metrics import EpisodeMetrics
+
+    env = gym.make("MiniTouch/Playing-v0")
+    env.reset(seed=0)
+    controller, episode = PlayingController(), EpisodeMetrics()
+    for _ in range(40):
+        *_, info = env.step(controller(env.unwrapped))
+        episode.add(info, reward=0.0)
+    env.close()
+    metrics = episode.summary()
+    assert metrics["touch_contacts"] >= 1 and metrics["table_contacts"] == 0
+    assert (
+        metrics["object_touch_interaction"] == pytest.approx(metrics["touch_interaction"])
+        and metrics["touch_interaction"] > 1.0
+    )
+    assert metrics["reward_object_contact"] == 0.0 and np.isnan(metrics["reward_table_contact"])
