@@ -41,6 +41,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import obs_as_tensor
+from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.replay import NumpyObs, RewardLedger, read_transitions, stored_slots
@@ -162,6 +163,12 @@ class CuriosityCallback(BaseCallback):
             raise ValueError(
                 f"CuriosityCallback needs an off-policy model with a ReplayBuffer (SAC, TD3, ...), "
                 f"got {type(self.model).__name__} with {type(buffer).__name__}"
+            )
+        if isinstance(buffer, HerReplayBuffer):
+            raise ValueError(
+                "CuriosityCallback does not support HerReplayBuffer: HER relabels sampled transitions with the env's "
+                "compute_reward, so its relabelled transitions would carry no intrinsic reward and the stored ones no "
+                "task reward (a silent mix); use a ReplayBuffer / DictReplayBuffer, or HER without curiosity"
             )
         if self.model.get_vec_normalize_env() is not None:
             raise ValueError(

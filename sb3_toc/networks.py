@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
 from torch import nn
 
 #: Output channels, kernel sizes and strides of the paper's encoder (supplementary "Visual network" table).
@@ -96,6 +96,17 @@ class ConvEncoder(nn.Module):
             raise ValueError(
                 f"ConvEncoder needs a channel-first image space (C, H, W), got shape {observation_space.shape}"
             )
+        if not is_image_space_channels_first(observation_space):
+            height, width, depth = observation_space.shape
+            raise ValueError(
+                f"the image space {observation_space.shape} is channel-last (H, W, C), as Gymnasium's image envs give "
+                f"it; these encoders (like SB3's, which transposes such images with VecTransposeImage) read "
+                f"channel-first (C, H, W) = {(depth, height, width)}: give the env channel-first images, e.g. "
+                f"gymnasium.wrappers.TransformObservation(env, lambda obs: obs.transpose(2, 0, 1), "
+                f"<the transposed Box>), and build the module on that env's space"
+            )
+        kernels = PAPER_CNN_KERNELS[: len(channels)]
+        strides = PAPER_CNN_STRIDES[: len(channels)]
         if not 1 <= len(channels) <= len(PAPER_CNN_KERNELS) or any(width < 1 for width in channels):
             raise ValueError(
                 f"ConvEncoder needs 1 to {len(PAPER_CNN_KERNELS)} positive channel counts, got {tuple(channels)}"
@@ -114,8 +125,9 @@ class ConvEncoder(nn.Module):
                 n_flatten = self.cnn(th.zeros(1, *observation_space.shape)).shape[1]
         except RuntimeError as error:
             raise ValueError(
-                f"image of shape {observation_space.shape} is too small for the encoder's kernels "
-                f"{PAPER_CNN_KERNELS} and strides {PAPER_CNN_STRIDES}: use images of at least 44 x 44"
+                f"image of shape {observation_space.shape} is too small for the encoder's kernels {kernels} and "
+                f"strides {strides} ({len(channels)} convolutions): use larger images (at least 44 x 44 for the "
+                f"paper's four) or fewer convolutions"
             ) from error
         self.linear = nn.Sequential(nn.Linear(n_flatten, features_dim), nn.LeakyReLU())
 

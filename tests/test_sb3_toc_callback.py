@@ -346,3 +346,15 @@ def test_episodic_must_be_a_bool() -> None:
     _, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)
     with pytest.raises(ValueError, match="episodic must be True or False"):
         CuriosityCallback(curiosity, episodic="no")
+
+
+def test_her_is_refused() -> None:
+    from stable_baselines3 import HerReplayBuffer
+    from stable_baselines3.common.envs import BitFlippingEnv
+
+    probe = BitFlippingEnv(n_bits=4, continuous=True, max_steps=4)
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, vision_key="observation", **TINY)
+    env = make_vec_env(lambda: CuriosityWrapper(BitFlippingEnv(n_bits=4, continuous=True, max_steps=4), curiosity))
+    model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, learning_starts=100, **SAC_TINY)
+    with pytest.raises(ValueError, match="does not support HerReplayBuffer"):
+        model.learn(10, callback=CuriosityCallback(curiosity, **CALLBACK_TINY))

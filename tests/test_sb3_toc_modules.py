@@ -261,6 +261,18 @@ def test_encoders_fit_the_space() -> None:
     assert isinstance(make_encoder(spaces.Box(-1, 1, (4,))), MlpEncoder)
     with pytest.raises(ValueError, match="at least 44 x 44"):
         make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
+    # The message names the convolutions given, and fewer of them take smaller images.
+    with pytest.raises(ValueError, match=r"kernels \(8, 4\) and strides \(4, 2\) \(2 convolutions\)"):
+        make_encoder(spaces.Box(0, 255, (1, 12, 12), np.uint8), cnn_channels=(4, 8))
+    assert isinstance(make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8), cnn_channels=(4, 8)), ConvEncoder)
+
+
+@pytest.mark.parametrize("method", ["toc", "rnd", "icm"])
+def test_channel_last_images_are_diagnosed_as_such(method: str) -> None:
+    image = spaces.Box(0, 255, (96, 96, 3), np.uint8)
+    observation = spaces.Dict({"image": image, "touch": spaces.Box(-1, 1, (11,))}) if method == "toc" else image
+    with pytest.raises(ValueError, match=r"channel-last \(H, W, C\).*\(C, H, W\) = \(3, 96, 96\)"):
+        make_curiosity(method, observation, spaces.Box(-1, 1, (2,)), cnn_channels=(4, 8))
 
 
 # Feature standardisation (every method with latent features).
