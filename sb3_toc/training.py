@@ -399,15 +399,12 @@ class TwoPhaseRun:
         if self._spaces is None:
             self.validate()
         assert self._spaces is not None
-        try:
-            return make_curiosity(
-                self.spec.method,
-                *self._spaces,
-                features=self.spec.features,
-                **_curiosity_arguments(self.spec, self.resolved),
-            )
-        except TypeError as error:
-            raise ValueError(f"method {self.spec.method!r} refused its arguments: {error}") from error
+        return make_curiosity(
+            self.spec.method,
+            *self._spaces,
+            features=self.spec.features,
+            **_curiosity_arguments(self.spec, self.resolved),
+        )
 
     def _attach_logger(self, purge_step: int | None) -> None:
         assert self.model is not None

@@ -526,3 +526,23 @@ def test_touch_statistics_stay_on_the_module_device(method: str, touch_data: tup
     assert state and all(value.is_cuda for value in state.values())
     assert next(iter(state.values())).dtype == th.float64
     assert module.features.feature_rms.mean.is_cuda and module.features.feature_rms.count.item() == 256
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_accepts_the_observation_keys(method: str) -> None:
+    """A method sweep shares vision_key and touch_key; a parameter a method lacks stays a clear ValueError."""
+    space = spaces.Dict(
+        {"cam": spaces.Box(0, 255, (1, 44, 44), np.uint8), "tactile": spaces.Box(-np.inf, np.inf, (11,))}
+    )
+    curiosity = make_curiosity(
+        method, space, spaces.Box(-1, 1, (4,)), vision_key="cam", touch_key="tactile", cnn_channels=(4, 8)
+    )
+    assert curiosity.vision_key == "cam" and curiosity.touch_key == "tactile"
+
+
+def test_a_parameter_a_method_lacks_is_a_value_error() -> None:
+    space = spaces.Box(-1, 1, (4,))
+    with pytest.raises(ValueError, match=r"icm takes no parameter \['forward_weight'\]: it accepts \["):
+        make_curiosity("icm", space, space, forward_weight=0.5)
+    with pytest.raises(ValueError, match="toc-pure takes no parameter"):
+        make_curiosity("toc-pure", spaces.Dict({"image": space, "touch": space}), space, forward_weight=0.5)

@@ -29,6 +29,8 @@ class Disagreement(CuriosityModule):
     :param features: ``"random"`` (frozen encoder, as in the paper's code) or ``"idf"``
     :param ensemble_size: number of forward models (5 in the paper)
     :param vision_key: key of the visual / vector input in a ``Dict`` observation
+    :param touch_key: the touch key of a ``Dict`` observation (unused by this method; accepted so that a
+        method sweep can share the keys)
     :param features_dim: size of the features
     :param hidden_dims: hidden widths of the forward (and inverse) models
     :param cnn_channels: widths of the four convolutions of an image encoder
@@ -46,6 +48,7 @@ class Disagreement(CuriosityModule):
         features: str = "random",
         ensemble_size: int = 5,
         vision_key: str = "image",
+        touch_key: str = "touch",
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
@@ -53,7 +56,12 @@ class Disagreement(CuriosityModule):
         reward_scale: float = 1.0,
     ) -> None:
         super().__init__(
-            observation_space, action_space, vision_key, normalize_reward=normalize_reward, reward_scale=reward_scale
+            observation_space,
+            action_space,
+            vision_key,
+            touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
         )
         self.check_features(features)
         if ensemble_size < 2:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
@@ -13,6 +14,8 @@ from sb3_toc.curiosity.disagreement import Disagreement
 from sb3_toc.curiosity.icm import ICM
 from sb3_toc.curiosity.rnd import RND
 from sb3_toc.curiosity.toc import ToC, ToCFuture, ToCPure
+
+_SPACES = ("observation_space", "action_space")
 
 #: The curiosity methods by name (read-only).
 METHODS: Mapping[str, type[CuriosityModule]] = MappingProxyType(
@@ -44,12 +47,16 @@ def make_curiosity(
         ``normalize_touch``, ``vision_key``, ``touch_key``, ``features_dim``, ``normalize_reward``,
         ``reward_scale``); see the classes in :mod:`sb3_toc.curiosity`
     :return: the module, on the CPU (``CuriosityCallback`` moves it to the model's device)
-    :raises ValueError: for an unknown method or feature type, a missing observation key, or a
-        method that needs touch on observations without it
+    :raises ValueError: for an unknown method, feature type or parameter (e.g. ``forward_weight`` for ICM), a
+        missing observation key, or a method that needs touch on observations without it
     """
     if method not in METHODS:
         raise ValueError(f"unknown curiosity method {method!r}: accepted are {list(METHODS)}")
     module_class = METHODS[method]
+    accepted = [name for name in inspect.signature(module_class).parameters if name not in _SPACES]
+    unknown = sorted(set(kwargs) - set(accepted))
+    if unknown:
+        raise ValueError(f"{method} takes no parameter {unknown}: it accepts {accepted}")
     if features is not None:
         if not module_class.feature_types:
             raise ValueError(f"{method} takes no features argument, got features={features!r}")

@@ -26,6 +26,8 @@ class ICM(CuriosityModule):
     :param action_space: the env's ``Box`` action space
     :param features: ``"idf"`` (inverse dynamics) or ``"random"`` (frozen encoder)
     :param vision_key: key of the visual / vector input in a ``Dict`` observation
+    :param touch_key: the touch key of a ``Dict`` observation (unused by this method; accepted so that a
+        method sweep can share the keys)
     :param features_dim: size of the features
     :param hidden_dims: hidden widths of the forward and inverse models
     :param cnn_channels: widths of the four convolutions of an image encoder
@@ -42,6 +44,7 @@ class ICM(CuriosityModule):
         action_space: spaces.Space,
         features: str = "idf",
         vision_key: str = "image",
+        touch_key: str = "touch",
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
@@ -49,7 +52,12 @@ class ICM(CuriosityModule):
         reward_scale: float = 1.0,
     ) -> None:
         super().__init__(
-            observation_space, action_space, vision_key, normalize_reward=normalize_reward, reward_scale=reward_scale
+            observation_space,
+            action_space,
+            vision_key,
+            touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
         )
         self.check_features(features)
         self.features = LatentFeatures(

@@ -29,6 +29,8 @@ class RND(CuriosityModule):
     :param observation_space: the env's observation space (``Box``, or ``Dict`` with ``vision_key``)
     :param action_space: the env's ``Box`` action space (not used by the networks)
     :param vision_key: key of the visual / vector input in a ``Dict`` observation
+    :param touch_key: the touch key of a ``Dict`` observation (unused by this method; accepted so that a
+        method sweep can share the keys)
     :param features_dim: output size of the target and predictor networks
     :param hidden_dims: hidden widths of the predictor head and of vector encoders
     :param cnn_channels: widths of the four convolutions of image encoders
@@ -44,6 +46,7 @@ class RND(CuriosityModule):
         observation_space: spaces.Space,
         action_space: spaces.Space,
         vision_key: str = "image",
+        touch_key: str = "touch",
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
@@ -52,7 +55,12 @@ class RND(CuriosityModule):
         reward_scale: float = 1.0,
     ) -> None:
         super().__init__(
-            observation_space, action_space, vision_key, normalize_reward=normalize_reward, reward_scale=reward_scale
+            observation_space,
+            action_space,
+            vision_key,
+            touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
         )
         if obs_clip <= 0:
             raise ValueError(f"obs_clip must be positive, got {obs_clip}")
