@@ -29,8 +29,13 @@ from typing import Any
 from sb3_toc.presets import PRESETS, resolve_config
 from sb3_toc.training import TRAIN_METHODS, RunSpec, TwoPhaseRun, evaluate_run
 
-#: Env module imported before ``gym.make`` by default: it registers the MiniTouch ids.
-DEFAULT_ENV_MODULE = "minitouch_envs"
+#: The module that registers the MiniTouch ids, imported by default for them (and only for them).
+MINITOUCH_MODULE = "minitouch_envs"
+
+
+def default_env_module(env: str) -> str | None:
+    """:return: the module to import before ``gym.make(env)`` when ``--env-module`` is not given"""
+    return MINITOUCH_MODULE if env.startswith("MiniTouch/") else None
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -84,7 +89,9 @@ def _parser() -> argparse.ArgumentParser:
         help="JSON keyword arguments of gym.make, e.g. '{\"max_episode_steps\": 100}'",
     )
     train.add_argument(
-        "--env-module", default=DEFAULT_ENV_MODULE, help="module imported first to register the env ('' for none)"
+        "--env-module",
+        default=None,
+        help="module imported first to register the env (default: minitouch_envs for MiniTouch/ ids, else none)",
     )
     train.add_argument("--no-progress-bar", action="store_true")
     train.add_argument("-v", "--verbose", type=int, default=0)
@@ -120,7 +127,7 @@ def _train(args: argparse.Namespace) -> None:
         forward_weight=args.forward_weight,
         n_envs=args.n_envs,
         env_kwargs=args.env_kwargs,
-        env_module=args.env_module or None,
+        env_module=(default_env_module(args.env) if args.env_module is None else args.env_module) or None,
     )
     name = run_name(args.env, args.method, args.seed) if args.run_name is None else args.run_name
     if name in ("", ".", "..") or any(separator in name for separator in ("/", "\\", os.sep)):

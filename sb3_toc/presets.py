@@ -49,6 +49,7 @@ from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.sac import SharedEncoderSAC
+from sb3_toc.wrapper import REWARD_MODES
 
 Config = dict[str, dict[str, Any]]
 
@@ -76,7 +77,16 @@ _PAPER: Config = {
         "cnn_output_dim": 256,
         "input": "image",
     },
-    "curiosity": {"features_dim": 256, "hidden_dims": [128, 128], "cnn_channels": list(PAPER_CNN_CHANNELS)},
+    "curiosity": {
+        "features_dim": 256,
+        "hidden_dims": [128, 128],
+        "cnn_channels": list(PAPER_CNN_CHANNELS),
+        "vision_key": "image",
+        "touch_key": "touch",
+        "reward_mode": "intrinsic",
+        "extrinsic_coef": 1.0,
+        "intrinsic_coef": 1.0,
+    },
     "callback": {
         "learning_rate": 1e-4,
         "batch_size": 128,
@@ -102,7 +112,7 @@ _CPU: Config = {
         "reward_scale": 1.0,
     },
     "policy": {**_PAPER["policy"], "cnn_channels": list(LIGHT_CNN_CHANNELS), "cnn_output_dim": 128},
-    "curiosity": {"features_dim": 128, "hidden_dims": [128, 128], "cnn_channels": list(LIGHT_CNN_CHANNELS)},
+    "curiosity": {**_PAPER["curiosity"], "features_dim": 128, "cnn_channels": list(LIGHT_CNN_CHANNELS)},
     "callback": {**_PAPER["callback"], "batch_size": 64, "train_freq": 4},
     "adapt": {"ent_coef": 0.01, "learning_rate": 3e-4},
     "torch": {"num_threads": None},
@@ -159,6 +169,12 @@ _POSITIVE_INT = _number(1, low_open=False, integer=True)
 _COUNT = _number(0, low_open=False, integer=True)
 _UNIT = _number(0.0, 1.0)
 _CNN = _sizes(1, 4)
+_FINITE = _number(-math.inf, math.inf)
+
+
+def _KEY(value: Any) -> str:
+    return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
+
 
 #: What each configuration value accepts: a function returning ``""`` for a good value, else what is accepted.
 _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
@@ -180,6 +196,11 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
         "curiosity.features_dim": _POSITIVE_INT,
         "curiosity.hidden_dims": _sizes(),
         "curiosity.cnn_channels": _CNN,
+        "curiosity.vision_key": _KEY,
+        "curiosity.touch_key": _KEY,
+        "curiosity.reward_mode": lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}",
+        "curiosity.extrinsic_coef": _FINITE,
+        "curiosity.intrinsic_coef": _FINITE,
         "callback.learning_rate": _POSITIVE,
         "callback.batch_size": _POSITIVE_INT,
         "callback.train_freq": _POSITIVE_INT,
@@ -313,14 +334,25 @@ def make_sac(
 def curiosity_kwargs(config: Config) -> dict[str, Any]:
     """
     :param config: a resolved configuration
-    :return: the network sizes to pass to :func:`sb3_toc.make_curiosity`
+    :return: the network sizes and observation keys to pass to :func:`sb3_toc.make_curiosity`
     """
     values = config["curiosity"]
     return {
         "features_dim": int(values["features_dim"]),
         "hidden_dims": tuple(values["hidden_dims"]),
         "cnn_channels": tuple(values["cnn_channels"]),
+        "vision_key": values["vision_key"],
+        "touch_key": values["touch_key"],
     }
+
+
+def wrapper_kwargs(config: Config) -> dict[str, Any]:
+    """
+    :param config: a resolved configuration
+    :return: the exploration's reward mode and weights, for :class:`~sb3_toc.CuriosityWrapper`
+    """
+    values = config["curiosity"]
+    return {key: values[key] for key in ("reward_mode", "extrinsic_coef", "intrinsic_coef")}
 
 
 def make_curiosity_callback(curiosity: CuriosityModule, config: Config, verbose: int = 0) -> CuriosityCallback:

@@ -70,6 +70,7 @@ from sb3_toc.presets import (
     make_curiosity_callback,
     make_sac,
     resolve_config,
+    wrapper_kwargs,
 )
 from sb3_toc.run_folder import (
     BUFFER_FILE,
@@ -390,7 +391,7 @@ class TwoPhaseRun:
             n_envs=self.spec.n_envs,
             seed=seed,
             wrapper_class=wrapper,
-            wrapper_kwargs={"curiosity": curiosity} if wrapper is not None else None,
+            wrapper_kwargs={"curiosity": curiosity, **wrapper_kwargs(self.resolved)} if wrapper is not None else None,
         )
         # A NaN or inf observation, action or reward stops training where it appears.
         return VecCheckNan(env, raise_exception=True)

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
 
+import gymnasium as gym
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from test_sb3_toc_training import TINY_OVERRIDES
 
-from sb3_toc.cli import main, parse_overrides, run_name
+from sb3_toc.cli import default_env_module, main, parse_overrides, run_name
+from sb3_toc.envs import TouchImageEnv
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -152,3 +155,37 @@ def test_device_cuda_without_cuda_is_refused(tmp_path, capsys) -> None:
         main([*TRAIN, "--logdir", str(tmp_path / "logs"), "--device", "cuda"])
     assert "device 'cuda' is not available on this machine" in capsys.readouterr().err
     assert not (tmp_path / "logs").exists()
+
+
+class CamTactileEnv(gym.ObservationWrapper):
+    """TouchImageEnv with its keys named as a user's env might name them."""
+
+    def __init__(self) -> None:
+        super().__init__(TouchImageEnv())
+        inner = self.env.observation_space
+        self.observation_space = gym.spaces.Dict({"cam": inner["image"], "tactile": inner["touch"]})
+
+    def observation(self, observation):
+        return {"cam": observation["image"], "tactile": observation["touch"]}
+
+
+def test_a_cam_tactile_env_in_mixed_mode_through_the_cli(tmp_path) -> None:
+    if "CamTactile-v0" not in gym.registry:
+        gym.register("CamTactile-v0", entry_point=CamTactileEnv, max_episode_steps=10)
+    tiny = [item for key, value in TINY_OVERRIDES.items() for item in ("--set", f"{key}={json.dumps(value)}")]
+    keys = ["--set", "curiosity.vision_key=cam", "--set", "curiosity.touch_key=tactile"]
+    mixed = ["--set", "curiosity.reward_mode=mixed", "--set", "curiosity.intrinsic_coef=0.5"]
+    arguments = ["train", "--env", "CamTactile-v0", "--explore-steps", "60", "--total-steps", "80"]
+    assert main([*arguments, "--logdir", str(tmp_path), "--no-progress-bar", *tiny, *keys, *mixed]) == 0
+    run_dir = tmp_path / "CamTactile-v0__toc__0"
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["env_module"] is None  # not MiniTouch: nothing imported for it
+    with open(run_dir / "metrics.csv", newline="") as file:
+        rows = [row for row in csv.DictReader(file) if row["phase"] == "explore"]
+    # Mixed: the trained return is the task's plus half the intrinsic rewards (which are positive).
+    assert rows and all(float(row["trained_return"]) > float(row["task_return"]) > 0 for row in rows)
+
+
+def test_default_env_module() -> None:
+    assert default_env_module("MiniTouch/Playing-v0") == "minitouch_envs"
+    assert default_env_module("Pendulum-v1") is None
