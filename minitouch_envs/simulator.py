@@ -10,10 +10,13 @@ import functools
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet as p
-from pybullet_utils.bullet_client import BulletClient
 
 from minitouch_envs import assets
+from minitouch_envs.quiet import quiet_output
+
+with quiet_output():  # PyBullet prints its build time when imported
+    import pybullet as p
+    from pybullet_utils.bullet_client import BulletClient
 
 #: Physics rate of every MiniTouch simulation (Hz).
 PHYSICS_HZ = 240
@@ -42,7 +45,8 @@ class Simulator:
 
     def __init__(self, gui: bool = False, solver_iterations: int = 25) -> None:
         self.gui = gui
-        self._client: BulletClient | None = BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        with quiet_output():  # and "argv[0]=" when connecting
+            self._client: BulletClient | None = BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
         bc = self._client
         if gui:
             bc.configureDebugVisualizer(bc.COV_ENABLE_GUI, 0)

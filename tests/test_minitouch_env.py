@@ -270,3 +270,15 @@ def test_human_mode_opens_the_gui_and_observes_the_same():
     finally:
         server.terminate()
         server.wait()
+
+
+def test_importing_and_making_an_env_prints_nothing():
+    """PyBullet's build banner (stderr) and its "argv[0]=" at each connect (stdout) are silenced."""
+    code = (
+        "import gymnasium as gym, minitouch_envs\n"
+        "env = gym.make('MiniTouch/Playing-v0'); env.reset(seed=0); env.close()\n"
+        "print('done')"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert (result.stdout, result.stderr) == ("done\n", "")
