@@ -1,0 +1,79 @@
+"""
+Where do the final exploration policies take the hand? For each Playing run folder (its final model), and for a
+uniformly random policy, run ``--episodes`` episodes with sampled actions (the behaviour that collected the data)
+and print per policy: the mean x-y distance between the hand and the cube over the episodes' steps, the share of
+steps with the hand within 5 cm of the cube, cube contacts per episode (onsets), the share of steps touching the
+cube, and the share of steps with the hand within 1 cm of an x-y bound of its workspace.
+
+    python results/policy_probe.py runs/results/Playing-v0__* --episodes 10
+
+The models are not in the repository (the run folders are not committed); this prints what a run folder holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+
+import minitouch_envs  # noqa: F401 - registers the ids
+from sb3_toc import SharedEncoderSAC
+from sb3_toc.training import find_model, load_run_spec
+
+
+def probe(policy, episodes: int, seed: int) -> dict[str, float]:
+    env = gym.make("MiniTouch/Playing-v0")
+    task = env.unwrapped.task
+    distances, near, contacts, touching, at_bound = [], [], [], [], []
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=seed + episode)
+        onsets, previous, done = 0, False, False
+        while not done:
+            action = policy(observation, env)
+            observation, _, terminated, truncated, info = env.step(action)
+            hand, cube = info["ee_position"][:2], info["object_position"][:2]
+            distance = float(np.linalg.norm(hand - cube))
+            distances.append(distance)
+            near.append(distance < 0.05)
+            touching.append(info["contact"])
+            onsets += int(info["contact"] and not previous)
+            previous = info["contact"]
+            margin = np.minimum(hand - task.hand_low[:2], task.hand_high[:2] - hand)
+            at_bound.append(bool(np.any(margin < 0.01)))
+            done = terminated or truncated
+        contacts.append(onsets)
+    env.close()
+    return {
+        "hand_cube_distance_cm": 100 * float(np.mean(distances)),
+        "steps_within_5cm": float(np.mean(near)),
+        "contacts_per_episode": float(np.mean(contacts)),
+        "steps_touching": float(np.mean(touching)),
+        "steps_at_a_bound": float(np.mean(at_bound)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", nargs="+")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=2_000_000, help="seed of the first probe episode")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    policies = {"random": lambda observation, env: rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)}
+    for run_dir in sorted(args.run_dirs):
+        spec = load_run_spec(run_dir)
+        model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
+        policies[f"{spec.method} {spec.seed}"] = lambda observation, env, model=model: model.predict(observation)[0]
+    columns = None
+    for name, policy in policies.items():
+        row = probe(policy, args.episodes, args.seed)
+        if columns is None:
+            columns = list(row)
+            print("| policy | " + " | ".join(columns) + " |")
+            print("| --- | " + " | ".join("---:" for _ in columns) + " |")
+        print(f"| {name} | " + " | ".join(f"{row[column]:.3g}" for column in columns) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
