@@ -6,7 +6,7 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc train --env MiniTouch/Pushing-v0 --method toc --explore-steps 50000 --total-steps 100000 \\
         --seed 0 --logdir runs/
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
-    sb3-toc evaluate runs/Pushing-v0__toc__0 --episodes 20
+    sb3-toc evaluate runs/Pushing-v0__toc__0 --episodes 20 [--video pushing.gif]
     sb3-toc plot runs/Playing-v0__* --out playing.png
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_toc.presets import PRESETS, resolve_config
-from sb3_toc.training import TRAIN_METHODS, RunSpec, TwoPhaseRun, evaluate_run
+from sb3_toc.training import TRAIN_METHODS, RunSpec, TwoPhaseRun, evaluate_run, load_run_spec
 
 #: The module that registers the MiniTouch ids, imported by default for them (and only for them).
 MINITOUCH_MODULE = "minitouch_envs"
@@ -102,6 +102,8 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=1_000_000, help="seed of the first evaluation episode")
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     evaluate.add_argument("--device", default="auto")
+    evaluate.add_argument("--video", default=None, help="also record episodes to this .gif (or .mp4) file")
+    evaluate.add_argument("--video-episodes", type=int, default=1, help="episodes in the video")
 
     plot = commands.add_parser("plot", help="mean and std across seeds per method over training steps")
     plot.add_argument("run_dirs", nargs="+")
@@ -152,6 +154,19 @@ def _evaluate(args: argparse.Namespace) -> None:
     )
     for key, value in result.items():
         print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
+    if args.video:
+        from sb3_toc.video import record_video
+
+        frames = record_video(
+            args.run_dir,
+            args.video,
+            load_run_spec(args.run_dir).make_env,
+            episodes=args.video_episodes,
+            seed=args.seed,
+            deterministic=not args.stochastic,
+            device=args.device,
+        )
+        print(f"wrote {args.video} ({frames} frames)")
 
 
 def _plot(args: argparse.Namespace) -> None:

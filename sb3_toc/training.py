@@ -154,9 +154,10 @@ class RunSpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     env_module: str | None = None
 
-    def make_env(self) -> gym.Env:
+    def make_env(self, **kwargs: Any) -> gym.Env:
         """
-        :return: a new env: ``gym.make(env, **env_kwargs)`` after importing ``env_module``
+        :param kwargs: more keyword arguments of ``gym.make`` (e.g. ``render_mode``), over ``env_kwargs``
+        :return: a new env: ``gym.make(env, **env_kwargs, **kwargs)`` after importing ``env_module``
         :raises ValueError: if the module cannot be imported or the id is not registered
         """
         if self.env_module:
@@ -168,7 +169,7 @@ class RunSpec:
                     f"that registers {self.env!r} ('' for none)"
                 ) from error
         try:
-            return gym.make(self.env, **self.env_kwargs)
+            return gym.make(self.env, **{**self.env_kwargs, **kwargs})
         except gym.error.Error as error:
             hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
             raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error

@@ -89,6 +89,14 @@ def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     out = capsys.readouterr().out
     assert "success_rate: 0" in out and "mean_episode_steps: 20" in out
 
+    # A video of one deterministic episode: its first frame and one per step, the touch reading beside the camera.
+    imageio = pytest.importorskip("imageio.v2")
+    video = tmp_path / "playing.gif"
+    assert main(["evaluate", str(run_dir), "--episodes", "1", "--video", str(video)]) == 0
+    assert f"wrote {video} (21 frames)" in capsys.readouterr().out
+    frames = imageio.mimread(video)
+    assert len(frames) == 21 and frames[0].shape[:2] == (256, 256 + 96)
+
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "plot.png")]) == 0
     assert (tmp_path / "plot.png").stat().st_size > 1_000
 
@@ -189,3 +197,13 @@ def test_a_cam_tactile_env_in_mixed_mode_through_the_cli(tmp_path) -> None:
 def test_default_env_module() -> None:
     assert default_env_module("MiniTouch/Playing-v0") == "minitouch_envs"
     assert default_env_module("Pendulum-v1") is None
+
+
+def test_touch_panel_draws_each_component() -> None:
+    from sb3_toc.video import touch_panel
+
+    panel = touch_panel([50.0, 0, 0, 0, -25.0, 0], height=100, scale=50.0)
+    assert panel.shape == (100, 96, 3) and panel.dtype.name == "uint8"
+    left_x, right_y = panel[:, 2 + 4], panel[:, 2 + 4 * 16 + 4]  # inside the first and the fifth bar
+    assert (left_x[2:50] != 24).all(axis=1).all()  # full height upwards
+    assert (right_y[51:75] != 24).any(axis=1).all() and (right_y[80:] == 24).all()  # half height downwards
