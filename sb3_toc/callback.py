@@ -78,7 +78,8 @@ class CuriosityCallback(BaseCallback):
     ``curiosity/intrinsic_reward_std`` (over the last ``reward_log_window`` new transitions) and
     ``curiosity/n_updates``.
 
-    :param curiosity: the module to train (moved to the model's device)
+    :param curiosity: the module to train (moved to the model's device); ``None``: the module of the first
+        training env's :class:`~sb3_toc.CuriosityWrapper` (for configurations that build it by name, e.g. rl-zoo3)
     :param learning_rate: Adam learning rate of the module
     :param batch_size: minibatch size of the module's updates
     :param train_freq: train the module every ``train_freq`` env steps (calls of ``env.step``)
@@ -98,7 +99,7 @@ class CuriosityCallback(BaseCallback):
 
     def __init__(
         self,
-        curiosity: CuriosityModule,
+        curiosity: CuriosityModule | None = None,
         learning_rate: float = 1e-4,
         batch_size: int = 128,
         train_freq: int = 1,
@@ -113,8 +114,11 @@ class CuriosityCallback(BaseCallback):
         super().__init__(verbose)
         if not isinstance(episodic, bool):
             raise ValueError(f"episodic must be True or False, got {episodic!r}")
-        if not isinstance(curiosity, CuriosityModule):
-            raise ValueError(f"curiosity must be a CuriosityModule (see make_curiosity), got {type(curiosity)}")
+        if curiosity is not None and not isinstance(curiosity, CuriosityModule):
+            raise ValueError(
+                f"curiosity must be a CuriosityModule (see make_curiosity) or None (the module of the first env's "
+                f"CuriosityWrapper), got {type(curiosity)}"
+            )
         positive = {
             "batch_size": batch_size,
             "train_freq": train_freq,
@@ -158,6 +162,11 @@ class CuriosityCallback(BaseCallback):
         return self.model.replay_buffer  # type: ignore[attr-defined]
 
     def _init_callback(self) -> None:
+        if self.curiosity is None:
+            wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
+            if not wrapped[0]:
+                raise ValueError("CuriosityCallback made without a module needs envs wrapped in CuriosityWrapper")
+            self.curiosity = self.training_env.get_attr("curiosity", indices=[0])[0]
         buffer = getattr(self.model, "replay_buffer", None)
         if not isinstance(buffer, ReplayBuffer):
             raise ValueError(
@@ -350,6 +359,8 @@ class CuriosityCallback(BaseCallback):
         :param path: the companion file
         :raises ValueError: if the file is from another format version or another method
         """
+        if self.curiosity is None:
+            raise ValueError("load() needs the module to load into: make the callback with CuriosityCallback(module)")
         checkpoint = th.load(path, map_location=self.curiosity.device, weights_only=True)
         if checkpoint.get("format_version") != CHECKPOINT_FORMAT_VERSION:
             raise ValueError(

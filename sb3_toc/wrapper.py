@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -41,7 +42,12 @@ class CuriosityWrapper(gym.Wrapper):
         env = CuriosityWrapper(env, curiosity, vision_key="image", touch_key="touch")
 
     :param env: the env to wrap
-    :param curiosity: the module that will reward this env; its spaces must be the env's
+    :param curiosity: the module that will reward this env (its spaces must be the env's), or a method name
+        (``"toc"``, ``"rnd"``, ...) to build one with :func:`sb3_toc.make_curiosity` on the env's spaces, as a
+        YAML configuration (rl-zoo3's ``env_wrapper``) gives it; a :class:`~sb3_toc.CuriosityCallback` made
+        without a module then trains the one of the first env
+    :param curiosity_kwargs: the method's arguments when ``curiosity`` is a name (``features``, ``forward_weight``,
+        ``cnn_channels``, ...)
     :param vision_key: if given, checked against the module's vision key
     :param touch_key: if given, checked against the module's touch key
     :param reward_mode: ``"intrinsic"``, ``"extrinsic"`` or ``"mixed"``
@@ -52,14 +58,28 @@ class CuriosityWrapper(gym.Wrapper):
     def __init__(
         self,
         env: gym.Env,
-        curiosity: CuriosityModule,
+        curiosity: CuriosityModule | str,
         vision_key: str | None = None,
         touch_key: str | None = None,
         reward_mode: str = "intrinsic",
         extrinsic_coef: float = 1.0,
         intrinsic_coef: float = 1.0,
+        curiosity_kwargs: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__(env)
+        if isinstance(curiosity, str):
+            from sb3_toc.curiosity.factory import make_curiosity
+
+            keys = {name: key for name, key in (("vision_key", vision_key), ("touch_key", touch_key)) if key}
+            curiosity = make_curiosity(
+                curiosity, env.observation_space, env.action_space, **keys, **dict(curiosity_kwargs or {})
+            )
+        elif curiosity_kwargs:
+            raise ValueError("curiosity_kwargs apply to a curiosity given by name: build the module with them instead")
+        if not isinstance(curiosity, CuriosityModule):
+            raise ValueError(
+                f"curiosity must be a CuriosityModule (see make_curiosity) or a method name, got {type(curiosity)}"
+            )
         for name, space in (("observation", env.observation_space), ("action", env.action_space)):
             expected = getattr(curiosity, f"{name}_space")
             if space != expected:
@@ -82,6 +102,8 @@ class CuriosityWrapper(gym.Wrapper):
                     f"pass {role}={key!r} to make_curiosity"
                 )
         self.curiosity_method = curiosity.name
+        #: The module (a CuriosityCallback made without one trains the module of the first env's wrapper).
+        self.curiosity = curiosity
         self._extrinsic_coef = 0.0
         self._intrinsic_coef = 1.0
         self._reward_mode = "intrinsic"

@@ -55,3 +55,26 @@ def test_custom_env_trains_curiosity_on_a_gymnasium_env(tmp_path):
     assert "rnd on Pendulum-v1: 800 steps" in stdout
     updates = int(stdout.split("steps, ")[1].split(" curiosity updates")[0])
     assert updates == 800 - 500
+
+
+@pytest.mark.parametrize(("env_id", "steps"), [("Pendulum-v1", 300), ("MiniTouch/Playing-v0", 250)])
+def test_rl_zoo3_trains_sac_with_curiosity_from_the_yaml_example(tmp_path, env_id, steps):
+    """examples/zoo/sac_curiosity.yml, shrunk, through `python -m rl_zoo3.train` (skipped without rl-zoo3)."""
+    pytest.importorskip("rl_zoo3")
+    yaml = pytest.importorskip("yaml")
+    config = yaml.safe_load((ROOT / "examples" / "zoo" / "sac_curiosity.yml").read_text())
+    hyperparams = config[env_id]
+    hyperparams.update(n_timesteps=steps, learning_starts=100)
+    hyperparams["callback"][0]["sb3_toc.CuriosityCallback"].update(learning_starts=100, batch_size=16)
+    if env_id == "Pendulum-v1":
+        hyperparams["policy_kwargs"] = "dict(net_arch=[32, 32])"
+    conf = tmp_path / "zoo.yml"
+    conf.write_text(yaml.safe_dump({env_id: hyperparams}))
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", env_id, "--conf-file", str(conf)]
+    command += ["-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--seed", "0", "--log-interval", "1"]
+    command += ["--gym-packages", "minitouch_envs"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "intrinsic_reward_mean" in result.stdout  # the callback labelled transitions with its module
+    (saved,) = (tmp_path / "logs" / "sac").glob("*/*/config.yml")
+    assert saved.stat().st_size < 5_000  # the module is built from its name: no pickled module in the config

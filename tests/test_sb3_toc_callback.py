@@ -358,3 +358,15 @@ def test_her_is_refused() -> None:
     model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, learning_starts=100, **SAC_TINY)
     with pytest.raises(ValueError, match="does not support HerReplayBuffer"):
         model.learn(10, callback=CuriosityCallback(curiosity, **CALLBACK_TINY))
+
+
+def test_a_callback_without_a_module_trains_the_one_its_wrapper_built_by_name() -> None:
+    env = make_vec_env(lambda: CuriosityWrapper(PointEnv(), "rnd", curiosity_kwargs=TINY), n_envs=2, seed=0)
+    model = SAC("MlpPolicy", env, learning_starts=10_000, **SAC_TINY)
+    callback = CuriosityCallback(**CALLBACK_TINY)
+    with pytest.raises(ValueError, match="needs the module to load into"):
+        callback.load("unused.pt")
+    model.learn(60, callback=callback)
+    assert callback.curiosity is env.envs[0].get_wrapper_attr("curiosity") and callback.n_updates > 0
+    expected, slots = module_rewards(model, callback.curiosity)
+    np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)

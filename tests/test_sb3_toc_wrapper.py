@@ -103,3 +103,13 @@ def test_a_non_finite_env_reward_raises_in_every_mode(mode: str, reward: float) 
 def test_rejects_non_finite_coefficients(coefs: dict) -> None:
     with pytest.raises(ValueError, match="must be a finite number"):
         wrap(TouchImageEnv(), reward_mode="mixed", **coefs)
+
+
+def test_builds_its_module_from_a_method_name() -> None:
+    env = CuriosityWrapper(TouchImageEnv(), "toc", curiosity_kwargs={**TINY, "forward_weight": 0.3})
+    assert env.curiosity.name == "toc" and env.curiosity.forward_weight == 0.3
+    assert env.curiosity.observation_space == env.observation_space
+    with pytest.raises(ValueError, match="curiosity_kwargs apply to a curiosity given by name"):
+        CuriosityWrapper(TouchImageEnv(), env.curiosity, curiosity_kwargs={"forward_weight": 0.3})
+    with pytest.raises(ValueError, match="unknown curiosity method 'tocc'"):
+        CuriosityWrapper(TouchImageEnv(), "tocc")
