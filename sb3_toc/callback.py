@@ -75,8 +75,11 @@ class CuriosityCallback(BaseCallback):
 
     Logs ``curiosity/<loss name>`` for each of the module's losses (e.g. ``curiosity/touch_loss``,
     ``curiosity/forward_loss``), ``curiosity/intrinsic_reward_mean`` and
-    ``curiosity/intrinsic_reward_std`` (over the last ``reward_log_window`` new transitions) and
-    ``curiosity/n_updates``.
+    ``curiosity/intrinsic_reward_std`` (over the last ``reward_log_window`` new transitions),
+    ``curiosity/ep_task_return_mean`` and ``curiosity/ep_trained_return_mean`` (the returns of the env's
+    own reward and of the reward stored for training, over the last 100 episodes, wherever ``Monitor``
+    sits: SB3's ``rollout/ep_rew_mean`` reads Monitor, which outside the wrapper sees 0 during an
+    intrinsic exploration) and ``curiosity/n_updates``.
 
     :param curiosity: the module to train (moved to the model's device); ``None``: the module of the first
         training env's :class:`~sb3_toc.CuriosityWrapper` (for configurations that build it by name, e.g. rl-zoo3)
@@ -155,6 +158,9 @@ class CuriosityCallback(BaseCallback):
         # The saved ledger as loaded, written back unchanged by a save() before learn() has applied it.
         self._pending_rewards_state: dict[str, Any] | None = None
         self._recent_rewards: deque[float] = deque(maxlen=reward_log_window)
+        # Per env, the returns of the episode under way (task, trained); per kind, those of the last 100 episodes.
+        self._episode_returns: np.ndarray | None = None
+        self._recent_returns: dict[str, deque[float]] = {"task": deque(maxlen=100), "trained": deque(maxlen=100)}
 
     @property
     def replay_buffer(self) -> ReplayBuffer:
@@ -281,6 +287,20 @@ class CuriosityCallback(BaseCallback):
         self._recent_rewards.extend(intrinsic.tolist())
         self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
         self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
+        self._log_returns(extrinsic, rewards, self.locals["dones"])
+
+    def _log_returns(self, extrinsic: np.ndarray, trained: np.ndarray, dones: np.ndarray) -> None:
+        """Episode returns of the task reward and of the reward trained on, whatever Monitor records."""
+        if self._episode_returns is None or len(self._episode_returns) != len(dones):
+            self._episode_returns = np.zeros((len(dones), 2))
+        self._episode_returns += np.stack([extrinsic, trained], axis=1)
+        for index in np.flatnonzero(dones):
+            self._recent_returns["task"].append(float(self._episode_returns[index, 0]))
+            self._recent_returns["trained"].append(float(self._episode_returns[index, 1]))
+            self._episode_returns[index] = 0.0
+        for kind, values in self._recent_returns.items():
+            if values:
+                self.logger.record(f"curiosity/ep_{kind}_return_mean", float(np.mean(values)))
 
     @staticmethod
     def _true_next_observations(new_obs: NumpyObs, dones: np.ndarray, infos: list[dict[str, Any]]) -> NumpyObs:

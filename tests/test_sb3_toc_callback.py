@@ -370,3 +370,13 @@ def test_a_callback_without_a_module_trains_the_one_its_wrapper_built_by_name() 
     assert callback.curiosity is env.envs[0].get_wrapper_attr("curiosity") and callback.n_updates > 0
     expected, slots = module_rewards(model, callback.curiosity)
     np.testing.assert_allclose(model.replay_buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+
+
+def test_episode_returns_of_both_rewards_are_logged_wherever_monitor_sits() -> None:
+    model, curiosity, writer = build_sac("rnd", None, env_class=PointEnv, n_envs=2)
+    model.learn(40, callback=CuriosityCallback(curiosity, **CALLBACK_TINY), log_interval=1)
+    # Two envs ending episodes at the same step make SB3 dump twice: the second dump has only the rollout keys.
+    logged = next(dump for dump in reversed(writer.dumps) if "curiosity/ep_task_return_mean" in dump)
+    assert logged["curiosity/ep_task_return_mean"] < 0  # PointEnv's reward is -||(x, y)||
+    assert logged["curiosity/ep_trained_return_mean"] > 0  # the intrinsic rewards
+    assert logged["rollout/ep_rew_mean"] == 0  # Monitor sits outside the wrapper: it sees 0 * the task reward
