@@ -55,14 +55,7 @@ class Disagreement(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            vision_key,
-            touch_key,
-            normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
-        )
+        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
         self.check_features(features)
         if ensemble_size < 2:
             raise ValueError(f"ensemble_size must be at least 2 to measure disagreement, got {ensemble_size}")

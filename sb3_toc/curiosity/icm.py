@@ -51,14 +51,7 @@ class ICM(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            vision_key,
-            touch_key,
-            normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
-        )
+        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
         self.check_features(features)
         self.features = LatentFeatures(
             self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels

@@ -54,14 +54,7 @@ class RND(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            vision_key,
-            touch_key,
-            normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
-        )
+        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
         if obs_clip <= 0:
             raise ValueError(f"obs_clip must be positive, got {obs_clip}")
         self.obs_clip = obs_clip
