@@ -294,13 +294,16 @@ class CuriosityCallback(BaseCallback):
         if self._episode_returns is None or len(self._episode_returns) != len(dones):
             self._episode_returns = np.zeros((len(dones), 2))
         self._episode_returns += np.stack([extrinsic, trained], axis=1)
-        for index in np.flatnonzero(dones):
+        ended = np.flatnonzero(dones)
+        if len(ended) == 0:
+            return
+        for index in ended:
             self._recent_returns["task"].append(float(self._episode_returns[index, 0]))
             self._recent_returns["trained"].append(float(self._episode_returns[index, 1]))
             self._episode_returns[index] = 0.0
+        # Recorded when an episode ends: SB3 dumps its logs at episode ends.
         for kind, values in self._recent_returns.items():
-            if values:
-                self.logger.record(f"curiosity/ep_{kind}_return_mean", float(np.mean(values)))
+            self.logger.record(f"curiosity/ep_{kind}_return_mean", float(np.mean(values)))
 
     @staticmethod
     def _true_next_observations(new_obs: NumpyObs, dones: np.ndarray, infos: list[dict[str, Any]]) -> NumpyObs:

@@ -41,6 +41,7 @@ out of the summary (NaN in the CSV), so any Gymnasium env gets at least ``succes
 from __future__ import annotations
 
 import csv
+import io
 import math
 import warnings
 from collections import deque
@@ -434,8 +435,6 @@ class MetricsCallback(BaseCallback):
         #: The metrics of the last ``log_window`` finished episodes.
         self.recent: deque[dict[str, float]] = deque(maxlen=log_window)
         self.n_episodes = 0
-        #: The number of rows (without the header) in the CSV file, those of earlier callbacks included.
-        self.csv_rows = 0
         self._episodes: list[EpisodeMetrics] = []
         self._files_ready = False
         self._early_logged = False
@@ -458,40 +457,34 @@ class MetricsCallback(BaseCallback):
         Write the header of a new file, or check the one of an existing file and continue its episode
         count. A last line without its newline (a row cut short by a kill) is dropped, with a warning.
         """
-        if path.exists() and path.stat().st_size > 0:
-            text = path.read_bytes()
-            if not text.endswith(b"\n"):
-                cut = text.rfind(b"\n") + 1
-                warnings.warn(f"{path}: dropping an incomplete last row {text[cut:][:80]!r}", stacklevel=2)
-                with path.open("r+b") as file:
-                    file.truncate(cut)
-        if path.exists() and path.stat().st_size > 0:
-            with path.open(newline="") as file:
-                reader = csv.reader(file)
-                header = tuple(next(reader))
-                if header != CSV_COLUMNS:
-                    raise ValueError(
-                        f"{path} has the columns {list(header)}, not the metrics columns {list(CSV_COLUMNS)}: "
-                        f"give another csv_path"
-                    )
-                rows = list(reader)
-            bad = next(
-                (line for line, row in enumerate(rows, 2) if len(row) != len(CSV_COLUMNS) or not row[2].isdigit()),
-                None,
-            )
-            if bad is not None:
-                raise ValueError(
-                    f"{path} line {bad} is not a row of the {len(CSV_COLUMNS)} metrics columns with an episode number: "
-                    f"repair or remove it"
-                )
-            episodes = [int(row[2]) for row in rows if row[0] == self.prefix]
-            self.n_episodes = max(self.n_episodes, max(episodes, default=-1) + 1)
-            self.csv_rows = len(rows)
+        text = path.read_bytes() if path.exists() else b""
+        if text and not text.endswith(b"\n"):
+            cut = text.rfind(b"\n") + 1
+            warnings.warn(f"{path}: dropping an incomplete last row {text[cut:][:80]!r}", stacklevel=2)
+            with path.open("r+b") as file:
+                file.truncate(cut)
+            text = text[:cut]
+        if not text:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with path.open("w", newline="") as file:
+                csv.writer(file).writerow(CSV_COLUMNS)
             return
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w", newline="") as file:
-            csv.writer(file).writerow(CSV_COLUMNS)
-        self.csv_rows = 0
+        header, *rows = csv.reader(io.StringIO(text.decode(), newline=""))
+        if tuple(header) != CSV_COLUMNS:
+            raise ValueError(
+                f"{path} has the columns {header}, not the metrics columns {list(CSV_COLUMNS)}: give another csv_path"
+            )
+        bad = next(
+            (line for line, row in enumerate(rows, 2) if len(row) != len(CSV_COLUMNS) or not row[2].isdigit()),
+            None,
+        )
+        if bad is not None:
+            raise ValueError(
+                f"{path} line {bad} is not a row of the {len(CSV_COLUMNS)} metrics columns with an episode number: "
+                f"repair or remove it"
+            )
+        episodes = [int(row[2]) for row in rows if row[0] == self.prefix]
+        self.n_episodes = max(self.n_episodes, max(episodes, default=-1) + 1)
 
     def _restore_heatmaps(self, path: Path) -> None:
         """Continue the heat-map windows saved in ``path`` by an earlier callback."""
@@ -543,7 +536,6 @@ class MetricsCallback(BaseCallback):
             if self.csv_path is not None:
                 with self.csv_path.open("a", newline="") as file:
                     csv.writer(file).writerows(rows)
-                self.csv_rows += len(rows)
         if self.heatmaps is not None and not self._early_logged and self.heatmaps["hand"].early_full:
             self._log_heatmaps(("early",))
             self._early_logged = True

@@ -178,8 +178,8 @@ class RunSpec:
         """:raises ValueError: for a bad value, naming it and what is accepted"""
         if self.method not in TRAIN_METHODS:
             raise ValueError(f"unknown method {self.method!r}: accepted are {list(TRAIN_METHODS)}")
-        counts = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
-        for name, value in {**counts, "seed": self.seed}.items():
+        integers = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
+        for name, value in {**integers, "seed": self.seed}.items():
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
         if not 0 <= self.explore_steps <= self.total_steps or self.total_steps < 1:
@@ -203,12 +203,10 @@ class RunSpec:
         if self.features is not None and self.features not in module_class.feature_types:
             accepted = list(module_class.feature_types) or "none (the method has no feature choice)"
             raise ValueError(f"method {self.method!r} takes features {accepted}, got {self.features!r}")
-        if self.forward_weight is not None:
-            if not _takes_forward_weight(module_class):
-                takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
-                raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
-            if not 0.0 <= self.forward_weight <= 1.0:
-                raise ValueError(f"forward_weight must be in [0, 1], got {self.forward_weight}")
+        # Its range is the module's to check (TwoPhaseRun.validate builds one).
+        if self.forward_weight is not None and not _takes_forward_weight(module_class):
+            takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
+            raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
 
 
 def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
@@ -265,13 +263,21 @@ class CheckpointCallback(BaseCallback):
         return True
 
 
-def _tensorboard_logger(folder: str, purge_step: int | None, verbose: int) -> Logger:
-    """SB3's TensorBoard logger; with ``purge_step``, TensorBoard drops earlier events of that step and later ones."""
-    board = TensorBoardOutputFormat(folder)
-    if purge_step is not None:
-        board.writer.close()
-        board.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
-    formats: list[KVWriter] = [board]
+class _PurgingTensorBoard(TensorBoardOutputFormat):
+    """
+    SB3's TensorBoard output, with a writer that tells TensorBoard to drop the events logged earlier at
+    ``purge_step`` and later (those of steps a resumed run trains again). Made without SB3's own writer,
+    which would only be closed again (leaving an empty event file).
+    """
+
+    def __init__(self, folder: str, purge_step: int) -> None:
+        self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
+        self._is_closed = False
+
+
+def _tensorboard_logger(folder: str, purge_step: int, verbose: int) -> Logger:
+    """:return: a logger writing to TensorBoard (and stdout with ``verbose``), purging from ``purge_step`` on"""
+    formats: list[KVWriter] = [_PurgingTensorBoard(folder, purge_step)]
     if verbose:
         formats.append(HumanOutputFormat(sys.stdout))
     return Logger(folder, formats)
@@ -408,7 +414,7 @@ class TwoPhaseRun:
             **_curiosity_arguments(self.spec, self.resolved),
         )
 
-    def _attach_logger(self, purge_step: int | None) -> None:
+    def _attach_logger(self, purge_step: int) -> None:
         assert self.model is not None
         self.model.set_logger(_tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
 

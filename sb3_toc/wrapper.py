@@ -10,6 +10,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 
 from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.curiosity.factory import make_curiosity
 
 #: ``info`` key of the env's own (task) reward.
 EXTRINSIC_REWARD_KEY = "extrinsic_reward"
@@ -68,8 +69,6 @@ class CuriosityWrapper(gym.Wrapper):
     ) -> None:
         super().__init__(env)
         if isinstance(curiosity, str):
-            from sb3_toc.curiosity.factory import make_curiosity
-
             keys = {name: key for name, key in (("vision_key", vision_key), ("touch_key", touch_key)) if key}
             curiosity = make_curiosity(
                 curiosity, env.observation_space, env.action_space, **keys, **dict(curiosity_kwargs or {})
