@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,17 +27,30 @@ def test_rollout_writes_a_png(tmp_path):
     assert "success True" in stdout
 
 
-def test_toc_run_writes_tensorboard_scalars(tmp_path):
+def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp_path):
     event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
-    stdout = _run("toc_minitouch.py", "--steps", "410", "--logdir", str(tmp_path))
+    pytest.importorskip("matplotlib")
+    stdout = _run("toc_minitouch.py", "--steps", "440", "--logdir", str(tmp_path))
     assert "TensorBoard logs in" in stdout
     (run_dir,) = list(tmp_path.iterdir())
     accumulator = event_accumulator.EventAccumulator(str(run_dir))
     accumulator.Reload()
     tags = set(accumulator.Tags()["scalars"])
     assert {"curiosity/touch_loss", "curiosity/forward_loss", "curiosity/intrinsic_reward_mean"} <= tags
-    assert "explore/contact_rate" in tags
+    assert {"explore/contact_rate", "explore/at_bound_rate", "train/critic_loss"} <= tags
     assert accumulator.Scalars("curiosity/n_updates")[-1].value > 0
+    # SAC learned from step 110 (a quarter of the run), one update per 2 env steps: (440 - 110) / 2
+    updates = stdout.split("SAC updates: ")[1].split(";")[0]
+    assert int(updates) == 165
+    episodes = (run_dir / "metrics.csv").read_text().splitlines()[1:]
+    assert len(episodes) == 2  # two full 200-step episodes of Playing
+    table = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:] for line in stdout.splitlines() if " | " in line}
+    early, late = (float(cell.strip(" |")) for cell in table["curiosity forward loss"])
+    assert np.isfinite(early) and np.isfinite(late) and early > 0 and late > 0
+    assert 0 <= float(table["share of steps at a bound"][0]) <= 1
+    assert (run_dir / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with np.load(run_dir / "heatmaps_explore.npz") as heatmaps:
+        assert heatmaps["hand_early"].sum() == 110 and heatmaps["hand_late"].sum() == 110
 
 
 def test_two_phase_pushing_writes_a_run_folder(tmp_path):
