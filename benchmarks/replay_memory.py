@@ -21,7 +21,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
 
 import minitouch_envs  # noqa: F401  (registers the MiniTouch envs)
-from sb3_toc.buffers import FrameOnceDictReplayBuffer
+from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
 
 TARGET_BYTES = 8e9
 BATCH_SIZE = 256

@@ -18,13 +18,14 @@ import numpy as np
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
+from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Pendulum-v1", help="any Gymnasium env id with a Box action space")
-    parser.add_argument("--method", default="rnd", choices=["rnd", "icm", "disagreement"])
+    vision_only = [name for name, module in METHODS.items() if not module.requires_touch]
+    parser.add_argument("--method", default="rnd", choices=vision_only)
     parser.add_argument("--steps", type=int, default=3_000)
     parser.add_argument("--intrinsic-coef", type=float, default=0.1)
     parser.add_argument("--seed", type=int, default=0)

@@ -1,4 +1,10 @@
-"""MiniTouchEnv: a Gymnasium environment composed of a simulator, a Panda and one task."""
+"""MiniTouchEnv: a Gymnasium environment composed of a simulator, a Panda and one task.
+
+The environment checks each action and hands it to :meth:`Panda.apply_action
+<minitouch_envs.robot.Panda.apply_action>`, which moves the hand and the fingers through the action's physics
+steps and reads the touch; the environment then has the task evaluate the state and builds the observation and
+the info. ``reset`` places the task's bodies and puts the Panda at the task's start.
+"""
 
 from __future__ import annotations
 
@@ -11,24 +17,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from minitouch_envs.robot import Panda
+from minitouch_envs.robot import SUBSTEPS, Panda
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks import TASKS, Task
 from minitouch_envs.tasks.base import TABLE_Z
 
-#: Largest end-effector move per step along each axis (m), as in the reference.
-MAX_MOVE = 0.06
-#: Largest change of the finger opening (0..1) per step of continuous fingers: the reference's 0.075 m of the
-#: 0.08 m gap.
-MAX_FINGER_STEP = 0.075 / 0.08
-#: Discretised fingers: a command above this opens the gripper, below its negative closes it, else no change.
-FINGER_LATCH = 0.6
-#: Largest yaw change per step (rad) and the yaw range (rad) of the Opening task.
-MAX_YAW_STEP = 0.1
-YAW_LIMIT = np.pi / 4
-#: Physics steps per action (0.1 s at 240 Hz) and how many times inverse kinematics is solved within them.
-SUBSTEPS = 24
-IK_UPDATES = 2
 IMAGE_SIZE = 84
 #: Colours are chosen for contrast in grayscale: table mid grey, objects dark, Pushing target light, robot white.
 TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
@@ -98,8 +91,6 @@ class MiniTouchEnv(gym.Env):
 
         self.sim = Simulator(gui=render_mode == "human" and _display_available())
         self._needs_reset = True
-        self._opening = 1.0
-        self._yaw = 0.0
         self._forces = np.zeros(6)
         camera = self.task.camera
         self._view, self._projection = self.sim.camera_matrices(
@@ -109,8 +100,15 @@ class MiniTouchEnv(gym.Env):
             [0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5
         )
         self.sim.use_as_backdrop(self.table, self._view, self._projection)
-        self.robot = Panda(self.sim, finger_force=self.task.finger_force, rest_pose=self.task.rest_pose)
-        self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2, self._orientation())
+        self.robot = Panda(
+            self.sim,
+            finger_force=self.task.finger_force,
+            rest_pose=self.task.rest_pose,
+            hand_roll_pitch=self.task.hand_roll_pitch,
+            discrete_fingers=self.task.discrete_fingers,
+            yaw_control=self.task.yaw_control,
+        )
+        self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2)
         self.task.build(self.sim)
 
         bound = self.task.force_bound
@@ -133,9 +131,7 @@ class MiniTouchEnv(gym.Env):
             self.sim.park(body)
         self.sim.update_contacts()
         start = self.task.reset(self.sim, self.np_random)
-        self._opening = float(start.finger_opening)
-        self._yaw = float(start.yaw)
-        self.robot.reset(start.position, self._orientation(), self._opening)
+        self.robot.reset(start.position, start.finger_opening, start.yaw)
         self._forces = np.zeros(6)
         outcome = self.task.evaluate(self.sim)
         self._needs_reset = False
@@ -146,33 +142,11 @@ class MiniTouchEnv(gym.Env):
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step(): the scene has no episode yet")
         action = self._check_action(action)
-        robot, sim = self.robot, self.sim
-        target = np.clip(robot.ee_position + action[:3] * MAX_MOVE, self.task.hand_low, self.task.hand_high)
-        if self.task.discrete_fingers:
-            if action[3] > FINGER_LATCH:
-                self._opening = 1.0
-            elif action[3] < -FINGER_LATCH:
-                self._opening = 0.0
-        else:
-            self._opening = float(np.clip(self._opening + action[3] * MAX_FINGER_STEP, 0.0, 1.0))
-        if self.task.yaw_control:
-            self._yaw = float(np.clip(self._yaw + action[4] * MAX_YAW_STEP, -YAW_LIMIT, YAW_LIMIT))
-        orientation = self._orientation()
+        task = self.task
+        self._forces, touched = self.robot.apply_action(action, task.hand_low, task.hand_high, self.touch_window)
 
-        forces = np.zeros((2, 3))
-        touched: set[int] = set()
-        for substep in range(SUBSTEPS):
-            if substep % (SUBSTEPS // IK_UPDATES) == 0:
-                robot.command(target, orientation, self._opening)
-            sim.step()
-            if substep >= SUBSTEPS - self.touch_window:  # the touch of the state the step ends in
-                step_forces, step_touched = robot.read_contacts()
-                forces += step_forces
-                touched |= step_touched
-        self._forces = robot.to_hand_frame(forces / self.touch_window)
-
-        outcome = self.task.evaluate(sim)
-        contacts = {"contact": self.task.object_body in touched, "table_contact": self.table in touched}
+        outcome = task.evaluate(self.sim)
+        contacts = {"contact": task.object_body in touched, "table_contact": self.table in touched}
         info = self._info(outcome.success, extra={**contacts, **outcome.info})
         return self._observation(), float(outcome.reward), bool(outcome.terminated), False, info
 
@@ -193,10 +167,6 @@ class MiniTouchEnv(gym.Env):
         if not np.all(np.isfinite(array)):
             raise ValueError(f"action contains NaN or inf: {array}; actions must be finite values in [-1, 1]")
         return np.clip(array, -1.0, 1.0)
-
-    def _orientation(self) -> np.ndarray:
-        roll, pitch = self.task.hand_roll_pitch
-        return self.sim.quaternion_from_euler([roll, pitch, self._yaw])
 
     def _force_reading(self) -> np.ndarray:
         """:return: the six finger forces of the last step, clipped to the task's bound (float32)."""

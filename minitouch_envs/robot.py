@@ -1,8 +1,14 @@
-"""The Franka Panda: end-effector control through inverse kinematics, finger control and the touch vector."""
+"""The Franka Panda: end-effector control through inverse kinematics, finger control and the touch vector.
+
+The Panda turns one action into motion: :meth:`Panda.apply_action` moves the end-effector target, updates the
+finger opening and the yaw it holds, runs the physics steps of the action and reads the touch. The environment
+checks the action, evaluates the task and builds the observation and the info.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,26 +24,68 @@ EE_LINK = 11
 #: Travel of one finger joint (m); the opening in the touch vector is the joint position over this.
 FINGER_TRAVEL = 0.04
 
+#: Largest end-effector move per step along each axis (m), as in the reference.
+MAX_MOVE = 0.06
+#: Largest change of the finger opening (0..1) per step of continuous fingers: the reference's 0.075 m of the
+#: 0.08 m gap.
+MAX_FINGER_STEP = 0.075 / 0.08
+#: Discretised fingers: a command above this opens the gripper, below its negative closes it, else no change.
+FINGER_LATCH = 0.6
+#: Largest yaw change per step (rad) and the yaw range (rad) of the Opening task.
+MAX_YAW_STEP = 0.1
+YAW_LIMIT = np.pi / 4
+#: Physics steps per action (0.1 s at 240 Hz) and how many times inverse kinematics is solved within them.
+SUBSTEPS = 24
+IK_UPDATES = 2
+
 _LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671, 0.0, 0.0)
 _UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671, FINGER_TRAVEL, FINGER_TRAVEL)
 _ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+
+
+@dataclass
+class GripperCommand:
+    """The finger opening (0 closed .. 1 open) and the hand's yaw (rad) that the Panda holds between actions."""
+
+    opening: float = 1.0
+    yaw: float = 0.0
 
 
 class Panda:
     """
     A fixed-base Franka Panda driven in end-effector space.
 
+    Each action is ``(dx, dy, dz, fingers)``, plus ``yaw`` with ``yaw_control``, all in [-1, 1]; see
+    :meth:`apply_action`. The commanded opening and yaw are in :attr:`gripper`, set by :meth:`reset`.
+
     :param sim: the simulator to load into.
     :param finger_force: the squeeze of each finger (N); both fingers get the same force, so a grasp does not
         push the object sideways.
     :param rest_pose: the arm's seven joint angles that inverse kinematics prefers (null space).
+    :param hand_roll_pitch: roll and pitch of the hand (rad); the yaw is the gripper's.
+    :param discrete_fingers: the finger command latches the fingers open or closed (past :data:`FINGER_LATCH`)
+        instead of changing the opening by up to :data:`MAX_FINGER_STEP`.
+    :param yaw_control: the action has a fifth element that turns the hand about the vertical axis.
     """
 
-    def __init__(self, sim: Simulator, finger_force: float, rest_pose: Sequence[float]) -> None:
+    def __init__(
+        self,
+        sim: Simulator,
+        finger_force: float,
+        rest_pose: Sequence[float],
+        hand_roll_pitch: tuple[float, float] = (np.pi, 0.0),
+        discrete_fingers: bool = False,
+        yaw_control: bool = False,
+    ) -> None:
         if len(rest_pose) != len(ARM_JOINTS):
             raise ValueError(f"rest_pose needs {len(ARM_JOINTS)} joint angles, got {len(rest_pose)}")
         self.sim = sim
         self.finger_force = float(finger_force)
+        self.hand_roll_pitch = hand_roll_pitch
+        self.discrete_fingers = discrete_fingers
+        self.yaw_control = yaw_control
+        self.action_size = 5 if yaw_control else 4
+        self.gripper = GripperCommand()
         self.rest_pose = (*(float(q) for q in rest_pose), FINGER_TRAVEL, FINGER_TRAVEL)
         self.body = sim.load_urdf(assets.lowpoly_panda_urdf(), fixed_base=True, inertia_from_file=True)
         for link in FINGER_LINKS:
@@ -88,31 +136,35 @@ class Panda:
         """Put the arm at its rest pose with open fingers instantly (no inverse kinematics)."""
         self.sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, self.rest_pose)
 
-    def reset(self, position: Sequence[float], orientation: Sequence[float], finger_opening: float) -> None:
+    def reset(self, position: Sequence[float], finger_opening: float = 1.0, yaw: float = 0.0) -> None:
         """
-        Put the end effector at a pose instantly, with zero velocities, and hold it there.
+        Put the end effector at a pose instantly, with zero velocities, and hold it there; the next actions start
+        from this opening and yaw.
 
         :param position: world position of the end effector.
-        :param orientation: world orientation of the hand (quaternion).
         :param finger_opening: finger opening in 0..1.
+        :param yaw: the hand's yaw (rad).
         """
         sim = self.sim
-        fingers = float(np.clip(finger_opening, 0.0, 1.0)) * FINGER_TRAVEL
+        self.gripper = GripperCommand(opening=float(finger_opening), yaw=float(yaw))
+        fingers = float(np.clip(self.gripper.opening, 0.0, 1.0)) * FINGER_TRAVEL
         sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, (*self.rest_pose[:7], fingers, fingers))
-        self._arm_targets = self._solve_exactly(position, orientation, passes=2)
+        self._arm_targets = self._solve_exactly(position, self.orientation(self.gripper.yaw), passes=2)
         self._finger_target = fingers
         self._send_commands()
         self._finger_target = fingers
         self._send_commands()
 
-    def calibrate(self, position: Sequence[float], orientation: Sequence[float]) -> None:
+    def calibrate(self, position: Sequence[float]) -> None:
         """
-        Replace the rest pose by the joint angles that hold the end effector at a pose (the task's centre).
+        Replace the rest pose by the joint angles that hold the end effector at a position (the task's centre) with
+        the hand at yaw 0.
 
         Inverse kinematics starting near the workspace converges in a few iterations, which keeps resets fast.
         """
         self.sim.reset_joints(self.body, ARM_JOINTS, self.rest_pose[:7])
-        self.rest_pose = (*self._solve_exactly(position, orientation, passes=10), FINGER_TRAVEL, FINGER_TRAVEL)
+        solution = self._solve_exactly(position, self.orientation(0.0), passes=10)
+        self.rest_pose = (*solution, FINGER_TRAVEL, FINGER_TRAVEL)
         self._arm_targets = np.array(self.rest_pose[:7])
 
     def _solve_exactly(self, position: Sequence[float], orientation: Sequence[float], passes: int) -> np.ndarray:
@@ -123,6 +175,58 @@ class Panda:
             )[:7]
             self.sim.reset_joints(self.body, ARM_JOINTS, solution)
         return solution
+
+    def orientation(self, yaw: float) -> np.ndarray:
+        """:return: the hand's world orientation (quaternion) at its roll and pitch and the given yaw (rad)."""
+        roll, pitch = self.hand_roll_pitch
+        return self.sim.quaternion_from_euler([roll, pitch, yaw])
+
+    def apply_action(
+        self, action: np.ndarray, hand_low: np.ndarray, hand_high: np.ndarray, touch_window: int = 1
+    ) -> tuple[np.ndarray, set[int]]:
+        """
+        Carry out one action: :data:`SUBSTEPS` physics steps towards a new end-effector target.
+
+        The target is the end effector's position plus ``action[:3]`` times :data:`MAX_MOVE`, clipped to the hand
+        bounds. ``action[3]`` changes :attr:`gripper`'s opening (latched with ``discrete_fingers``), ``action[4]``
+        its yaw (``yaw_control``: by up to :data:`MAX_YAW_STEP`, within +-:data:`YAW_LIMIT`). Inverse kinematics is
+        solved :data:`IK_UPDATES` times during the action; contacts are read over its last ``touch_window`` steps.
+
+        :param action: ``(4,)``, or ``(5,)`` with ``yaw_control``, in [-1, 1] (the caller clips it).
+        :param hand_low: lower corner of the end effector's bounds (m).
+        :param hand_high: upper corner of the end effector's bounds (m).
+        :param touch_window: the physics steps at the end of the action that are read, 1 .. :data:`SUBSTEPS`.
+        :return: the finger forces averaged over those steps in the hand frame, ``(6,)`` as :meth:`to_hand_frame`
+            (N), and the ids of every body that touched the robot in them.
+        """
+        if len(action) != self.action_size:
+            raise ValueError(f"action has {len(action)} elements; this Panda expects {self.action_size}")
+        if not 1 <= touch_window <= SUBSTEPS:
+            raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
+        target = np.clip(self.ee_position + action[:3] * MAX_MOVE, hand_low, hand_high)
+        gripper = self.gripper
+        if self.discrete_fingers:
+            if action[3] > FINGER_LATCH:
+                gripper.opening = 1.0
+            elif action[3] < -FINGER_LATCH:
+                gripper.opening = 0.0
+        else:
+            gripper.opening = float(np.clip(gripper.opening + action[3] * MAX_FINGER_STEP, 0.0, 1.0))
+        if self.yaw_control:
+            gripper.yaw = float(np.clip(gripper.yaw + action[4] * MAX_YAW_STEP, -YAW_LIMIT, YAW_LIMIT))
+        orientation = self.orientation(gripper.yaw)
+
+        forces = np.zeros((2, 3))
+        touched: set[int] = set()
+        for substep in range(SUBSTEPS):
+            if substep % (SUBSTEPS // IK_UPDATES) == 0:
+                self.command(target, orientation, gripper.opening)
+            self.sim.step()
+            if substep >= SUBSTEPS - touch_window:  # the touch of the state the action ends in
+                step_forces, step_touched = self.read_contacts()
+                forces += step_forces
+                touched |= step_touched
+        return self.to_hand_frame(forces / touch_window), touched
 
     def command(self, position: Sequence[float], orientation: Sequence[float], finger_opening: float) -> None:
         """

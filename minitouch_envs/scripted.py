@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from minitouch_envs.env import MAX_MOVE, MiniTouchEnv
+from minitouch_envs.env import MiniTouchEnv
+from minitouch_envs.robot import MAX_MOVE
 
 
 def _move(env: MiniTouchEnv, target: np.ndarray, fingers: float, yaw: float = 0.0) -> np.ndarray:

@@ -64,11 +64,6 @@ class Simulator:
             raise RuntimeError("the simulator was closed; create a new environment")
         return self._client
 
-    @property
-    def closed(self) -> bool:
-        """:return: whether :meth:`close` was called."""
-        return self._client is None
-
     def close(self) -> None:
         """Disconnect from PyBullet. Safe to call more than once."""
         if self._client is not None:
@@ -159,10 +154,6 @@ class Simulator:
     def set_dynamics(self, body: int, link: int = -1, **kwargs: float) -> None:
         """Change dynamics properties (``mass``, ``lateralFriction``, ``jointDamping``, ...) of a link."""
         self.client.changeDynamics(body, link, **kwargs)
-
-    def set_color(self, body: int, rgba: Sequence[float], link: int = -1) -> None:
-        """Change the colour of a link."""
-        self.client.changeVisualShape(body, link, rgbaColor=list(rgba))
 
     def set_base_pose(
         self, body: int, position: Sequence[float], orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0)

@@ -19,7 +19,7 @@ Staleness bound: while ``learn()`` runs, every reward in the buffer was computed
 returns they are exactly the current module's. ``refresh_freq=None`` turns refreshing off
 (rewards then stay as computed at insertion).
 
-The buffer stays an ordinary SB3 buffer: the callback reads it by slot (see :mod:`sb3_toc.replay`)
+The buffer stays an ordinary SB3 buffer: the callback reads it by slot (see :mod:`sb3_toc.replay.ledger`)
 and keeps the env's own reward of every stored transition in :attr:`CuriosityCallback.rewards`,
 a :class:`~sb3_toc.replay.RewardLedger` aligned with the buffer's ``(pos, env)`` slots, so a later
 phase relabels the buffer in one call: ``callback.rewards.relabel(model.replay_buffer)``.
@@ -44,8 +44,14 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_toc.curiosity.base import CuriosityModule
-from sb3_toc.replay import NumpyObs, RewardLedger, read_transitions, stored_slots
-from sb3_toc.wrapper import EXTRINSIC_COEF_KEY, EXTRINSIC_REWARD_KEY, INTRINSIC_COEF_KEY, CuriosityWrapper
+from sb3_toc.replay.ledger import NumpyObs, RewardLedger, read_transitions, stored_slots
+from sb3_toc.wrapper import (
+    EXTRINSIC_COEF_KEY,
+    EXTRINSIC_REWARD_KEY,
+    INTRINSIC_COEF_KEY,
+    CuriosityWrapper,
+    reward_coefficients,
+)
 
 CHECKPOINT_FORMAT_VERSION = 1
 
@@ -339,6 +345,28 @@ class CuriosityCallback(BaseCallback):
         self.logger.record("curiosity/n_updates", self.n_updates)
         for name, values in history.items():
             self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())
+
+    def set_reward_mode(self, reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0) -> None:
+        """
+        Switch what SAC trains on, for the transitions to come and the stored ones: every env's
+        :meth:`CuriosityWrapper.set_reward_mode <sb3_toc.CuriosityWrapper.set_reward_mode>`, then
+        :meth:`RewardLedger.relabel <sb3_toc.RewardLedger.relabel>` of the replay buffer with the mode's weights
+        (terminations are left as stored). E.g. the downstream phase in one's own loop:
+
+        .. code-block:: python
+
+            callback.set_reward_mode("extrinsic")
+            model.learn(50_000, callback=callback, reset_num_timesteps=False)
+
+        :param reward_mode: ``"intrinsic"``, ``"extrinsic"`` or ``"mixed"``
+        :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
+        :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
+        :raises ValueError: for an unknown mode or a weight that is not finite (nothing is changed)
+        """
+        assert self.rewards is not None, "the callback is not initialised: pass it to model.learn() first"
+        weights = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
+        self.training_env.env_method("set_reward_mode", reward_mode, extrinsic_coef, intrinsic_coef)
+        self.rewards.relabel(self.replay_buffer, *weights, restore_terminations=False)
 
     def refresh_rewards(self) -> None:
         """Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer."""

@@ -26,8 +26,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.presets import PRESETS, resolve_config
-from sb3_toc.training import TRAIN_METHODS, RunSpec, TwoPhaseRun, evaluate_run, load_run_spec
+from sb3_toc.training.evaluation import evaluate_run, load_run_spec
+from sb3_toc.training.phases import TwoPhaseRun
+from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
 
 #: The module that registers the MiniTouch ids, imported by default for them (and only for them).
 MINITOUCH_MODULE = "minitouch_envs"
@@ -76,7 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--run-name", default=None, help="run folder name (default <env>__<method>__<seed>)")
     train.add_argument("--preset", default="cpu", choices=list(PRESETS))
     train.add_argument("--set", dest="overrides", action="append", default=[], metavar="GROUP.KEY=VALUE")
-    train.add_argument("--features", default=None, choices=["learned", "random", "idf"])
+    train.add_argument("--features", default=None, choices=FEATURE_TYPES)
     train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")
     train.add_argument("--n-envs", type=int, default=1)
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
@@ -155,7 +158,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     for key, value in result.items():
         print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
     if args.video:
-        from sb3_toc.video import record_video
+        from sb3_toc.training.video import record_video
 
         frames = record_video(
             args.run_dir,
@@ -170,7 +173,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
-    from sb3_toc.plotting import plot_runs
+    from sb3_toc.metrics.plotting import plot_runs
 
     print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins)}")
 

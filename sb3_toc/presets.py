@@ -18,10 +18,11 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
   - the stored intrinsic rewards are refreshed every 10k steps (the staleness bound of
     :class:`~sb3_toc.CuriosityCallback`).
 
-Both presets use :class:`~sb3_toc.SharedEncoderSAC` (one critic-trained encoder, read detached by
-the actor). A configuration is a nested dict ``{"sac": ..., "policy": ..., "curiosity": ...,
-"callback": ..., "adapt": ...}``; :func:`resolve_config` applies overrides to a preset and checks
-their names, :func:`make_sac` and :func:`make_curiosity_callback` build the pieces from it.
+The presets are typed (:class:`Preset`, :data:`PAPER_PRESET`, :data:`CPU_PRESET`: frozen dataclasses, one per
+group); a run's configuration is their nested-dict form. Both presets use :class:`~sb3_toc.SharedEncoderSAC`
+(one critic-trained encoder, read detached by the actor). A configuration is a nested dict ``{"sac": ...,
+"policy": ..., "curiosity": ..., "callback": ..., "adapt": ...}``; :func:`resolve_config` applies overrides to
+a preset and checks their names, :func:`make_sac` and :func:`make_curiosity_callback` build the pieces from it.
 "adapt" holds the two values the paper changes for the downstream phase: the entropy coefficient
 and the learning rate. The paper gives neither value; in both presets ``adapt.learning_rate`` equals
 the SAC learning rate, so only the entropy coefficient changes at the switch (nothing measured here
@@ -35,6 +36,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, fields, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -44,11 +46,11 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from sb3_toc.buffers import FrameOnceDictReplayBuffer
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
-from sb3_toc.sac import SharedEncoderSAC
+from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
+from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.wrapper import REWARD_MODES
 
 Config = dict[str, dict[str, Any]]
@@ -58,68 +60,165 @@ Config = dict[str, dict[str, Any]]
 #: ``"image+touch"``, every key. A ``Box`` observation is read whole either way.
 POLICY_INPUTS = ("image", "image+touch")
 
-_PAPER: Config = {
-    "sac": {
-        "learning_rate": 3e-5,
-        "buffer_size": 1_000_000,
-        "batch_size": 128,
-        "learning_starts": 1_000,
-        "train_freq": 1,
-        "gradient_steps": 1,
-        "gamma": 0.99,
-        "tau": 0.005,
-        "ent_coef": "auto",
-        "reward_scale": 100.0,
-    },
-    "policy": {
-        "net_arch": [128, 128],
-        "cnn_channels": list(PAPER_CNN_CHANNELS),
-        "cnn_output_dim": 256,
-        "input": "image",
-    },
-    "curiosity": {
-        "features_dim": 256,
-        "hidden_dims": [128, 128],
-        "cnn_channels": list(PAPER_CNN_CHANNELS),
-        "vision_key": "image",
-        "touch_key": "touch",
-        "reward_mode": "intrinsic",
-        "extrinsic_coef": 1.0,
-        "intrinsic_coef": 1.0,
-    },
-    "callback": {
-        "learning_rate": 1e-4,
-        "batch_size": 128,
-        "train_freq": 1,
-        "gradient_steps": 1,
-        "learning_starts": 1_000,
-        "refresh_freq": 10_000,
-        "refresh_batch_size": 512,
-        "episodic": False,
-    },
-    "adapt": {"ent_coef": 0.01, "learning_rate": 3e-5},
-    "torch": {"num_threads": None},
-}
 
-_CPU: Config = {
-    "sac": {
-        **_PAPER["sac"],
-        "learning_rate": 3e-4,
-        "buffer_size": 100_000,
-        "batch_size": 64,
-        "train_freq": 2,
-        "tau": 0.01,
-        "reward_scale": 1.0,
-    },
-    "policy": {**_PAPER["policy"], "cnn_channels": list(LIGHT_CNN_CHANNELS), "cnn_output_dim": 128},
-    "curiosity": {**_PAPER["curiosity"], "features_dim": 128, "cnn_channels": list(LIGHT_CNN_CHANNELS)},
-    "callback": {**_PAPER["callback"], "batch_size": 64, "train_freq": 4},
-    "adapt": {"ent_coef": 0.01, "learning_rate": 3e-4},
-    "torch": {"num_threads": None},
-}
+@dataclass(frozen=True)
+class SACSettings:
+    """The ``sac`` group: SB3 ``SAC``'s arguments and :class:`~sb3_toc.SharedEncoderSAC`'s ``reward_scale``."""
 
-#: The presets by name (read-only; :func:`preset_config` returns a copy to modify).
-PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType({"cpu": _CPU, "paper": _PAPER})
+    learning_rate: float
+    buffer_size: int
+    batch_size: int
+    learning_starts: int
+    train_freq: int
+    gradient_steps: int
+    gamma: float
+    tau: float
+    ent_coef: float | str
+    reward_scale: float
+
+
+@dataclass(frozen=True)
+class PolicySettings:
+    """The ``policy`` group: the SAC networks and what they read (:data:`POLICY_INPUTS`)."""
+
+    net_arch: tuple[int, ...]
+    cnn_channels: tuple[int, ...]
+    cnn_output_dim: int
+    input: str
+
+
+@dataclass(frozen=True)
+class CuriositySettings:
+    """The ``curiosity`` group: the module's networks and keys, and the exploration's reward mode and weights."""
+
+    features_dim: int
+    hidden_dims: tuple[int, ...]
+    cnn_channels: tuple[int, ...]
+    vision_key: str
+    touch_key: str
+    reward_mode: str
+    extrinsic_coef: float
+    intrinsic_coef: float
+
+
+@dataclass(frozen=True)
+class CallbackSettings:
+    """The ``callback`` group: :class:`~sb3_toc.CuriosityCallback`'s arguments."""
+
+    learning_rate: float
+    batch_size: int
+    train_freq: int
+    gradient_steps: int
+    learning_starts: int
+    refresh_freq: int | None
+    refresh_batch_size: int
+    episodic: bool
+
+
+@dataclass(frozen=True)
+class AdaptSettings:
+    """The ``adapt`` group: the two values the downstream phase changes."""
+
+    ent_coef: float | str
+    learning_rate: float
+
+
+@dataclass(frozen=True)
+class TorchSettings:
+    """The ``torch`` group: ``num_threads`` (``None``: PyTorch's default)."""
+
+    num_threads: int | None
+
+
+@dataclass(frozen=True)
+class Preset:
+    """
+    A preset, typed: every value of every group, as an editor and a reader see them. :meth:`to_config` gives
+    the nested dict that :func:`resolve_config`, ``--set`` and ``config.json`` use.
+    """
+
+    sac: SACSettings
+    policy: PolicySettings
+    curiosity: CuriositySettings
+    callback: CallbackSettings
+    adapt: AdaptSettings
+    torch: TorchSettings
+
+    def to_config(self) -> Config:
+        """:return: ``{group: {key: value}}`` (sequences as lists, as in ``config.json``)"""
+        return {
+            group.name: {
+                key: list(value) if isinstance(value, tuple) else value
+                for key, value in asdict(getattr(self, group.name)).items()
+            }
+            for group in fields(self)
+        }
+
+
+#: The paper's preset.
+PAPER_PRESET = Preset(
+    sac=SACSettings(
+        learning_rate=3e-5,
+        buffer_size=1_000_000,
+        batch_size=128,
+        learning_starts=1_000,
+        train_freq=1,
+        gradient_steps=1,
+        gamma=0.99,
+        tau=0.005,
+        ent_coef="auto",
+        reward_scale=100.0,
+    ),
+    policy=PolicySettings(net_arch=(128, 128), cnn_channels=PAPER_CNN_CHANNELS, cnn_output_dim=256, input="image"),
+    curiosity=CuriositySettings(
+        features_dim=256,
+        hidden_dims=(128, 128),
+        cnn_channels=PAPER_CNN_CHANNELS,
+        vision_key="image",
+        touch_key="touch",
+        reward_mode="intrinsic",
+        extrinsic_coef=1.0,
+        intrinsic_coef=1.0,
+    ),
+    callback=CallbackSettings(
+        learning_rate=1e-4,
+        batch_size=128,
+        train_freq=1,
+        gradient_steps=1,
+        learning_starts=1_000,
+        refresh_freq=10_000,
+        refresh_batch_size=512,
+        episodic=False,
+    ),
+    adapt=AdaptSettings(ent_coef=0.01, learning_rate=3e-5),
+    torch=TorchSettings(num_threads=None),
+)
+
+#: The preset sized for a 2-core CPU (what differs from the paper's: the module docstring).
+CPU_PRESET = replace(
+    PAPER_PRESET,
+    sac=replace(
+        PAPER_PRESET.sac,
+        learning_rate=3e-4,
+        buffer_size=100_000,
+        batch_size=64,
+        train_freq=2,
+        tau=0.01,
+        reward_scale=1.0,
+    ),
+    policy=replace(PAPER_PRESET.policy, cnn_channels=LIGHT_CNN_CHANNELS, cnn_output_dim=128),
+    curiosity=replace(PAPER_PRESET.curiosity, features_dim=128, cnn_channels=LIGHT_CNN_CHANNELS),
+    callback=replace(PAPER_PRESET.callback, batch_size=64, train_freq=4),
+    adapt=replace(PAPER_PRESET.adapt, learning_rate=3e-4),
+)
+
+#: The presets by name, as read-only nested dicts (:func:`preset_config` returns a copy to modify).
+PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
+    {
+        name: MappingProxyType({group: MappingProxyType(values) for group, values in preset.to_config().items()})
+        for name, preset in (("cpu", CPU_PRESET), ("paper", PAPER_PRESET))
+    }
+)
 
 
 def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:

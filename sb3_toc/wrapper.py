@@ -21,6 +21,29 @@ INTRINSIC_COEF_KEY = "intrinsic_coef"
 REWARD_MODES = ("intrinsic", "extrinsic", "mixed")
 
 
+def reward_coefficients(
+    reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0
+) -> tuple[float, float]:
+    """
+    :param reward_mode: ``"intrinsic"`` (weights 0 and 1), ``"extrinsic"`` (weights 1 and 0) or ``"mixed"``
+        (the weights given)
+    :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
+    :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
+    :return: the mode's ``(extrinsic_coef, intrinsic_coef)``
+    :raises ValueError: for an unknown mode or a weight that is not a finite number
+    """
+    for name, value in (("extrinsic_coef", extrinsic_coef), ("intrinsic_coef", intrinsic_coef)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if reward_mode == "intrinsic":
+        return 0.0, 1.0
+    if reward_mode == "extrinsic":
+        return 1.0, 0.0
+    if reward_mode != "mixed":
+        raise ValueError(f"unknown reward_mode {reward_mode!r}: accepted are {REWARD_MODES}")
+    return float(extrinsic_coef), float(intrinsic_coef)
+
+
 class CuriosityWrapper(gym.Wrapper):
     """
     Prepare an env for curiosity-driven training with :class:`sb3_toc.CuriosityCallback`.
@@ -33,9 +56,10 @@ class CuriosityWrapper(gym.Wrapper):
     the envs (so it also works in ``SubprocVecEnv`` workers, which hold no module).
 
     Reward modes: ``"intrinsic"`` (exploration phase: intrinsic only), ``"extrinsic"`` (task
-    reward only) and ``"mixed"`` (``extrinsic_coef * r_e + intrinsic_coef * r_i``). Switch between
-    phases with :meth:`set_reward_mode`, through a VecEnv with
-    ``vec_env.env_method("set_reward_mode", "extrinsic")``.
+    reward only) and ``"mixed"`` (``extrinsic_coef * r_e + intrinsic_coef * r_i``). To switch phases
+    during training, call :meth:`sb3_toc.CuriosityCallback.set_reward_mode`: it sets the mode of every
+    wrapped env (this class's :meth:`set_reward_mode`, for the new transitions) and relabels the stored
+    ones from its reward ledger, the one home of the env's rewards.
 
     .. code-block:: python
 
@@ -130,18 +154,8 @@ class CuriosityWrapper(gym.Wrapper):
         :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
         :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
         """
-        for name, value in (("extrinsic_coef", extrinsic_coef), ("intrinsic_coef", intrinsic_coef)):
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if reward_mode == "intrinsic":
-            extrinsic_coef, intrinsic_coef = 0.0, 1.0
-        elif reward_mode == "extrinsic":
-            extrinsic_coef, intrinsic_coef = 1.0, 0.0
-        elif reward_mode != "mixed":
-            raise ValueError(f"unknown reward_mode {reward_mode!r}: accepted are {REWARD_MODES}")
+        self._extrinsic_coef, self._intrinsic_coef = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
         self._reward_mode = reward_mode
-        self._extrinsic_coef = float(extrinsic_coef)
-        self._intrinsic_coef = float(intrinsic_coef)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """

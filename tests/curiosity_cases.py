@@ -4,22 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from sb3_toc import METHODS
+
 #: Networks small enough for a 2-core CPU test run.
 TINY: dict[str, Any] = {"features_dim": 16, "hidden_dims": (32, 32), "cnn_channels": (4, 8, 8, 8)}
 
-#: Every (method, features) pair; ``None`` is the method's default.
-COMBOS = [
-    ("toc", "learned"),
-    ("toc", "random"),
-    ("toc", "idf"),
-    ("toc-pure", "learned"),
-    ("toc-pure", "random"),
-    ("toc-pure", "idf"),
-    ("toc-future", "idf"),
-    ("toc-future", "random"),
-    ("icm", "idf"),
-    ("icm", "random"),
-    ("rnd", None),
-    ("disagreement", "random"),
-    ("disagreement", "idf"),
-]
+#: Every (method, features) pair of :data:`sb3_toc.METHODS`; ``None`` for a method without feature types.
+COMBOS = [(name, features) for name, module in METHODS.items() for features in module.feature_types or (None,)]
+#: The methods that need a touch signal.
+TOUCH_METHODS = [name for name, module in METHODS.items() if module.requires_touch]

@@ -177,7 +177,8 @@ def test_table_backdrop_renders_the_same_pixels_as_the_table(env_id):
     sim = inner.sim
     frames = {size: sim.render(size, size, inner._view, inner._projection) for size in (84, 128)}
     sim._backdrop = None  # draw the real table again
-    sim.set_color(0, (*minitouch_envs.env.TABLE_RGBA[:3], 1.0))  # the table is the first body of every scene
+    # The table is the first body of every scene; make it visible again.
+    sim.client.changeVisualShape(0, -1, rgbaColor=[*minitouch_envs.env.TABLE_RGBA[:3], 1.0])
     for size, with_backdrop in frames.items():
         with_table = sim.render(size, size, inner._view, inner._projection)
         np.testing.assert_array_equal(with_table, with_backdrop)

@@ -1,11 +1,101 @@
-"""The touch vector: finger openings and contact forces that respond to pressing and grasping."""
+"""The Panda's actions (fingers, yaw, physics steps) and the touch vector: openings and contact forces that respond
+to pressing and grasping."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import minitouch_envs  # noqa: F401 - registers the ids
+from minitouch_envs.robot import EE_LINK, FINGER_LATCH, MAX_FINGER_STEP, MAX_YAW_STEP, YAW_LIMIT, Panda
 from minitouch_envs.scripted import PickingController, PlayingController
+from minitouch_envs.simulator import Simulator
+from minitouch_envs.tasks.base import Task
+
+CENTRE = np.array([0.5, 0.0, 0.15])
+LOW, HIGH = np.array([0.35, -0.2, 0.05]), np.array([0.65, 0.2, 0.3])
+
+
+@pytest.fixture
+def sim():
+    world = Simulator()
+    yield world
+    world.close()
+
+
+def _panda(sim: Simulator, finger_opening: float = 1.0, **kwargs) -> Panda:
+    """A Panda alone in the world (nothing to touch), holding its end effector at ``CENTRE``."""
+    robot = Panda(sim, finger_force=25.0, rest_pose=Task.rest_pose, **kwargs)
+    robot.calibrate(CENTRE)
+    robot.reset(CENTRE, finger_opening=finger_opening)
+    return robot
+
+
+def _fingers(command: float, yaw: float | None = None) -> np.ndarray:
+    """:return: an action that holds the hand's position and gives ``command`` to the fingers (and the yaw)."""
+    return np.array([0.0, 0.0, 0.0, command] + ([] if yaw is None else [yaw]))
+
+
+def test_discrete_fingers_latch_only_past_the_threshold(sim):
+    robot = _panda(sim, finger_opening=0.5, discrete_fingers=True)
+    commands = [FINGER_LATCH, -FINGER_LATCH, -FINGER_LATCH - 0.01, 0.3, FINGER_LATCH, FINGER_LATCH + 0.01, -0.3]
+    openings = []
+    for command in commands:
+        robot.apply_action(_fingers(command), LOW, HIGH)
+        openings.append(robot.gripper.opening)
+    # At the threshold nothing changes; past it the fingers latch shut or open and stay so in between.
+    assert openings == [0.5, 0.5, 0.0, 0.0, 0.0, 1.0, 1.0]
+    for _ in range(3):
+        robot.apply_action(_fingers(-1.0), LOW, HIGH)
+    assert np.all(robot.finger_openings < 0.05)  # the motors follow the latch
+
+
+def test_continuous_fingers_step_by_the_command_within_0_and_1(sim):
+    robot = _panda(sim, finger_opening=0.5)
+    openings = []
+    for command in (0.5, 1.0, -1.0, -1.0, 0.2):
+        robot.apply_action(_fingers(command), LOW, HIGH)
+        openings.append(robot.gripper.opening)
+    expected = [0.5 + 0.5 * MAX_FINGER_STEP, 1.0, 1.0 - MAX_FINGER_STEP, 0.0, 0.2 * MAX_FINGER_STEP]
+    assert openings == pytest.approx(expected)
+
+
+def test_yaw_steps_and_stops_at_the_limit(sim):
+    robot = _panda(sim, yaw_control=True)
+    yaws = []
+    for turn in [1.0] * 10 + [-1.0] * 20:
+        robot.apply_action(_fingers(0.0, yaw=turn), LOW, HIGH)
+        yaws.append(robot.gripper.yaw)
+    assert yaws[0] == pytest.approx(MAX_YAW_STEP)
+    assert max(yaws) == YAW_LIMIT and yaws[9] == YAW_LIMIT
+    assert min(yaws) == -YAW_LIMIT and yaws[-1] == -YAW_LIMIT
+    # The hand has turned to the limit.
+    measured = sim.rotation_matrix(sim.link_pose(robot.body, EE_LINK)[1])
+    np.testing.assert_allclose(measured, sim.rotation_matrix(robot.orientation(-YAW_LIMIT)), atol=0.02)
+    robot.reset(CENTRE, yaw=0.1)
+    assert robot.gripper.yaw == 0.1 and robot.gripper.opening == 1.0
+
+
+def test_without_yaw_control_the_yaw_stays_and_a_fifth_element_is_refused(sim):
+    robot = _panda(sim)
+    robot.apply_action(_fingers(0.0), LOW, HIGH)
+    assert robot.gripper.yaw == 0.0
+    with pytest.raises(ValueError, match="expects 4"):
+        robot.apply_action(_fingers(0.0, yaw=1.0), LOW, HIGH)
+    with pytest.raises(ValueError, match="touch_window"):
+        robot.apply_action(_fingers(0.0), LOW, HIGH, touch_window=25)
+
+
+def test_apply_action_reads_zero_force_in_free_air_and_the_table_when_pressed(sim):
+    robot = _panda(sim)
+    for action in ([1.0, 1.0, 1.0, -1.0], [-1.0, -1.0, -1.0, 1.0]):  # moving and closing or opening the fingers
+        forces, touched = robot.apply_action(np.array(action), LOW, HIGH, touch_window=24)
+        assert touched == set() and np.array_equal(forces, np.zeros(6))
+    table = sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, -0.02])
+    below_the_table = np.array([*LOW[:2], -0.05])
+    for _ in range(8):
+        forces, touched = robot.apply_action(np.array([0.0, 0.0, -1.0, 1.0]), below_the_table, HIGH)
+    assert touched == {table} and forces.shape == (6,) and np.abs(forces).max() > 1.0
+    assert robot.ee_position[2] > 0.0  # held up by the table, not sunk into it
 
 
 def _forces(obs):

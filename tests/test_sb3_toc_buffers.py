@@ -17,9 +17,9 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
-from sb3_toc.buffers import FrameOnceDictReplayBuffer
 from sb3_toc.envs import TouchImageEnv
-from sb3_toc.replay import read_transitions, stored_slots
+from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
+from sb3_toc.replay.ledger import read_transitions, stored_slots
 
 OBS_SPACE = spaces.Dict(
     {
@@ -199,18 +199,9 @@ def test_reset_forgets_kept_frames() -> None:
     assert_same_samples(reference, buffer)
 
 
-def test_extrinsic_rewards_and_relabel() -> None:
-    _, buffer = make_pair(n_envs=2, buffer_size=10)
-    steps = random_steps(2, 5)
-    for args in steps:
-        buffer.add(*copy.deepcopy(args))
-    for pos, (_, _, _, reward, _, infos) in enumerate(steps):
-        expected = [info.get("extrinsic_reward", r) for info, r in zip(infos, reward)]
-        np.testing.assert_allclose(buffer.extrinsic_rewards[pos], expected, rtol=1e-6)
-        np.testing.assert_array_equal(buffer.rewards[pos], reward)
-    assert not np.array_equal(buffer.rewards[:5], buffer.extrinsic_rewards[:5])
-    buffer.relabel_with_extrinsic()
-    np.testing.assert_array_equal(buffer.rewards, buffer.extrinsic_rewards)
+def test_old_module_path_of_pickled_buffers_still_loads() -> None:
+    """Run folders from before the package layout pickle ``sb3_toc.buffers.FrameOnceDictReplayBuffer``."""
+    assert pickle.loads(b"csb3_toc.buffers\nFrameOnceDictReplayBuffer\n.") is FrameOnceDictReplayBuffer
 
 
 def dict_buffer_nbytes(buffer: DictReplayBuffer) -> int:
@@ -293,10 +284,9 @@ def test_curiosity_callback_reads_the_buffer() -> None:
     model.learn(50, callback=callback)
     buffer = model.replay_buffer
     assert_same_transitions(buffer.mirror, buffer)
-    # The callback rewrote the rewards from its ledger; the buffer's extrinsic rewards are the ledger's.
-    np.testing.assert_allclose(buffer.extrinsic_rewards, callback.rewards.extrinsic, rtol=1e-6)
-    assert not np.allclose(buffer.rewards, buffer.extrinsic_rewards)
-    buffer.relabel_with_extrinsic()
+    # The callback rewrote the rewards from its ledger; relabelling from the ledger gives the task rewards.
+    assert not np.allclose(buffer.rewards, callback.rewards.extrinsic)
+    callback.rewards.relabel(buffer)
     np.testing.assert_array_equal(buffer.rewards, callback.rewards.extrinsic)
 
 

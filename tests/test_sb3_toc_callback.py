@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_toc import CuriosityCallback, CuriosityWrapper, load_reward_ledger, make_curiosity
 from sb3_toc.curiosity import CuriosityModule
 from sb3_toc.envs import PointEnv, TouchImageEnv
-from sb3_toc.replay import read_transitions, stored_slots
+from sb3_toc.replay.ledger import read_transitions, stored_slots
 
 SAC_TINY: dict[str, Any] = {
     "buffer_size": 500,
@@ -193,6 +193,28 @@ def test_switching_the_wrapper_to_extrinsic_stores_the_task_reward() -> None:
     extrinsic = buffer.next_observations["touch"][(*slots, 0)]
     np.testing.assert_allclose(buffer.rewards[:10], intrinsic[:20].reshape(10, 2), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(buffer.rewards[10:20], extrinsic[20:].reshape(10, 2), rtol=1e-6)
+
+
+def test_the_callback_switches_new_and_stored_rewards_in_one_call() -> None:
+    model, curiosity, _ = build_sac("rnd", None, n_envs=2)
+    callback = CuriosityCallback(curiosity, refresh_freq=10, **CALLBACK_TINY)
+    model.learn(20, callback=callback)
+    with pytest.raises(ValueError, match="unknown reward_mode 'task'"):
+        callback.set_reward_mode("task")
+    assert model.get_env().get_attr("reward_mode") == ["intrinsic", "intrinsic"]
+    callback.set_reward_mode("extrinsic")
+    assert model.get_env().get_attr("reward_mode") == ["extrinsic", "extrinsic"]
+    model.learn(20, callback=callback, reset_num_timesteps=False)
+    buffer = model.replay_buffer
+    _, slots = module_rewards(model, curiosity)
+    extrinsic = buffer.next_observations["touch"][(*slots, 0)]
+    np.testing.assert_allclose(buffer.rewards[:20], extrinsic.reshape(20, 2), rtol=1e-6)
+    assert np.abs(extrinsic).sum() > 0
+    callback.set_reward_mode("mixed", extrinsic_coef=0.5, intrinsic_coef=2.0)
+    intrinsic, _ = module_rewards(model, curiosity)
+    np.testing.assert_allclose(
+        buffer.rewards[:20], (0.5 * extrinsic + 2.0 * intrinsic).reshape(20, 2), rtol=1e-5, atol=1e-5
+    )
 
 
 def test_box_env_with_a_memory_optimised_buffer() -> None:

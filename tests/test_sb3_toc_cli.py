@@ -200,7 +200,7 @@ def test_default_env_module() -> None:
 
 
 def test_touch_panel_draws_each_component() -> None:
-    from sb3_toc.video import touch_panel
+    from sb3_toc.training.video import touch_panel
 
     panel = touch_panel([50.0, 0, 0, 0, -25.0, 0], height=100, scale=50.0)
     assert panel.shape == (100, 96, 3) and panel.dtype.name == "uint8"

@@ -11,7 +11,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
-from sb3_toc.replay import read_transitions, stored_slots
+from sb3_toc.replay.ledger import read_transitions, stored_slots
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -55,7 +55,12 @@ def test_learn_on_minitouch(method: str) -> None:
         th.as_tensor(actions),
         {k: th.as_tensor(v) for k, v in next_observations.items()},
     )
-    np.testing.assert_allclose(buffer.rewards[slots], expected.numpy(), rtol=1e-5, atol=1e-6)
+    rewards = buffer.rewards[slots]
+    # Transitions were stored and hold curiosity rewards, not the buffer's zeros: all finite, not all zero, and well
+    # above the tolerance of the comparison below.
+    assert rewards.size > 0 and np.all(np.isfinite(rewards))
+    assert np.max(np.abs(rewards)) > 1e-3
+    np.testing.assert_allclose(rewards, expected.numpy(), rtol=1e-5, atol=1e-6)
     assert callback.rewards is not None
     # The sparse task reward (0 until success) is kept aside.
     assert set(np.unique(callback.rewards.extrinsic[slots])) <= {0.0, 25.0}

@@ -1,6 +1,6 @@
 """
 Curiosity modules: losses fall, ToC's reward tracks cross-modal surprise, reward and touch
-normalisation, errors, save/load.
+normalisation, errors, state_dict restore.
 """
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from curiosity_cases import COMBOS, TINY
+from curiosity_cases import COMBOS, TINY, TOUCH_METHODS
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
-from sb3_toc.curiosity import CuriosityModule, ToC, ToCFuture
+from sb3_toc.curiosity import CuriosityModule, ToC, ToCFuture, ToCPure
 from sb3_toc.curiosity.features import LatentFeatures
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
@@ -168,16 +168,14 @@ def test_rnd_normalises_observations(touch_data: tuple) -> None:
 
 
 @pytest.mark.parametrize(("method", "features"), COMBOS)
-def test_save_load_gives_identical_rewards(method: str, features: str | None, touch_data: tuple, tmp_path) -> None:
+def test_state_dict_restores_identical_rewards(method: str, features: str | None, touch_data: tuple) -> None:
     env = TouchImageEnv()
     trained = build(method, env, features, seed=0)
     train(trained, touch_data, steps=3)
     expected = trained.intrinsic_reward(*touch_data, update_stats=True)
-    path = str(tmp_path / "curiosity.pt")
-    trained.save(path)
     fresh = build(method, env, features, seed=1)
     assert not th.allclose(fresh.intrinsic_reward(*touch_data), expected)
-    fresh.load(path)
+    fresh.load_state_dict(trained.state_dict())
     th.testing.assert_close(fresh.intrinsic_reward(*touch_data), expected)
     # Weights and every running statistic (reward, observation, touch, features) are restored.
     th.testing.assert_close(fresh.state_dict(), trained.state_dict())
@@ -185,12 +183,10 @@ def test_save_load_gives_identical_rewards(method: str, features: str | None, to
     assert feature_counts == ([] if method == "rnd" else [3 * 256])
 
 
-def test_load_rejects_another_method(tmp_path) -> None:
+def test_load_rejects_another_method() -> None:
     env = TouchImageEnv()
-    path = str(tmp_path / "icm.pt")
-    build("icm", env).save(path)
     with pytest.raises(ValueError, match="'icm' module, this module is 'toc'"):
-        build("toc", env).load(path)
+        build("toc", env).load_checkpoint_state("icm", build("icm", env).state_dict())
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -234,10 +230,10 @@ def test_missing_vision_key_lists_the_observation_keys() -> None:
         make_curiosity("icm", env.observation_space, env.action_space, vision_key="rgb")
 
 
-@pytest.mark.parametrize("method", ["toc", "toc-pure", "toc-future"])
+@pytest.mark.parametrize("method", TOUCH_METHODS)
 def test_touch_methods_need_a_touch_signal(method: str) -> None:
     box = PointEnv()
-    with pytest.raises(ValueError, match=r"needs a touch signal.*keys are \[\]"):
+    with pytest.raises(ValueError, match=r"needs a touch signal.*keys are \[\].*method \(icm, rnd, disagreement\)"):
         make_curiosity(method, box.observation_space, box.action_space)
     image_only = spaces.Dict({"image": TouchImageEnv().observation_space["image"]})
     with pytest.raises(ValueError, match=r"touch_key 'touch'.*keys are \['image'\]"):
@@ -328,7 +324,6 @@ def test_trained_encoders_get_gradients_through_the_standardisation(
 
 # Touch normalisation (ToC, ToC-Pure, ToC-future).
 
-TOUCH_METHODS = ["toc", "toc-pure", "toc-future"]
 #: Force/torque entries of :class:`TouchImageEnv`'s touch vector.
 FORCES = slice(5, None)
 
@@ -469,14 +464,12 @@ def test_inf_touch_raises_and_leaves_the_statistics_clean(method: str, touch_dat
         module.intrinsic_reward(poisoned[0], actions, poisoned[1], update_stats=True)
 
 
-def test_load_rejects_another_touch_normalisation(tmp_path) -> None:
-    path = str(tmp_path / "toc.pt")
-    build("toc", TouchImageEnv()).save(path)
+def test_load_rejects_another_touch_normalisation() -> None:
+    normalised, raw = (build("toc", TouchImageEnv(), normalize_touch=flag) for flag in (True, False))
     with pytest.raises(ValueError, match="normalize_touch=True, this module has normalize_touch=False"):
-        build("toc", TouchImageEnv(), normalize_touch=False).load(path)
-    build("toc", TouchImageEnv(), normalize_touch=False).save(path)
+        raw.load_checkpoint_state("toc", normalised.state_dict())
     with pytest.raises(ValueError, match="build it with normalize_touch=False"):
-        build("toc", TouchImageEnv()).load(path)
+        normalised.load_checkpoint_state("toc", raw.state_dict())
 
 
 def sac_with_curiosity(method: str, seed: int) -> tuple[SAC, CuriosityModule]:
@@ -544,5 +537,17 @@ def test_a_parameter_a_method_lacks_is_a_value_error() -> None:
     space = spaces.Box(-1, 1, (4,))
     with pytest.raises(ValueError, match=r"icm takes no parameter \['forward_weight'\]: it accepts \["):
         make_curiosity("icm", space, space, forward_weight=0.5)
+    touch_space = spaces.Dict({"image": space, "touch": space})
     with pytest.raises(ValueError, match="toc-pure takes no parameter"):
-        make_curiosity("toc-pure", spaces.Dict({"image": space, "touch": space}), space, forward_weight=0.5)
+        make_curiosity("toc-pure", touch_space, space, forward_weight=0.5)
+    # ToC-Pure fixes forward_weight at 0 (a class attribute); built directly, it refuses one too.
+    assert make_curiosity("toc-pure", touch_space, space).forward_weight == 0.0
+    with pytest.raises(ValueError, match=r"toc-pure fixes forward_weight at 0\.0"):
+        ToCPure(touch_space, space, forward_weight=0.0)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_constructor_parameters_after_the_spaces_are_keyword_only(method: str) -> None:
+    env = TouchImageEnv()
+    with pytest.raises(TypeError, match="takes 3 positional arguments but 4 were given"):
+        METHODS[method](env.observation_space, env.action_space, "random")

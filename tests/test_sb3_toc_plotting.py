@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_toc.metrics import CSV_COLUMNS, METRIC_NAMES
-from sb3_toc.plotting import learning_curves, load_run, plot_runs, summarize_runs
+from sb3_toc.metrics import CSV_COLUMNS
+from sb3_toc.metrics.plotting import learning_curves, load_run, plot_runs
 
 ENV = "MiniTouch/Pushing-v0"
 NAN = math.nan
@@ -63,34 +63,6 @@ def test_load_run_reads_config_and_phases(run_dirs: list[Path]) -> None:
     assert np.isnan(run.phases["adapt"]["touch_interaction"]).all()
 
 
-def test_summarize_runs_means_and_stds_across_seeds(run_dirs: list[Path]) -> None:
-    table = summarize_runs(run_dirs)
-    assert [(row["phase"], row["method"]) for row in table] == [
-        ("explore", "toc"),
-        ("explore", "icm"),
-        ("adapt", "toc"),
-        ("adapt", "icm"),
-    ]
-    toc, icm, toc_adapt, icm_adapt = table
-    assert (toc["env"], toc["n_seeds"], toc["seeds"], toc["episodes"]) == (ENV, 2, [0, 1], 8)
-    # success: run means 0.75 and 0.5; steps_to_success over successful episodes: 7 and 4; touch: 5 and 1.
-    assert (toc["success_mean"], toc["success_std"]) == pytest.approx((0.625, 0.125))
-    assert (toc["steps_to_success_mean"], toc["steps_to_success_std"]) == pytest.approx((5.5, 1.5))
-    assert (toc["touch_interaction_mean"], toc["touch_interaction_std"]) == pytest.approx((3.0, 2.0))
-    # icm seed 1 never succeeds: steps_to_success comes from seed 0 alone.
-    assert (icm["success_mean"], icm["success_std"]) == pytest.approx((0.125, 0.125))
-    assert (icm["steps_to_success_mean"], icm["steps_to_success_std"]) == pytest.approx((20.0, 0.0))
-    assert (toc_adapt["success_mean"], toc_adapt["success_std"]) == pytest.approx((0.75, 0.25))
-    assert (icm_adapt["success_mean"], icm_adapt["success_std"]) == pytest.approx((0.25, 0.25))
-    assert math.isnan(toc_adapt["touch_interaction_mean"]) and math.isnan(toc_adapt["object_movement_std"])
-    adapt_only = summarize_runs(run_dirs, phase="adapt")
-    assert [(row["phase"], row["method"], row["success_mean"]) for row in adapt_only] == [
-        ("adapt", "toc", 0.75),
-        ("adapt", "icm", 0.25),
-    ]
-    assert {f"{name}_{stat}" for name in METRIC_NAMES for stat in ("mean", "std")} <= set(toc)
-
-
 def test_learning_curves_bin_by_timestep(run_dirs: list[Path]) -> None:
     curves = learning_curves(run_dirs, metrics=["success"], bins=2)
     explore_toc, explore_icm, adapt_toc, adapt_icm = curves
@@ -137,7 +109,7 @@ def test_plot_runs_without_matplotlib_says_how_to_install(
 def test_missing_files_raise(run_dirs: list[Path], tmp_path: Path) -> None:
     (run_dirs[0] / "metrics.csv").unlink()
     with pytest.raises(FileNotFoundError, match=r"toc_0 has no metrics\.csv"):
-        summarize_runs(run_dirs)
+        learning_curves(run_dirs)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(FileNotFoundError, match=r"has no config\.json"):
@@ -151,12 +123,12 @@ def test_missing_files_raise(run_dirs: list[Path], tmp_path: Path) -> None:
 def test_bad_config_raises(run_dirs: list[Path], config: dict, message: str) -> None:
     (run_dirs[0] / "config.json").write_text(json.dumps(config))
     with pytest.raises(ValueError, match=message):
-        summarize_runs(run_dirs)
+        learning_curves(run_dirs)
 
 
 def test_bad_arguments_raise(run_dirs: list[Path], tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="non-empty list"):
-        summarize_runs([])
+        learning_curves([])
     with pytest.raises(ValueError, match="non-empty list"):
         learning_curves(str(run_dirs[0]))
     with pytest.raises(ValueError, match=r"unknown metrics \['reward'\]; accepted: \['success'"):
@@ -164,10 +136,10 @@ def test_bad_arguments_raise(run_dirs: list[Path], tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="bins must be a positive integer, got 0"):
         learning_curves(run_dirs, bins=0)
     with pytest.raises(ValueError, match=r"phase 'test'; phases found: \['explore', 'adapt'\]"):
-        summarize_runs(run_dirs, phase="test")
+        learning_curves(run_dirs, phase="test")
     copy = tmp_path / "copy"
     copy.mkdir()
     for name in ("config.json", "metrics.csv"):
         (copy / name).write_bytes((run_dirs[0] / name).read_bytes())
     with pytest.raises(ValueError, match="are both env"):
-        summarize_runs([run_dirs[0], copy])
+        learning_curves([run_dirs[0], copy])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,6 +13,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_toc import FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.presets import (
+    CPU_PRESET,
+    PAPER_PRESET,
     PRESETS,
     apply_torch_settings,
     check_config,
@@ -170,6 +174,17 @@ def test_resolve_config_accepts_good_values(overrides) -> None:
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_every_preset_value_has_a_check(name) -> None:
     check_config(preset_config(name))  # a key without a check would raise KeyError
+
+
+@pytest.mark.parametrize(("name", "typed"), [("cpu", CPU_PRESET), ("paper", PAPER_PRESET)])
+def test_the_typed_presets_are_the_presets(name, typed) -> None:
+    assert typed.to_config() == preset_config(name)
+    assert typed.sac.batch_size == PRESETS[name]["sac"]["batch_size"]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        typed.sac.batch_size = 1  # type: ignore[misc]
+    assert (
+        CPU_PRESET.policy.cnn_channels == LIGHT_CNN_CHANNELS and PAPER_PRESET.policy.cnn_channels == PAPER_CNN_CHANNELS
+    )
 
 
 @pytest.mark.parametrize(("policy_input", "reads_touch"), [("image", False), ("image+touch", True)])

@@ -11,7 +11,7 @@ from stable_baselines3.sac.policies import SACPolicy
 
 from sb3_toc import ImageTouchExtractor, SharedEncoderSAC, SharedEncoderSACPolicy
 from sb3_toc.envs import PointEnv, TouchImageEnv
-from sb3_toc.policies import symlog
+from sb3_toc.sac.policies import symlog
 
 POLICY_KWARGS = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_output_dim": 8, "cnn_channels": (4, 8)}}
 
@@ -118,7 +118,7 @@ def test_save_load_round_trip_keeps_the_shared_encoder(tmp_path) -> None:
 
 def test_vector_observations() -> None:
     env = make_vec_env(PointEnv, n_envs=2, seed=0)
-    model = SharedEncoderSAC("MlpPolicy", env, buffer_size=100, batch_size=8, learning_starts=10, seed=0)
+    model = SharedEncoderSAC("SharedEncoderPolicy", env, buffer_size=100, batch_size=8, learning_starts=10, seed=0)
     assert model.policy.encoder.features_dim == 4
     model.learn(40)
     assert model._n_updates > 0
@@ -160,6 +160,9 @@ def test_bad_arguments(kwargs, match) -> None:
 def test_rejects_other_policies() -> None:
     with pytest.raises(ValueError, match="SharedEncoderSACPolicy"):
         SharedEncoderSAC(SACPolicy, make_vec_env(PointEnv, n_envs=1))
+    for name in ("MultiInputPolicy", "CnnPolicy", "MlpPolicy"):
+        with pytest.raises(ValueError, match=f"one policy, 'SharedEncoderPolicy'.*got '{name}'"):
+            SharedEncoderSAC(name, make_vec_env(PointEnv, n_envs=1))
 
 
 def test_policy_class_is_an_sb3_sac_policy() -> None:

@@ -12,11 +12,12 @@ import torch as th
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import sb3_toc.training as training
+import sb3_toc.training.phases as phases
 from sb3_toc import SharedEncoderSAC, load_reward_ledger
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.metrics import CSV_COLUMNS
-from sb3_toc.run_folder import RunFolderError, RunLock
 from sb3_toc.training import RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
+from sb3_toc.training.run_folder import RunFolderError, RunLock
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -73,7 +74,7 @@ def test_two_phases_reload_the_switch_model_and_relabel_the_buffer(tmp_path, mon
         relabel(model, curiosity_file)
         seen["relabelled"] = model.replay_buffer.rewards[:100, 0].copy()
 
-    monkeypatch.setattr(training, "relabel_with_task_reward", spy)
+    monkeypatch.setattr(phases, "relabel_with_task_reward", spy)
     model = run.adapt()
     assert seen["timesteps"] == 100
     for name, value in at_switch.items():
@@ -81,7 +82,6 @@ def test_two_phases_reload_the_switch_model_and_relabel_the_buffer(tmp_path, mon
     # The stored rewards were intrinsic (non-zero, varied); after relabelling they are the task rewards.
     assert np.abs(intrinsic_rewards).sum() > 0
     np.testing.assert_array_equal(seen["relabelled"], extrinsic)
-    np.testing.assert_array_equal(model.replay_buffer.extrinsic_rewards[:100, 0], extrinsic)
     assert model.num_timesteps == 160
     assert model.ent_coef == 0.01 and model.ent_coef_optimizer is None
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)
@@ -96,7 +96,14 @@ def test_sac_method_trains_both_phases_on_the_task_reward(tmp_path) -> None:
     model = run.train()
     assert model.num_timesteps == 100
     assert not run.path("switch", "curiosity.pt").exists()
-    np.testing.assert_array_equal(model.replay_buffer.rewards[:100], model.replay_buffer.extrinsic_rewards[:100])
+    # Both phases store the task reward: per episode, what SAC trained on is the task return.
+    with run.path("metrics.csv").open() as file:
+        episodes = list(csv.DictReader(file))
+    assert len(episodes) == 3  # 30-step episodes
+    for row in episodes:
+        assert float(row["trained_return"]) == pytest.approx(float(row["task_return"]))
+    stored = model.replay_buffer.rewards[:90, 0].reshape(3, 30).sum(axis=1)
+    np.testing.assert_allclose(stored, [float(row["task_return"]) for row in episodes], rtol=1e-5, atol=1e-6)
 
 
 class Killed(RuntimeError):
@@ -198,7 +205,7 @@ def test_bad_run_arguments(tmp_path, kwargs, match) -> None:
 def test_set_adapt_hyperparameters_rejects_bad_values(tmp_path) -> None:
     from stable_baselines3.common.env_util import make_vec_env
 
-    model = SharedEncoderSAC("MlpPolicy", make_vec_env(PointEnv), buffer_size=100)
+    model = SharedEncoderSAC("SharedEncoderPolicy", make_vec_env(PointEnv), buffer_size=100)
     with pytest.raises(ValueError, match="'auto'"):
         set_adapt_hyperparameters(model, "automatic", 1e-3)
     with pytest.raises(ValueError, match="learning_rate"):
@@ -220,7 +227,7 @@ def touch_run(run_dir, method: str = "toc", checkpoint_freq: int = 1_000, env_fn
 
 def kill_at_step(monkeypatch, step: int) -> None:
     """Raise Killed once training reaches ``step``, after the step's metrics rows are written."""
-    on_step = training.CheckpointCallback._on_step
+    on_step = training.PhaseCheckpointCallback._on_step
 
     def killing(self):
         result = on_step(self)
@@ -228,7 +235,7 @@ def kill_at_step(monkeypatch, step: int) -> None:
             raise Killed(f"killed at {self.num_timesteps}")
         return result
 
-    monkeypatch.setattr(training.CheckpointCallback, "_on_step", killing)
+    monkeypatch.setattr(training.PhaseCheckpointCallback, "_on_step", killing)
 
 
 def kill_at_switch(monkeypatch) -> None:

@@ -6,6 +6,7 @@ intrinsic reward.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from typing import ClassVar, Union
 
@@ -17,6 +18,8 @@ from torch import nn
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 
 TensorObs = Union[th.Tensor, dict[str, th.Tensor]]
+#: The constructor parameters of every module that :meth:`CuriosityModule.parameter_names` leaves out.
+_SPACES = ("observation_space", "action_space")
 
 #: Samples seen before the running reward std is used (the reward is not scaled before that).
 REWARD_NORM_MIN_COUNT = 64
@@ -39,7 +42,8 @@ class CuriosityModule(nn.Module, ABC):
 
     The vision input is ``obs[vision_key]`` for ``Dict`` observations and the whole observation for
     ``Box`` ones; the touch input is ``obs[touch_key]``. Methods that need touch
-    (``requires_touch``) reject observation spaces without it.
+    (``requires_touch``) reject observation spaces without it. The constructor parameters after the
+    two spaces are keyword-only.
 
     :param observation_space: the env's observation space
     :param action_space: the env's action space (a ``Box``: SAC's continuous actions)
@@ -60,6 +64,7 @@ class CuriosityModule(nn.Module, ABC):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
+        *,
         vision_key: str = "image",
         touch_key: str = "touch",
         normalize_reward: bool = True,
@@ -90,10 +95,14 @@ class CuriosityModule(nn.Module, ABC):
             raise ValueError(f"{self.name} accepts Box or Dict observation spaces, got {observation_space}")
         self.touch_key: str | None = touch_key if touch_key in keys else None
         if self.requires_touch and self.touch_key is None:
+            # Imported here: the registry's module imports this one.
+            from sb3_toc.curiosity.factory import METHODS
+
+            vision_only = ", ".join(name for name, module in METHODS.items() if not module.requires_touch)
             raise ValueError(
                 f"{self.name} needs a touch signal: the observation must be a Dict with the touch_key "
                 f"{touch_key!r}, but its keys are {keys} ({type(observation_space).__name__} space); "
-                f"pass touch_key= or use a vision-only method (icm, rnd, disagreement)"
+                f"pass touch_key= or use a vision-only method ({vision_only})"
             )
         if self.touch_key is not None:
             touch_space = observation_space.spaces[self.touch_key]
@@ -101,6 +110,14 @@ class CuriosityModule(nn.Module, ABC):
                 raise ValueError(f"touch observation {self.touch_key!r} must be a 1-d Box, got {touch_space}")
             self.touch_dim = int(touch_space.shape[0])
         self.reward_rms = RunningMeanStd((), min_count=REWARD_NORM_MIN_COUNT)
+
+    @classmethod
+    def parameter_names(cls) -> list[str]:
+        """
+        :return: the names of the constructor parameters after the two spaces: those
+            :func:`~sb3_toc.make_curiosity` accepts for the method
+        """
+        return [name for name in inspect.signature(cls).parameters if name not in _SPACES]
 
     def check_features(self, features: str) -> None:
         """
@@ -137,9 +154,16 @@ class CuriosityModule(nn.Module, ABC):
 
     @abstractmethod
     def _losses(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_features: th.Tensor | None,
     ) -> dict[str, th.Tensor]:
-        """Scalar losses; ``"loss"`` is the total to minimise, the others are its named parts."""
+        """
+        Scalar losses; ``"loss"`` is the total to minimise, the others are its named parts.
+        ``next_features``: :meth:`_training_features` of ``next_observations``.
+        """
 
     @abstractmethod
     def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
@@ -155,13 +179,26 @@ class CuriosityModule(nn.Module, ABC):
         :param next_observations: batch of ``s_{t+1}``
         """
 
+    def _training_features(self, next_observations: TensorObs) -> th.Tensor | None:
+        """
+        The raw latent features (encoder output, with its gradient) of a training batch's next
+        observations: computed once by :meth:`compute_loss`, for the feature statistics and the losses.
+        ``None`` for a method without latent features.
+        """
+        return None
+
     def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        """Each statistic fitted to the training batches (features, touch) with this batch's samples for it."""
+        """
+        Each statistic fitted to the training batches (features, touch) with this batch's samples for it;
+        ``next_features``: :meth:`_training_features` of ``next_observations``.
+        """
         return []
 
-    def observe_training_batch(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:
+    def _observe_training_batch(
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
+    ) -> None:
         """
         Update the statistics fitted to the training batches (the latent-feature normaliser of
         :mod:`sb3_toc.curiosity.features`, ToC's touch normaliser) with a training batch. Called by
@@ -169,10 +206,10 @@ class CuriosityModule(nn.Module, ABC):
         sample changes none of them (its loss is then non-finite and :meth:`compute_loss` raises).
 
         :param observations: batch of ``s_t``
-        :param actions: batch of flattened ``a_t`` (unused)
         :param next_observations: batch of ``s_{t+1}``
+        :param next_features: :meth:`_training_features` of ``next_observations``
         """
-        batches = self._training_batches(observations, next_observations)
+        batches = self._training_batches(observations, next_observations, next_features)
         if all(bool(th.isfinite(batch).all()) for _, batch in batches):
             for rms, batch in batches:
                 rms.update(batch)
@@ -189,16 +226,18 @@ class CuriosityModule(nn.Module, ABC):
         :param actions: batch of ``a_t`` (buffer actions)
         :param next_observations: batch of ``s_{t+1}``
         :param update_stats: fold this training batch into the running statistics fitted to the
-            training batches first (:meth:`observe_training_batch`: the feature and touch statistics);
-            pass ``False`` to evaluate the losses without changing the module
+            training batches (the feature and touch statistics) first; pass ``False`` to evaluate the
+            losses without changing the module
         :return: scalar losses: ``"loss"`` (the total to minimise) and the method's named parts,
             e.g. ``"touch_loss"`` and ``"forward_loss"``
         :raises FloatingPointError: if a loss is NaN or infinite
         """
         actions = actions.flatten(1).float()
+        # The next images go through the encoder once: the feature statistics and the losses share its output.
+        next_features = self._training_features(next_observations)
         if update_stats:
-            self.observe_training_batch(observations, actions, next_observations)
-        losses = self._losses(observations, actions, next_observations)
+            self._observe_training_batch(observations, next_observations, next_features)
+        losses = self._losses(observations, actions, next_observations, next_features)
         bad = {key: value.item() for key, value in losses.items() if not th.isfinite(value).all()}
         if bad:
             raise FloatingPointError(
@@ -241,25 +280,6 @@ class CuriosityModule(nn.Module, ABC):
         if self.normalize_reward:
             raw = raw / self.reward_rms.std.to(raw.dtype)
         return raw * self.reward_scale
-
-    def save(self, path: str) -> None:
-        """
-        Save the weights and the normaliser statistics (``torch.save`` of the method name and
-        ``state_dict()``).
-
-        :param path: file to write
-        """
-        th.save({"method": self.name, "state_dict": self.state_dict()}, path)
-
-    def load(self, path: str) -> None:
-        """
-        Load what :meth:`save` wrote, onto this module's device.
-
-        :param path: file to read
-        :raises ValueError: if the file holds another method's module
-        """
-        checkpoint = th.load(path, map_location=self.device, weights_only=True)
-        self.load_checkpoint_state(checkpoint["method"], checkpoint["state_dict"])
 
     def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:
         """

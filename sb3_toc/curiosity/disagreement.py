@@ -45,6 +45,7 @@ class Disagreement(CuriosityModule):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
+        *,
         features: str = "random",
         ensemble_size: int = 5,
         vision_key: str = "image",
@@ -55,31 +56,52 @@ class Disagreement(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
+        super().__init__(
+            observation_space,
+            action_space,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+        )
         self.check_features(features)
         if ensemble_size < 2:
             raise ValueError(f"ensemble_size must be at least 2 to measure disagreement, got {ensemble_size}")
         self.features = LatentFeatures(
-            self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
+            self.vision_space,
+            self.action_dim,
+            features=features,
+            features_dim=features_dim,
+            hidden_dims=hidden_dims,
+            cnn_channels=cnn_channels,
         )
         self.forward_models = nn.ModuleList(
             ForwardModel(features_dim, self.action_dim, hidden_dims) for _ in range(ensemble_size)
         )
 
+    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
+        return self.features.encode(self.vision(next_observations))
+
     def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        return self.features.training_batches(self.vision(next_observations))
+        assert next_features is not None
+        return self.features.training_batches(next_features)
 
     def _predict(self, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """:return: the ensemble's predictions ``(ensemble_size, B, features_dim)``"""
         return th.stack([model(z, actions) for model in self.forward_models])
 
     def _losses(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_features: th.Tensor | None,
     ) -> dict[str, th.Tensor]:
+        assert next_features is not None
         z = self.features(self.vision(observations))
-        next_z = self.features(self.vision(next_observations))
+        next_z = self.features.standardize(next_features)
         errors = (self._predict(z, actions) - normalize_features(next_z)).square().mean(dim=(1, 2))
         # Each model minimises its own error: the sum trains them independently.
         losses = {"forward_loss": errors.mean(), "ensemble_loss": errors.sum()}

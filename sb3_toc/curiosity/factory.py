@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
@@ -14,8 +13,6 @@ from sb3_toc.curiosity.disagreement import Disagreement
 from sb3_toc.curiosity.icm import ICM
 from sb3_toc.curiosity.rnd import RND
 from sb3_toc.curiosity.toc import ToC, ToCFuture, ToCPure
-
-_SPACES = ("observation_space", "action_space")
 
 #: The curiosity methods by name (read-only).
 METHODS: Mapping[str, type[CuriosityModule]] = MappingProxyType(
@@ -53,7 +50,7 @@ def make_curiosity(
     if method not in METHODS:
         raise ValueError(f"unknown curiosity method {method!r}: accepted are {list(METHODS)}")
     module_class = METHODS[method]
-    accepted = [name for name in inspect.signature(module_class).parameters if name not in _SPACES]
+    accepted = module_class.parameter_names()
     unknown = sorted(set(kwargs) - set(accepted))
     if unknown:
         raise ValueError(f"{method} takes no parameter {unknown}: it accepts {accepted}")

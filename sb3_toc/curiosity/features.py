@@ -20,15 +20,16 @@ per-sample layer norm removes the scale but not the shared part (about 1% of its
 moment varies across images); the running standardisation removes both (per-dimension std of about 1).
 
 The statistics are fitted to the next observations of the training batches:
-:meth:`~sb3_toc.curiosity.base.CuriosityModule.compute_loss` (``update_stats=True``) folds each batch
-in before computing its losses, like the touch statistics; rewards, of new transitions or
-recomputed, do not change them. Until ``FEATURE_NORM_MIN_COUNT`` images have been seen the std is 1
-(the features are only centred), and before the first training batch the encoder output is used as
-it is. A batch with non-finite features is not folded in. The statistics are constants for the
-gradient: ``"learned"`` and ``"idf"`` encoders are trained through the standardisation. They are
-buffers: they follow the module's device and are saved in its ``state_dict()``. The variance floor
-``FEATURE_NORM_EPSILON`` is below the smallest per-dimension variance of random MiniTouch features
-(about 5e-11 with the paper's network), so that every dimension comes out with a std of about 1.
+:meth:`~sb3_toc.curiosity.base.CuriosityModule.compute_loss` (``update_stats=True``) encodes the next
+images of each batch once and folds that output in before computing the losses from it, like the
+touch statistics; rewards, of new transitions or recomputed, do not change them. Until
+``FEATURE_NORM_MIN_COUNT`` images have been seen the std is 1 (the features are only centred), and
+before the first training batch the encoder output is used as it is. A batch with non-finite
+features is not folded in. The statistics are constants for the gradient: ``"learned"`` and ``"idf"``
+encoders are trained through the standardisation. They are buffers: they follow the module's device
+and are saved in its ``state_dict()``. The variance floor ``FEATURE_NORM_EPSILON`` is below the
+smallest per-dimension variance of random MiniTouch features (about 5e-11 with the paper's network),
+so that every dimension comes out with a std of about 1.
 
 Forward models never train the encoder: their input and target features are detached, so the
 features cannot collapse to make the future trivially predictable. They also predict in
@@ -86,6 +87,7 @@ class LatentFeatures(nn.Module):
         self,
         observation_space: spaces.Space,
         action_dim: int,
+        *,
         features: str,
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
@@ -102,7 +104,6 @@ class LatentFeatures(nn.Module):
             self.encoder.requires_grad_(False)
         elif features == "idf":
             self.inverse_model = mlp(2 * features_dim, action_dim, hidden_dims)
-        self._pending: tuple[th.Tensor, th.Tensor] | None = None
         #: Running per-dimension statistics of the encoder output over the training images.
         self.feature_rms = RunningMeanStd(
             (features_dim,), epsilon=FEATURE_NORM_EPSILON, min_count=FEATURE_NORM_MIN_COUNT
@@ -112,16 +113,8 @@ class LatentFeatures(nn.Module):
         """
         :param observations: encoder input batch
         :return: the raw encoder output ``enc(x)`` ``(B, features_dim)``; gradients reach the encoder
-            unless it is frozen. The batch last given to :meth:`training_batches` is not encoded again:
-            its output from there is returned (once).
+            unless it is frozen
         """
-        pending = self._pending
-        if pending is not None and pending[0] is observations:
-            self._pending = None
-            return pending[1]
-        return self._encode(observations)
-
-    def _encode(self, observations: th.Tensor) -> th.Tensor:
         if self.features == "random":
             with th.no_grad():
                 return self.encoder(observations)
@@ -143,16 +136,12 @@ class LatentFeatures(nn.Module):
         """
         return self.standardize(self.encode(observations))
 
-    def training_batches(self, observations: th.Tensor) -> list[tuple[RunningMeanStd, th.Tensor]]:
+    def training_batches(self, raw: th.Tensor) -> list[tuple[RunningMeanStd, th.Tensor]]:
         """
-        :param observations: the images of a training batch the statistics are fitted to (the
-            next observations, as for the touch statistics)
-        :return: the feature statistics with the raw encoder output of ``observations`` (detached).
-            The output, with its gradient, is kept for the next :meth:`encode` of the same tensor (the
-            losses that follow), so each training image goes through the encoder once.
+        :param raw: the raw encoder output (:meth:`encode`) of the images of a training batch the
+            statistics are fitted to (the next observations, as for the touch statistics)
+        :return: the feature statistics with ``raw`` (detached)
         """
-        raw = self._encode(observations)
-        self._pending = (observations, raw)
         return [(self.feature_rms, raw.detach())]
 
     def for_objective(self, z: th.Tensor) -> th.Tensor:

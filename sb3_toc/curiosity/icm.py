@@ -42,6 +42,7 @@ class ICM(CuriosityModule):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
+        *,
         features: str = "idf",
         vision_key: str = "image",
         touch_key: str = "touch",
@@ -51,25 +52,44 @@ class ICM(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
+        super().__init__(
+            observation_space,
+            action_space,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+        )
         self.check_features(features)
         self.features = LatentFeatures(
-            self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
+            self.vision_space,
+            self.action_dim,
+            features=features,
+            features_dim=features_dim,
+            hidden_dims=hidden_dims,
+            cnn_channels=cnn_channels,
         )
         self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)
 
-    def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs
-    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        return self.features.training_batches(self.vision(next_observations))
+    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
+        return self.features.encode(self.vision(next_observations))
 
-    def _encode(self, observations: TensorObs, next_observations: TensorObs) -> tuple[th.Tensor, th.Tensor]:
-        return self.features(self.vision(observations)), self.features(self.vision(next_observations))
+    def _training_batches(
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        assert next_features is not None
+        return self.features.training_batches(next_features)
 
     def _losses(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_features: th.Tensor | None,
     ) -> dict[str, th.Tensor]:
-        z, next_z = self._encode(observations, next_observations)
+        assert next_features is not None
+        z = self.features(self.vision(observations))
+        next_z = self.features.standardize(next_features)
         losses = {"forward_loss": self.forward_model.error(z, actions, next_z).mean()}
         if self.features.features == "idf":
             losses["inverse_loss"] = self.features.inverse_loss(z, next_z, actions)
@@ -77,5 +97,6 @@ class ICM(CuriosityModule):
         return losses
 
     def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
-        z, next_z = self._encode(observations, next_observations)
+        z = self.features(self.vision(observations))
+        next_z = self.features(self.vision(next_observations))
         return self.forward_model.error(z, actions, next_z)

@@ -45,6 +45,7 @@ class RND(CuriosityModule):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
+        *,
         vision_key: str = "image",
         touch_key: str = "touch",
         features_dim: int = 256,
@@ -54,7 +55,14 @@ class RND(CuriosityModule):
         normalize_reward: bool = True,
         reward_scale: float = 1.0,
     ) -> None:
-        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
+        super().__init__(
+            observation_space,
+            action_space,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+        )
         if obs_clip <= 0:
             raise ValueError(f"obs_clip must be positive, got {obs_clip}")
         self.obs_clip = obs_clip
@@ -95,7 +103,11 @@ class RND(CuriosityModule):
         return squared_error(self.predictor(x), target)
 
     def _losses(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_features: th.Tensor | None,
     ) -> dict[str, th.Tensor]:
         loss = self._errors(next_observations).mean()
         return {"distillation_loss": loss, "loss": loss}

@@ -37,7 +37,9 @@ running statistics fitted the same way (see :mod:`sb3_toc.curiosity.features`).
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from collections.abc import Sequence
+from typing import ClassVar
 
 import torch as th
 from gymnasium import spaces
@@ -47,6 +49,8 @@ from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, squared_err
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS, mlp
 
+#: ``forward_weight`` (the paper's lambda) of ToC and ToC-future when none is given.
+DEFAULT_FORWARD_WEIGHT = 0.5
 #: Default touch target: the last 6 entries of the touch vector (MiniTouch: force/torque, indices 5:11).
 DEFAULT_TOUCH_TARGET = slice(-6, None)
 #: Clip range of the standardised touch (RND's default observation clip).
@@ -96,17 +100,21 @@ def resolve_touch_target(touch_target: slice | Sequence[int], touch_dim: int) ->
 class _TouchCuriosity(CuriosityModule):
     """
     What ToC and ToC-future share: the visual features, the touch target, the visual forward term
-    and the weighting of the two terms. Subclasses define the touch term.
+    and the weighting of the two terms. Subclasses define the touch term (:meth:`_touch_error`).
     """
 
     requires_touch = True
     touch_loss_name = "touch_loss"
+    #: The ``forward_weight`` the method fixes (ToC-Pure's 0), which it then does not take as a parameter;
+    #: ``None``: a parameter (:data:`DEFAULT_FORWARD_WEIGHT` when not given).
+    fixed_forward_weight: ClassVar[float | None] = None
 
     def __init__(
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
-        forward_weight: float,
+        *,
+        forward_weight: float | None,
         features: str,
         touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
         vision_key: str = "image",
@@ -118,7 +126,23 @@ class _TouchCuriosity(CuriosityModule):
         reward_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
-        super().__init__(observation_space, action_space, vision_key, touch_key, normalize_reward, reward_scale)
+        super().__init__(
+            observation_space,
+            action_space,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+        )
+        if self.fixed_forward_weight is not None:
+            if forward_weight is not None:
+                raise ValueError(
+                    f"{self.name} fixes forward_weight at {self.fixed_forward_weight} and takes none: "
+                    f"drop forward_weight={forward_weight}"
+                )
+            forward_weight = self.fixed_forward_weight
+        elif forward_weight is None:
+            forward_weight = DEFAULT_FORWARD_WEIGHT
         if not 0.0 <= forward_weight <= 1.0:
             raise ValueError(f"forward_weight must be in [0, 1], got {forward_weight}")
         self.check_features(features)
@@ -129,11 +153,22 @@ class _TouchCuriosity(CuriosityModule):
         #: Running per-entry statistics of the touch target (``None`` without ``normalize_touch``).
         self.touch_rms = _touch_statistics((len(self.touch_indices),), normalize_touch)
         self.features = LatentFeatures(
-            self.vision_space, self.action_dim, features, features_dim, hidden_dims, cnn_channels
+            self.vision_space,
+            self.action_dim,
+            features=features,
+            features_dim=features_dim,
+            hidden_dims=hidden_dims,
+            cnn_channels=cnn_channels,
         )
         self.forward_model = (
             ForwardModel(features_dim, self.action_dim, hidden_dims) if self.forward_weight > 0 else None
         )
+
+    @classmethod
+    def parameter_names(cls) -> list[str]:
+        """:return: the constructor parameters after the two spaces, ``forward_weight`` only where it is not fixed"""
+        names = super().parameter_names()
+        return names if cls.fixed_forward_weight is None else [name for name in names if name != "forward_weight"]
 
     def raw_touch_target(self, observations: TensorObs) -> th.Tensor:
         """
@@ -149,11 +184,15 @@ class _TouchCuriosity(CuriosityModule):
         """
         return standardize_touch(self.raw_touch_target(observations), self.touch_rms)
 
+    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
+        return self.features.encode(self.vision(next_observations))
+
     def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
         """The feature statistics, and each touch statistic with the raw readings it is kept over."""
-        batches = self.features.training_batches(self.vision(next_observations))
+        assert next_features is not None
+        batches = self.features.training_batches(next_features)
         if self.touch_rms is not None:
             batches.append((self.touch_rms, self.raw_touch_target(next_observations)))
         return batches
@@ -174,17 +213,24 @@ class _TouchCuriosity(CuriosityModule):
             )
         super().load_checkpoint_state(method, state_dict)
 
+    @abstractmethod
     def _touch_error(
         self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor
     ) -> th.Tensor:
         """Per-sample error of the touch term ``(B,)``; ``next_z`` are the features of ``x_{t+1}``."""
-        raise NotImplementedError
 
     def _terms(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, with_inverse: bool
-    ) -> tuple[dict[str, th.Tensor], th.Tensor | None, th.Tensor]:
-        """Per-sample errors of the touch and forward terms; features of ``x_t`` (if needed) and ``x_{t+1}``."""
-        next_z = self.features(self.vision(next_observations))
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_z: th.Tensor,
+        with_inverse: bool,
+    ) -> tuple[dict[str, th.Tensor], th.Tensor | None]:
+        """
+        Per-sample errors of the touch and forward terms, and the features of ``x_t`` (if needed);
+        ``next_z`` are the features of ``x_{t+1}``.
+        """
         terms = {self.touch_loss_name: self._touch_error(observations, actions, next_observations, next_z)}
         z = None
         if self.forward_model is not None or with_inverse:
@@ -193,13 +239,19 @@ class _TouchCuriosity(CuriosityModule):
                 z = self.features(self.vision(observations))
         if self.forward_model is not None:
             terms["forward_loss"] = self.forward_model.error(z, actions, next_z)
-        return terms, z, next_z
+        return terms, z
 
     def _losses(
-        self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs
+        self,
+        observations: TensorObs,
+        actions: th.Tensor,
+        next_observations: TensorObs,
+        next_features: th.Tensor | None,
     ) -> dict[str, th.Tensor]:
+        assert next_features is not None
         with_inverse = self.features.features == "idf"
-        terms, z, next_z = self._terms(observations, actions, next_observations, with_inverse)
+        next_z = self.features.standardize(next_features)
+        terms, z = self._terms(observations, actions, next_observations, next_z, with_inverse)
         losses = {name: error.mean() for name, error in terms.items()}
         if with_inverse:
             losses["inverse_loss"] = self.features.inverse_loss(z, next_z, actions)
@@ -207,7 +259,8 @@ class _TouchCuriosity(CuriosityModule):
         return losses
 
     def _surprise(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> th.Tensor:
-        terms, _, _ = self._terms(observations, actions, next_observations, with_inverse=False)
+        next_z = self.features(self.vision(next_observations))
+        terms, _ = self._terms(observations, actions, next_observations, next_z, with_inverse=False)
         reward = (1.0 - self.forward_weight) * terms[self.touch_loss_name]
         if self.forward_model is not None:
             reward = reward + self.forward_weight * terms["forward_loss"]
@@ -220,7 +273,7 @@ class ToC(_TouchCuriosity):
 
     :param observation_space: a ``Dict`` space with an image (``vision_key``) and a touch vector (``touch_key``)
     :param action_space: the env's ``Box`` action space
-    :param forward_weight: the paper's ``lambda`` in [0, 1]
+    :param forward_weight: the paper's ``lambda`` in [0, 1] (``None``: :data:`DEFAULT_FORWARD_WEIGHT`, 0.5)
     :param features: how the encoder is trained: ``"learned"`` (by touch prediction), ``"random"``
         (frozen) or ``"idf"`` (inverse dynamics; the touch decoder then reads detached features)
     :param touch_target: entries of the touch vector the decoder predicts (default: the last 6,
@@ -243,7 +296,8 @@ class ToC(_TouchCuriosity):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
-        forward_weight: float = 0.5,
+        *,
+        forward_weight: float | None = None,
         features: str = "learned",
         touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
         vision_key: str = "image",
@@ -258,17 +312,17 @@ class ToC(_TouchCuriosity):
         super().__init__(
             observation_space,
             action_space,
-            forward_weight,
-            features,
-            touch_target,
-            vision_key,
-            touch_key,
-            features_dim,
-            hidden_dims,
-            cnn_channels,
-            normalize_reward,
-            reward_scale,
-            normalize_touch,
+            forward_weight=forward_weight,
+            features=features,
+            touch_target=touch_target,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            features_dim=features_dim,
+            hidden_dims=hidden_dims,
+            cnn_channels=cnn_channels,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+            normalize_touch=normalize_touch,
         )
         self.touch_decoder = mlp(features_dim, len(self.touch_indices), hidden_dims)
 
@@ -292,42 +346,12 @@ class ToC(_TouchCuriosity):
 
 class ToCPure(ToC):
     """
-    ToC-Pure: touch prediction alone (``forward_weight = 0``, no forward model).
+    ToC-Pure: touch prediction alone (``forward_weight`` fixed at 0, no forward model).
     Parameters as :class:`ToC`, without ``forward_weight``.
     """
 
     name = "toc-pure"
-
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        features: str = "learned",
-        touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
-        vision_key: str = "image",
-        touch_key: str = "touch",
-        features_dim: int = 256,
-        hidden_dims: Sequence[int] = (128, 128),
-        cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
-        normalize_reward: bool = True,
-        reward_scale: float = 1.0,
-        normalize_touch: bool = True,
-    ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            0.0,
-            features,
-            touch_target,
-            vision_key,
-            touch_key,
-            features_dim,
-            hidden_dims,
-            cnn_channels,
-            normalize_reward,
-            reward_scale,
-            normalize_touch,
-        )
+    fixed_forward_weight = 0.0
 
 
 class ToCFuture(_TouchCuriosity):
@@ -350,7 +374,8 @@ class ToCFuture(_TouchCuriosity):
         self,
         observation_space: spaces.Space,
         action_space: spaces.Space,
-        forward_weight: float = 0.5,
+        *,
+        forward_weight: float | None = None,
         features: str = "idf",
         touch_target: slice | Sequence[int] = DEFAULT_TOUCH_TARGET,
         vision_key: str = "image",
@@ -365,26 +390,26 @@ class ToCFuture(_TouchCuriosity):
         super().__init__(
             observation_space,
             action_space,
-            forward_weight,
-            features,
-            touch_target,
-            vision_key,
-            touch_key,
-            features_dim,
-            hidden_dims,
-            cnn_channels,
-            normalize_reward,
-            reward_scale,
-            normalize_touch,
+            forward_weight=forward_weight,
+            features=features,
+            touch_target=touch_target,
+            vision_key=vision_key,
+            touch_key=touch_key,
+            features_dim=features_dim,
+            hidden_dims=hidden_dims,
+            cnn_channels=cnn_channels,
+            normalize_reward=normalize_reward,
+            reward_scale=reward_scale,
+            normalize_touch=normalize_touch,
         )
         self.touch_forward_model = mlp(self.touch_dim + self.action_dim, len(self.touch_indices), hidden_dims)
         #: Running per-entry statistics of the input touch vector (``None`` without ``normalize_touch``).
         self.touch_input_rms = _touch_statistics((self.touch_dim,), normalize_touch)
 
     def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs
+        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        batches = super()._training_batches(observations, next_observations)
+        batches = super()._training_batches(observations, next_observations, next_features)
         if self.touch_input_rms is not None:
             batches.append((self.touch_input_rms, self.touch(observations)))
         return batches

@@ -40,6 +40,8 @@ CHECKPOINT = "checkpoint"
 SWITCH = "switch"
 PARTIAL_SUFFIX = ".partial"
 OLD_SUFFIX = ".old"
+#: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
+RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, "final", "tb")
 
 T = TypeVar("T")
 

@@ -26,7 +26,7 @@ The run folder::
     .lock                held by the process training the run
 
 Checkpoints are written every ``checkpoint_freq`` steps and at the end of each phase, atomically
-(:mod:`sb3_toc.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
+(:mod:`sb3_toc.training.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
 are trained again, and the ``metrics.csv`` rows and TensorBoard events they had written are dropped,
 so that the metrics stay one timeline. A run killed after the exploration resumes in the downstream
 phase from the switch files, exactly as the uninterrupted run. Without ``resume`` a run folder that
@@ -39,14 +39,11 @@ in the middle of a phase with a seed derived from those and the checkpoint's ste
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import json
 import shutil
 import sys
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,24 +58,24 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 from torch.utils.tensorboard import SummaryWriter
 
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
-from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
-from sb3_toc.metrics import MetricsCallback
+from sb3_toc.curiosity import CuriosityModule, make_curiosity
+from sb3_toc.metrics.callback import MetricsCallback
 from sb3_toc.presets import (
     Config,
     apply_torch_settings,
-    curiosity_kwargs,
     make_curiosity_callback,
     make_sac,
-    resolve_config,
     wrapper_kwargs,
 )
-from sb3_toc.run_folder import (
+from sb3_toc.sac.algorithm import SharedEncoderSAC
+from sb3_toc.training.run_folder import (
     BUFFER_FILE,
     CHECKPOINT,
     CONFIG_FILE,
     CURIOSITY_FILE,
     METRICS_FILE,
     MODEL_FILE,
+    RUN_FILES,
     STATE_FILE,
     SWITCH,
     RunFolderError,
@@ -93,137 +90,8 @@ from sb3_toc.run_folder import (
     verify_checkpoint,
     write_checkpoint,
 )
-from sb3_toc.sac import SharedEncoderSAC
+from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
 from sb3_toc.wrapper import CuriosityWrapper
-
-#: ``method`` values: plain SAC or one of the curiosity methods.
-TRAIN_METHODS = ("sac", *METHODS)
-PHASES = ("explore", "adapt")
-#: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
-ADAPT_SEED_OFFSET = 10_000
-_MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
-#: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
-_RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, "final", "tb")
-
-
-def check_device(device: str) -> None:
-    """
-    :param device: ``"auto"`` or a PyTorch device (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ...)
-    :raises ValueError: for a name PyTorch does not know, or a CUDA / MPS device on a machine without one
-    """
-    if device == "auto":
-        return
-    try:
-        kind = th.device(device).type
-    except (RuntimeError, TypeError) as error:
-        raise ValueError(f"unknown device {device!r}: accepted are 'auto', 'cpu', 'cuda', 'cuda:<index>'") from error
-    available = {"cuda": th.cuda.is_available, "mps": th.backends.mps.is_available}
-    if kind in available and not available[kind]():
-        raise ValueError(f"device {device!r} is not available on this machine: use 'auto' or 'cpu'")
-
-
-@dataclass
-class RunSpec:
-    """
-    What defines a run (written to ``config.json`` with the resolved preset).
-
-    :param env: a Gymnasium env id (or, through the Python API, a name for a user's env factory)
-    :param method: ``"sac"`` or a curiosity method (:data:`sb3_toc.METHODS`)
-    :param explore_steps: env steps of the exploration phase
-    :param total_steps: env steps of both phases together
-    :param seed: the seed of the model and the envs
-    :param preset: ``"cpu"`` or ``"paper"`` (:mod:`sb3_toc.presets`)
-    :param overrides: ``"group.key"`` -> value changes to the preset
-    :param features: the curiosity features (``None``: the method's default)
-    :param forward_weight: ToC's lambda (``None``: the method's default)
-    :param n_envs: envs stepped together (a ``DummyVecEnv``)
-    :param env_kwargs: keyword arguments of ``gym.make``
-    :param env_module: a module to import before ``gym.make`` (one that registers ``env``, e.g. ``"minitouch_envs"``)
-    """
-
-    env: str
-    method: str = "toc"
-    explore_steps: int = 50_000
-    total_steps: int = 100_000
-    seed: int = 0
-    preset: str = "cpu"
-    overrides: dict[str, Any] = field(default_factory=dict)
-    features: str | None = None
-    forward_weight: float | None = None
-    n_envs: int = 1
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    env_module: str | None = None
-
-    def make_env(self, **kwargs: Any) -> gym.Env:
-        """
-        :param kwargs: more keyword arguments of ``gym.make`` (e.g. ``render_mode``), over ``env_kwargs``
-        :return: a new env: ``gym.make(env, **env_kwargs, **kwargs)`` after importing ``env_module``
-        :raises ValueError: if the module cannot be imported or the id is not registered
-        """
-        if self.env_module:
-            try:
-                importlib.import_module(self.env_module)
-            except ImportError as error:
-                raise ValueError(
-                    f"env_module {self.env_module!r} cannot be imported ({error}): install it, or give the module "
-                    f"that registers {self.env!r} ('' for none)"
-                ) from error
-        try:
-            return gym.make(self.env, **{**self.env_kwargs, **kwargs})
-        except gym.error.Error as error:
-            hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
-            raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error
-
-    def check(self) -> None:
-        """:raises ValueError: for a bad value, naming it and what is accepted"""
-        if self.method not in TRAIN_METHODS:
-            raise ValueError(f"unknown method {self.method!r}: accepted are {list(TRAIN_METHODS)}")
-        integers = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
-        for name, value in {**integers, "seed": self.seed}.items():
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ValueError(f"{name} must be an integer, got {value!r}")
-        if not 0 <= self.explore_steps <= self.total_steps or self.total_steps < 1:
-            raise ValueError(
-                f"need 0 <= explore_steps <= total_steps and total_steps >= 1, got explore_steps={self.explore_steps}, "
-                f"total_steps={self.total_steps}"
-            )
-        if self.n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
-        if not 0 <= self.seed <= _MAX_SEED:
-            raise ValueError(f"seed must be an integer in [0, {_MAX_SEED}], got {self.seed}")
-        if not isinstance(self.env_kwargs, dict):
-            raise ValueError(f"env_kwargs must be a dict of gym.make keyword arguments, got {self.env_kwargs!r}")
-        if not isinstance(self.overrides, dict):
-            raise ValueError(f"overrides must be a dict of 'group.key' -> value, got {self.overrides!r}")
-        if self.method == "sac":
-            if self.features is not None or self.forward_weight is not None:
-                raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
-            return
-        module_class = METHODS[self.method]
-        if self.features is not None and self.features not in module_class.feature_types:
-            accepted = list(module_class.feature_types) or "none (the method has no feature choice)"
-            raise ValueError(f"method {self.method!r} takes features {accepted}, got {self.features!r}")
-        # Its range is the module's to check (TwoPhaseRun.validate builds one).
-        if self.forward_weight is not None and not _takes_forward_weight(module_class):
-            takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
-            raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
-
-
-def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
-    return "forward_weight" in inspect.signature(module_class).parameters
-
-
-def run_config(spec: RunSpec) -> dict[str, Any]:
-    """:return: what ``config.json`` holds: the run's definition and its resolved (and checked) preset"""
-    spec.check()
-    return {**asdict(spec), "resolved": resolve_config(spec.preset, spec.overrides)}
-
-
-def _curiosity_arguments(spec: RunSpec, config: Config) -> dict[str, Any]:
-    kwargs = curiosity_kwargs(config)
-    if spec.forward_weight is not None:
-        kwargs["forward_weight"] = spec.forward_weight
-    return kwargs
 
 
 def _segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
@@ -238,7 +106,7 @@ def _segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
     return int(np.random.SeedSequence([base, num_timesteps]).generate_state(1)[0])
 
 
-class CheckpointCallback(BaseCallback):
+class PhaseCheckpointCallback(BaseCallback):
     """
     Save the model, its replay buffer, the curiosity state, the metrics' state and the step counter
     to ``<run_dir>/checkpoint`` every ``save_freq`` env steps.
@@ -349,7 +217,7 @@ class TwoPhaseRun:
         return read_json(state) if state.exists() else None
 
     def save_checkpoint(self, phase: str) -> None:
-        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.run_folder`)."""
+        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.training.run_folder`)."""
         model, metrics = self.model, self.metrics_callback
         assert model is not None
 
@@ -411,7 +279,7 @@ class TwoPhaseRun:
             self.spec.method,
             *self._spaces,
             features=self.spec.features,
-            **_curiosity_arguments(self.spec, self.resolved),
+            **curiosity_arguments(self.spec, self.resolved),
         )
 
     def _attach_logger(self, purge_step: int) -> None:
@@ -454,7 +322,7 @@ class TwoPhaseRun:
             **self.metrics_kwargs,
         )
         everything = CallbackList(
-            [*callbacks, self.metrics_callback, CheckpointCallback(self, phase, self.checkpoint_freq)]
+            [*callbacks, self.metrics_callback, PhaseCheckpointCallback(self, phase, self.checkpoint_freq)]
         )
         steps = until - self.model.num_timesteps
         if steps > 0:
@@ -536,7 +404,7 @@ class TwoPhaseRun:
         :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
         :raises FileNotFoundError: if ``resume`` and the run folder holds no run
         :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
-            run's, or (:class:`~sb3_toc.run_folder.RunFolderError`) a damaged file in the run folder
+            run's, or (:class:`~sb3_toc.training.run_folder.RunFolderError`) a damaged file in the run folder
         """
         apply_torch_settings(self.resolved)
         self.validate()
@@ -562,7 +430,7 @@ class TwoPhaseRun:
                 f"{self.run_dir} already holds a run: pass resume=True (--resume) to continue it, or choose "
                 f"another run folder"
             )
-        leftovers = [name for name in _RUN_FILES if self.path(name).exists()]
+        leftovers = [name for name in RUN_FILES if self.path(name).exists()]
         if leftovers:
             raise FileExistsError(
                 f"{self.run_dir} holds the files of a run ({leftovers}) but no {CONFIG_FILE}: choose another run "
@@ -762,85 +630,3 @@ def explore_then_adapt(
         metrics_kwargs=metrics_kwargs,
     )
     return run.train(resume=resume)
-
-
-def find_model(run_dir: str | Path) -> Path:
-    """
-    :param run_dir: a run folder
-    :return: its final model, else its latest checkpoint's model
-    :raises FileNotFoundError: if it has neither
-    """
-    run_dir = Path(run_dir)
-    for candidate in (run_dir / "final" / MODEL_FILE, run_dir / "checkpoint" / MODEL_FILE):
-        if candidate.exists():
-            return candidate
-    raise FileNotFoundError(f"{run_dir} holds no model (looked for final/{MODEL_FILE} and checkpoint/{MODEL_FILE})")
-
-
-def load_run_spec(run_dir: str | Path) -> RunSpec:
-    """
-    :param run_dir: a run folder
-    :return: the definition of the run, from its ``config.json``
-    """
-    config_file = Path(run_dir) / CONFIG_FILE
-    if not config_file.exists():
-        raise FileNotFoundError(f"{config_file} does not exist: is {run_dir} a run folder of sb3-toc train?")
-    saved = read_json(config_file)
-    return RunSpec(**{key: value for key, value in saved.items() if key != "resolved"})
-
-
-def evaluate_run(
-    run_dir: str | Path,
-    episodes: int = 10,
-    seed: int = 1_000_000,
-    deterministic: bool = True,
-    device: str = "auto",
-    env_fn: Callable[[], gym.Env] | None = None,
-) -> dict[str, float]:
-    """
-    Evaluate a run's policy (final model, else latest checkpoint) on the task.
-
-    :param run_dir: the run folder
-    :param episodes: episodes to run
-    :param seed: seed of the first episode (episode ``i`` is reset with ``seed + i``)
-    :param deterministic: use the policy's mean action
-    :param device: where the policy runs
-    :param env_fn: builds the env (``None``: from ``config.json``; needed for runs on a user's env function)
-    :return: ``success_rate``, ``mean_episode_steps`` (all episodes), ``mean_steps_to_success`` (the step of the
-        first success, over successful episodes; NaN if none), ``mean_return`` (task reward) and ``episodes``
-    """
-    if episodes < 1:
-        raise ValueError(f"episodes must be a positive integer, got {episodes}")
-    check_device(device)
-    make_env = env_fn or load_run_spec(run_dir).make_env
-    model = load_file(
-        find_model(run_dir), lambda path: SharedEncoderSAC.load(path, device=device), "the run's model is damaged"
-    )
-    env = make_env()
-    successes, lengths, success_lengths, returns = [], [], [], []
-    try:
-        for index in range(episodes):
-            observation, _ = env.reset(seed=seed + index)
-            done, length, total, first_success = False, 0, 0.0, None
-            while not done:
-                action, _ = model.predict(observation, deterministic=deterministic)
-                observation, reward, terminated, truncated, info = env.step(action)
-                length += 1
-                total += float(reward)
-                if first_success is None and info.get("is_success", False):
-                    first_success = length
-                done = terminated or truncated
-            successes.append(first_success is not None)
-            lengths.append(length)
-            returns.append(total)
-            if first_success is not None:
-                success_lengths.append(first_success)
-    finally:
-        env.close()
-    return {
-        "episodes": float(episodes),
-        "success_rate": float(np.mean(successes)),
-        "mean_episode_steps": float(np.mean(lengths)),
-        "mean_steps_to_success": float(np.mean(success_lengths)) if success_lengths else float("nan"),
-        "mean_return": float(np.mean(returns)),
-    }

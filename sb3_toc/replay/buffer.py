@@ -13,7 +13,7 @@ samples for the same transitions and the same ``np.random`` state.
 .. code-block:: python
 
     from stable_baselines3 import SAC
-    from sb3_toc.buffers import FrameOnceDictReplayBuffer
+    from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
 
     model = SAC("MultiInputPolicy", env, buffer_size=1_000_000, replay_buffer_class=FrameOnceDictReplayBuffer)
 """
@@ -36,13 +36,12 @@ try:
 except ImportError:  # psutil is optional, as in SB3: without it the memory check is skipped
     psutil = None
 
-EXTRINSIC_REWARD_KEY = "extrinsic_reward"
 
-
-def is_image_space(space: spaces.Space) -> bool:
+def is_frame_space(space: spaces.Space) -> bool:
     """
     :param space: an observation (sub)space
-    :return: whether it is an image as this buffer understands it: a 3-d uint8 ``Box``
+    :return: whether this buffer stores it once per frame: a 3-d uint8 ``Box`` (any channel order; unlike SB3's
+        ``is_image_space``, which also checks the channels and accepts normalised float images)
     """
     return isinstance(space, spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
 
@@ -66,9 +65,9 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
     ``next_observations`` has no image keys. Stored transitions of any layout are read with
     :meth:`transitions`.
 
-    Beside the training ``rewards``, ``extrinsic_rewards`` keeps the env's own reward
-    (``infos[i]["extrinsic_reward"]``, set by :class:`sb3_toc.CuriosityWrapper`, else the reward);
-    :meth:`relabel_with_extrinsic` copies it into ``rewards``.
+    ``rewards`` holds what SAC trains on, as SB3's buffers do; the env's own reward of each transition and
+    the relabelling for a new phase belong to the curiosity callback's
+    :class:`~sb3_toc.replay.ledger.RewardLedger`.
 
     :param buffer_size: Max number of element in the buffer
     :param observation_space: Observation space (a ``spaces.Dict``)
@@ -122,7 +121,6 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         }
         self.actions = np.zeros((*shape, self.action_dim), dtype=self._maybe_cast_dtype(action_space.dtype))
         self.rewards = np.zeros(shape, dtype=np.float32)
-        self.extrinsic_rewards = np.zeros(shape, dtype=np.float32)
         self.dones = np.zeros(shape, dtype=np.float32)
         self.timeouts = np.zeros(shape, dtype=np.float32)
 
@@ -150,7 +148,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         :return: the image keys
         :raises ValueError: if a key is missing from the space or is not a 3-d uint8 ``Box``
         """
-        images = [key for key, space in observation_space.spaces.items() if is_image_space(space)]
+        images = [key for key, space in observation_space.spaces.items() if is_frame_space(space)]
         if image_keys is None:
             return tuple(images)
         if isinstance(image_keys, str):
@@ -162,7 +160,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
                 raise ValueError(
                     f"image key {key!r} is not in the observation space; its keys are {list(observation_space.spaces)}"
                 )
-            if not is_image_space(observation_space[key]):
+            if not is_frame_space(observation_space[key]):
                 raise ValueError(
                     f"image key {key!r} is {observation_space[key]}, not an image (a 3-d uint8 Box); "
                     f"the image keys of this observation space are {images}"
@@ -179,7 +177,6 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             *self.pending_next.values(),
             self.actions,
             self.rewards,
-            self.extrinsic_rewards,
             self.dones,
             self.timeouts,
             self.has_next_frame,
@@ -204,7 +201,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         :param action: actions ``(n_envs, *action_shape)``
         :param reward: rewards ``(n_envs,)``
         :param done: episode ends ``(n_envs,)``, truncations included
-        :param infos: one info dict per env (``"TimeLimit.truncated"``, ``"extrinsic_reward"``)
+        :param infos: one info dict per env (``"TimeLimit.truncated"``)
         """
         obs = {key: self._reshape_obs(key, value) for key, value in obs.items()}
         next_obs = {key: self._reshape_obs(key, value) for key, value in next_obs.items()}
@@ -224,7 +221,6 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             array[...] = next_obs[key]
         self.actions[pos] = np.asarray(action).reshape((self.n_envs, self.action_dim))
         self.rewards[pos] = np.asarray(reward)
-        self.extrinsic_rewards[pos] = [info.get(EXTRINSIC_REWARD_KEY, r) for info, r in zip(infos, self.rewards[pos])]
         self.dones[pos] = np.asarray(done)
         if self.handle_timeout_termination:
             self.timeouts[pos] = [info.get("TimeLimit.truncated", False) for info in infos]
@@ -315,10 +311,6 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             dones=self.to_torch(dones).reshape(-1, 1),
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
         )
-
-    def relabel_with_extrinsic(self) -> None:
-        """Give every transition its extrinsic reward (``rewards[:] = extrinsic_rewards``)."""
-        self.rewards[...] = self.extrinsic_rewards
 
     def reset(self) -> None:
         """Reset the buffer (and forget the kept next frames)."""

@@ -1,17 +1,16 @@
 """
-Learning curves and summary tables of runs written with :class:`~sb3_toc.metrics.MetricsCallback`.
+Learning curves of runs written with :class:`~sb3_toc.metrics.MetricsCallback`.
 
 A run folder holds ``config.json`` (a JSON object with at least ``"method"`` (str), ``"seed"``
 (int) and ``"env"`` (str)) and ``metrics.csv`` (one row per episode, columns
 :data:`~sb3_toc.metrics.CSV_COLUMNS`, rows of several phases allowed). Runs of the same env and
-method are the seeds of one curve / table row.
+method are the seeds of one curve (tables with confidence intervals: `results/summarize.py`).
 
 .. code-block:: python
 
-    from sb3_toc.plotting import learning_curves, plot_runs, summarize_runs
+    from sb3_toc.metrics.plotting import learning_curves, plot_runs
 
     plot_runs(["runs/toc_0", "runs/toc_1", "runs/icm_0", "runs/icm_1"], "curves.png", metrics=["success"])
-    summarize_runs(["runs/toc_0", "runs/toc_1"], phase="adapt")  # [{"method": "toc", "success_mean": ...}]
 
 Across seeds, the standard deviation is the population one (``ddof=0``: 0 for a single seed).
 Episodes whose metric is NaN (e.g. ``steps_to_success`` of a failed episode) are left out of the means.
@@ -25,16 +24,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from sb3_toc.metrics import METRIC_NAMES
-
-#: The file of a run folder holding the run's settings.
-CONFIG_FILE = "config.json"
-#: The file of a run folder holding the episodes' metrics.
-METRICS_FILE = "metrics.csv"
+from sb3_toc.metrics.episode import METRIC_NAMES
+from sb3_toc.training.run_folder import CONFIG_FILE, METRICS_FILE
 
 _CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
 
@@ -146,41 +140,6 @@ def _nan_mean_std(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean = filled.sum(axis=0) / count
         variance = np.where(finite, (values - mean) ** 2, 0.0).sum(axis=0) / count
     return mean, np.sqrt(variance)
-
-
-def summarize_runs(run_dirs: Sequence[str | Path], phase: str | None = None) -> list[dict[str, Any]]:
-    """
-    The results table: per phase and per (env, method), the mean and std across seeds of each
-    run's mean over its episodes.
-
-    :param run_dirs: run folders (see the module docstring)
-    :param phase: the phase to report (e.g. ``"adapt"``); ``None``: every phase found
-    :return: one dict per (phase, env, method), in order of first appearance, with ``"phase"``,
-        ``"env"``, ``"method"``, ``"n_seeds"``, ``"seeds"`` (sorted), ``"episodes"`` (over all
-        seeds) and, for each metric ``m`` of :data:`~sb3_toc.metrics.METRIC_NAMES`,
-        ``f"{m}_mean"`` and ``f"{m}_std"`` (NaN if no episode has the metric)
-    """
-    runs, phases = _load_runs(run_dirs, phase)
-    table = []
-    for name in phases:
-        for (env, method), group in _groups(runs, name).items():
-            run_means = np.array(
-                [[_nan_mean_std(run.phases[name][metric])[0] for metric in METRIC_NAMES] for run in group]
-            )
-            mean, std = _nan_mean_std(run_means)
-            row: dict[str, Any] = {
-                "phase": name,
-                "env": env,
-                "method": method,
-                "n_seeds": len(group),
-                "seeds": sorted(run.seed for run in group),
-                "episodes": sum(len(run.phases[name]["timestep"]) for run in group),
-            }
-            for index, metric in enumerate(METRIC_NAMES):
-                row[f"{metric}_mean"] = float(mean[index])
-                row[f"{metric}_std"] = float(std[index])
-            table.append(row)
-    return table
 
 
 def _binned_means(timesteps: np.ndarray, values: np.ndarray, edges: np.ndarray) -> np.ndarray:

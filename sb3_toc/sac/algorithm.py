@@ -1,6 +1,6 @@
 """
 :class:`SharedEncoderSAC`: SB3's SAC with one image encoder shared by the actor and the critics
-(:class:`~sb3_toc.policies.SharedEncoderSACPolicy`), and a reward scale.
+(:class:`~sb3_toc.sac.policies.SharedEncoderSACPolicy`), and a reward scale.
 
 It is SB3's ``SAC`` (same collection, entropy tuning, twin critics, target networks, logging, save
 and load) with its ``train()`` rewritten so that each sampled frame is encoded once per network that
@@ -29,7 +29,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from sb3_toc.policies import SharedEncoderSACPolicy
+from sb3_toc.sac.policies import SharedEncoderSACPolicy
 
 
 class SharedEncoderSAC(SAC):
@@ -40,24 +40,25 @@ class SharedEncoderSAC(SAC):
 
         model = SharedEncoderSAC("SharedEncoderPolicy", env, batch_size=64, train_freq=2)
 
-    :param policy: ``"SharedEncoderPolicy"`` (or ``"MultiInputPolicy"``, ``"CnnPolicy"``, ``"MlpPolicy"``,
-        all :class:`~sb3_toc.policies.SharedEncoderSACPolicy`) or a subclass of it
+    :param policy: ``"SharedEncoderPolicy"`` (:class:`~sb3_toc.sac.policies.SharedEncoderSACPolicy`, for vector,
+        image and Dict observations alike) or a subclass of it; SB3's names (``"MultiInputPolicy"``, ...) are
+        refused rather than silently meaning this one policy
     :param env: the environment
     :param reward_scale: factor applied to the rewards in the critic's target (must be positive)
     :param kwargs: SB3 ``SAC``'s other parameters (``use_sde`` is not supported)
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
-        "SharedEncoderPolicy": SharedEncoderSACPolicy,
-        "MultiInputPolicy": SharedEncoderSACPolicy,
-        "CnnPolicy": SharedEncoderSACPolicy,
-        "MlpPolicy": SharedEncoderSACPolicy,
-    }
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"SharedEncoderPolicy": SharedEncoderSACPolicy}
     policy: SharedEncoderSACPolicy
 
     def __init__(self, policy: str | type[SharedEncoderSACPolicy], env: Any, reward_scale: float = 1.0, **kwargs: Any):
         if not (np.isfinite(reward_scale) and reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive number, got {reward_scale}")
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ValueError(
+                f"SharedEncoderSAC has one policy, 'SharedEncoderPolicy' (vector, image and Dict observations "
+                f"alike), got {policy!r}"
+            )
         if isinstance(policy, type) and not issubclass(policy, SharedEncoderSACPolicy):
             raise ValueError(f"SharedEncoderSAC needs a SharedEncoderSACPolicy, got {policy.__name__}")
         self.reward_scale = float(reward_scale)

@@ -1,0 +1,33 @@
+"""
+The paper's two-phase training and its run folders: what a run is (:mod:`~sb3_toc.training.spec`), the two
+phases (:mod:`~sb3_toc.training.phases`), the run folder's files and checkpoints
+(:mod:`~sb3_toc.training.run_folder`), evaluating a run (:mod:`~sb3_toc.training.evaluation`) and recording its
+videos (:mod:`~sb3_toc.training.video`, imported on its own: it needs imageio).
+"""
+
+from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
+from sb3_toc.training.phases import (
+    PhaseCheckpointCallback,
+    TwoPhaseRun,
+    explore_then_adapt,
+    relabel_with_task_reward,
+    set_adapt_hyperparameters,
+)
+from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, TRAIN_METHODS, RunSpec, check_device, run_config
+
+__all__ = [
+    "ADAPT_SEED_OFFSET",
+    "PHASES",
+    "TRAIN_METHODS",
+    "PhaseCheckpointCallback",
+    "RunSpec",
+    "TwoPhaseRun",
+    "check_device",
+    "evaluate_run",
+    "explore_then_adapt",
+    "find_model",
+    "load_run_spec",
+    "relabel_with_task_reward",
+    "run_config",
+    "set_adapt_hyperparameters",
+]

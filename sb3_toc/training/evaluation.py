@@ -1,0 +1,100 @@
+"""Evaluating a finished (or checkpointed) run folder: its model, its definition, and its success rate."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_toc.sac.algorithm import SharedEncoderSAC
+from sb3_toc.training.run_folder import (
+    CONFIG_FILE,
+    MODEL_FILE,
+    load_file,
+    read_json,
+)
+from sb3_toc.training.spec import RunSpec, check_device
+
+
+def find_model(run_dir: str | Path) -> Path:
+    """
+    :param run_dir: a run folder
+    :return: its final model, else its latest checkpoint's model
+    :raises FileNotFoundError: if it has neither
+    """
+    run_dir = Path(run_dir)
+    for candidate in (run_dir / "final" / MODEL_FILE, run_dir / "checkpoint" / MODEL_FILE):
+        if candidate.exists():
+            return candidate
+    raise FileNotFoundError(f"{run_dir} holds no model (looked for final/{MODEL_FILE} and checkpoint/{MODEL_FILE})")
+
+
+def load_run_spec(run_dir: str | Path) -> RunSpec:
+    """
+    :param run_dir: a run folder
+    :return: the definition of the run, from its ``config.json``
+    """
+    config_file = Path(run_dir) / CONFIG_FILE
+    if not config_file.exists():
+        raise FileNotFoundError(f"{config_file} does not exist: is {run_dir} a run folder of sb3-toc train?")
+    saved = read_json(config_file)
+    return RunSpec(**{key: value for key, value in saved.items() if key != "resolved"})
+
+
+def evaluate_run(
+    run_dir: str | Path,
+    episodes: int = 10,
+    seed: int = 1_000_000,
+    deterministic: bool = True,
+    device: str = "auto",
+    env_fn: Callable[[], gym.Env] | None = None,
+) -> dict[str, float]:
+    """
+    Evaluate a run's policy (final model, else latest checkpoint) on the task.
+
+    :param run_dir: the run folder
+    :param episodes: episodes to run
+    :param seed: seed of the first episode (episode ``i`` is reset with ``seed + i``)
+    :param deterministic: use the policy's mean action
+    :param device: where the policy runs
+    :param env_fn: builds the env (``None``: from ``config.json``; needed for runs on a user's env function)
+    :return: ``success_rate``, ``mean_episode_steps`` (all episodes), ``mean_steps_to_success`` (the step of the
+        first success, over successful episodes; NaN if none), ``mean_return`` (task reward) and ``episodes``
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes}")
+    check_device(device)
+    make_env = env_fn or load_run_spec(run_dir).make_env
+    model = load_file(
+        find_model(run_dir), lambda path: SharedEncoderSAC.load(path, device=device), "the run's model is damaged"
+    )
+    env = make_env()
+    successes, lengths, success_lengths, returns = [], [], [], []
+    try:
+        for index in range(episodes):
+            observation, _ = env.reset(seed=seed + index)
+            done, length, total, first_success = False, 0, 0.0, None
+            while not done:
+                action, _ = model.predict(observation, deterministic=deterministic)
+                observation, reward, terminated, truncated, info = env.step(action)
+                length += 1
+                total += float(reward)
+                if first_success is None and info.get("is_success", False):
+                    first_success = length
+                done = terminated or truncated
+            successes.append(first_success is not None)
+            lengths.append(length)
+            returns.append(total)
+            if first_success is not None:
+                success_lengths.append(first_success)
+    finally:
+        env.close()
+    return {
+        "episodes": float(episodes),
+        "success_rate": float(np.mean(successes)),
+        "mean_episode_steps": float(np.mean(lengths)),
+        "mean_steps_to_success": float(np.mean(success_lengths)) if success_lengths else float("nan"),
+        "mean_return": float(np.mean(returns)),
+    }

@@ -1,0 +1,148 @@
+"""
+What a two-phase run is: :class:`RunSpec` (env, method, seed, steps, preset and overrides), checked before
+anything is written.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from sb3_toc.curiosity import METHODS, CuriosityModule
+from sb3_toc.presets import (
+    Config,
+    curiosity_kwargs,
+    resolve_config,
+)
+
+#: ``method`` values: plain SAC or one of the curiosity methods.
+TRAIN_METHODS = ("sac", *METHODS)
+PHASES = ("explore", "adapt")
+#: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
+ADAPT_SEED_OFFSET = 10_000
+_MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
+
+
+def check_device(device: str) -> None:
+    """
+    :param device: ``"auto"`` or a PyTorch device (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ...)
+    :raises ValueError: for a name PyTorch does not know, or a CUDA / MPS device on a machine without one
+    """
+    if device == "auto":
+        return
+    try:
+        kind = th.device(device).type
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"unknown device {device!r}: accepted are 'auto', 'cpu', 'cuda', 'cuda:<index>'") from error
+    available = {"cuda": th.cuda.is_available, "mps": th.backends.mps.is_available}
+    if kind in available and not available[kind]():
+        raise ValueError(f"device {device!r} is not available on this machine: use 'auto' or 'cpu'")
+
+
+@dataclass
+class RunSpec:
+    """
+    What defines a run (written to ``config.json`` with the resolved preset).
+
+    :param env: a Gymnasium env id (or, through the Python API, a name for a user's env factory)
+    :param method: ``"sac"`` or a curiosity method (:data:`sb3_toc.METHODS`)
+    :param explore_steps: env steps of the exploration phase
+    :param total_steps: env steps of both phases together
+    :param seed: the seed of the model and the envs
+    :param preset: ``"cpu"`` or ``"paper"`` (:mod:`sb3_toc.presets`)
+    :param overrides: ``"group.key"`` -> value changes to the preset
+    :param features: the curiosity features (``None``: the method's default)
+    :param forward_weight: ToC's lambda (``None``: the method's default)
+    :param n_envs: envs stepped together (a ``DummyVecEnv``)
+    :param env_kwargs: keyword arguments of ``gym.make``
+    :param env_module: a module to import before ``gym.make`` (one that registers ``env``, e.g. ``"minitouch_envs"``)
+    """
+
+    env: str
+    method: str = "toc"
+    explore_steps: int = 50_000
+    total_steps: int = 100_000
+    seed: int = 0
+    preset: str = "cpu"
+    overrides: dict[str, Any] = field(default_factory=dict)
+    features: str | None = None
+    forward_weight: float | None = None
+    n_envs: int = 1
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_module: str | None = None
+
+    def make_env(self, **kwargs: Any) -> gym.Env:
+        """
+        :param kwargs: more keyword arguments of ``gym.make`` (e.g. ``render_mode``), over ``env_kwargs``
+        :return: a new env: ``gym.make(env, **env_kwargs, **kwargs)`` after importing ``env_module``
+        :raises ValueError: if the module cannot be imported or the id is not registered
+        """
+        if self.env_module:
+            try:
+                importlib.import_module(self.env_module)
+            except ImportError as error:
+                raise ValueError(
+                    f"env_module {self.env_module!r} cannot be imported ({error}): install it, or give the module "
+                    f"that registers {self.env!r} ('' for none)"
+                ) from error
+        try:
+            return gym.make(self.env, **{**self.env_kwargs, **kwargs})
+        except gym.error.Error as error:
+            hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
+            raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error
+
+    def check(self) -> None:
+        """:raises ValueError: for a bad value, naming it and what is accepted"""
+        if self.method not in TRAIN_METHODS:
+            raise ValueError(f"unknown method {self.method!r}: accepted are {list(TRAIN_METHODS)}")
+        integers = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
+        for name, value in {**integers, "seed": self.seed}.items():
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{name} must be an integer, got {value!r}")
+        if not 0 <= self.explore_steps <= self.total_steps or self.total_steps < 1:
+            raise ValueError(
+                f"need 0 <= explore_steps <= total_steps and total_steps >= 1, got explore_steps={self.explore_steps}, "
+                f"total_steps={self.total_steps}"
+            )
+        if self.n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
+        if not 0 <= self.seed <= _MAX_SEED:
+            raise ValueError(f"seed must be an integer in [0, {_MAX_SEED}], got {self.seed}")
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"env_kwargs must be a dict of gym.make keyword arguments, got {self.env_kwargs!r}")
+        if not isinstance(self.overrides, dict):
+            raise ValueError(f"overrides must be a dict of 'group.key' -> value, got {self.overrides!r}")
+        if self.method == "sac":
+            if self.features is not None or self.forward_weight is not None:
+                raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
+            return
+        module_class = METHODS[self.method]
+        if self.features is not None and self.features not in module_class.feature_types:
+            accepted = list(module_class.feature_types) or "none (the method has no feature choice)"
+            raise ValueError(f"method {self.method!r} takes features {accepted}, got {self.features!r}")
+        # Its range is the module's to check (TwoPhaseRun.validate builds one).
+        if self.forward_weight is not None and not _takes_forward_weight(module_class):
+            takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
+            raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
+
+
+def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
+    return "forward_weight" in module_class.parameter_names()
+
+
+def run_config(spec: RunSpec) -> dict[str, Any]:
+    """:return: what ``config.json`` holds: the run's definition and its resolved (and checked) preset"""
+    spec.check()
+    return {**asdict(spec), "resolved": resolve_config(spec.preset, spec.overrides)}
+
+
+def curiosity_arguments(spec: RunSpec, config: Config) -> dict[str, Any]:
+    kwargs = curiosity_kwargs(config)
+    if spec.forward_weight is not None:
+        kwargs["forward_weight"] = spec.forward_weight
+    return kwargs
