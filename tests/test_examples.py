@@ -55,13 +55,13 @@ def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp
 
 def test_two_phase_pushing_writes_a_run_folder(tmp_path):
     run_dir = tmp_path / "pushing"
-    stdout = _run("two_phase_pushing.py", "--explore-steps", "150", "--total-steps", "250", "--run-dir", str(run_dir))
-    assert "trained 250 env steps" in stdout
+    stdout = _run("two_phase_pushing.py", "--explore-steps", "200", "--total-steps", "400", "--run-dir", str(run_dir))
+    assert "trained 400 env steps" in stdout
     assert "success_rate:" in stdout
     for name in ("switch/model.zip", "switch/replay_buffer.pkl", "switch/curiosity.pt", "final/model.zip"):
         assert (run_dir / name).exists(), name
     phases = [row.split(",")[0] for row in (run_dir / "metrics.csv").read_text().splitlines()[1:]]
-    assert set(phases) <= {"explore", "adapt"}
+    assert phases[0] == "explore" and phases[-1] == "adapt" and set(phases) == {"explore", "adapt"}
 
 
 def test_custom_env_trains_curiosity_on_a_gymnasium_env(tmp_path):
