@@ -25,6 +25,7 @@ from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.sac.policies import ImageTouchExtractor, SharedEncoderSACPolicy
 from sb3_toc.training.evaluation import evaluate_run
 from sb3_toc.training.phases import explore_then_adapt
+from sb3_toc.training.sweep import sweep
 from sb3_toc.wrapper import CuriosityWrapper
 
 __version__ = "0.1.0"
@@ -55,4 +56,5 @@ __all__ = [
     "explore_then_adapt",
     "load_reward_ledger",
     "make_curiosity",
+    "sweep",
 ]

@@ -8,6 +8,8 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
     sb3-toc evaluate runs/Pushing-v0__toc__0 --episodes 20 [--video pushing.gif]
     sb3-toc plot runs/Playing-v0__* --out playing.png
+    sb3-toc sweep results/playing.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]
+    sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
 name; see :mod:`sb3_toc.training` for its contents). Every value of the preset can be changed with
@@ -114,6 +116,19 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--metrics", nargs="+", default=None, help="metrics to plot (default: all)")
     plot.add_argument("--bins", type=int, default=20, help="number of step bins")
 
+    sweep = commands.add_parser("sweep", help="a grid of runs from a YAML file, on Ray (the sweep extra)")
+    sweep.add_argument("grid", help="the grid file (see sb3_toc.training.sweep)")
+    sweep.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
+    sweep.add_argument("--max-concurrent", type=int, default=None, help="at most this many runs at a time")
+    sweep.add_argument("--dry-run", action="store_true", help="list the runs and their env steps, train nothing")
+    sweep.add_argument("--progress-interval", type=float, default=60.0, help="seconds between progress lines")
+
+    report = commands.add_parser("report", help="mean, median, IQM with 95%% CIs and P(improvement) over SAC")
+    report.add_argument("run_dirs", nargs="+", help="run folders or folders of run folders (a sweep)")
+    report.add_argument("--out", default=None, help="folder for summary.csv / summary.md (default: the first)")
+    report.add_argument("--metrics", nargs="+", default=None, help="metrics to report (default: the paper's)")
+    report.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+
     presets = commands.add_parser("presets", help="print the presets' values")
     presets.add_argument("name", nargs="?", choices=list(PRESETS))
     return parser
@@ -178,6 +193,30 @@ def _plot(args: argparse.Namespace) -> None:
     print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins)}")
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from sb3_toc.training.sweep import sweep
+
+    result = sweep(
+        args.grid,
+        address=args.address,
+        max_concurrent=args.max_concurrent,
+        dry_run=args.dry_run,
+        progress_interval=args.progress_interval,
+        print_fn=lambda line: print(line, flush=True),
+    )
+    if not result.ok:
+        print(f"{len(result.failed)} run(s) failed: {sorted(result.failed)}", file=sys.stderr)
+    return 0 if result.ok else 1
+
+
+def _report(args: argparse.Namespace) -> None:
+    from sb3_toc.metrics.report import REPORT_METRICS, report
+
+    metrics = REPORT_METRICS if args.metrics is None else args.metrics
+    for path in report(args.run_dirs, out_dir=args.out, metrics=metrics, reps=args.reps):
+        print(f"wrote {path}")
+
+
 def _presets(args: argparse.Namespace) -> None:
     for name in [args.name] if args.name else list(PRESETS):
         print(f"[{name}]")
@@ -191,19 +230,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run the command line.
 
     :param argv: the arguments (``None``: ``sys.argv[1:]``)
-    :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training (the
-        error on stderr)
+    :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training or a
+        sweep with a failed run (the error on stderr)
     """
     parser = _parser()
     args = parser.parse_args(argv)
-    commands = {"train": _train, "evaluate": _evaluate, "plot": _plot, "presets": _presets}
+    commands = {
+        "train": _train,
+        "evaluate": _evaluate,
+        "plot": _plot,
+        "sweep": _sweep,
+        "report": _report,
+        "presets": _presets,
+    }
     try:
-        commands[args.command](args)
+        status = commands[args.command](args)
     except (ValueError, FileExistsError, FileNotFoundError) as error:
+        parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
+    except ImportError as error:  # an optional extra that is not installed
         parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
     except FloatingPointError as error:
         parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ run in microseconds, and the touch signal of :class:`TouchImageEnv` is a known f
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -28,12 +29,16 @@ class TouchImageEnv(gym.Env):
     :param size: image height and width (at least 44 for the paper's encoder)
     :param max_steps: episode length
     :param square: side of the square in pixels
+    :param nan_reward_at: the env step (counted over the env's life, from 1) whose reward is NaN (``None``: never),
+        to test that training stops on it
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
 
-    def __init__(self, size: int = 44, max_steps: int = 10, square: int = 8) -> None:
+    def __init__(self, size: int = 44, max_steps: int = 10, square: int = 8, nan_reward_at: int | None = None) -> None:
         self.size, self.max_steps, self.square = size, max_steps, square
+        self.nan_reward_at = nan_reward_at
+        self._life_steps = 0
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0, 255, (1, size, size), np.uint8),
@@ -71,8 +76,10 @@ class TouchImageEnv(gym.Env):
         self._position = np.clip(self._position + 0.15 * action[:2], 0.0, 1.0)
         self._fingers = np.full(2, (action[3] + 1) / 2)
         self._steps += 1
+        self._life_steps += 1
         observation = self.render_observation(self._position, self._fingers)
-        return observation, float(self._position[0]), False, self._steps >= self.max_steps, {"is_success": False}
+        reward = math.nan if self._life_steps == self.nan_reward_at else float(self._position[0])
+        return observation, reward, False, self._steps >= self.max_steps, {"is_success": False}
 
 
 class PointEnv(gym.Env):
@@ -107,3 +114,10 @@ class PointEnv(gym.Env):
         distance = float(np.linalg.norm(self._state[:2]))
         terminated = distance > 3.0
         return self._state.astype(np.float32), -distance, terminated, self._steps >= self.max_steps, {}
+
+
+#: The ids :mod:`sb3_toc.envs` registers with Gymnasium when imported (``--env-module sb3_toc.envs``).
+ENV_IDS = ("sb3_toc/TouchImage-v0", "sb3_toc/Point-v0")
+for _env_id, _entry_point in zip(ENV_IDS, (TouchImageEnv, PointEnv)):
+    if _env_id not in gym.registry:
+        gym.register(_env_id, entry_point=_entry_point)

@@ -1,0 +1,308 @@
+"""
+Aggregate statistics of many runs: ``sb3-toc report DIR...`` and :func:`report`.
+
+A run's score for a metric is the mean of the metric over the episodes of one phase (``explore`` or ``adapt``)
+in its ``metrics.csv``. Runs are grouped by env, method and every other setting of ``config.json`` that differs
+between the runs reported (an ablation value such as ``forward_weight``; not the seed). Per group and metric:
+the mean, the median and the interquartile mean (IQM: the mean of the middle 50% of the scores, Agarwal et al.
+2021) over the seeds, each with a 95% bootstrap confidence interval, and the probability of improvement over
+SAC of the same env and settings (the probability that a random run of the method scores better than a random
+SAC run, ties counting half; "better" is lower for ``episode_steps`` and ``steps_to_success``). The intervals are
+percentile bootstraps over the seeds (``reps`` resamples; rliable's stratified bootstrap reduces to it for one
+task, and rliable itself is not used: its ``arch`` dependency fails to import with current pandas), computed with
+SciPy. A run without a finite score for a metric (``steps_to_success`` when no episode succeeded) is left out of
+that metric; ``n`` says how many runs count.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_toc.metrics.episode import METRIC_NAMES
+from sb3_toc.training.run_folder import CONFIG_FILE, METRICS_FILE
+
+#: The metrics reported by default (those of the paper and the returns).
+REPORT_METRICS: tuple[str, ...] = (
+    "success",
+    "episode_steps",
+    "steps_to_success",
+    "touch_interaction",
+    "object_touch_interaction",
+    "touch_contacts",
+    "object_movement",
+    "object_displacement_mm",
+    "task_return",
+)
+#: Metrics for which lower is better (the probability of improvement compares the other way).
+LOWER_IS_BETTER = frozenset({"episode_steps", "steps_to_success"})
+#: The settings of ``config.json`` that are not ablation values.
+_NOT_SETTINGS = frozenset({"env", "method", "seed", "resolved"})
+#: The statistics of each metric, in column order.
+STATISTICS = ("mean", "median", "iqm")
+SUMMARY_CSV = "summary.csv"
+SUMMARY_MD = "summary.md"
+
+
+@dataclass
+class ReportRun:
+    """A run folder's definition and its episode rows."""
+
+    path: Path
+    config: dict[str, Any]
+    rows: list[dict[str, str]]
+
+    def score(self, phase: str, metric: str) -> float:
+        """:return: the mean of ``metric`` over the phase's episodes with a finite value (NaN if none)"""
+        values = [float(row[metric]) for row in self.rows if row["phase"] == phase and row.get(metric, "") != ""]
+        finite = [value for value in values if math.isfinite(value)]
+        return float(np.mean(finite)) if finite else math.nan
+
+
+def find_runs(paths: Sequence[str | Path]) -> list[Path]:
+    """
+    :param paths: run folders, or folders holding run folders (a sweep folder)
+    :return: the run folders (those with a ``config.json``), in order
+    :raises ValueError: if a path holds no run folder
+    """
+    runs: list[Path] = []
+    for path in map(Path, paths):
+        if (path / CONFIG_FILE).is_file():
+            runs.append(path)
+            continue
+        found = sorted(child for child in path.iterdir() if (child / CONFIG_FILE).is_file()) if path.is_dir() else []
+        if not found:
+            raise ValueError(f"{path} is neither a run folder (no {CONFIG_FILE}) nor a folder of run folders")
+        runs.extend(found)
+    return runs
+
+
+def load_report_run(path: Path) -> ReportRun:
+    """:return: the run's ``config.json`` and ``metrics.csv`` rows (none if it has no ``metrics.csv`` yet)"""
+    config = json.loads((path / CONFIG_FILE).read_text())
+    if not isinstance(config, dict) or not {"env", "method", "seed"} <= set(config):
+        raise ValueError(f"{path / CONFIG_FILE} is not the config.json of an sb3-toc run (env, method, seed)")
+    metrics = path / METRICS_FILE
+    rows = list(csv.DictReader(metrics.open(newline=""))) if metrics.exists() else []
+    return ReportRun(path, config, rows)
+
+
+def _flat_settings(config: dict[str, Any]) -> dict[str, str]:
+    """:return: every setting but env, method and seed, as ``name -> JSON text`` (overrides one by one)"""
+    settings = {}
+    for key, value in config.items():
+        if key in _NOT_SETTINGS:
+            continue
+        if key == "overrides" and isinstance(value, dict):
+            settings.update({f"set.{name}": json.dumps(item, sort_keys=True) for name, item in value.items()})
+        else:
+            settings[key] = json.dumps(value, sort_keys=True)
+    return settings
+
+
+def ablation_labels(runs: Sequence[ReportRun]) -> list[str]:
+    """
+    :return: per run, the settings that differ between runs of the same env and method (``"forward_weight=0.2"``,
+        several joined by ``", "``; ``""`` when none does)
+    """
+    settings = [_flat_settings(run.config) for run in runs]
+    varying: set[str] = set()
+    by_group: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for run, values in zip(runs, settings):
+        by_group.setdefault((run.config["env"], run.config["method"]), []).append(values)
+    for members in by_group.values():
+        for key in {key for values in members for key in values}:
+            if len({values.get(key) for values in members}) > 1:
+                varying.add(key)
+    return [", ".join(f"{key}={values[key]}" for key in sorted(varying) if key in values) for values in settings]
+
+
+def interquartile_mean(scores: np.ndarray, axis: int = -1) -> np.ndarray | float:
+    """:return: the mean of the middle 50% of the scores (``scipy.stats.trim_mean`` cutting 25% at each end)"""
+    from scipy.stats import trim_mean
+
+    return trim_mean(scores, 0.25, axis=axis)
+
+
+#: The statistics of each metric, as functions of the scores over runs (along ``axis``).
+_FUNCTIONS: dict[str, Callable[..., Any]] = {"mean": np.mean, "median": np.median, "iqm": interquartile_mean}
+
+
+def estimates(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, tuple[float, float, float]]:
+    """
+    :param scores: one score per run
+    :param reps: bootstrap resamples
+    :param seed: seed of the bootstrap
+    :return: ``statistic -> (point, low, high)``: the mean, median and IQM with the 2.5 and 97.5 percentiles of
+        the statistic over ``reps`` resamples of the runs with replacement (SciPy's percentile bootstrap; NaN
+        bounds for a single run)
+    """
+    from scipy.stats import bootstrap
+
+    scores = np.asarray(scores, dtype=np.float64)
+    result = {}
+    for name, function in _FUNCTIONS.items():
+        low = high = math.nan
+        if len(scores) > 1:
+            interval = bootstrap(
+                (scores,),
+                function,
+                n_resamples=reps,
+                confidence_level=0.95,
+                method="percentile",
+                vectorized=True,
+                rng=np.random.default_rng(seed),
+            ).confidence_interval
+            low, high = float(interval.low), float(interval.high)
+        result[name] = (float(function(scores, axis=-1)), low, high)
+    return result
+
+
+def probability_of_improvement(scores: np.ndarray, baseline: np.ndarray) -> float:
+    """
+    :param scores: one score per run of the method
+    :param baseline: one score per run of the baseline
+    :return: P(a random run of the method scores above a random run of the baseline), ties counting half (the
+        Mann-Whitney U statistic over the number of pairs, as rliable's ``probability_of_improvement``)
+    """
+    scores, baseline = np.asarray(scores, dtype=np.float64), np.asarray(baseline, dtype=np.float64)
+    above = (scores[:, None] > baseline[None, :]).mean()
+    ties = (scores[:, None] == baseline[None, :]).mean()
+    return float(above + 0.5 * ties)
+
+
+def summarize(
+    runs: Sequence[ReportRun],
+    metrics: Sequence[str] = REPORT_METRICS,
+    reps: int = 2000,
+    seed: int = 0,
+) -> list[dict[str, Any]]:
+    """
+    :param runs: the runs
+    :param metrics: names of :data:`~sb3_toc.metrics.METRIC_NAMES`
+    :param reps: bootstrap resamples
+    :param seed: seed of the bootstrap
+    :return: one row per (phase, env, method, ablation) and metric: ``n``, ``seeds``, each statistic with its
+        ``_low`` / ``_high`` bounds, and ``p_improvement_over_sac`` (NaN for SAC itself or without SAC runs)
+    """
+    unknown = sorted(set(metrics) - set(METRIC_NAMES))
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; accepted: {list(METRIC_NAMES)}")
+    labels = ablation_labels(runs)
+    groups: dict[tuple[str, str, str, str], list[ReportRun]] = {}
+    for run, label in zip(runs, labels):
+        for phase in dict.fromkeys(row["phase"] for row in run.rows):
+            groups.setdefault((phase, run.config["env"], run.config["method"], label), []).append(run)
+    phases = list(dict.fromkeys(key[0] for key in groups))
+    order = sorted(groups, key=lambda key: (phases.index(key[0]), key[1], key[2] != "sac", key[2], key[3]))
+    table = []
+    for phase, env, method, label in order:
+        members = groups[(phase, env, method, label)]
+        seeds = sorted(int(run.config["seed"]) for run in members)
+        if len(seeds) != len(set(seeds)):
+            raise ValueError(f"{env} {method} {label or ''}: runs with the same seed ({seeds}); report each once")
+        sac = groups.get((phase, env, "sac", _sac_label(label, groups, phase, env)))
+        for metric in metrics:
+            scores = np.array([run.score(phase, metric) for run in members])
+            scores = scores[np.isfinite(scores)]
+            row: dict[str, Any] = {
+                "phase": phase,
+                "env": env,
+                "method": method,
+                "ablation": label,
+                "metric": metric,
+                "n": len(scores),
+                "seeds": " ".join(map(str, seeds)),
+            }
+            found = estimates(scores, reps, seed) if len(scores) else {}
+            for name in STATISTICS:
+                point, low, high = found.get(name, (math.nan, math.nan, math.nan))
+                row.update({name: point, f"{name}_low": low, f"{name}_high": high})
+            row["p_improvement_over_sac"] = math.nan
+            if sac is not None and method != "sac" and len(scores):
+                baseline = np.array([run.score(phase, metric) for run in sac])
+                baseline = baseline[np.isfinite(baseline)]
+                if len(baseline):
+                    better, worse = (baseline, scores) if metric in LOWER_IS_BETTER else (scores, baseline)
+                    row["p_improvement_over_sac"] = probability_of_improvement(better, worse)
+            table.append(row)
+    return table
+
+
+def _sac_label(label: str, groups: dict[tuple[str, str, str, str], list[ReportRun]], phase: str, env: str) -> str:
+    """:return: the ablation label of the SAC group to compare with: the same label, else SAC's only one"""
+    sac_labels = [key[3] for key in groups if key[:3] == (phase, env, "sac")]
+    if label in sac_labels:
+        return label
+    return sac_labels[0] if len(sac_labels) == 1 else label
+
+
+def _cell(row: dict[str, Any], name: str) -> str:
+    point = row[name]
+    if not math.isfinite(point):
+        return "-"
+    return f"{point:.4g} [{row[f'{name}_low']:.4g}, {row[f'{name}_high']:.4g}]"
+
+
+def write_summary(table: list[dict[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
+    """
+    :param table: :func:`summarize`'s rows
+    :param out_dir: the folder to write ``summary.csv`` and ``summary.md`` into
+    :return: the two files
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = out_dir / SUMMARY_CSV, out_dir / SUMMARY_MD
+    columns = list(table[0]) if table else ["phase", "env", "method", "ablation", "metric", "n", "seeds"]
+    with csv_path.open("w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(table)
+    lines = [
+        "Per phase, env, method and ablation: each metric's mean, median and IQM over seeds of the runs' means over",
+        "their episodes, with 95% bootstrap confidence intervals, and the probability of improvement over SAC.",
+        "",
+    ]
+    for phase in dict.fromkeys(row["phase"] for row in table):
+        lines += [
+            f"## {phase}",
+            "",
+            "| env | method | ablation | metric | n | mean | median | IQM | P(better than SAC) |",
+        ]
+        lines.append("| --- | --- | --- | --- | ---: | --- | --- | --- | ---: |")
+        for row in (row for row in table if row["phase"] == phase):
+            p = row["p_improvement_over_sac"]
+            cells = [row["env"], row["method"], row["ablation"] or "-", row["metric"], str(row["n"])]
+            cells += [_cell(row, name) for name in STATISTICS] + ["-" if not math.isfinite(p) else f"{p:.2f}"]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    md_path.write_text("\n".join(lines))
+    return csv_path, md_path
+
+
+def report(
+    paths: Sequence[str | Path],
+    out_dir: str | Path | None = None,
+    metrics: Sequence[str] = REPORT_METRICS,
+    reps: int = 2000,
+    seed: int = 0,
+) -> tuple[Path, Path]:
+    """
+    Write ``summary.csv`` and ``summary.md`` for the runs under ``paths``.
+
+    :param paths: run folders or folders of run folders
+    :param out_dir: where to write (default: the first path, e.g. the sweep folder)
+    :param metrics: the metrics to report
+    :param reps: bootstrap resamples
+    :param seed: seed of the bootstrap
+    :return: the two files
+    """
+    runs = [load_report_run(path) for path in find_runs(paths)]
+    return write_summary(summarize(runs, metrics, reps, seed), out_dir if out_dir is not None else paths[0])

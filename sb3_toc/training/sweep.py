@@ -1,0 +1,412 @@
+"""
+Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a cluster, resumable.
+
+.. code-block:: yaml
+
+    name: playing            # the sweep's folder under logdir
+    logdir: runs/sweeps
+    grid:                    # the cross product of these lists
+      env: [MiniTouch/Playing-v0]
+      method: [sac, toc-pure, toc, icm]
+      seed: [0, 1, 2]
+    explore_steps: 30000     # any other `sb3-toc train` option, by its long name with _ for -
+    total_steps: 30000
+    preset: cpu
+    set:                     # the --set overrides
+      callback.refresh_freq: 1000
+    checkpoint_freq: 5000
+
+``sb3-toc sweep GRID.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]`` or :func:`sweep`. Every key of
+``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``, ...;
+``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one run folder
+``<logdir>/<name>/<env>__<method>__<seed>`` (``sb3-toc train``'s name), followed by ``__<key>=<value>`` for the
+other grid keys with more than one value. ``resources`` (default ``{cpus: 1, gpus: 0}``) is what each run asks
+Ray for; PyTorch gets as many threads as CPUs (``torch.num_threads``, unless ``set`` gives it).
+
+Each run is one Ray task, retried from its checkpoint when its worker dies (``max_retries``, default 3: a killed
+process, a lost node); a run that raises (a bad value found late, a NaN) is reported and not retried, and the
+others go on. A sweep started again with the same file skips the finished runs (``final/model.zip``), resumes the
+unfinished ones from their checkpoints (their ``metrics.csv`` and TensorBoard logs stay one timeline) and starts
+the rest. Everything (keys, values, every point's configuration, a changed file over existing run folders) is
+checked before the first run starts. At the end the sweep writes ``summary.csv`` / ``summary.md``
+(:mod:`sb3_toc.metrics.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
+
+Needs the ``sweep`` extra (``pip install -e ".[sweep]"``: ray, pyyaml, rliable).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sb3_toc.training.phases import TwoPhaseRun
+from sb3_toc.training.run_folder import CHECKPOINT, CONFIG_FILE, MODEL_FILE, STATE_FILE, read_json
+from sb3_toc.training.spec import RunSpec
+
+#: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
+RUN_OPTIONS = (
+    "env",
+    "method",
+    "seed",
+    "explore_steps",
+    "total_steps",
+    "preset",
+    "features",
+    "forward_weight",
+    "n_envs",
+    "env_kwargs",
+    "env_module",
+    "checkpoint_freq",
+    "device",
+    "set",
+)
+#: The sweep's own keys.
+SWEEP_OPTIONS = ("name", "logdir", "grid", "resources", "max_retries")
+_REQUIRED = ("env", "explore_steps", "total_steps")
+_RESOURCES = {"cpus": 1.0, "gpus": 0.0}
+
+
+@dataclass
+class SweepRun:
+    """One grid point: the run's definition and folder."""
+
+    name: str
+    run_dir: Path
+    spec: RunSpec
+    checkpoint_freq: int = 10_000
+    device: str = "auto"
+
+    def finished(self) -> bool:
+        """:return: whether the run folder holds the final model"""
+        return (self.run_dir / "final" / MODEL_FILE).exists()
+
+    def steps_done(self) -> int:
+        """:return: the env steps the run folder holds (its latest checkpoint's; all of them when finished)"""
+        if self.finished():
+            return self.spec.total_steps
+        state = self.run_dir / CHECKPOINT / STATE_FILE
+        try:
+            return int(read_json(state)["num_timesteps"]) if state.exists() else 0
+        except (ValueError, KeyError, TypeError):
+            return 0
+
+
+@dataclass
+class Sweep:
+    """A parsed grid file: the sweep's folder, its runs and what each asks Ray for."""
+
+    name: str
+    folder: Path
+    runs: list[SweepRun]
+    cpus: float = 1.0
+    gpus: float = 0.0
+    max_retries: int = 3
+    source: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def total_steps(self) -> int:
+        """:return: the env steps of all runs"""
+        return sum(run.spec.total_steps for run in self.runs)
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: the runs finished before, those it trained, and those that failed (name -> error)."""
+
+    folder: Path
+    skipped: list[str] = field(default_factory=list)
+    trained: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """:return: whether every run is finished"""
+        return not self.failed
+
+
+def _read_grid_file(source: str | Path) -> dict[str, Any]:
+    try:
+        import yaml
+    except ImportError as error:
+        raise ImportError('sweeps read YAML with pyyaml: pip install -e ".[sweep]"') from error
+    path = Path(source)
+    if not path.is_file():
+        raise FileNotFoundError(f"grid file {path} does not exist")
+    loaded = yaml.safe_load(path.read_text())
+    if not isinstance(loaded, dict):
+        raise ValueError(f"{path} must hold a mapping of sweep options (name, logdir, grid, ...), got {loaded!r}")
+    return loaded
+
+
+def _check_keys(where: str, keys: Any, accepted: tuple[str, ...]) -> None:
+    unknown = sorted(str(key) for key in keys if key not in accepted)
+    if unknown:
+        raise ValueError(f"unknown {where} key(s) {unknown}: accepted are {list(accepted)}")
+
+
+def _grid_axes(grid: Any) -> list[tuple[str, list[Any]]]:
+    """:return: ``(key, values)`` per axis of the grid (``set.<group.key>`` for the overrides)"""
+    if not isinstance(grid, dict) or not grid:
+        raise ValueError(f"grid must be a non-empty mapping of option -> list of values, got {grid!r}")
+    _check_keys("grid", grid, RUN_OPTIONS)
+    axes = []
+    for key, values in grid.items():
+        if key == "set":
+            if not isinstance(values, dict) or not values:
+                raise ValueError(f"grid.set must be a non-empty mapping of group.key -> list of values, got {values!r}")
+            axes += [(f"set.{name}", choices) for name, choices in values.items()]
+        else:
+            axes.append((key, values))
+    for key, values in axes:
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"grid.{key} must be a non-empty list of values, got {values!r}")
+        if len({json.dumps(value, sort_keys=True) for value in values}) != len(values):
+            raise ValueError(f"grid.{key} lists a value twice: {values!r}")
+    return axes
+
+
+def _suffix(key: str, value: Any) -> str:
+    text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+    return f"{key}={text}".replace("/", "-").replace(" ", "")
+
+
+def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) -> Sweep:
+    """
+    Read and check a grid (a YAML file or its mapping).
+
+    :param source: the grid file or mapping
+    :param validate: also build every point's probe env and curiosity module, as ``sb3-toc train`` does
+    :return: the sweep
+    :raises ValueError: naming the key, value or grid point at fault
+    """
+    from sb3_toc.cli import default_env_module, run_name
+
+    grid_file = dict(source) if isinstance(source, Mapping) else _read_grid_file(source)
+    _check_keys("sweep", grid_file, SWEEP_OPTIONS + RUN_OPTIONS)
+    name = grid_file.get("name")
+    if not isinstance(name, str) or not name or any(sep in name for sep in ("/", "\\")) or name in (".", ".."):
+        raise ValueError(f"name must be a folder name (no '/'), got {name!r}")
+    folder = Path(grid_file.get("logdir", "runs/sweeps")) / name
+    resources = grid_file.get("resources", {})
+    if not isinstance(resources, dict):
+        raise ValueError(f"resources must be a mapping such as {{cpus: 1, gpus: 0.25}}, got {resources!r}")
+    _check_keys("resources", resources, tuple(_RESOURCES))
+    cpus, gpus = (resources.get(key, default) for key, default in _RESOURCES.items())
+    for key, value in (("cpus", cpus), ("gpus", gpus)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+            raise ValueError(f"resources.{key} must be a non-negative number, got {value!r}")
+    if cpus <= 0:
+        raise ValueError(f"resources.cpus must be positive (a run needs a CPU), got {cpus!r}")
+    max_retries = grid_file.get("max_retries", 3)
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        raise ValueError(f"max_retries must be a non-negative integer, got {max_retries!r}")
+    fixed_set = grid_file.get("set", {})
+    if not isinstance(fixed_set, dict):
+        raise ValueError(f"set must be a mapping of group.key -> value, got {fixed_set!r}")
+    axes = _grid_axes(grid_file.get("grid"))
+    fixed = {key: value for key, value in grid_file.items() if key in RUN_OPTIONS and key != "set"}
+    clashes = sorted(key for key, _ in axes if key in fixed or (key.startswith("set.") and key[4:] in fixed_set))
+    if clashes:
+        raise ValueError(f"{clashes} are given both in grid and outside it: give each option once")
+    naming = [key for key, values in axes if len(values) > 1 and key not in ("env", "method", "seed")]
+
+    runs: list[SweepRun] = []
+    for combination in itertools.product(*(values for _, values in axes)):
+        point = dict(zip((key for key, _ in axes), combination))
+        options = {**fixed, **{key: value for key, value in point.items() if not key.startswith("set.")}}
+        overrides = {**fixed_set, **{key[4:]: value for key, value in point.items() if key.startswith("set.")}}
+        overrides.setdefault("torch.num_threads", max(1, math.ceil(cpus)))
+        label = ", ".join(f"{key}={value!r}" for key, value in point.items())
+        missing = [key for key in _REQUIRED if key not in options]
+        if missing:
+            raise ValueError(f"grid point ({label}): {missing} must be given (at the top or under grid)")
+        env = options["env"]
+        method, seed = options.get("method", "toc"), options.get("seed", 0)
+        env_module = options.get("env_module", default_env_module(env) if isinstance(env, str) else None)
+        try:
+            spec = RunSpec(
+                env=env,
+                method=method,
+                explore_steps=options["explore_steps"],
+                total_steps=options["total_steps"],
+                seed=seed,
+                preset=options.get("preset", "cpu"),
+                overrides=overrides,
+                features=options.get("features"),
+                forward_weight=options.get("forward_weight"),
+                n_envs=options.get("n_envs", 1),
+                env_kwargs=options.get("env_kwargs", {}),
+                env_module=env_module,
+            )
+            run_folder = run_name(env, method, seed) + "".join(f"__{_suffix(key, point[key])}" for key in naming)
+            run = SweepRun(
+                run_folder,
+                folder / run_folder,
+                spec,
+                options.get("checkpoint_freq", 10_000),
+                options.get("device", "auto"),
+            )
+            trainer = TwoPhaseRun(spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
+            if validate:
+                trainer.validate()
+            _check_existing(run, trainer.config)
+        except (ValueError, TypeError, FileNotFoundError, ImportError) as error:
+            raise ValueError(f"grid point ({label}) would be refused by sb3-toc train: {error}") from error
+        runs.append(run)
+    names = [run.name for run in runs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"grid points share a run folder name: {sorted({n for n in names if names.count(n) > 1})}")
+    return Sweep(name, folder, runs, float(cpus), float(gpus), max_retries, grid_file)
+
+
+def _check_existing(run: SweepRun, config: dict[str, Any]) -> None:
+    """A run folder already there must hold this grid point's configuration."""
+    saved = run.run_dir / CONFIG_FILE
+    if saved.exists() and read_json(saved) != json.loads(json.dumps(config)):
+        raise ValueError(
+            f"{run.run_dir} holds a run of another configuration: the grid file changed since that run started "
+            f"(give the sweep another name, or remove the folder)"
+        )
+
+
+def _train_run(run: SweepRun) -> int:
+    """The Ray task: train (or resume) one run folder; :return: its env steps."""
+    resume = (run.run_dir / CONFIG_FILE).exists()
+    trainer = TwoPhaseRun(run.spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
+    return int(trainer.train(resume=resume).num_timesteps)
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    minutes = round(seconds / 60)
+    return f"{minutes // 60}h{minutes % 60:02d}m" if minutes >= 60 else f"{minutes}m"
+
+
+def _progress(sweep: Sweep, done: int, start_steps: int, start_time: float, width: int = 20) -> str:
+    steps = sum(run.steps_done() for run in sweep.runs)
+    rate = (steps - start_steps) / max(time.monotonic() - start_time, 1e-9)
+    left = (sweep.total_steps - steps) / rate if rate > 0 else math.inf
+    filled = int(width * steps / max(sweep.total_steps, 1))
+    return (
+        f"[{'#' * filled}{'-' * (width - filled)}] {done}/{len(sweep.runs)} runs, {steps:,}/{sweep.total_steps:,} "
+        f"env steps, about {_duration(left)} left"
+    )
+
+
+def sweep(
+    grid: str | Path | Mapping[str, Any],
+    address: str | None = None,
+    max_concurrent: int | None = None,
+    dry_run: bool = False,
+    progress_interval: float = 60.0,
+    print_fn: Callable[[str], None] = print,
+) -> SweepResult:
+    """
+    Run a grid of two-phase runs on Ray (see the module docstring).
+
+    .. code-block:: python
+
+        result = sb3_toc.sweep("results/playing.yaml", max_concurrent=2)
+        assert result.ok
+
+    :param grid: the grid file (YAML) or its mapping
+    :param address: a Ray cluster's address (``ray start --head`` prints it; ``"auto"``: the cluster this machine
+        belongs to); ``None``: a local Ray with this machine's CPUs
+    :param max_concurrent: at most this many runs at a time (``None``: as many as Ray's resources allow)
+    :param dry_run: list the runs and their env steps, and return without training
+    :param progress_interval: seconds between progress lines
+    :param print_fn: where the lines go
+    :return: what was skipped, trained and failed
+    """
+    if max_concurrent is not None and (isinstance(max_concurrent, bool) or max_concurrent < 1):
+        raise ValueError(f"max_concurrent must be a positive integer or None, got {max_concurrent!r}")
+    plan = load_sweep(grid)
+    result = SweepResult(plan.folder)
+    todo = []
+    for run in plan.runs:
+        state = "finished" if run.finished() else f"resume at {run.steps_done():,}" if run.run_dir.exists() else "new"
+        if dry_run:
+            print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({state})")
+        if run.finished():
+            result.skipped.append(run.name)
+        else:
+            todo.append(run)
+    print_fn(
+        f"sweep {plan.name}: {len(plan.runs)} runs, {plan.total_steps:,} env steps in {plan.folder} "
+        f"({len(result.skipped)} finished, {len(todo)} to train)"
+    )
+    if dry_run:
+        return result
+    if todo:
+        _run_on_ray(plan, todo, result, address, max_concurrent, progress_interval, print_fn)
+    _write_report(plan, print_fn)
+    return result
+
+
+def _run_on_ray(
+    plan: Sweep,
+    todo: list[SweepRun],
+    result: SweepResult,
+    address: str | None,
+    max_concurrent: int | None,
+    progress_interval: float,
+    print_fn: Callable[[str], None],
+) -> None:
+    try:
+        import ray
+    except ImportError as error:
+        raise ImportError('sweeps run on Ray: pip install -e ".[sweep]"') from error
+    plan.folder.mkdir(parents=True, exist_ok=True)
+    started_ray = not ray.is_initialized()
+    if started_ray:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+    task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
+    queue, pending = list(todo), {}
+    start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)
+    done = len(result.skipped)
+    try:
+        while queue or pending:
+            while queue and (max_concurrent is None or len(pending) < max_concurrent):
+                run = queue.pop(0)
+                pending[task.remote(run)] = run
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_interval)
+            for ref in ready:
+                run = pending.pop(ref)
+                done += 1
+                try:
+                    steps = ray.get(ref)
+                except Exception as error:  # the run's error (RayTaskError) or a worker lost beyond max_retries
+                    cause = getattr(error, "cause", None) or error
+                    result.failed[run.name] = f"{type(cause).__name__}: {cause}"
+                    print_fn(f"FAILED {run.name}: {result.failed[run.name]}")
+                else:
+                    result.trained.append(run.name)
+                    print_fn(f"finished {run.name}: {steps:,} env steps")
+            print_fn(_progress(plan, done, start_steps, start_time))
+    finally:
+        if started_ray:
+            ray.shutdown()
+
+
+def _write_report(plan: Sweep, print_fn: Callable[[str], None]) -> None:
+    """The summary of the finished runs, and their learning curves when matplotlib is there."""
+    from sb3_toc.metrics.report import report
+
+    finished = [run.run_dir for run in plan.runs if run.finished()]
+    if not finished:
+        return
+    csv_path, md_path = report(finished, out_dir=plan.folder)
+    print_fn(f"wrote {csv_path} and {md_path}")
+    try:
+        from sb3_toc.metrics.plotting import plot_runs
+
+        print_fn(f"wrote {plot_runs(finished, plan.folder / 'learning_curves.png')}")
+    except ImportError:
+        print_fn('no learning curves: matplotlib is not installed (pip install -e ".[plots]")')

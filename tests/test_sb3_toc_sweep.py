@@ -1,0 +1,280 @@
+"""Sweeps on a local Ray (2 CPUs) over a tiny synthetic env, and the report's statistics."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_toc.cli import main
+from sb3_toc.metrics.report import (
+    estimates,
+    find_runs,
+    interquartile_mean,
+    load_report_run,
+    probability_of_improvement,
+    report,
+    summarize,
+)
+from sb3_toc.training import TwoPhaseRun
+from sb3_toc.training.sweep import load_sweep, sweep
+
+yaml = pytest.importorskip("yaml")
+
+TINY_SET = {
+    "sac.buffer_size": 200,
+    "sac.learning_starts": 20,
+    "callback.learning_starts": 20,
+    "callback.refresh_freq": 40,
+    "policy.cnn_channels": [4, 8],
+    "policy.cnn_output_dim": 16,
+    "policy.net_arch": [16],
+    "curiosity.features_dim": 16,
+    "curiosity.hidden_dims": [16],
+    "curiosity.cnn_channels": [4, 8],
+}
+
+
+def tiny_grid(tmp_path: Path, **changes) -> dict:
+    grid = {
+        "name": "tiny",
+        "logdir": str(tmp_path / "sweeps"),
+        "grid": {"method": ["sac", "toc"], "seed": [0, 1]},
+        "env": "sb3_toc/TouchImage-v0",
+        "env_module": "sb3_toc.envs",
+        "env_kwargs": {"max_steps": 20},
+        "explore_steps": 60,
+        "total_steps": 100,
+        "checkpoint_freq": 40,
+        "set": dict(TINY_SET),
+    }
+    grid.update(changes)
+    return grid
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+    yield ray
+    ray.shutdown()
+
+
+def episode_rows(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "metrics.csv").open(newline="") as file:
+        return list(csv.DictReader(file))
+
+
+def assert_one_timeline(run_dir: Path) -> None:
+    rows = episode_rows(run_dir)
+    assert len(rows) == 5  # 100 steps of 20-step episodes
+    keys = [(row["phase"], row["episode"]) for row in rows]
+    assert len(set(keys)) == len(keys)
+    assert [row["phase"] for row in rows] == ["explore"] * 3 + ["adapt"] * 2
+
+
+def test_a_grid_runs_to_the_end_then_is_skipped(tmp_path, local_ray) -> None:
+    lines: list[str] = []
+    result = sweep(tiny_grid(tmp_path), progress_interval=5, print_fn=lines.append)
+    assert result.ok and sorted(result.trained) == sorted(
+        f"TouchImage-v0__{method}__{seed}" for method in ("sac", "toc") for seed in (0, 1)
+    )
+    folder = tmp_path / "sweeps" / "tiny"
+    for name in result.trained:
+        assert (folder / name / "final" / "model.zip").exists()
+        assert_one_timeline(folder / name)
+        config = json.loads((folder / name / "config.json").read_text())
+        assert config["resolved"]["torch"]["num_threads"] == 1  # one thread per CPU asked for
+    assert sum(line.startswith("finished ") for line in lines) == 4
+    assert "4/4 runs, 400/400 env steps" in lines[-3]
+    with (folder / "summary.csv").open(newline="") as file:
+        summary = list(csv.DictReader(file))
+    success = [row for row in summary if row["metric"] == "episode_steps" and row["phase"] == "adapt"]
+    assert {(row["method"], row["n"], row["seeds"]) for row in success} == {("sac", "2", "0 1"), ("toc", "2", "0 1")}
+    assert all(float(row["mean"]) == 20 for row in success)
+    assert "| sb3_toc/TouchImage-v0 | toc |" in (folder / "summary.md").read_text()
+    again: list[str] = []
+    second = sweep(tiny_grid(tmp_path), print_fn=again.append)
+    assert second.ok and second.trained == [] and len(second.skipped) == 4
+    assert "4 finished, 0 to train" in again[0]
+
+
+def test_a_sweep_killed_midway_resumes_its_runs(tmp_path, local_ray, monkeypatch) -> None:
+    plan = load_sweep(tiny_grid(tmp_path))
+    victim = next(run for run in plan.runs if run.name == "TouchImage-v0__toc__1")
+
+    class Killed(RuntimeError):
+        pass
+
+    save = TwoPhaseRun.save_checkpoint
+
+    def save_then_die(self, phase):
+        save(self, phase)
+        if self.model.num_timesteps >= 40:
+            raise Killed
+
+    with monkeypatch.context() as patch:
+        patch.setattr(TwoPhaseRun, "save_checkpoint", save_then_die)
+        with pytest.raises(Killed):
+            TwoPhaseRun(victim.spec, victim.run_dir, checkpoint_freq=victim.checkpoint_freq).train()
+    assert victim.steps_done() == 40 and not victim.finished()
+    lines: list[str] = []
+    result = sweep(tiny_grid(tmp_path), dry_run=True, print_fn=lines.append)
+    assert "TouchImage-v0__toc__1: 100 env steps (resume at 40)" in lines
+    assert "TouchImage-v0__sac__0: 100 env steps (new)" in lines
+    result = sweep(tiny_grid(tmp_path), progress_interval=5, print_fn=lines.append)
+    assert result.ok and len(result.trained) == 4
+    for run in plan.runs:
+        assert_one_timeline(run.run_dir)
+
+
+def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, local_ray, capsys) -> None:
+    grid = tiny_grid(
+        tmp_path,
+        grid={"method": ["toc"], "env_kwargs": [{"max_steps": 20}, {"max_steps": 20, "nan_reward_at": 30}]},
+    )
+    grid.pop("env_kwargs")
+    lines: list[str] = []
+    result = sweep(grid, progress_interval=5, print_fn=lines.append)
+    assert not result.ok
+    (failed,) = result.failed
+    assert "nan_reward_at" in failed and "FloatingPointError" in result.failed[failed]
+    assert any(line.startswith(f"FAILED {failed}: FloatingPointError") for line in lines)
+    (finished,) = result.trained
+    assert (tmp_path / "sweeps" / "tiny" / finished / "final" / "model.zip").exists()
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(grid))
+    assert main(["sweep", str(grid_file), "--progress-interval", "5"]) == 1  # the failing run fails again
+    assert f"1 run(s) failed: ['{failed}']" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"gird": {"seed": [0]}}, r"unknown sweep key\(s\) \['gird'\]"),
+        ({"grid": {}}, "grid must be a non-empty mapping"),
+        ({"grid": {"seed": 0}}, r"grid.seed must be a non-empty list of values, got 0"),
+        ({"grid": {"seed": []}}, "grid.seed must be a non-empty list"),
+        ({"grid": {"seeds": [0]}}, r"unknown grid key\(s\) \['seeds'\]"),
+        ({"grid": {"method": ["toc", "toc"]}}, "lists a value twice"),
+        ({"grid": {"method": ["toc", "ppo"]}}, r"grid point \(method='ppo'\) would be refused.*unknown method 'ppo'"),
+        ({"grid": {"seed": [0, -1]}}, r"grid point \(seed=-1\) would be refused.*seed must be an integer"),
+        ({"grid": {"set": {"sac.batch_size": [64, 0]}}}, r"set.sac.batch_size=0\) would be refused.*sac.batch_size"),
+        ({"grid": {"set": {"sac.bath_size": [64]}}}, r"unknown configuration key 'sac.bath_size'"),
+        ({"grid": {"method": ["sac"], "forward_weight": [0.5]}}, "'sac' has no curiosity: drop features / forward"),
+        ({"grid": {"seed": [0]}, "env": "NoSuchEnv-v0", "env_module": None}, r"would be refused.*NoSuchEnv-v0"),
+        ({"grid": {"seed": [0]}, "resources": {"cpus": 0}}, "resources.cpus must be positive"),
+        ({"grid": {"seed": [0]}, "resources": {"gpu": 1}}, r"unknown resources key\(s\) \['gpu'\]"),
+        ({"grid": {"seed": [0, 1]}, "seed": 3}, r"\['seed'\] are given both in grid and outside it"),
+        ({"grid": {"seed": [0]}, "name": "a/b"}, "name must be a folder name"),
+    ],
+)
+def test_bad_grids_are_refused_before_any_run_starts(tmp_path, changes, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        sweep(tiny_grid(tmp_path, **changes), print_fn=lambda line: None)
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_a_changed_grid_over_existing_runs_is_refused(tmp_path) -> None:
+    plan = load_sweep(tiny_grid(tmp_path, grid={"seed": [0]}))
+    (run,) = plan.runs
+    run.run_dir.mkdir(parents=True)
+    (run.run_dir / "config.json").write_text(json.dumps({"env": "other"}))
+    with pytest.raises(ValueError, match="holds a run of another configuration"):
+        load_sweep(tiny_grid(tmp_path, grid={"seed": [0]}))
+
+
+def test_dry_run_lists_the_runs_and_ablation_names(tmp_path, capsys) -> None:
+    grid = tiny_grid(tmp_path, grid={"method": ["toc"], "forward_weight": [0.2, 0.8], "seed": [0, 1, 2]})
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(grid))
+    assert main(["sweep", str(grid_file), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "TouchImage-v0__toc__2__forward_weight=0.8: 100 env steps (new)" in out
+    assert "sweep tiny: 6 runs, 600 env steps" in out
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_statistics_match_a_hand_computation() -> None:
+    scores = np.array([1.0, 2.0, 3.0, 10.0])
+    found = estimates(scores, reps=500, seed=0)
+    assert found["mean"][0] == 4.0 and found["median"][0] == 2.5
+    assert found["iqm"][0] == interquartile_mean(scores) == 2.5  # the middle two of four
+    assert interquartile_mean(np.array([1.0, 2.0, 9.0])) == 4.0  # 25% of 3 runs cuts none
+    for point, low, high in found.values():
+        assert 1.0 <= low <= point <= high <= 10.0
+    assert all(math.isnan(low) and math.isnan(high) for _, low, high in estimates(np.array([5.0])).values())
+    # Pairs (x > y) + half the ties: 1 beats 0; 2 ties 2 twice and beats 0; 3 beats all: (1 + 2 + 3) / 9.
+    assert probability_of_improvement(np.array([1.0, 2.0, 3.0]), np.array([2.0, 2.0, 0.0])) == pytest.approx(6 / 9)
+
+
+def write_run(folder: Path, method: str, seed: int, steps: list[float], **config) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"env": "E-v0", "method": method, "seed": seed, **config}))
+    with (folder / "metrics.csv").open("w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["phase", "timestep", "episode", "env", "episode_steps", "success"])
+        for index, value in enumerate(steps):
+            writer.writerow(["adapt", 10 * (index + 1), index, 0, value, float(value < 50)])
+    return folder
+
+
+def test_report_groups_ablations_and_compares_with_sac(tmp_path) -> None:
+    write_run(tmp_path / "s0", "sac", 0, [100, 80])  # run mean 90
+    write_run(tmp_path / "s1", "sac", 1, [60, 60])  # 60
+    write_run(tmp_path / "a0", "toc", 0, [40, 60], forward_weight=0.2)  # 50
+    write_run(tmp_path / "a1", "toc", 1, [20, 20], forward_weight=0.2)  # 20
+    write_run(tmp_path / "b0", "toc", 0, [100, 100], forward_weight=0.8)  # 100
+    runs = [load_report_run(path) for path in find_runs([tmp_path])]
+    rows = summarize(runs, metrics=["episode_steps", "success"], reps=200)
+    table = {(row["method"], row["ablation"], row["metric"]): row for row in rows}
+    low = table[("toc", "forward_weight=0.2", "episode_steps")]
+    assert (low["n"], low["mean"], low["median"]) == (2, 35.0, 35.0)
+    # Fewer steps is better: both runs (50, 20) beat both SAC runs (90, 60).
+    assert low["p_improvement_over_sac"] == 1.0
+    high = table[("toc", "forward_weight=0.8", "episode_steps")]
+    assert high["p_improvement_over_sac"] == 0.0 and math.isnan(high["mean_low"])  # one run: no interval
+    assert table[("toc", "forward_weight=0.2", "success")]["mean"] == 0.75  # run means 0.5 and 1
+    assert math.isnan(table[("sac", "", "episode_steps")]["p_improvement_over_sac"])
+    csv_path, md_path = report([tmp_path], out_dir=tmp_path / "out", metrics=["episode_steps"], reps=200)
+    assert "| E-v0 | toc | forward_weight=0.2 | episode_steps | 2 | 35 [" in md_path.read_text()
+    assert len(list(csv.DictReader(csv_path.open()))) == 3
+    with pytest.raises(ValueError, match="neither a run folder"):
+        find_runs([tmp_path / "out"])
+
+
+def test_a_sweep_process_killed_mid_run_and_started_again_completes_every_run(tmp_path) -> None:
+    """The whole sweep (driver and Ray) killed with SIGKILL while runs are part-way, then the same command again."""
+    pytest.importorskip("ray")
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(tiny_grid(tmp_path, explore_steps=200, total_steps=400)))
+    command = [sys.executable, "-m", "sb3_toc", "sweep", str(grid_file), "--progress-interval", "5"]
+    folder = tmp_path / "sweeps" / "tiny"
+    process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline and not any(
+            (run / "checkpoint" / "state.json").exists() and not (run / "final").exists() for run in folder.glob("*")
+        ):
+            time.sleep(0.2)
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+    part_way = [run for run in folder.glob("*") if (run / "checkpoint").exists() and not (run / "final").exists()]
+    assert part_way, "no run was part-way when the sweep was killed"
+    again = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr[-2000:]
+    for run in sorted(folder.glob("*__*")):
+        rows = episode_rows(run)
+        keys = [(row["phase"], row["episode"]) for row in rows]
+        assert len(rows) == 20 and len(set(keys)) == len(keys), run.name  # 400 steps of 20-step episodes
+        assert (run / "final" / "model.zip").exists()
