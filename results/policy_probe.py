@@ -3,7 +3,11 @@ Where do the final exploration policies take the hand? For each Playing run fold
 uniformly random policy, run ``--episodes`` episodes with sampled actions (the behaviour that collected the data)
 and print per policy: the mean x-y distance between the hand and the cube over the episodes' steps, the share of
 steps with the hand within 5 cm of the cube, cube contacts per episode (onsets), the share of steps touching the
-cube, and the share of steps with the hand within 1 cm of an x-y bound of its workspace.
+cube, the share of steps with the hand within 1 cm of an x-y bound of its workspace, and, for the trained
+policies, the share of steps whose squashed mean action is beyond 0.95 in magnitude on the x or y axis (a
+saturated actor: ``tanh`` of the actor's mean output), the actor's mean standard deviation before squashing,
+and the drift: the norm of the x-y squashed mean action averaged over all steps (0 for a policy without a
+preferred direction; a hand moved by a constant bias ends at a bound).
 
     python results/policy_probe.py runs/results/Playing-v0__* --episodes 10
 
@@ -13,24 +17,32 @@ The models are not in the repository (the run folders are not committed); this p
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch as th
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
-from sb3_toc.training import find_model, load_run_spec
+from sb3_toc.training import find_model
 
 
 def probe(policy, episodes: int, seed: int) -> dict[str, float]:
     env = gym.make("MiniTouch/Playing-v0")
     task = env.unwrapped.task
-    distances, near, contacts, touching, at_bound = [], [], [], [], []
+    th.manual_seed(seed)  # the trained policies sample with torch's generator
+    distances, near, contacts, touching, at_bound, saturated, stds, means = [], [], [], [], [], [], [], []
     for episode in range(episodes):
         observation, _ = env.reset(seed=seed + episode)
         onsets, previous, done = 0, False, False
         while not done:
-            action = policy(observation, env)
+            action, mean, std = policy(observation, env)
+            if mean is not None:
+                saturated.append(bool(np.any(np.abs(np.tanh(mean[:2])) > 0.95)))
+                means.append(np.tanh(mean[:2]))
+                stds.append(float(np.mean(std)))
             observation, _, terminated, truncated, info = env.step(action)
             hand, cube = info["ee_position"][:2], info["object_position"][:2]
             distance = float(np.linalg.norm(hand - cube))
@@ -50,7 +62,26 @@ def probe(policy, episodes: int, seed: int) -> dict[str, float]:
         "contacts_per_episode": float(np.mean(contacts)),
         "steps_touching": float(np.mean(touching)),
         "steps_at_a_bound": float(np.mean(at_bound)),
+        "steps_saturated_xy": float(np.mean(saturated)) if saturated else float("nan"),
+        "actor_std": float(np.mean(stds)) if stds else float("nan"),
+        "mean_drift_xy": float(np.linalg.norm(np.mean(means, axis=0))) if means else float("nan"),
     }
+
+
+def model_policy(model: SharedEncoderSAC):
+    """:return: a policy sampling the model's actions, also returning the actor's mean and std before squashing"""
+
+    def act(observation, env):
+        action = model.predict(observation)[0]
+        with th.no_grad():
+            tensor, _ = model.policy.obs_to_tensor(observation)
+            features = model.policy.encoder(tensor)
+            latent = model.policy.actor.latent_pi(features)
+            mean = model.policy.actor.mu(latent)[0].numpy()
+            log_std = th.clamp(model.policy.actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)[0].numpy()
+        return action, mean, np.exp(log_std)
+
+    return act
 
 
 def main() -> None:
@@ -60,11 +91,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=2_000_000, help="seed of the first probe episode")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
-    policies = {"random": lambda observation, env: rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)}
+    policies = {"random": lambda observation, env: (rng.uniform(-1, 1, env.action_space.shape), None, None)}
     for run_dir in sorted(args.run_dirs):
-        spec = load_run_spec(run_dir)
         model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
-        policies[f"{spec.method} {spec.seed}"] = lambda observation, env, model=model: model.predict(observation)[0]
+        policies[Path(run_dir).name] = model_policy(model)
     columns = None
     for name, policy in policies.items():
         row = probe(policy, args.episodes, args.seed)
