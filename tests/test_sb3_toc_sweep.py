@@ -278,3 +278,14 @@ def test_a_sweep_process_killed_mid_run_and_started_again_completes_every_run(tm
         keys = [(row["phase"], row["episode"]) for row in rows]
         assert len(rows) == 20 and len(set(keys)) == len(keys), run.name  # 400 steps of 20-step episodes
         assert (run / "final" / "model.zip").exists()
+
+
+def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(ImportError, match=r'pip install -e "\.\[sweep\]"'):
+        sweep(tiny_grid(tmp_path), print_fn=lambda line: None)
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(tiny_grid(tmp_path)))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(grid_file)])
+    assert exit_info.value.code == 2 and "sweeps run on Ray" in capsys.readouterr().err
