@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Pilot of the Playing puzzle of results/README.md (curiosity policies drift to the workspace bounds): ToC-Pure
-# seed 0 with one change at a time against the committed baseline run results/playing/Playing-v0__toc-pure__0,
-# same command otherwise, and a rerun of the baseline with the current code (its --set is the preset's value) (cpu preset, 30k steps, refresh every 1,000 steps). One run at a time, one PyTorch
-# thread. Each finished run's config.json, metrics.csv and heatmaps_explore.npz go to results/playing_pilot/<run>/.
+# seed 0 with one change at a time against the committed baseline run results/playing/Playing-v0__toc-pure__0
+# (cpu preset, 30k steps, refresh every 1,000 steps), and a rerun of that baseline with the current code (its
+# --set is the preset's own value). One run at a time, one PyTorch thread (the paper's SAC learning rate, 3e-5,
+# was added last and ran beside other jobs). Each finished run's config.json, metrics.csv and
+# heatmaps_explore.npz go to results/playing_pilot/<run>/.
 #
 #   bash results/run_playing_pilot.sh [STEPS] [LOGDIR]
 set -euo pipefail
@@ -14,6 +16,7 @@ variants=(
   "batch256 sac.batch_size=256"
   "ent0.1 sac.ent_coef=0.1"
   "baseline sac.ent_coef=auto"
+  "lr3e-5 sac.learning_rate=3e-5"
 )
 for variant in "${variants[@]}"; do
   read -r tag sets <<< "$variant"
