@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from sb3_toc.cli import main
+from sb3_toc.metrics.plotting import load_run
 from sb3_toc.metrics.report import (
     estimates,
     find_runs,
     interquartile_mean,
-    load_report_run,
     probability_of_improvement,
     report,
     summarize,
@@ -234,7 +234,7 @@ def test_report_groups_ablations_and_compares_with_sac(tmp_path) -> None:
     write_run(tmp_path / "a0", "toc", 0, [40, 60], forward_weight=0.2)  # 50
     write_run(tmp_path / "a1", "toc", 1, [20, 20], forward_weight=0.2)  # 20
     write_run(tmp_path / "b0", "toc", 0, [100, 100], forward_weight=0.8)  # 100
-    runs = [load_report_run(path) for path in find_runs([tmp_path])]
+    runs = [load_run(path) for path in find_runs([tmp_path])]
     rows = summarize(runs, metrics=["episode_steps", "success"], reps=200)
     table = {(row["method"], row["ablation"], row["metric"]): row for row in rows}
     low = table[("toc", "forward_weight=0.2", "episode_steps")]

@@ -22,8 +22,9 @@ import csv
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +46,7 @@ class Run:
     :param phases: per phase, in order of first appearance in the CSV: ``"timestep"`` and each
         metric of :data:`~sb3_toc.metrics.METRIC_NAMES` as float arrays over the phase's episodes
         (NaN where the CSV has no value)
+    :param config: the whole ``config.json`` (the run's other settings, e.g. for ablation labels)
     """
 
     path: Path
@@ -52,6 +54,7 @@ class Run:
     seed: int
     env: str
     phases: dict[str, dict[str, np.ndarray]]
+    config: dict[str, Any] = field(default_factory=dict)
 
 
 def _float(text: str | None) -> float:
@@ -98,7 +101,7 @@ def load_run(run_dir: str | Path) -> Run:
         }
         for phase, phase_rows in rows.items()
     }
-    return Run(path, config["method"], config["seed"], config["env"], phases)
+    return Run(path, config["method"], config["seed"], config["env"], phases, config)
 
 
 def _load_runs(run_dirs: Sequence[str | Path], phase: str | None) -> tuple[list[Run], list[str]]:

@@ -20,13 +20,13 @@ import csv
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sb3_toc.metrics.episode import METRIC_NAMES
+from sb3_toc.metrics.plotting import Run, load_run
 from sb3_toc.training.run_folder import CONFIG_FILE, METRICS_FILE
 
 #: The metrics reported by default (those of the paper and the returns).
@@ -46,24 +46,15 @@ LOWER_IS_BETTER = frozenset({"episode_steps", "steps_to_success"})
 #: The settings of ``config.json`` that are not ablation values.
 _NOT_SETTINGS = frozenset({"env", "method", "seed", "resolved"})
 #: The statistics of each metric, in column order.
-STATISTICS = ("mean", "median", "iqm")
 SUMMARY_CSV = "summary.csv"
 SUMMARY_MD = "summary.md"
 
 
-@dataclass
-class ReportRun:
-    """A run folder's definition and its episode rows."""
-
-    path: Path
-    config: dict[str, Any]
-    rows: list[dict[str, str]]
-
-    def score(self, phase: str, metric: str) -> float:
-        """:return: the mean of ``metric`` over the phase's episodes with a finite value (NaN if none)"""
-        values = [float(row[metric]) for row in self.rows if row["phase"] == phase and row.get(metric, "") != ""]
-        finite = [value for value in values if math.isfinite(value)]
-        return float(np.mean(finite)) if finite else math.nan
+def run_score(run: Run, phase: str, metric: str) -> float:
+    """:return: the mean of ``metric`` over the phase's episodes with a finite value (NaN if none)"""
+    values = run.phases.get(phase, {}).get(metric, np.array([]))
+    finite = values[np.isfinite(values)]
+    return float(np.mean(finite)) if len(finite) else math.nan
 
 
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
@@ -84,16 +75,6 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     return runs
 
 
-def load_report_run(path: Path) -> ReportRun:
-    """:return: the run's ``config.json`` and ``metrics.csv`` rows (none if it has no ``metrics.csv`` yet)"""
-    config = json.loads((path / CONFIG_FILE).read_text())
-    if not isinstance(config, dict) or not {"env", "method", "seed"} <= set(config):
-        raise ValueError(f"{path / CONFIG_FILE} is not the config.json of an sb3-toc run (env, method, seed)")
-    metrics = path / METRICS_FILE
-    rows = list(csv.DictReader(metrics.open(newline=""))) if metrics.exists() else []
-    return ReportRun(path, config, rows)
-
-
 def _flat_settings(config: dict[str, Any]) -> dict[str, str]:
     """:return: every setting but env, method and seed, as ``name -> JSON text`` (overrides one by one)"""
     settings = {}
@@ -107,7 +88,7 @@ def _flat_settings(config: dict[str, Any]) -> dict[str, str]:
     return settings
 
 
-def ablation_labels(runs: Sequence[ReportRun]) -> list[str]:
+def ablation_labels(runs: Sequence[Run]) -> list[str]:
     """
     :return: per run, the settings that differ between runs of the same env and method (``"forward_weight=0.2"``,
         several joined by ``", "``; ``""`` when none does)
@@ -116,7 +97,7 @@ def ablation_labels(runs: Sequence[ReportRun]) -> list[str]:
     varying: set[str] = set()
     by_group: dict[tuple[str, str], list[dict[str, str]]] = {}
     for run, values in zip(runs, settings):
-        by_group.setdefault((run.config["env"], run.config["method"]), []).append(values)
+        by_group.setdefault((run.env, run.method), []).append(values)
     for members in by_group.values():
         for key in {key for values in members for key in values}:
             if len({values.get(key) for values in members}) > 1:
@@ -133,6 +114,8 @@ def interquartile_mean(scores: np.ndarray, axis: int = -1) -> np.ndarray | float
 
 #: The statistics of each metric, as functions of the scores over runs (along ``axis``).
 _FUNCTIONS: dict[str, Callable[..., Any]] = {"mean": np.mean, "median": np.median, "iqm": interquartile_mean}
+#: The statistics of each metric, in column order.
+STATISTICS = tuple(_FUNCTIONS)
 
 
 def estimates(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, tuple[float, float, float]]:
@@ -179,7 +162,7 @@ def probability_of_improvement(scores: np.ndarray, baseline: np.ndarray) -> floa
 
 
 def summarize(
-    runs: Sequence[ReportRun],
+    runs: Sequence[Run],
     metrics: Sequence[str] = REPORT_METRICS,
     reps: int = 2000,
     seed: int = 0,
@@ -196,21 +179,21 @@ def summarize(
     if unknown:
         raise ValueError(f"unknown metrics {unknown}; accepted: {list(METRIC_NAMES)}")
     labels = ablation_labels(runs)
-    groups: dict[tuple[str, str, str, str], list[ReportRun]] = {}
+    groups: dict[tuple[str, str, str, str], list[Run]] = {}
     for run, label in zip(runs, labels):
-        for phase in dict.fromkeys(row["phase"] for row in run.rows):
-            groups.setdefault((phase, run.config["env"], run.config["method"], label), []).append(run)
+        for phase in run.phases:
+            groups.setdefault((phase, run.env, run.method, label), []).append(run)
     phases = list(dict.fromkeys(key[0] for key in groups))
     order = sorted(groups, key=lambda key: (phases.index(key[0]), key[1], key[2] != "sac", key[2], key[3]))
     table = []
     for phase, env, method, label in order:
         members = groups[(phase, env, method, label)]
-        seeds = sorted(int(run.config["seed"]) for run in members)
+        seeds = sorted(run.seed for run in members)
         if len(seeds) != len(set(seeds)):
             raise ValueError(f"{env} {method} {label or ''}: runs with the same seed ({seeds}); report each once")
         sac = groups.get((phase, env, "sac", _sac_label(label, groups, phase, env)))
         for metric in metrics:
-            scores = np.array([run.score(phase, metric) for run in members])
+            scores = np.array([run_score(run, phase, metric) for run in members])
             scores = scores[np.isfinite(scores)]
             row: dict[str, Any] = {
                 "phase": phase,
@@ -227,7 +210,7 @@ def summarize(
                 row.update({name: point, f"{name}_low": low, f"{name}_high": high})
             row["p_improvement_over_sac"] = math.nan
             if sac is not None and method != "sac" and len(scores):
-                baseline = np.array([run.score(phase, metric) for run in sac])
+                baseline = np.array([run_score(run, phase, metric) for run in sac])
                 baseline = baseline[np.isfinite(baseline)]
                 if len(baseline):
                     better, worse = (baseline, scores) if metric in LOWER_IS_BETTER else (scores, baseline)
@@ -236,7 +219,7 @@ def summarize(
     return table
 
 
-def _sac_label(label: str, groups: dict[tuple[str, str, str, str], list[ReportRun]], phase: str, env: str) -> str:
+def _sac_label(label: str, groups: dict[tuple[str, str, str, str], list[Run]], phase: str, env: str) -> str:
     """:return: the ablation label of the SAC group to compare with: the same label, else SAC's only one"""
     sac_labels = [key[3] for key in groups if key[:3] == (phase, env, "sac")]
     if label in sac_labels:
@@ -304,5 +287,5 @@ def report(
     :param seed: seed of the bootstrap
     :return: the two files
     """
-    runs = [load_report_run(path) for path in find_runs(paths)]
+    runs = [load_run(path) for path in find_runs(paths) if (path / METRICS_FILE).is_file()]  # skip unstarted runs
     return write_summary(summarize(runs, metrics, reps, seed), out_dir if out_dir is not None else paths[0])
