@@ -437,11 +437,21 @@ class TwoPhaseRun:
                 f"folder or empty this one"
             )
 
-    def _resume(self) -> SharedEncoderSAC:
+    def config_differences(self) -> list[str]:
+        """
+        :return: the keys in which the run folder's ``config.json`` differs from this run's configuration (``[]``
+            when it is the same run)
+        :raises RunFolderError: if ``config.json`` cannot be read
+        """
         saved = read_json(self.path(CONFIG_FILE))
-        if saved != json.loads(json.dumps(self.config)):
-            saved = saved if isinstance(saved, dict) else {}
-            differing = sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
+        if saved == json.loads(json.dumps(self.config)):
+            return []
+        saved = saved if isinstance(saved, dict) else {}
+        return sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
+
+    def _resume(self) -> SharedEncoderSAC:
+        differing = self.config_differences()
+        if differing:
             raise ValueError(
                 f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
                 f"the arguments in {self.path(CONFIG_FILE)}"

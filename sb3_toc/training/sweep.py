@@ -255,7 +255,7 @@ def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) ->
             trainer = TwoPhaseRun(spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
             if validate:
                 trainer.validate()
-            _check_existing(run, trainer.config)
+            _check_existing(run, trainer)
         except (ValueError, TypeError, FileNotFoundError, ImportError) as error:
             raise ValueError(f"grid point ({label}) would be refused by sb3-toc train: {error}") from error
         runs.append(run)
@@ -265,13 +265,13 @@ def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) ->
     return Sweep(name, folder, runs, float(cpus), float(gpus), max_retries, grid_file)
 
 
-def _check_existing(run: SweepRun, config: dict[str, Any]) -> None:
+def _check_existing(run: SweepRun, trainer: TwoPhaseRun) -> None:
     """A run folder already there must hold this grid point's configuration."""
-    saved = run.run_dir / CONFIG_FILE
-    if saved.exists() and read_json(saved) != json.loads(json.dumps(config)):
+    differing = trainer.config_differences() if (run.run_dir / CONFIG_FILE).exists() else []
+    if differing:
         raise ValueError(
-            f"{run.run_dir} holds a run of another configuration: the grid file changed since that run started "
-            f"(give the sweep another name, or remove the folder)"
+            f"{run.run_dir} holds a run of another configuration (differing: {differing}): the grid file changed "
+            f"since that run started (give the sweep another name, or remove the folder)"
         )
 
 
