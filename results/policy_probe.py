@@ -22,7 +22,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
@@ -75,10 +74,9 @@ def model_policy(model: SharedEncoderSAC):
         action = model.predict(observation)[0]
         with th.no_grad():
             tensor, _ = model.policy.obs_to_tensor(observation)
-            features = model.policy.encoder(tensor)
-            latent = model.policy.actor.latent_pi(features)
-            mean = model.policy.actor.mu(latent)[0].numpy()
-            log_std = th.clamp(model.policy.actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)[0].numpy()
+            mean, log_std = (
+                value[0].numpy() for value in model.policy.action_dist_params(model.policy.encoder(tensor))
+            )
         return action, mean, np.exp(log_std)
 
     return act

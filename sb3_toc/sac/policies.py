@@ -160,15 +160,21 @@ class SharedEncoderSACPolicy(SACPolicy):
         """:return: the shared features extractor (online; the target critics hold their own copy)"""
         return self.critic.features_extractor
 
+    def action_dist_params(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param features: extractor features of a batch of observations
+        :return: the actor's Gaussian before squashing: mean and clamped log standard deviation, ``(B, action_dim)``
+        """
+        latent = self.actor.latent_pi(features)
+        log_std = th.clamp(self.actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)  # type: ignore[operator]
+        return self.actor.mu(latent), log_std
+
     def actor_from_features(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         :param features: extractor features of a batch of observations
         :return: actions sampled by the actor (squashed, in [-1, 1]) and their log-probabilities ``(B,)``
         """
-        latent = self.actor.latent_pi(features)
-        mean_actions = self.actor.mu(latent)
-        log_std = th.clamp(self.actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)  # type: ignore[operator]
-        return self.actor.action_dist.log_prob_from_params(mean_actions, log_std)
+        return self.actor.action_dist.log_prob_from_params(*self.action_dist_params(features))
 
     @staticmethod
     def q_from_features(critic: nn.Module, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
