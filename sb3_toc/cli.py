@@ -245,9 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     try:
         status = commands[args.command](args)
-    except (ValueError, FileExistsError, FileNotFoundError) as error:
-        parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
-    except ImportError as error:  # an optional extra that is not installed
+    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as error:  # ImportError: a missing extra
         parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
     except FloatingPointError as error:
         parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")

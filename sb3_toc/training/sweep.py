@@ -107,7 +107,6 @@ class Sweep:
     cpus: float = 1.0
     gpus: float = 0.0
     max_retries: int = 3
-    source: dict[str, Any] = field(default_factory=dict)
 
     @property
     def total_steps(self) -> int:
@@ -176,12 +175,12 @@ def _suffix(key: str, value: Any) -> str:
     return f"{key}={text}".replace("/", "-").replace(" ", "")
 
 
-def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) -> Sweep:
+def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
     """
-    Read and check a grid (a YAML file or its mapping).
+    Read and check a grid (a YAML file or its mapping); every point's probe env and curiosity module are built,
+    as ``sb3-toc train`` builds them before it writes anything.
 
     :param source: the grid file or mapping
-    :param validate: also build every point's probe env and curiosity module, as ``sb3-toc train`` does
     :return: the sweep
     :raises ValueError: naming the key, value or grid point at fault
     """
@@ -253,8 +252,7 @@ def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) ->
                 options.get("device", "auto"),
             )
             trainer = TwoPhaseRun(spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
-            if validate:
-                trainer.validate()
+            trainer.validate()
             _check_existing(run, trainer)
         except (ValueError, TypeError, FileNotFoundError, ImportError) as error:
             raise ValueError(f"grid point ({label}) would be refused by sb3-toc train: {error}") from error
@@ -262,7 +260,7 @@ def load_sweep(source: str | Path | Mapping[str, Any], validate: bool = True) ->
     names = [run.name for run in runs]
     if len(set(names)) != len(names):
         raise ValueError(f"grid points share a run folder name: {sorted({n for n in names if names.count(n) > 1})}")
-    return Sweep(name, folder, runs, float(cpus), float(gpus), max_retries, grid_file)
+    return Sweep(name, folder, runs, float(cpus), float(gpus), max_retries)
 
 
 def _check_existing(run: SweepRun, trainer: TwoPhaseRun) -> None:
@@ -331,10 +329,11 @@ def sweep(
     result = SweepResult(plan.folder)
     todo = []
     for run in plan.runs:
-        state = "finished" if run.finished() else f"resume at {run.steps_done():,}" if run.run_dir.exists() else "new"
+        finished = run.finished()
         if dry_run:
+            state = "finished" if finished else f"resume at {run.steps_done():,}" if run.run_dir.exists() else "new"
             print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({state})")
-        if run.finished():
+        if finished:
             result.skipped.append(run.name)
         else:
             todo.append(run)
