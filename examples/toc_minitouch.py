@@ -96,12 +96,11 @@ def summary_rows(trace: Trace, episodes: list[dict[str, float]], steps: int) -> 
             rows.append(
                 (f"curiosity {name.replace('_', ' ')}", *_quarter_means(pairs, (first + quarter, last - quarter)))
             )
-    step_index = np.arange(1, len(trace.contact) + 1)
     for label, flags in (
         ("share of steps touching the object", trace.contact),
         ("share of steps at a bound", trace.at_bound),
     ):
-        rows.append((label, *_quarter_means(list(zip(step_index.tolist(), np.asarray(flags, float).tolist())), edges)))
+        rows.append((label, *_quarter_means(list(enumerate(map(float, flags), start=1)), edges)))
     for label, column in (
         ("intrinsic return / episode (as stored)", "trained_return"),
         ("touch interaction / episode (N^2)", "touch_interaction"),
