@@ -1,4 +1,4 @@
-"""One row per run folder: the Playing metrics over all episodes and over the last quarter of the steps.
+"""One row per run folder: the Playing metrics over its exploration episodes and those of the last quarter of its steps.
 
     python results/pilot_table.py results/playing/Playing-v0__toc-pure__0 results/playing_pilot/*
 
@@ -9,11 +9,11 @@ For runs of one method and seed that differ in one setting (results/run_playing_
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 from pathlib import Path
 
 import numpy as np
+
+from sb3_toc.metrics.plotting import load_run
 
 METRICS = ("object_touch_interaction", "touch_contacts", "object_displacement_mm", "table_contacts")
 
@@ -25,17 +25,17 @@ def main() -> None:
     print("| run | what differs | episodes | " + " | ".join(f"{name} (all / last quarter)" for name in METRICS) + " |")
     print("| --- | --- | ---: |" + " ---: |" * len(METRICS))
     for run_dir in args.run_dirs:
-        config = json.loads((run_dir / "config.json").read_text())
-        with (run_dir / "metrics.csv").open(newline="") as file:
-            rows = list(csv.DictReader(file))
-        total = config["total_steps"]
-        late = [row for row in rows if int(row["timestep"]) > total - total // 4]
+        run = load_run(run_dir)
+        episodes = run.phases["explore"]
+        total = run.config["total_steps"]
+        late = episodes["timestep"] > total - total // 4
         cells = []
         for name in METRICS:
-            values = [np.mean([float(row[name]) for row in subset]) for subset in (rows, late)]
+            values = [np.mean(episodes[name]), np.mean(episodes[name][late])]
             cells.append(" / ".join(f"{value:.3g}" for value in values))
-        differs = ", ".join(f"{key}={value}" for key, value in config["overrides"].items() if key not in _COMMON)
-        print(f"| {run_dir.name} | {differs or config['env']} | {len(rows)} | " + " | ".join(cells) + " |")
+        overrides = run.config["overrides"].items()
+        differs = ", ".join(f"{key}={value}" for key, value in overrides if key not in _COMMON)
+        print(f"| {run_dir.name} | {differs or run.env} | {len(episodes['timestep'])} | " + " | ".join(cells) + " |")
 
 
 #: The overrides every run of the pilot shares.
