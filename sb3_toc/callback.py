@@ -44,6 +44,7 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.replay.ledger import NumpyObs, RewardLedger, read_transitions, stored_slots
 from sb3_toc.wrapper import (
     EXTRINSIC_COEF_KEY,
@@ -213,7 +214,7 @@ class CuriosityCallback(BaseCallback):
         self.curiosity.to(self.model.device)
         if self.optimizer is None:
             trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
-            self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate)
+            self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate, **fused_adam_kwargs(th.optim.Adam))
         if self._pending_optimizer_state is not None:
             self.optimizer.load_state_dict(self._pending_optimizer_state)
             self._pending_optimizer_state = None

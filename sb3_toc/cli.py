@@ -109,6 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--video", default=None, help="also record episodes to this .gif (or .mp4) file")
     evaluate.add_argument("--video-episodes", type=int, default=1, help="episodes in the video")
+    evaluate.add_argument("--out", default=None, help="also write the figures to this JSON file")
 
     plot = commands.add_parser("plot", help="mean and std across seeds per method over training steps")
     plot.add_argument("run_dirs", nargs="+")
@@ -172,6 +173,9 @@ def _evaluate(args: argparse.Namespace) -> None:
     )
     for key, value in result.items():
         print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
+    if args.out:
+        settings = {"run_dir": str(args.run_dir), "seed": args.seed, "deterministic": not args.stochastic}
+        Path(args.out).write_text(json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:
         from sb3_toc.training.video import record_video
 

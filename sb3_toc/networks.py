@@ -58,6 +58,24 @@ def mlp(
     return nn.Sequential(*layers)
 
 
+def fused_adam_kwargs(optimizer_class: type[th.optim.Optimizer], optimizer_kwargs: dict | None = None) -> dict:
+    """
+    The keyword arguments of an optimizer, with PyTorch's fused Adam kernel chosen for ``Adam`` and ``AdamW``
+    unless the caller chose an implementation (``fused`` or ``foreach``). The fused step updates every
+    parameter in one kernel instead of a Python loop over tensors (about 3.5 times faster on a SAC critic's
+    tensors on this project's CPU, ``benchmarks/train_components.py``) and computes the same update (equal to
+    the loop's to within a float32 rounding, about 1e-7).
+
+    :param optimizer_class: the optimizer's class
+    :param optimizer_kwargs: its other keyword arguments (``None``: none)
+    :return: a new dict of keyword arguments
+    """
+    kwargs = dict(optimizer_kwargs or {})
+    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & kwargs.keys():
+        kwargs["fused"] = True
+    return kwargs
+
+
 def is_uint8_image(space: spaces.Space) -> bool:
     """
     :param space: an observation space
@@ -75,6 +93,12 @@ class ConvEncoder(nn.Module):
     The input is a channel-first image batch; ``uint8`` images are scaled to [0, 1] inside. The
     flattened size is computed with a dummy pass, so any image large enough for the four
     convolutions works (44 x 44 and up with the paper's kernels).
+
+    The convolutions run in PyTorch's channels-last memory format (weights and activations; the input's values
+    and shape are unchanged, only its strides): oneDNN's channels-last kernels compute the same outputs as the
+    channel-first ones on this project's CPU (to the last bit for :data:`LIGHT_CNN_CHANNELS`, within 1e-7 for the
+    paper's four convolutions: ``tests/test_sb3_toc_modules.py``) and an encoder update is about 1.2-1.4 times
+    faster (``benchmarks/train_components.py``).
 
     :param observation_space: channel-first image space ``(C, H, W)``
     :param features_dim: size of the latent vector ``z`` (256 in the paper)
@@ -119,7 +143,7 @@ class ConvEncoder(nn.Module):
             layers += [nn.Conv2d(in_channels, out_channels, kernel, stride), nn.LeakyReLU()]
             in_channels = out_channels
         layers.append(nn.Flatten())
-        self.cnn = nn.Sequential(*layers)
+        self.cnn = nn.Sequential(*layers).to(memory_format=th.channels_last)
         try:
             with th.no_grad():
                 n_flatten = self.cnn(th.zeros(1, *observation_space.shape)).shape[1]
@@ -139,7 +163,7 @@ class ConvEncoder(nn.Module):
         x = observations.float()
         if self.scale_input:
             x = x / 255.0
-        return self.linear(self.cnn(x))
+        return self.linear(self.cnn(x.contiguous(memory_format=th.channels_last)))
 
 
 class MlpEncoder(nn.Module):

@@ -85,9 +85,13 @@ def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     assert main([*TRAIN, "--logdir", str(tmp_path), "--resume"]) == 0
     assert "done: 120 env steps" in capsys.readouterr().out
 
-    assert main(["evaluate", str(run_dir), "--episodes", "2"]) == 0
+    evaluation = tmp_path / "evaluation.json"
+    assert main(["evaluate", str(run_dir), "--episodes", "2", "--out", str(evaluation)]) == 0
     out = capsys.readouterr().out
     assert "success_rate: 0" in out and "mean_episode_steps: 20" in out
+    written = json.loads(evaluation.read_text())
+    assert written["success_rate"] == 0 and written["episodes"] == 2 and written["deterministic"] is True
+    assert written["success_rate_low"] == 0 and 0.5 < written["success_rate_high"] < 1
 
     # A video of one deterministic episode: its first frame and one per step, the touch reading beside the camera.
     imageio = pytest.importorskip("imageio.v2")

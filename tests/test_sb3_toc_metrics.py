@@ -27,6 +27,7 @@ from sb3_toc.metrics import (
     PositionHeatmap,
     heatmap_image,
 )
+from sb3_toc.metrics.report import wilson_interval
 
 EPISODE_LENGTHS = (4, 6)  # env 0 and env 1 of the VecEnv
 
@@ -370,3 +371,16 @@ def test_metrics_of_minitouch_infos(env_id: str) -> None:
         objects = np.array([info["object_position"] for info in infos])
         assert metrics["object_movement"] == pytest.approx(np.var(objects, axis=0).sum())
         assert metrics["object_displacement_mm"] == pytest.approx(1000 * np.linalg.norm(objects[-1] - objects[0]))
+
+
+def test_wilson_interval() -> None:
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    low, high = wilson_interval(0, 20)
+    assert low == 0.0 and high == pytest.approx(0.1611, abs=1e-4)
+    assert wilson_interval(20, 20)[1] == 1.0 and wilson_interval(20, 20)[0] == pytest.approx(1 - 0.1611, abs=1e-4)
+    assert wilson_interval(5, 10, confidence=0.5)[1] < 0.7634
+    for bad in ((1, 0), (3, 2), (-1, 5)):
+        with pytest.raises(ValueError, match="successes"):
+            wilson_interval(*bad)
+    with pytest.raises(ValueError, match="confidence"):
+        wilson_interval(1, 2, confidence=1.0)

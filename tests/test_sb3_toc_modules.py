@@ -5,6 +5,7 @@ normalisation, errors, state_dict restore.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ from sb3_toc.curiosity.features import LatentFeatures
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
-from sb3_toc.networks import ConvEncoder, MlpEncoder, make_encoder
+from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS, ConvEncoder, MlpEncoder, make_encoder
 
 VISION_ONLY_COMBOS = [combo for combo in COMBOS if not METHODS[combo[0]].requires_touch]
 
@@ -551,3 +552,22 @@ def test_constructor_parameters_after_the_spaces_are_keyword_only(method: str) -
     env = TouchImageEnv()
     with pytest.raises(TypeError, match="takes 3 positional arguments but 4 were given"):
         METHODS[method](env.observation_space, env.action_space, "random")
+
+
+@pytest.mark.parametrize(("channels", "atol"), [(LIGHT_CNN_CHANNELS, 0.0), (PAPER_CNN_CHANNELS, 1e-6)])
+def test_channels_last_encoder_computes_the_channel_first_encoder(channels, atol) -> None:
+    """The encoder's channels-last convolutions give the outputs and gradients of the same weights channel-first."""
+    th.manual_seed(0)
+    encoder = ConvEncoder(spaces.Box(0, 255, (1, 84, 84), np.uint8), 32, channels)
+    assert encoder.cnn[0].weight.is_contiguous(memory_format=th.channels_last)
+    reference = copy.deepcopy(encoder)
+    reference.cnn.to(memory_format=th.contiguous_format)
+    images = th.randint(0, 256, (8, 1, 84, 84), dtype=th.uint8)
+    ours = encoder(images)
+    theirs = reference.linear(reference.cnn(images.float() / 255.0))
+    assert ours.shape == (8, 32) and ours.is_contiguous()
+    assert th.allclose(ours, theirs, rtol=0, atol=atol)
+    ours.square().sum().backward()
+    theirs.square().sum().backward()
+    for mine, other in zip(encoder.parameters(), reference.parameters()):
+        assert mine.grad is not None and th.allclose(mine.grad, other.grad, rtol=1e-5, atol=atol)

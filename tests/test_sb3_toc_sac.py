@@ -7,10 +7,12 @@ import pytest
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import SACPolicy
 
 from sb3_toc import ImageTouchExtractor, SharedEncoderSAC, SharedEncoderSACPolicy
 from sb3_toc.envs import PointEnv, TouchImageEnv
+from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.sac.policies import symlog
 
 POLICY_KWARGS = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_output_dim": 8, "cnn_channels": (4, 8)}}
@@ -84,6 +86,67 @@ def test_losses_equal_sb3_sac_on_the_same_batch() -> None:
         values[name] = {key: model.logger.name_to_value[key] for key in ("train/critic_loss", "train/ent_coef_loss")}
     for key, value in values["ours"].items():
         assert value == pytest.approx(values["sb3"][key], rel=1e-5), key
+
+
+def test_optimizers_use_the_fused_adam_kernel_unless_told_otherwise() -> None:
+    policy = make_model().policy
+    for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
+        assert optimizer.param_groups[0]["fused"] is True
+    chosen = make_model(policy_kwargs={**POLICY_KWARGS, "optimizer_kwargs": {"foreach": True}}).policy
+    assert chosen.critic.optimizer.param_groups[0]["foreach"] is True
+    assert not chosen.critic.optimizer.param_groups[0]["fused"]
+    sgd = make_model(policy_kwargs={**POLICY_KWARGS, "optimizer_class": th.optim.SGD}).policy
+    assert isinstance(sgd.critic.optimizer, th.optim.SGD) and not sgd.critic.optimizer.param_groups[0]["fused"]
+
+
+def test_fused_adam_kwargs() -> None:
+    assert fused_adam_kwargs(th.optim.Adam) == {"fused": True}
+    assert fused_adam_kwargs(th.optim.AdamW, {"eps": 1e-5}) == {"eps": 1e-5, "fused": True}
+    assert fused_adam_kwargs(th.optim.Adam, {"fused": False}) == {"fused": False}
+    assert fused_adam_kwargs(th.optim.Adam, {"foreach": True}) == {"foreach": True}
+    assert fused_adam_kwargs(th.optim.SGD, {"momentum": 0.9}) == {"momentum": 0.9}
+
+
+def test_fused_adam_step_matches_the_loop_to_float_rounding() -> None:
+    steps = {}
+    for name, kwargs in (("loop", {"foreach": False}), ("fused", {"fused": True})):
+        th.manual_seed(0)
+        parameters = [th.randn(16, 8, requires_grad=True), th.randn(8, requires_grad=True)]
+        optimizer = th.optim.Adam(parameters, lr=1e-3, **kwargs)
+        generator = th.Generator().manual_seed(1)
+        for _ in range(20):
+            for parameter in parameters:
+                parameter.grad = th.randn(parameter.shape, generator=generator)
+            optimizer.step()
+        steps[name] = parameters
+    for loop, fused in zip(steps["loop"], steps["fused"]):
+        assert th.allclose(loop, fused, rtol=0, atol=1e-6)
+        assert not th.equal(loop, th.zeros_like(loop))
+
+
+def test_polyak_update_equals_sb3s() -> None:
+    model = make_model(tau=0.05)
+    online = [p.detach() for p in model.critic.parameters()]
+    with th.no_grad():
+        for parameter in model.critic.parameters():
+            parameter.add_(th.randn_like(parameter))
+    expected = [p.detach().clone() for p in model.critic_target.parameters()]
+    polyak_update(online, expected, 0.05)
+    model._polyak_update()
+    for value, wanted in zip(model.critic_target.parameters(), expected):
+        assert th.equal(value, wanted)
+    assert not th.equal(expected[0], online[0])
+
+
+def test_set_training_mode_switches_every_network() -> None:
+    policy = make_model().policy
+    policy.set_training_mode(True)
+    assert all(module.training for module in policy.actor.modules())
+    assert all(module.training for module in policy.critic.modules())
+    policy.set_training_mode(False)
+    assert not any(module.training for module in policy.actor.modules())
+    assert not any(module.training for module in policy.critic.modules())
+    assert not policy.critic_target.training
 
 
 def test_reward_scale_multiplies_the_rewards_in_the_target() -> None:

@@ -164,7 +164,8 @@ def test_evaluate_run(tmp_path) -> None:
     TwoPhaseRun(tiny_spec("sac", explore=20, total=40), tmp_path / "run").train()
     result = evaluate_run(tmp_path / "run", episodes=2)
     assert result["episodes"] == 2
-    assert 0.0 <= result["success_rate"] <= 1.0
+    assert 0.0 <= result["success_rate_low"] <= result["success_rate"] <= result["success_rate_high"] <= 1.0
+    assert result["success_rate_high"] - result["success_rate_low"] > 0.3  # two episodes say little
     assert result["mean_episode_steps"] <= 30
     with pytest.raises(ValueError, match="episodes"):
         evaluate_run(tmp_path / "run", episodes=0)

@@ -21,6 +21,7 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -146,6 +147,28 @@ def estimates(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, 
             low, high = float(interval.low), float(interval.high)
         result[name] = (float(function(scores, axis=-1)), low, high)
     return result
+
+
+def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
+    """
+    :param successes: successful trials (e.g. episodes that reached the goal)
+    :param trials: all trials
+    :param confidence: coverage of the interval, in (0, 1)
+    :return: the Wilson score interval of the success probability: unlike the normal approximation it stays in
+        [0, 1] and is not empty at 0 or ``trials`` successes (0 of 20 gives [0, 0.161] at 95%)
+    :raises ValueError: for no trials, successes outside [0, trials] or a confidence outside (0, 1)
+    """
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"need trials >= 1 and 0 <= successes <= trials, got {successes} of {trials}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    z = NormalDist().inv_cdf(0.5 + confidence / 2)
+    rate = successes / trials
+    centre = (rate + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    # At 0 (or ``trials``) successes the bound is 0 (or 1) exactly; computed, it is off by a rounding error.
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    return low, 1.0 if successes == trials else min(1.0, centre + half)
 
 
 def probability_of_improvement(scores: np.ndarray, baseline: np.ndarray) -> float:

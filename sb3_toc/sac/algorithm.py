@@ -78,7 +78,9 @@ class SharedEncoderSAC(SAC):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
 
-            features = policy.extract_features(replay_data.observations, policy.encoder)
+            # Each sampled batch is preprocessed (uint8 images to [0, 1]) once, the next observations for both encoders.
+            next_observations = policy.preprocess(replay_data.next_observations)
+            features = policy.encoder(policy.preprocess(replay_data.observations))
             actions_pi, log_prob = policy.actor_from_features(features.detach())
             log_prob = log_prob.reshape(-1, 1)
 
@@ -96,11 +98,9 @@ class SharedEncoderSAC(SAC):
             ent_coefs.append(ent_coef.item())
 
             with th.no_grad():
-                next_features = policy.extract_features(replay_data.next_observations, policy.encoder)
+                next_features = policy.encoder(next_observations)
                 next_actions, next_log_prob = policy.actor_from_features(next_features)
-                target_features = policy.extract_features(
-                    replay_data.next_observations, self.critic_target.features_extractor
-                )
+                target_features = self.critic_target.features_extractor(next_observations)
                 next_q_values = policy.q_from_features(self.critic_target, target_features, next_actions)
                 next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
                 next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
@@ -130,8 +130,7 @@ class SharedEncoderSAC(SAC):
             self.actor.optimizer.step()
 
             if gradient_step % self.target_update_interval == 0:
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+                self._polyak_update()
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -140,6 +139,18 @@ class SharedEncoderSAC(SAC):
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         if ent_coef_losses:
             self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
+
+    def _polyak_update(self) -> None:
+        """
+        The target critics' soft update, ``target = (1 - tau) * target + tau * online`` over every parameter, as
+        SB3's ``polyak_update`` computes it (the same two operations, so the same values) in two multi-tensor
+        calls instead of a Python loop over the tensors; batch-norm statistics, if any, are copied.
+        """
+        with th.no_grad():
+            online, target = list(self.critic.parameters()), list(self.critic_target.parameters())
+            th._foreach_mul_(target, 1 - self.tau)
+            th._foreach_add_(target, online, alpha=self.tau)
+        polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
 
     @staticmethod
     def _check_finite(name: str, loss: th.Tensor) -> None:

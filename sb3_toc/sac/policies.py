@@ -20,13 +20,13 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, SACPolicy
 from torch import nn
 
-from sb3_toc.networks import LIGHT_CNN_CHANNELS, ConvEncoder
+from sb3_toc.networks import LIGHT_CNN_CHANNELS, ConvEncoder, fused_adam_kwargs
 
 
 def symlog(x: th.Tensor) -> th.Tensor:
@@ -128,6 +128,9 @@ class SharedEncoderSACPolicy(SACPolicy):
             )
         if kwargs.get("use_sde", False):
             raise ValueError("SharedEncoderSACPolicy does not support gSDE (use_sde=True): use SB3's SACPolicy")
+        kwargs["optimizer_kwargs"] = fused_adam_kwargs(
+            kwargs.get("optimizer_class", th.optim.Adam), kwargs.get("optimizer_kwargs")
+        )
         super().__init__(
             observation_space,
             action_space,
@@ -154,6 +157,25 @@ class SharedEncoderSACPolicy(SACPolicy):
         self.critic_target = self.make_critic(features_extractor=None)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.set_training_mode(False)
+
+    def set_training_mode(self, mode: bool) -> None:
+        """
+        Put the actor and the critics in training (``True``) or evaluation mode, as SB3's ``SACPolicy`` does;
+        a no-op when they already are (SB3 calls this before every action and every update, and walking the
+        module tree costs more than the action's arithmetic).
+
+        :param mode: training mode
+        """
+        if self.training is mode and self.actor.training is mode and self.critic.training is mode:
+            return
+        super().set_training_mode(mode)
+
+    def preprocess(self, observations: PyTorchObs) -> PyTorchObs:
+        """
+        :param observations: a batch of observations as the replay buffer gives them
+        :return: the batch as the features extractors read it (SB3's ``preprocess_obs``: images scaled to [0, 1])
+        """
+        return preprocess_obs(observations, self.observation_space, normalize_images=self.normalize_images)
 
     @property
     def encoder(self) -> BaseFeaturesExtractor:

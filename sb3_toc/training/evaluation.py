@@ -8,6 +8,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from sb3_toc.metrics.report import wilson_interval
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.training.run_folder import (
     CONFIG_FILE,
@@ -60,7 +61,8 @@ def evaluate_run(
     :param deterministic: use the policy's mean action
     :param device: where the policy runs
     :param env_fn: builds the env (``None``: from ``config.json``; needed for runs on a user's env function)
-    :return: ``success_rate``, ``mean_episode_steps`` (all episodes), ``mean_steps_to_success`` (the step of the
+    :return: ``success_rate`` with its 95% Wilson interval (``success_rate_low``, ``success_rate_high``),
+        ``mean_episode_steps`` (all episodes), ``mean_steps_to_success`` (the step of the
         first success, over successful episodes; NaN if none), ``mean_return`` (task reward) and ``episodes``
     """
     if episodes < 1:
@@ -91,9 +93,12 @@ def evaluate_run(
                 success_lengths.append(first_success)
     finally:
         env.close()
+    low, high = wilson_interval(int(np.sum(successes)), episodes)
     return {
         "episodes": float(episodes),
         "success_rate": float(np.mean(successes)),
+        "success_rate_low": low,
+        "success_rate_high": high,
         "mean_episode_steps": float(np.mean(lengths)),
         "mean_steps_to_success": float(np.mean(success_lengths)) if success_lengths else float("nan"),
         "mean_return": float(np.mean(returns)),
