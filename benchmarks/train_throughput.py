@@ -1,7 +1,7 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
     python benchmarks/train_throughput.py [--env MiniTouch/Playing-v0] [--presets cpu paper]
-        [--steps 2000] [--paper-steps 200] [--baseline] [--threads N] [--repeats N]
+        [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--threads N] [--repeats N]
 
 For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
@@ -14,6 +14,8 @@ window, so it is timed apart: one refresh at the end, scaled linearly to a full 
 ``--repeats N`` measures every variant N times, interleaved, and prints the median [min-max] of the rates and
 of the time ratios to plain SAC (a shared 2-core machine varies by tens of percent between runs).
 
+``--overlap`` also times both with ``SharedEncoderSAC(overlap_env_steps=True)`` on a ``SubprocVecEnv``: the
+env steps in a worker process while the updates run (a one-round policy lag, see :mod:`sb3_toc.sac.algorithm`).
 ``--baseline`` also times SB3's own ``SAC("MultiInputPolicy")`` with the preset's values: once with this
 project's extractor (the preset's encoder, unshared between actor and critics) and frame-once buffer, which
 isolates the effect of ``SharedEncoderSAC``'s update, and once as SB3 ships it (NatureCNN, ``DictReplayBuffer``).
@@ -33,6 +35,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import minitouch_envs  # noqa: F401  (registers the envs)
 from sb3_toc import CuriosityWrapper, FrameOnceDictReplayBuffer, ImageTouchExtractor, make_curiosity
@@ -61,14 +64,19 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
     th.manual_seed(seed)
     warmup = config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS
     callback = None
-    if variant == "toc":
+    overlap = variant.endswith("-overlap")
+    vec_env_cls = SubprocVecEnv if overlap else None
+    if variant.startswith("toc"):
         probe = gym.make(env_id)
         curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
         probe.close()
-        env = make_vec_env(env_id, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs={"curiosity": curiosity})
+        wrapper_kwargs = {"curiosity": curiosity}
+        env = make_vec_env(
+            env_id, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs=wrapper_kwargs, vec_env_cls=vec_env_cls
+        )
         callback = make_curiosity_callback(curiosity, config)
     else:
-        env = make_vec_env(env_id, seed=seed)
+        env = make_vec_env(env_id, seed=seed, vec_env_cls=vec_env_cls)
     if variant.startswith("sb3-sac"):
         sac = {key: value for key, value in config["sac"].items() if key != "reward_scale"}
         kwargs: dict[str, Any] = {}
@@ -88,6 +96,7 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
         model = SAC("MultiInputPolicy", env, seed=seed, device="auto", **sac, **kwargs)
     else:
         model = make_sac(env, config, seed=seed)
+        model.overlap_env_steps = overlap
     model.learn(warmup, callback=callback)
     elapsed = timed_learn(model, steps, callback)
     result = {"steps_per_s": steps / elapsed, "seconds": elapsed}
@@ -112,6 +121,7 @@ def main() -> None:
     parser.add_argument("--baseline", action="store_true", help="also time SB3's SAC('MultiInputPolicy')")
     parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")
     parser.add_argument("--repeats", type=int, default=1, help="measure every variant this many times")
+    parser.add_argument("--overlap", action="store_true", help="also time overlapped env steps (SubprocVecEnv)")
     args = parser.parse_args()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
@@ -121,16 +131,21 @@ def main() -> None:
     print("| --- | --- | --- | --- | --- |")
     for preset in args.presets:
         steps = args.steps if preset == "cpu" else args.paper_steps
-        variants = ["sac", "toc"] + (["sb3-sac-light", "sb3-sac"] if args.baseline else [])
+        variants = ["sac", "toc"] + (["sac-overlap", "toc-overlap"] if args.overlap else [])
+        variants += ["sb3-sac-light", "sb3-sac"] if args.baseline else []
         # Repeats interleave the variants, so that a slow phase of a shared machine hits them alike.
         repeats = [{v: run(args.env, preset, v, steps, args.threads) for v in variants} for _ in range(args.repeats)]
         rates = {v: [r[v]["steps_per_s"] for r in repeats] for v in variants}
-        rates["toc+refresh"] = [r["toc"]["with_refresh"] for r in repeats]
+        for variant in [v for v in variants if v.startswith("toc")]:
+            rates[variant.replace("toc", "toc+refresh", 1)] = [r[variant]["with_refresh"] for r in repeats]
         ratios = {v: [r["sac"]["steps_per_s"] / rate for r, rate in zip(repeats, rates[v])] for v in rates}
         names = {
             "sac": "SAC (SharedEncoderSAC)",
             "toc": "SAC + ToC",
             "toc+refresh": "SAC + ToC, refresh at full buffer",
+            "sac-overlap": "SAC, env steps overlapped (SubprocVecEnv)",
+            "toc-overlap": "SAC + ToC, env steps overlapped (SubprocVecEnv)",
+            "toc+refresh-overlap": "SAC + ToC, overlapped, refresh at full buffer",
             "sb3-sac-light": "SB3 SAC, same extractor and buffer",
             "sb3-sac": "SB3 SAC MultiInputPolicy (NatureCNN)",
         }

@@ -13,6 +13,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from sb3_toc import ImageTouchExtractor, SharedEncoderSAC, SharedEncoderSACPolicy
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.networks import fused_adam_kwargs
+from sb3_toc.sac.algorithm import _OverlappedVecEnv
 from sb3_toc.sac.policies import symlog
 
 POLICY_KWARGS = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_output_dim": 8, "cnn_channels": (4, 8)}}
@@ -136,6 +137,80 @@ def test_polyak_update_equals_sb3s() -> None:
     for value, wanted in zip(model.critic_target.parameters(), expected):
         assert th.equal(value, wanted)
     assert not th.equal(expected[0], online[0])
+
+
+class CountingEnv(PointEnv):
+    """PointEnv counting its steps, to see that overlapped collection steps each action exactly once."""
+
+    def __init__(self) -> None:
+        super().__init__(max_steps=7)
+        self.n_steps = 0
+
+    def step(self, action: np.ndarray) -> tuple:
+        self.n_steps += 1
+        return super().step(action)
+
+
+def overlap_model(vec_env_cls=None, **kwargs) -> SharedEncoderSAC:
+    env = make_vec_env(CountingEnv, n_envs=1, seed=0, vec_env_cls=vec_env_cls)
+    defaults = {"buffer_size": 500, "batch_size": 8, "learning_starts": 10, "train_freq": 2, "seed": 0}
+    policy_kwargs = {"net_arch": [8, 8], "features_extractor_kwargs": {"cnn_output_dim": 4}}
+    return SharedEncoderSAC("SharedEncoderPolicy", env, policy_kwargs=policy_kwargs, **{**defaults, **kwargs})
+
+
+@pytest.mark.parametrize("vec_env", ["dummy", "subproc"])
+def test_overlapped_env_steps_store_every_step_once_and_leave_none_in_flight(vec_env) -> None:
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    model = overlap_model(SubprocVecEnv if vec_env == "subproc" else None, overlap_env_steps=True)
+    model.learn(40)
+    env = model.get_env()
+    assert model.num_timesteps == 40 and env.get_attr("n_steps") == [40]
+    assert model.replay_buffer.size() == 40 and model._n_updates == 15
+    # Consecutive stored transitions chain: each observation is the previous next observation, unless an episode
+    # ended between them; so no step was lost, repeated or stored out of order.
+    buffer = model.replay_buffer
+    for index in range(39):
+        if not buffer.dones[index, 0]:
+            np.testing.assert_array_equal(buffer.observations[index + 1], buffer.next_observations[index])
+    model.learn(20, reset_num_timesteps=False)
+    assert model.num_timesteps == 60 and env.get_attr("n_steps") == [60]
+    model.learn(10)  # starts afresh: resets the env
+    assert model.num_timesteps == 10 and env.get_attr("n_steps") == [70]
+    env.close()
+
+
+def test_overlap_sends_the_next_step_before_the_updates() -> None:
+    model = overlap_model(overlap_env_steps=True)
+    order = []
+    original_train, original_send = model.train, _OverlappedVecEnv.send_ahead
+    model.train = lambda *args, **kwargs: (order.append("train"), original_train(*args, **kwargs))[1]
+
+    def send_ahead(self, actions) -> None:
+        order.append("send")
+        original_send(self, actions)
+
+    _OverlappedVecEnv.send_ahead = send_ahead
+    try:
+        model.learn(16)
+    finally:
+        _OverlappedVecEnv.send_ahead = original_send
+    # After learning starts (step 10), each of the 3 rounds of updates follows a step sent ahead, but the last
+    # round (step 16): learn() ends after it, so nothing is sent.
+    assert order == ["send", "train", "send", "train", "train"]
+    assert model._prefetched is None and model._overlapped._in_flight is None
+
+
+def test_overlap_setting_survives_save_and_load(tmp_path) -> None:
+    model = overlap_model(overlap_env_steps=True)
+    model.learn(20)
+    model.save(tmp_path / "model")
+    loaded = SharedEncoderSAC.load(tmp_path / "model", env=model.get_env())
+    assert loaded.overlap_env_steps is True and loaded._overlapped is None and loaded._prefetched is None
+    loaded.learn(6, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 26
+    with pytest.raises(ValueError, match="overlap_env_steps"):
+        overlap_model(overlap_env_steps="yes")
 
 
 def test_set_training_mode_switches_every_network() -> None:

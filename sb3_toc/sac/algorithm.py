@@ -16,6 +16,15 @@ the same soft actor-critic update except that the actor's gradient does not reac
 as in SAC-AE and DrQ (Yarats et al.), where this is what made image SAC stable.
 
 ``reward_scale`` multiplies the rewards in the critic target (the paper's SAC table uses 100).
+
+``overlap_env_steps=True`` runs the env step of the next action while the gradient steps run: at the end of each
+collection (every ``train_freq`` env steps), the next action is sampled from the policy as it is *before* the
+updates and sent with ``VecEnv.step_async``; the updates run while the env steps, and the next collection starts
+with ``step_wait``. It pays with envs that step in other processes (``SubprocVecEnv``; with ``DummyVecEnv`` the
+step runs in ``step_wait``, after the updates, as without overlap). The cost is a policy lag: the first action of
+each collection comes from the policy one round of updates older (with ``train_freq=2``, every other action).
+Nothing else changes: the same transitions are stored, labelled and trained on in the same order, and no step
+is in flight when ``learn()`` returns, a checkpoint is written or the env is reset.
 """
 
 from __future__ import annotations
@@ -25,8 +34,14 @@ from typing import Any, ClassVar
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import MaybeCallback, RolloutReturn, TrainFreq
 from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 from torch.nn import functional as F
 
 from sb3_toc.sac.policies import SharedEncoderSACPolicy
@@ -45,15 +60,29 @@ class SharedEncoderSAC(SAC):
         refused rather than silently meaning this one policy
     :param env: the environment
     :param reward_scale: factor applied to the rewards in the critic's target (must be positive)
+    :param overlap_env_steps: step the env during the gradient steps (see the module docstring; pays with a
+        ``SubprocVecEnv``)
     :param kwargs: SB3 ``SAC``'s other parameters (``use_sde`` is not supported)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"SharedEncoderPolicy": SharedEncoderSACPolicy}
     policy: SharedEncoderSACPolicy
 
-    def __init__(self, policy: str | type[SharedEncoderSACPolicy], env: Any, reward_scale: float = 1.0, **kwargs: Any):
+    def __init__(
+        self,
+        policy: str | type[SharedEncoderSACPolicy],
+        env: Any,
+        reward_scale: float = 1.0,
+        overlap_env_steps: bool = False,
+        **kwargs: Any,
+    ):
         if not (np.isfinite(reward_scale) and reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive number, got {reward_scale}")
+        if not isinstance(overlap_env_steps, bool):
+            raise ValueError(f"overlap_env_steps must be True or False, got {overlap_env_steps!r}")
+        self.overlap_env_steps = overlap_env_steps
+        self._overlapped: _OverlappedVecEnv | None = None
+        self._prefetched: tuple[np.ndarray, np.ndarray] | None = None
         if isinstance(policy, str) and policy not in self.policy_aliases:
             raise ValueError(
                 f"SharedEncoderSAC has one policy, 'SharedEncoderPolicy' (vector, image and Dict observations "
@@ -63,6 +92,65 @@ class SharedEncoderSAC(SAC):
             raise ValueError(f"SharedEncoderSAC needs a SharedEncoderSACPolicy, got {policy.__name__}")
         self.reward_scale = float(reward_scale)
         super().__init__(policy, env, **kwargs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_overlapped", "_prefetched"]
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        # A step sent ahead belongs to the observation it was sampled on: drop it if learn() starts afresh.
+        if reset_num_timesteps or self._last_obs is None:
+            self._drain_env_step()
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    def _drain_env_step(self) -> None:
+        """Receive and drop the results of a step sent ahead, if one is in flight."""
+        if self._overlapped is not None:
+            self._overlapped.drain()
+        self._prefetched = None
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """
+        SB3's collection; with ``overlap_env_steps``, through a VecEnv wrapper that knows of the step sent ahead,
+        which is sent at the end when gradient steps and another collection follow in this ``learn()``.
+        """
+        collect = super().collect_rollouts
+        if not self.overlap_env_steps:
+            return collect(env, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval)
+        if self._overlapped is None or self._overlapped.venv is not env:
+            self._drain_env_step()
+            self._overlapped = _OverlappedVecEnv(env)
+        rollout = collect(
+            self._overlapped, callback, train_freq, replay_buffer, action_noise, learning_starts, log_interval
+        )
+        updates_follow = self.num_timesteps > 0 and self.num_timesteps > self.learning_starts
+        if rollout.continue_training and self.num_timesteps < self._total_timesteps and updates_follow:
+            self._prefetched = self._sample_action(learning_starts, action_noise, env.num_envs)
+            self._overlapped.send_ahead(self._prefetched[0])
+        return rollout
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self._prefetched is not None:
+            prefetched, self._prefetched = self._prefetched, None
+            return prefetched
+        return super()._sample_action(learning_starts, action_noise, n_envs)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SAC updates with one encoder pass per network that reads a frame (see the module docstring)."""
@@ -159,3 +247,42 @@ class SharedEncoderSAC(SAC):
                 f"SharedEncoderSAC: the {name} is {loss.item()}; check the observations and rewards for NaN / inf "
                 f"or lower the learning rate"
             )
+
+
+class _OverlappedVecEnv(VecEnvWrapper):
+    """
+    The training VecEnv as :meth:`SharedEncoderSAC.collect_rollouts` sees it with ``overlap_env_steps``: a step
+    sent ahead (:meth:`send_ahead`) is not sent again when the collection steps with the same actions; a reset
+    first receives it.
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self._in_flight: np.ndarray | None = None
+
+    def send_ahead(self, actions: np.ndarray) -> None:
+        """Send the step of ``actions`` now (its results come with the next ``step``)."""
+        if self._in_flight is not None:
+            raise RuntimeError("a step is already in flight: the previous one was sent ahead and never received")
+        self.venv.step_async(actions)
+        self._in_flight = actions
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._in_flight is None:
+            self.venv.step_async(actions)
+        elif actions is not self._in_flight:
+            raise RuntimeError("the collection stepped with other actions than those sent ahead")
+        self._in_flight = None
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+    def drain(self) -> None:
+        """Receive and drop the results of the step in flight, if any."""
+        if self._in_flight is not None:
+            self._in_flight = None
+            self.venv.step_wait()
+
+    def reset(self) -> VecEnvObs:
+        self.drain()
+        return self.venv.reset()

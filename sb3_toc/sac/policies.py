@@ -168,7 +168,16 @@ class SharedEncoderSACPolicy(SACPolicy):
         """
         if self.training is mode and self.actor.training is mode and self.critic.training is mode:
             return
-        super().set_training_mode(mode)
+        # What SB3's SACPolicy.set_training_mode does (nn.Module.train on the actor, the critics and the policy),
+        # over a list of the modules made once: nn.Module.train walks the tree and goes through nn.Module's
+        # __setattr__ for each module, about 0.6 ms per call here, and collection and updates alternate the mode
+        # twice every train_freq env steps. The target critics stay in evaluation mode, as in SB3.
+        modules = self.__dict__.get("_mode_modules")
+        if modules is None:
+            modules = [*self.actor.modules(), *self.critic.modules(), self]
+            self.__dict__["_mode_modules"] = modules
+        for module in modules:
+            object.__setattr__(module, "training", mode)
 
     def preprocess(self, observations: PyTorchObs) -> PyTorchObs:
         """

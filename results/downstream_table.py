@@ -1,0 +1,165 @@
+"""The downstream comparison's tables, recomputed from committed run folders (issue 15; results/downstream/README.md).
+
+    python results/downstream_table.py results/downstream/opening --random results/downstream/random_reference.csv
+        [--out results/downstream/opening]
+
+Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``evaluation.json`` written by
+``sb3-toc evaluate RUN --out RUN/evaluation.json``) under the given folders. Per run it computes:
+
+* ``exploration_success``: share of the exploration phase's episodes that reached the goal (the paper's
+  "exploration success": no task reward is used in that phase, except by SAC, which trains on it throughout);
+* ``success``: share of the downstream phase's episodes that reached the goal (the paper's "success");
+* ``late_success``: the same over the downstream phase's last quarter of env steps;
+* ``first_success_step``: the env step at the end of the first successful episode (either phase; NaN if none);
+* ``episode_steps``: mean episode length in the downstream phase (200 for an episode that never succeeds);
+* ``touch_interaction``, ``object_touch_interaction``: means over the exploration phase's episodes;
+* ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists.
+
+and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
+(:func:`sb3_toc.metrics.report.estimates`), beside the random policy's success rate with its Wilson interval.
+Writes ``runs.csv`` (one row per run) and ``summary.md`` to ``--out`` and prints the Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from sb3_toc.metrics.plotting import Run, load_run
+from sb3_toc.metrics.report import estimates, find_runs, wilson_interval
+
+#: Per-run figures, in column order.
+FIGURES = (
+    "exploration_success",
+    "success",
+    "late_success",
+    "first_success_step",
+    "episode_steps",
+    "touch_interaction",
+    "object_touch_interaction",
+    "eval_success",
+)
+
+
+def _mean(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.mean(finite)) if len(finite) else math.nan
+
+
+def run_figures(run: Run) -> dict[str, float]:
+    """:return: the per-run figures of :data:`FIGURES` (NaN where a phase or file is missing)"""
+    explore = run.phases.get("explore", {})
+    adapt = run.phases.get("adapt", {})
+    empty = np.array([])
+    figures = {
+        "exploration_success": _mean(explore.get("success", empty)),
+        "success": _mean(adapt.get("success", empty)),
+        "episode_steps": _mean(adapt.get("episode_steps", empty)),
+        "touch_interaction": _mean(explore.get("touch_interaction", empty)),
+        "object_touch_interaction": _mean(explore.get("object_touch_interaction", empty)),
+    }
+    total = run.config["total_steps"]
+    late = adapt.get("timestep", empty) > total - (total - run.config["explore_steps"]) // 4
+    figures["late_success"] = _mean(adapt["success"][late]) if late.any() else math.nan
+    steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
+    figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
+    evaluation = run.path / "evaluation.json"
+    figures["eval_success"] = json.loads(evaluation.read_text())["success_rate"] if evaluation.exists() else math.nan
+    return {name: figures[name] for name in FIGURES}
+
+
+def random_rates(path: Path) -> dict[str, tuple[float, float, float, int]]:
+    """:return: per task id, the random policy's success rate, its 95% Wilson interval and the episode count"""
+    by_task: dict[str, list[int]] = {}
+    with path.open(newline="") as file:
+        for row in csv.DictReader(file):
+            by_task.setdefault(row["task"], []).append(int(row["success"]))
+    rates = {}
+    for task, successes in by_task.items():
+        low, high = wilson_interval(sum(successes), len(successes))
+        rates[task] = (sum(successes) / len(successes), low, high, len(successes))
+    return rates
+
+
+def _cell(point: float, low: float, high: float, digits: int) -> str:
+    if math.isnan(point):
+        return "-"
+    if math.isnan(low):
+        return f"{point:.{digits}f}"
+    return f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folders", nargs="+", type=Path, help="run folders or folders holding them")
+    parser.add_argument("--random", type=Path, default=None, help="results/random_reference.py's CSV")
+    parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.md")
+    args = parser.parse_args()
+    runs = [load_run(path) for path in find_runs(args.folders)]
+    rows = []
+    for run in runs:
+        scale = f"{run.config['explore_steps']} + {run.config['total_steps'] - run.config['explore_steps']}"
+        rows.append(
+            {
+                "run": run.path.name,
+                "env": run.env,
+                "method": run.method,
+                "seed": run.seed,
+                "steps": scale,
+                **run_figures(run),
+            }
+        )
+    lines = [
+        "| run | steps (explore + adapt) | " + " | ".join(FIGURES) + " |",
+        "| --- | --- |" + " ---: |" * len(FIGURES),
+    ]
+    for row in rows:
+        cells = " | ".join("-" if math.isnan(row[name]) else f"{row[name]:.3g}" for name in FIGURES)
+        lines.append(f"| {row['run']} | {row['steps']} | {cells} |")
+    lines += ["", "Mean [95% bootstrap interval] over seeds; median; IQM (for 3 seeds the IQM is the mean):", ""]
+    lines += [
+        "| env | method | seeds | figure | mean | median | IQM |",
+        "| --- | --- | ---: | --- | ---: | ---: | ---: |",
+    ]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["env"], row["method"]), []).append(row)
+    for (env, method), members in sorted(
+        groups.items(), key=lambda item: (item[0][0], item[0][1] != "sac", item[0][1])
+    ):
+        for name in FIGURES:
+            scores = np.array([row[name] for row in members], dtype=np.float64)
+            scores = scores[np.isfinite(scores)]
+            if not len(scores):
+                continue
+            found = estimates(scores)
+            digits = (
+                0
+                if name in ("first_success_step", "episode_steps", "touch_interaction", "object_touch_interaction")
+                else 3
+            )
+            cells = [_cell(*found[statistic], digits) for statistic in ("mean", "median", "iqm")]
+            lines.append(f"| {env} | {method} | {len(scores)} | {name} | " + " | ".join(cells) + " |")
+    if args.random is not None:
+        lines += ["", "Random policy (uniform actions; results/random_reference.py):", ""]
+        lines += ["| task | episodes | success rate [95% Wilson] |", "| --- | ---: | ---: |"]
+        for task, (rate, low, high, n) in random_rates(args.random).items():
+            lines.append(f"| {task} | {n} | {_cell(rate, low, high, 3)} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        with (args.out / "runs.csv").open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        (args.out / "summary.md").write_text(text)
+
+
+if __name__ == "__main__":
+    main()
