@@ -17,7 +17,8 @@ Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``ev
 
 and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
 (:func:`sb3_toc.metrics.report.estimates`), beside the random policy's success rate with its Wilson interval.
-Writes ``runs.csv`` (one row per run) and ``summary.md`` to ``--out`` and prints the Markdown.
+Writes ``runs.csv`` (one row per run), ``summary.md`` and ``success.png`` (the success rate over env steps of both
+phases, the switch marked) to ``--out`` and prints the Markdown.
 """
 
 from __future__ import annotations
@@ -86,6 +87,60 @@ def random_rates(path: Path) -> dict[str, tuple[float, float, float, int]]:
     return rates
 
 
+def plot_success(
+    runs: list[Run], out: Path, random: dict[str, tuple[float, float, float, int]], bins: int = 12
+) -> None:
+    """
+    Success rate over env steps across both phases, per env and method (mean over seeds of each run's binned
+    success rate; a band from the lowest to the highest seed), the switch to the task reward marked, beside the
+    random policy's rate. Needs matplotlib.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    envs = sorted({run.env for run in runs})
+    figure = Figure(figsize=(5.5 * len(envs), 3.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(1, len(envs), squeeze=False)[0]
+    for ax, env in zip(axes, envs):
+        members = [run for run in runs if run.env == env]
+        total = max(run.config["total_steps"] for run in members)
+        edges = np.linspace(0, total, bins + 1)
+        for method in sorted({run.method for run in members}, key=lambda name: (name != "sac", name)):
+            curves = []
+            for run in (run for run in members if run.method == method):
+                steps = np.concatenate([phase["timestep"] for phase in run.phases.values()])
+                success = np.concatenate([phase["success"] for phase in run.phases.values()])
+                which = np.clip(np.digitize(steps, edges) - 1, 0, bins - 1)
+                curves.append(
+                    [success[which == index].mean() if (which == index).any() else np.nan for index in range(bins)]
+                )
+            curves = np.array(curves)
+            centres = (edges[:-1] + edges[1:]) / 2
+            (line,) = ax.plot(
+                centres, np.nanmean(curves, axis=0), marker="o", markersize=3, label=f"{method} ({len(curves)} seeds)"
+            )
+            ax.fill_between(
+                centres,
+                np.nanmin(curves, axis=0),
+                np.nanmax(curves, axis=0),
+                color=line.get_color(),
+                alpha=0.2,
+                linewidth=0,
+            )
+        switch = members[0].config["explore_steps"]
+        ax.axvline(switch, color="black", linestyle="--", linewidth=1)
+        ax.text(switch, ax.get_ylim()[1], " switch to the task reward", va="top", fontsize="small")
+        if env in random:
+            ax.axhline(random[env][0], color="grey", linestyle=":", label="random policy")
+        ax.set_title(f"{env}: success rate per episode")
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(out, format="png", dpi=100)
+
+
 def _cell(point: float, low: float, high: float, digits: int) -> str:
     if math.isnan(point):
         return "-"
@@ -98,7 +153,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="+", type=Path, help="run folders or folders holding them")
     parser.add_argument("--random", type=Path, default=None, help="results/random_reference.py's CSV")
-    parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv and summary.md")
+    parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv, summary.md and success.png")
     args = parser.parse_args()
     runs = [load_run(path) for path in find_runs(args.folders)]
     rows = []
@@ -159,6 +214,7 @@ def main() -> None:
             writer.writeheader()
             writer.writerows(rows)
         (args.out / "summary.md").write_text(text)
+        plot_success(runs, args.out / "success.png", random_rates(args.random) if args.random else {})
 
 
 if __name__ == "__main__":
