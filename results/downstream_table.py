@@ -155,7 +155,20 @@ def main() -> None:
     parser.add_argument("--random", type=Path, default=None, help="results/random_reference.py's CSV")
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv, summary.md and success.png")
     args = parser.parse_args()
-    runs = [load_run(path) for path in find_runs(args.folders)]
+    runs = []
+    for path in find_runs(args.folders):
+        # A run counts once it has finished (its final model is written last; a committed copy has no model, but
+        # its evaluation.json names the model evaluated); a run part-way is never reported.
+        evaluation = path / "evaluation.json"
+        evaluated_final = evaluation.exists() and json.loads(evaluation.read_text()).get("model", "").startswith(
+            "final"
+        )
+        if (path / "final").is_dir() or evaluated_final:
+            runs.append(load_run(path))
+        else:
+            print(f"skipping {path}: not finished (no final/)")
+    if not runs:
+        parser.error(f"no finished run folder under {[str(folder) for folder in args.folders]}")
     rows = []
     for run in runs:
         scale = f"{run.config['explore_steps']} + {run.config['total_steps'] - run.config['explore_steps']}"

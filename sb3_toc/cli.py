@@ -30,7 +30,7 @@ from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.presets import PRESETS, resolve_config
-from sb3_toc.training.evaluation import evaluate_run, load_run_spec
+from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
 from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
 
@@ -174,7 +174,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     for key, value in result.items():
         print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
     if args.out:
-        settings = {"run_dir": str(args.run_dir), "seed": args.seed, "deterministic": not args.stochastic}
+        model = find_model(args.run_dir).relative_to(args.run_dir).as_posix()  # final/ or checkpoint/
+        settings = {
+            "run_dir": str(args.run_dir),
+            "model": model,
+            "seed": args.seed,
+            "deterministic": not args.stochastic,
+        }
         Path(args.out).write_text(json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:
         from sb3_toc.training.video import record_video

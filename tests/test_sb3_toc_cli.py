@@ -91,6 +91,7 @@ def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     assert "success_rate: 0" in out and "mean_episode_steps: 20" in out
     written = json.loads(evaluation.read_text())
     assert written["success_rate"] == 0 and written["episodes"] == 2 and written["deterministic"] is True
+    assert written["model"] == "final/model.zip"
     assert written["success_rate_low"] == 0 and 0.5 < written["success_rate_high"] < 1
 
     # A video of one deterministic episode: its first frame and one per step, the touch reading beside the camera.
