@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_toc.metrics.plotting import Run, load_run
-from sb3_toc.metrics.report import estimates, find_runs, wilson_interval
+from sb3_toc.metrics.report import estimates, find_runs, run_score, wilson_interval
 
 #: Per-run figures, in column order.
 FIGURES = (
@@ -47,26 +47,20 @@ FIGURES = (
 )
 
 
-def _mean(values: np.ndarray) -> float:
-    finite = values[np.isfinite(values)]
-    return float(np.mean(finite)) if len(finite) else math.nan
-
-
 def run_figures(run: Run) -> dict[str, float]:
     """:return: the per-run figures of :data:`FIGURES` (NaN where a phase or file is missing)"""
-    explore = run.phases.get("explore", {})
+    figures = {
+        "exploration_success": run_score(run, "explore", "success"),
+        "success": run_score(run, "adapt", "success"),
+        "episode_steps": run_score(run, "adapt", "episode_steps"),
+        "touch_interaction": run_score(run, "explore", "touch_interaction"),
+        "object_touch_interaction": run_score(run, "explore", "object_touch_interaction"),
+    }
     adapt = run.phases.get("adapt", {})
     empty = np.array([])
-    figures = {
-        "exploration_success": _mean(explore.get("success", empty)),
-        "success": _mean(adapt.get("success", empty)),
-        "episode_steps": _mean(adapt.get("episode_steps", empty)),
-        "touch_interaction": _mean(explore.get("touch_interaction", empty)),
-        "object_touch_interaction": _mean(explore.get("object_touch_interaction", empty)),
-    }
     total = run.config["total_steps"]
     late = adapt.get("timestep", empty) > total - (total - run.config["explore_steps"]) // 4
-    figures["late_success"] = _mean(adapt["success"][late]) if late.any() else math.nan
+    figures["late_success"] = float(np.nanmean(adapt["success"][late])) if late.any() else math.nan
     steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
     evaluation = run.path / "evaluation.json"
