@@ -31,23 +31,17 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.common.env_util import make_vec_env
+from train_throughput import WARMUP_TRAIN_STEPS, toc_env  # this folder's benchmark (run as a script)
 
 import minitouch_envs  # noqa: F401  (registers the envs)
-from sb3_toc import CuriosityWrapper, make_curiosity
 from sb3_toc.presets import (
     apply_torch_settings,
-    curiosity_kwargs,
-    make_curiosity_callback,
     make_sac,
     resolve_config,
 )
 from sb3_toc.sac.algorithm import SharedEncoderSAC
-
-WARMUP_TRAIN_STEPS = 200
 
 
 def median_ms(function: Callable[[], Any], repeats: int) -> float:
@@ -101,13 +95,7 @@ def main() -> None:
     config = resolve_config(args.preset, {"torch.num_threads": args.threads})
     threads = apply_torch_settings(config)
     th.manual_seed(args.seed)
-    probe = gym.make(args.env)
-    curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
-    probe.close()
-    env = make_vec_env(
-        args.env, seed=args.seed, wrapper_class=CuriosityWrapper, wrapper_kwargs={"curiosity": curiosity}
-    )
-    callback = make_curiosity_callback(curiosity, config)
+    env, callback = toc_env(args.env, config, args.seed)
     model = make_sac(env, config, seed=args.seed)
     model.learn(config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS, callback=callback)
 

@@ -35,10 +35,16 @@ import numpy as np
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import SubprocVecEnv
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
 import minitouch_envs  # noqa: F401  (registers the envs)
-from sb3_toc import CuriosityWrapper, FrameOnceDictReplayBuffer, ImageTouchExtractor, make_curiosity
+from sb3_toc import (
+    CuriosityCallback,
+    CuriosityWrapper,
+    FrameOnceDictReplayBuffer,
+    ImageTouchExtractor,
+    make_curiosity,
+)
 from sb3_toc.presets import (
     apply_torch_settings,
     curiosity_kwargs,
@@ -57,6 +63,20 @@ def timed_learn(model: Any, steps: int, callback: Any = None) -> float:
     return time.perf_counter() - start
 
 
+def toc_env(
+    env_id: str, config: dict, seed: int, vec_env_cls: type[VecEnv] | None = None
+) -> tuple[VecEnv, CuriosityCallback]:
+    """:return: the preset's ToC setup: the env wrapped with a ToC module, and the callback that trains it"""
+    probe = gym.make(env_id)
+    curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
+    probe.close()
+    wrapper_kwargs = {"curiosity": curiosity}
+    env = make_vec_env(
+        env_id, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs=wrapper_kwargs, vec_env_cls=vec_env_cls
+    )
+    return env, make_curiosity_callback(curiosity, config)
+
+
 def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None, seed: int = 0) -> dict[str, float]:
     """:return: the timed window's steps/s (and, for ToC, the refresh cost) of one variant."""
     config = resolve_config(preset, {"torch.num_threads": threads})
@@ -67,14 +87,7 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
     overlap = variant.endswith("-overlap")
     vec_env_cls = SubprocVecEnv if overlap else None
     if variant.startswith("toc"):
-        probe = gym.make(env_id)
-        curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
-        probe.close()
-        wrapper_kwargs = {"curiosity": curiosity}
-        env = make_vec_env(
-            env_id, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs=wrapper_kwargs, vec_env_cls=vec_env_cls
-        )
-        callback = make_curiosity_callback(curiosity, config)
+        env, callback = toc_env(env_id, config, seed, vec_env_cls)
     else:
         env = make_vec_env(env_id, seed=seed, vec_env_cls=vec_env_cls)
     if variant.startswith("sb3-sac"):
