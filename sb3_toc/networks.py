@@ -62,9 +62,8 @@ def fused_adam_kwargs(optimizer_class: type[th.optim.Optimizer], optimizer_kwarg
     """
     The keyword arguments of an optimizer, with PyTorch's fused Adam kernel chosen for ``Adam`` and ``AdamW``
     unless the caller chose an implementation (``fused`` or ``foreach``). The fused step updates every
-    parameter in one kernel instead of a Python loop over tensors (about 3.5 times faster on a SAC critic's
-    tensors on this project's CPU, ``benchmarks/train_components.py``) and computes the same update (equal to
-    the loop's to within a float32 rounding, about 1e-7).
+    parameter in one kernel instead of a Python loop over tensors (on the cpu preset's SAC critic 0.75 ms against
+    2.29 ms, 1 thread: ``benchmarks/update_kernels.py``) and computes the same update to within float32 rounding.
 
     :param optimizer_class: the optimizer's class
     :param optimizer_kwargs: its other keyword arguments (``None``: none)
@@ -97,8 +96,8 @@ class ConvEncoder(nn.Module):
     The convolutions run in PyTorch's channels-last memory format (weights and activations; the input's values
     and shape are unchanged, only its strides): oneDNN's channels-last kernels compute the same outputs as the
     channel-first ones on this project's CPU (to the last bit for :data:`LIGHT_CNN_CHANNELS`, within 1e-7 for the
-    paper's four convolutions: ``tests/test_sb3_toc_modules.py``) and an encoder update is about 1.2-1.4 times
-    faster (``benchmarks/train_components.py``).
+    paper's four convolutions: ``tests/test_sb3_toc_modules.py``); whether they are faster is not settled (the
+    SAC update's passes 1.01-1.16 times faster in two runs on a loaded machine: ``benchmarks/update_kernels.py``).
 
     :param observation_space: channel-first image space ``(C, H, W)``
     :param features_dim: size of the latent vector ``z`` (256 in the paper)
