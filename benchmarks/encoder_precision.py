@@ -6,8 +6,9 @@ For the cpu preset's light encoder (two convolutions, 16 and 32 channels, 128 fe
 (four convolutions, 256 features) on a batch of 84 x 84 uint8 frames: the median time of a forward pass, a
 backward pass of the features' mean square and an Adam step, in fp32 and under
 ``torch.autocast("cpu", dtype=torch.bfloat16)``, after 10 untimed passes, per thread count; and how far the bf16
-loss is from the fp32 one on the same weights and batch. Nothing in the training code uses bf16 yet: this is
-the measurement that decides whether it should. Prints a Markdown table.
+loss is from the fp32 one on the same weights and batch: the measurement behind the ``torch.bf16`` option
+(:class:`sb3_toc.networks.ConvEncoder`; its effect on whole updates is in ``update_kernels.py``). Prints a
+Markdown table.
 """
 
 from __future__ import annotations

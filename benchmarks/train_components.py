@@ -15,11 +15,12 @@ Builds the preset's SAC + ToC run (``make_sac``, the ToC module and its callback
 
 Floors: the env alone is the env step; the update's arithmetic is the SAC update's forward and backward passes
 (the three encoder passes, actor, critics, target critics, the critic and actor losses' backward) on one fixed
-batch, without sampling, optimizer steps or logging. The per-env-step sum weighs each component by how often it
-runs (SAC updates per env step ``gradient_steps / train_freq``, curiosity updates ``1 / callback.train_freq``, a
-refresh of a full buffer every ``refresh_freq`` steps) and is compared with a timed ``learn()`` of ``--steps``
-steps: the difference is the per-step overhead of SB3's loop (buffer add, callbacks, logging). Prints a Markdown
-table.
+batch, without sampling, optimizer steps or logging; the curiosity update's arithmetic likewise (the module's
+``compute_loss`` and its backward on one fixed batch of the callback's size). The per-env-step sum weighs each
+component by how often it runs (SAC updates per env step ``gradient_steps / train_freq``, curiosity updates
+``1 / callback.train_freq``, a refresh of a full buffer every ``refresh_freq`` steps) and is compared with a timed
+``learn()`` of ``--steps`` steps: the difference is the per-step overhead of SB3's loop (buffer add, callbacks,
+logging). Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import torch as th
 from train_throughput import WARMUP_TRAIN_STEPS, toc_env  # this folder's benchmark (run as a script)
 
 import minitouch_envs  # noqa: F401  (registers the envs)
+from sb3_toc.callback import CuriosityCallback
 from sb3_toc.presets import (
     apply_torch_settings,
     make_sac,
@@ -77,6 +79,19 @@ def update_arithmetic(model: SharedEncoderSAC) -> Callable[[], None]:
         actor_loss = (ent_coef * log_prob[:, None] - min_q).mean()
         actor_loss.backward()
         for parameter in policy.parameters():
+            parameter.grad = None
+
+    return passes
+
+
+def curiosity_arithmetic(model: SharedEncoderSAC, callback: CuriosityCallback) -> Callable[[], None]:
+    """:return: one curiosity update's forward and backward passes on a fixed batch (no sampling, optimizer, logging)"""
+    batch = model.replay_buffer.sample(callback.batch_size)
+    curiosity = callback.curiosity
+
+    def passes() -> None:
+        curiosity.compute_loss(batch.observations, batch.actions, batch.next_observations)["loss"].backward()
+        for parameter in curiosity.parameters():
             parameter.grad = None
 
     return passes
@@ -127,6 +142,7 @@ def main() -> None:
         ("refresh (per stored transition)", refresh_ms, sac["buffer_size"] / cb["refresh_freq"]),
     ]
     arithmetic = median_ms(update_arithmetic(model), args.repeats)
+    curiosity_floor = median_ms(curiosity_arithmetic(model, callback), args.repeats)
     env.close()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
@@ -144,6 +160,10 @@ def main() -> None:
     print(
         f"| floor: SAC update's arithmetic (fixed batch) | {arithmetic:.3f} | {1 / sac['train_freq']:g} | "
         f"{arithmetic / sac['train_freq']:.2f} |"
+    )
+    print(
+        f"| floor: curiosity update's arithmetic (fixed batch) | {curiosity_floor:.3f} | {1 / cb['train_freq']:g} | "
+        f"{curiosity_floor / cb['train_freq']:.2f} |"
     )
 
 

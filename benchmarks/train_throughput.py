@@ -1,7 +1,7 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
     python benchmarks/train_throughput.py [--env MiniTouch/Playing-v0] [--presets cpu paper]
-        [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--threads N] [--repeats N]
+        [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
 
 For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
@@ -16,6 +16,8 @@ of the time ratios to plain SAC (a shared 2-core machine varies by tens of perce
 
 ``--overlap`` also times both with ``SharedEncoderSAC(overlap_env_steps=True)`` on a ``SubprocVecEnv``: the
 env steps in a worker process while the updates run (a one-round policy lag, see :mod:`sb3_toc.sac.algorithm`).
+``--bf16`` also times both with ``torch.bf16=true`` (the image encoders of SAC and ToC under bfloat16 autocast:
+:class:`sb3_toc.networks.ConvEncoder`).
 ``--baseline`` also times SB3's own ``SAC("MultiInputPolicy")`` with the preset's values: once with this
 project's extractor (the preset's encoder, unshared between actor and critics) and frame-once buffer, which
 isolates the effect of ``SharedEncoderSAC``'s update, and once as SB3 ships it (NatureCNN, ``DictReplayBuffer``).
@@ -45,6 +47,7 @@ from sb3_toc import (
     ImageTouchExtractor,
     make_curiosity,
 )
+from sb3_toc.networks import set_bf16
 from sb3_toc.presets import (
     apply_torch_settings,
     curiosity_kwargs,
@@ -69,6 +72,7 @@ def toc_env(
     """:return: the preset's ToC setup: the env wrapped with a ToC module, and the callback that trains it"""
     probe = gym.make(env_id)
     curiosity = make_curiosity("toc", probe.observation_space, probe.action_space, **curiosity_kwargs(config))
+    set_bf16(curiosity, config["torch"]["bf16"])
     probe.close()
     wrapper_kwargs = {"curiosity": curiosity}
     env = make_vec_env(
@@ -79,7 +83,7 @@ def toc_env(
 
 def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None, seed: int = 0) -> dict[str, float]:
     """:return: the timed window's steps/s (and, for ToC, the refresh cost) of one variant."""
-    config = resolve_config(preset, {"torch.num_threads": threads})
+    config = resolve_config(preset, {"torch.num_threads": threads, "torch.bf16": variant.endswith("-bf16")})
     apply_torch_settings(config)
     th.manual_seed(seed)
     warmup = config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS
@@ -135,6 +139,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")
     parser.add_argument("--repeats", type=int, default=1, help="measure every variant this many times")
     parser.add_argument("--overlap", action="store_true", help="also time overlapped env steps (SubprocVecEnv)")
+    parser.add_argument("--bf16", action="store_true", help="also time the encoders under bfloat16 autocast")
     args = parser.parse_args()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
@@ -145,6 +150,7 @@ def main() -> None:
     for preset in args.presets:
         steps = args.steps if preset == "cpu" else args.paper_steps
         variants = ["sac", "toc"] + (["sac-overlap", "toc-overlap"] if args.overlap else [])
+        variants += ["sac-bf16", "toc-bf16"] if args.bf16 else []
         variants += ["sb3-sac-light", "sb3-sac"] if args.baseline else []
         # Repeats interleave the variants, so that a slow phase of a shared machine hits them alike.
         repeats = [{v: run(args.env, preset, v, steps, args.threads) for v in variants} for _ in range(args.repeats)]
@@ -159,6 +165,9 @@ def main() -> None:
             "sac-overlap": "SAC, env steps overlapped (SubprocVecEnv)",
             "toc-overlap": "SAC + ToC, env steps overlapped (SubprocVecEnv)",
             "toc+refresh-overlap": "SAC + ToC, overlapped, refresh at full buffer",
+            "sac-bf16": "SAC, encoders in bfloat16",
+            "toc-bf16": "SAC + ToC, encoders in bfloat16",
+            "toc+refresh-bf16": "SAC + ToC, bfloat16, refresh at full buffer",
             "sb3-sac-light": "SB3 SAC, same extractor and buffer",
             "sb3-sac": "SB3 SAC MultiInputPolicy (NatureCNN)",
         }

@@ -7,6 +7,7 @@ Network building blocks shared by the curiosity modules.
   (ICM, RND, Disagreement) also run on state-vector environments.
 * :func:`mlp`: a LeakyReLU multi-layer perceptron (decoders, forward and inverse models).
 * :func:`make_encoder`: picks the encoder that fits an observation space.
+* :func:`set_bf16`: runs every :class:`ConvEncoder` of a model under bfloat16 autocast (or back in float32).
 """
 
 from __future__ import annotations
@@ -103,8 +104,21 @@ class ConvEncoder(nn.Module):
     :param features_dim: size of the latent vector ``z`` (256 in the paper)
     :param channels: output channels of the convolutions, one to four of them (the paper's kernels and
         strides are used in order; narrower ones keep tests fast)
+    bfloat16 (``bf16=True``, or :func:`set_bf16` on a built model): the convolutions and the fully connected layer
+    run under ``torch.autocast`` with bfloat16 on the input's device (CPU or CUDA); weights, their gradients and
+    the returned features stay float32, so optimizers and everything after the encoder are unchanged. Off by
+    default. A SAC update's losses stay within 1% of float32's (``tests/test_sb3_toc_bf16.py``). On this project's
+    CPU (AVX-512 BF16 and AMX) the paper's encoder makes a SAC update's passes about 2 times faster and the light
+    encoder not at all (``benchmarks/update_kernels.py``, the README); without bfloat16 units PyTorch emulates it,
+    slower than float32.
+
+    :param observation_space: channel-first image space ``(C, H, W)``
+    :param features_dim: size of the latent vector ``z`` (256 in the paper)
+    :param channels: output channels of the convolutions, one to four of them (the paper's kernels and
+        strides are used in order; narrower ones keep tests fast)
     :param scale_input: divide the input by 255 (``None``: for ``uint8`` image spaces; pass ``False``
         where SB3's ``preprocess_obs`` has already scaled the images)
+    :param bf16: run the layers under bfloat16 autocast
     """
 
     def __init__(
@@ -113,8 +127,12 @@ class ConvEncoder(nn.Module):
         features_dim: int = 256,
         channels: Sequence[int] = PAPER_CNN_CHANNELS,
         scale_input: bool | None = None,
+        bf16: bool = False,
     ) -> None:
         super().__init__()
+        if not isinstance(bf16, bool):
+            raise ValueError(f"bf16 must be True or False, got {bf16!r}")
+        self.bf16 = bf16
         if len(observation_space.shape) != 3:
             raise ValueError(
                 f"ConvEncoder needs a channel-first image space (C, H, W), got shape {observation_space.shape}"
@@ -162,7 +180,30 @@ class ConvEncoder(nn.Module):
         x = observations.float()
         if self.scale_input:
             x = x / 255.0
-        return self.linear(self.cnn(x.contiguous(memory_format=th.channels_last)))
+        x = x.contiguous(memory_format=th.channels_last)
+        if not self.bf16:
+            return self.linear(self.cnn(x))
+        with th.autocast(x.device.type, dtype=th.bfloat16):
+            features = self.linear(self.cnn(x))
+        return features.float()
+
+
+def set_bf16(model: nn.Module, enabled: bool) -> int:
+    """
+    Run every :class:`ConvEncoder` inside ``model`` under bfloat16 autocast (``enabled=True``) or in float32.
+    Nothing else changes: the weights stay float32 (an encoder switched on and off computes what it computed).
+
+    :param model: any module, e.g. a SAC policy or a curiosity module
+    :param enabled: bfloat16 on or off
+    :return: how many encoders were switched
+    :raises ValueError: if ``enabled`` is not a bool
+    """
+    if not isinstance(enabled, bool):
+        raise ValueError(f"enabled must be True or False, got {enabled!r}")
+    encoders = [module for module in model.modules() if isinstance(module, ConvEncoder)]
+    for encoder in encoders:
+        encoder.bf16 = enabled
+    return len(encoders)
 
 
 class MlpEncoder(nn.Module):

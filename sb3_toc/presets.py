@@ -125,9 +125,13 @@ class AdaptSettings:
 
 @dataclass(frozen=True)
 class TorchSettings:
-    """The ``torch`` group: ``num_threads`` (``None``: PyTorch's default)."""
+    """
+    The ``torch`` group: ``num_threads`` (``None``: PyTorch's default) and ``bf16`` (the image encoders of SAC and
+    of the curiosity module under bfloat16 autocast: :class:`~sb3_toc.networks.ConvEncoder`; off in both presets).
+    """
 
     num_threads: int | None
+    bf16: bool = False
 
 
 @dataclass(frozen=True)
@@ -311,8 +315,29 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
         "adapt.ent_coef": lambda value: "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'",
         "adapt.learning_rate": _POSITIVE,
         "torch.num_threads": _or_none(_POSITIVE_INT),
+        "torch.bf16": lambda value: "" if isinstance(value, bool) else "true or false",
     }
 )
+
+#: Keys added after run folders were made, with the value those runs had: a ``config.json`` written before a key
+#: existed is read as having it (:func:`with_added_keys`), so the folder still resumes.
+ADDED_KEYS: Mapping[str, Any] = MappingProxyType({"torch.bf16": False})
+
+
+def with_added_keys(resolved: Any) -> Any:
+    """
+    :param resolved: a resolved configuration as ``config.json`` stores it (``{group: {key: value}}``)
+    :return: a copy with every :data:`ADDED_KEYS` key it lacks, at the value runs had before the key existed
+        (anything that is not such a mapping is returned as it is)
+    """
+    if not isinstance(resolved, dict) or not all(isinstance(values, dict) for values in resolved.values()):
+        return resolved
+    filled = {group: dict(values) for group, values in resolved.items()}
+    for dotted, value in ADDED_KEYS.items():
+        group, key = dotted.split(".")
+        if group in filled:
+            filled[group].setdefault(key, value)
+    return filled
 
 
 def check_config(config: Config) -> None:
@@ -401,6 +426,7 @@ def make_sac(
     extractor_kwargs: dict[str, Any] = {
         "cnn_channels": tuple(policy["cnn_channels"]),
         "cnn_output_dim": int(policy["cnn_output_dim"]),
+        "bf16": bool(config["torch"]["bf16"]),
     }
     if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
         images = [

@@ -48,6 +48,7 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
     :param cnn_output_dim: size of each image's features
     :param cnn_channels: output channels of the convolutions (1 to 4; the paper's kernels and strides)
     :param keys: the keys of a ``Dict`` observation to read (``None``: all of them); the others are ignored
+    :param bf16: run the image encoders under bfloat16 autocast (:class:`~sb3_toc.networks.ConvEncoder`)
     """
 
     def __init__(
@@ -56,6 +57,7 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
         cnn_output_dim: int = 256,
         cnn_channels: Sequence[int] = LIGHT_CNN_CHANNELS,
         keys: Sequence[str] | None = None,
+        bf16: bool = False,
     ) -> None:
         if isinstance(observation_space, spaces.Dict):
             subspaces = dict(observation_space.spaces)
@@ -75,7 +77,7 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
                 raise ValueError(f"ImageTouchExtractor accepts Box sub-spaces, got {subspace} for key {key!r}")
             if is_image_space(subspace, check_channels=False, normalized_image=False):
                 # SB3's policies scale images to [0, 1] (preprocess_obs) before the extractor.
-                conv = ConvEncoder(subspace, cnn_output_dim, cnn_channels, scale_input=False)
+                conv = ConvEncoder(subspace, cnn_output_dim, cnn_channels, scale_input=False, bf16=bf16)
                 encoders[key] = nn.Sequential(conv, nn.LayerNorm(cnn_output_dim))
                 features_dim += cnn_output_dim
             else:

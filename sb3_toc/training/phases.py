@@ -60,11 +60,13 @@ from torch.utils.tensorboard import SummaryWriter
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
 from sb3_toc.metrics.callback import MetricsCallback
+from sb3_toc.networks import set_bf16
 from sb3_toc.presets import (
     Config,
     apply_torch_settings,
     make_curiosity_callback,
     make_sac,
+    with_added_keys,
     wrapper_kwargs,
 )
 from sb3_toc.sac.algorithm import SharedEncoderSAC
@@ -275,12 +277,14 @@ class TwoPhaseRun:
         if self._spaces is None:
             self.validate()
         assert self._spaces is not None
-        return make_curiosity(
+        curiosity = make_curiosity(
             self.spec.method,
             *self._spaces,
             features=self.spec.features,
             **curiosity_arguments(self.spec, self.resolved),
         )
+        set_bf16(curiosity, self.resolved["torch"]["bf16"])
+        return curiosity
 
     def _attach_logger(self, purge_step: int) -> None:
         assert self.model is not None
@@ -444,6 +448,8 @@ class TwoPhaseRun:
         :raises RunFolderError: if ``config.json`` cannot be read
         """
         saved = read_json(self.path(CONFIG_FILE))
+        if isinstance(saved, dict) and "resolved" in saved:
+            saved = {**saved, "resolved": with_added_keys(saved["resolved"])}
         if saved == json.loads(json.dumps(self.config)):
             return []
         saved = saved if isinstance(saved, dict) else {}
