@@ -30,6 +30,7 @@ from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.presets import PRESETS, resolve_config
+from sb3_toc.training.branch import branch_name, branch_run
 from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
 from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
@@ -101,6 +102,20 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--no-progress-bar", action="store_true")
     train.add_argument("-v", "--verbose", type=int, default=0)
 
+    branch = commands.add_parser(
+        "branch", help="train a run's downstream phase again from its switch, with other adapt.* settings"
+    )
+    branch.add_argument("source", help="a run folder whose exploration has finished")
+    branch.add_argument("--set", dest="overrides", action="append", default=[], metavar="adapt.KEY=VALUE")
+    branch.add_argument("--total-steps", type=int, default=None, help="env steps of both phases (default: source's)")
+    branch.add_argument("--logdir", default=None, help="folder of the new run folder (default: the source's)")
+    branch.add_argument("--run-name", default=None, help="folder name (default <source>__<key>=<value>...)")
+    branch.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+    branch.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    branch.add_argument("--resume", action="store_true", help="go on with the branch made earlier in that folder")
+    branch.add_argument("--no-progress-bar", action="store_true")
+    branch.add_argument("-v", "--verbose", type=int, default=0)
+
     evaluate = commands.add_parser("evaluate", help="deterministic evaluation of a run's policy")
     evaluate.add_argument("run_dir")
     evaluate.add_argument("--episodes", type=int, default=10)
@@ -151,8 +166,7 @@ def _train(args: argparse.Namespace) -> None:
         env_module=(default_env_module(args.env) if args.env_module is None else args.env_module) or None,
     )
     name = run_name(args.env, args.method, args.seed) if args.run_name is None else args.run_name
-    if name in ("", ".", "..") or any(separator in name for separator in ("/", "\\", os.sep)):
-        raise ValueError(f"--run-name must be a folder name inside --logdir, without '/' or '..', got {name!r}")
+    _check_folder_name(name)
     run_dir = Path(args.logdir) / name
     run = TwoPhaseRun(
         spec,
@@ -165,6 +179,32 @@ def _train(args: argparse.Namespace) -> None:
     print(f"run folder: {run_dir}")
     model = run.train(resume=args.resume)
     print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
+
+
+def _branch(args: argparse.Namespace) -> None:
+    source = Path(args.source)
+    overrides = parse_overrides(args.overrides)
+    name = branch_name(source, overrides, args.total_steps) if args.run_name is None else args.run_name
+    _check_folder_name(name)
+    run_dir = Path(args.logdir if args.logdir is not None else source.parent) / name
+    print(f"run folder: {run_dir}")
+    model = branch_run(
+        source,
+        run_dir,
+        overrides,
+        total_steps=args.total_steps,
+        resume=args.resume,
+        device=args.device,
+        checkpoint_freq=args.checkpoint_freq,
+        progress_bar=not args.no_progress_bar,
+        verbose=args.verbose,
+    )
+    print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
+
+
+def _check_folder_name(name: str) -> None:
+    if name in ("", ".", "..") or any(separator in name for separator in ("/", "\\", os.sep)):
+        raise ValueError(f"--run-name must be a folder name inside --logdir, without '/' or '..', got {name!r}")
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -247,6 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     commands = {
         "train": _train,
+        "branch": _branch,
         "evaluate": _evaluate,
         "plot": _plot,
         "sweep": _sweep,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -143,18 +144,10 @@ def test_config_files_written_before_bf16_existed_read_as_bf16_off(tmp_path) -> 
 
 
 def run_spec(bf16: bool):
-    from sb3_toc.training import RunSpec
+    from test_sb3_toc_training import tiny_spec  # the training tests' runs of a few seconds
 
-    overrides = {"sac.learning_starts": 10, "policy.cnn_channels": [4, 8], "policy.cnn_output_dim": 16}
-    return RunSpec(
-        env="MiniTouch/Pushing-v0",
-        method="sac",
-        explore_steps=20,
-        total_steps=40,
-        overrides={**overrides, "torch.bf16": True} if bf16 else overrides,
-        env_kwargs={"max_episode_steps": 30},
-        env_module="minitouch_envs",
-    )
+    spec = tiny_spec("sac", explore=20, total=40)
+    return replace(spec, overrides={**spec.overrides, "torch.bf16": True}) if bf16 else spec
 
 
 def test_a_run_folder_from_before_bf16_resumes_and_one_with_bf16_on_does_not(tmp_path) -> None:

@@ -1,10 +1,12 @@
 """
 The paper's two-phase training and its run folders: what a run is (:mod:`~sb3_toc.training.spec`), the two
 phases (:mod:`~sb3_toc.training.phases`), the run folder's files and checkpoints
-(:mod:`~sb3_toc.training.run_folder`), evaluating a run (:mod:`~sb3_toc.training.evaluation`) and recording its
+(:mod:`~sb3_toc.training.run_folder`), branches of a run's downstream phase (:mod:`~sb3_toc.training.branch`),
+evaluating a run (:mod:`~sb3_toc.training.evaluation`) and recording its
 videos (:mod:`~sb3_toc.training.video`, imported on its own: it needs imageio).
 """
 
+from sb3_toc.training.branch import branch_name, branch_run, branch_spec
 from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import (
     PhaseCheckpointCallback,
@@ -22,6 +24,9 @@ __all__ = [
     "PhaseCheckpointCallback",
     "RunSpec",
     "TwoPhaseRun",
+    "branch_name",
+    "branch_run",
+    "branch_spec",
     "check_device",
     "evaluate_run",
     "explore_then_adapt",
