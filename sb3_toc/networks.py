@@ -100,10 +100,6 @@ class ConvEncoder(nn.Module):
     paper's four convolutions: ``tests/test_sb3_toc_modules.py``); whether they are faster is not settled (the
     SAC update's passes 1.01-1.16 times faster in two runs on a loaded machine: ``benchmarks/update_kernels.py``).
 
-    :param observation_space: channel-first image space ``(C, H, W)``
-    :param features_dim: size of the latent vector ``z`` (256 in the paper)
-    :param channels: output channels of the convolutions, one to four of them (the paper's kernels and
-        strides are used in order; narrower ones keep tests fast)
     bfloat16 (``bf16=True``, or :func:`set_bf16` on a built model): the convolutions and the fully connected layer
     run under ``torch.autocast`` with bfloat16 on the input's device (CPU or CUDA); weights, their gradients and
     the returned features stay float32, so optimizers and everything after the encoder are unchanged. Off by

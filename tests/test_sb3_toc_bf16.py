@@ -11,6 +11,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
+from test_sb3_toc_sac import losses_of_one_update  # one update of two models on the same batch
 
 from sb3_toc import SharedEncoderSAC, make_curiosity
 from sb3_toc.envs import TouchImageEnv
@@ -90,18 +91,11 @@ def test_sac_update_losses_in_bf16_are_within_the_stated_tolerance_of_float32() 
     fp32 = make_sac(env, tiny_config(False), seed=0)
     fp32.learn(100)
     bf16 = make_sac(env, tiny_config(True), seed=0)
-    bf16.policy.load_state_dict(fp32.policy.state_dict())
-    bf16.log_ent_coef.data.copy_(fp32.log_ent_coef.data)
-    bf16.replay_buffer = fp32.replay_buffer
-    bf16.set_logger(fp32.logger)
-    losses = {}
-    for name, model in (("fp32", fp32), ("bf16", bf16)):
-        np.random.seed(1)
-        th.manual_seed(1)
-        model.train(gradient_steps=1, batch_size=32)
-        losses[name] = {key: model.logger.name_to_value[key] for key in ("train/critic_loss", "train/actor_loss")}
-    for key, value in losses["bf16"].items():
-        reference = losses["fp32"][key]
+    fp32_losses, bf16_losses = losses_of_one_update(
+        fp32, bf16, ("train/critic_loss", "train/actor_loss"), batch_size=32
+    )
+    for key, value in bf16_losses.items():
+        reference = fp32_losses[key]
         assert value != reference, key  # it did run in bfloat16
         assert value == pytest.approx(reference, rel=LOSS_RTOL), key
 

@@ -58,6 +58,28 @@ def test_train_updates_encoder_heads_and_target() -> None:
             assert th.equal(value, after[name.replace("actor.", "critic.", 1)])
 
 
+def losses_of_one_update(
+    reference: SAC, other: SAC, keys: tuple[str, ...], batch_size: int
+) -> tuple[dict[str, float], dict[str, float]]:
+    """
+    Give ``other`` the weights, entropy coefficient, replay buffer and logger of ``reference``, then run one update
+    of each on the same minibatch (the same seeds).
+
+    :return: the logged ``keys`` of ``reference``'s update and of ``other``'s
+    """
+    other.policy.load_state_dict(reference.policy.state_dict())
+    other.log_ent_coef.data.copy_(reference.log_ent_coef.data)
+    other.replay_buffer = reference.replay_buffer
+    other.set_logger(reference.logger)
+    values = []
+    for model in (reference, other):
+        np.random.seed(1)
+        th.manual_seed(1)
+        model.train(gradient_steps=1, batch_size=batch_size)
+        values.append({key: model.logger.name_to_value[key] for key in keys})
+    return values[0], values[1]
+
+
 def test_losses_equal_sb3_sac_on_the_same_batch() -> None:
     """Before any update, the critic and entropy losses are those of SB3's SAC with the same weights and batch."""
     ours = make_model(learning_starts=1_000)
@@ -75,18 +97,9 @@ def test_losses_equal_sb3_sac_on_the_same_batch() -> None:
         },
         seed=0,
     )
-    sb3.policy.load_state_dict(ours.policy.state_dict())
-    sb3.log_ent_coef.data.copy_(ours.log_ent_coef.data)
-    sb3.replay_buffer = ours.replay_buffer
-    sb3.set_logger(ours.logger)
-    values = {}
-    for name, model in (("ours", ours), ("sb3", sb3)):
-        np.random.seed(1)
-        th.manual_seed(1)
-        model.train(gradient_steps=1, batch_size=16)
-        values[name] = {key: model.logger.name_to_value[key] for key in ("train/critic_loss", "train/ent_coef_loss")}
-    for key, value in values["ours"].items():
-        assert value == pytest.approx(values["sb3"][key], rel=1e-5), key
+    values, sb3_values = losses_of_one_update(ours, sb3, ("train/critic_loss", "train/ent_coef_loss"), batch_size=16)
+    for key, value in values.items():
+        assert value == pytest.approx(sb3_values[key], rel=1e-5), key
 
 
 def test_optimizers_use_the_fused_adam_kernel_unless_told_otherwise() -> None:

@@ -37,7 +37,7 @@ from sb3_toc.training.run_folder import (
     read_json,
     rewind_metrics,
 )
-from sb3_toc.training.spec import RunSpec
+from sb3_toc.training.spec import RunSpec, option_suffix
 
 #: The file of a branch that names its source run and the switch it started from.
 BRANCH_FILE = "branch.json"
@@ -50,11 +50,7 @@ def branch_name(source: str | Path, overrides: Mapping[str, Any], total_steps: i
     changes = dict(overrides)
     if total_steps is not None:
         changes["total_steps"] = total_steps
-    suffixes = [
-        f"{key}={value if isinstance(value, str) else json.dumps(value)}".replace("/", "-").replace(" ", "")
-        for key, value in sorted(changes.items())
-    ]
-    return "__".join([Path(source).name, *suffixes])
+    return "__".join([Path(source).name, *(option_suffix(key, value) for key, value in sorted(changes.items()))])
 
 
 def branch_spec(source: str | Path, overrides: Mapping[str, Any], total_steps: int | None = None) -> RunSpec:

@@ -6,6 +6,7 @@ anything is written.
 from __future__ import annotations
 
 import importlib
+import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -133,6 +134,12 @@ class RunSpec:
 
 def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
     return "forward_weight" in module_class.parameter_names()
+
+
+def option_suffix(key: str, value: Any) -> str:
+    """:return: ``<key>=<value>`` as run folder names carry an option (sweeps' ablations, branches' changes)"""
+    text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+    return f"{key}={text}".replace("/", "-").replace(" ", "")
 
 
 def run_config(spec: RunSpec) -> dict[str, Any]:

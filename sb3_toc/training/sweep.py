@@ -47,7 +47,7 @@ from typing import Any
 
 from sb3_toc.training.phases import TwoPhaseRun
 from sb3_toc.training.run_folder import CHECKPOINT, CONFIG_FILE, MODEL_FILE, STATE_FILE, read_json
-from sb3_toc.training.spec import RunSpec
+from sb3_toc.training.spec import RunSpec, option_suffix
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
 RUN_OPTIONS = (
@@ -170,11 +170,6 @@ def _grid_axes(grid: Any) -> list[tuple[str, list[Any]]]:
     return axes
 
 
-def _suffix(key: str, value: Any) -> str:
-    text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
-    return f"{key}={text}".replace("/", "-").replace(" ", "")
-
-
 def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
     """
     Read and check a grid (a YAML file or its mapping); every point's probe env and curiosity module are built,
@@ -243,7 +238,7 @@ def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
                 env_kwargs=options.get("env_kwargs", {}),
                 env_module=env_module,
             )
-            run_folder = run_name(env, method, seed) + "".join(f"__{_suffix(key, point[key])}" for key in naming)
+            run_folder = run_name(env, method, seed) + "".join(f"__{option_suffix(key, point[key])}" for key in naming)
             run = SweepRun(
                 run_folder,
                 folder / run_folder,
