@@ -33,6 +33,7 @@ from sb3_toc.presets import PRESETS, resolve_config
 from sb3_toc.training.branch import branch_name, branch_run
 from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
+from sb3_toc.training.provenance import code_version
 from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
 
 #: The module that registers the MiniTouch ids, imported by default for them (and only for them).
@@ -220,6 +221,7 @@ def _evaluate(args: argparse.Namespace) -> None:
             "model": model,
             "seed": args.seed,
             "deterministic": not args.stochastic,
+            "code": code_version(),
         }
         Path(args.out).write_text(json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:

@@ -12,6 +12,7 @@ from test_sb3_toc_training import tiny_spec  # the training tests' runs of a few
 from sb3_toc import SharedEncoderSAC
 from sb3_toc.cli import main
 from sb3_toc.training import TwoPhaseRun, branch_name, branch_run, branch_spec
+from sb3_toc.training.provenance import read_versions
 
 pytest.importorskip("minitouch_envs")
 
@@ -49,6 +50,10 @@ def test_a_branch_with_no_change_trains_what_the_source_trained_after_its_switch
         assert th.equal(value, weights(source_model)[name]), name
     record = json.loads((tmp_path / "branch" / "branch.json").read_text())
     assert record == {"source": str(source), "switch_step": 100, "overrides": {}, "total_steps": 160}
+    # Its versions.jsonl: the source's start (the exploration it reuses), then the branch's process at the switch.
+    versions = read_versions(tmp_path / "branch")
+    assert versions[:-1] == read_versions(source) and len(versions) == 2
+    assert (versions[-1]["event"], versions[-1]["num_timesteps"]) == ("resume", 100)
 
 
 def test_a_branch_changes_the_downstream_settings_only(source, tmp_path) -> None:

@@ -12,8 +12,10 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from test_sb3_toc_training import TINY_OVERRIDES
 
+import sb3_toc
 from sb3_toc.cli import default_env_module, main, parse_overrides, run_name
 from sb3_toc.envs import TouchImageEnv
+from sb3_toc.training.provenance import read_versions
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -93,6 +95,9 @@ def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     assert written["success_rate"] == 0 and written["episodes"] == 2 and written["deterministic"] is True
     assert written["model"] == "final/model.zip"
     assert written["success_rate_low"] == 0 and 0.5 < written["success_rate_high"] < 1
+    assert written["code"]["sb3_toc"] == sb3_toc.__version__ and written["code"]["packages"]["torch"]
+    # The run was started once and then only loaded (--resume of a finished run): one line of versions.jsonl.
+    assert [line["event"] for line in read_versions(run_dir)] == ["start"]
 
     # A video of one deterministic episode: its first frame and one per step, the touch reading beside the camera.
     imageio = pytest.importorskip("imageio.v2")

@@ -17,6 +17,7 @@ from sb3_toc import SharedEncoderSAC, load_reward_ledger
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.metrics import CSV_COLUMNS
 from sb3_toc.training import RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
+from sb3_toc.training.provenance import read_versions
 from sb3_toc.training.run_folder import RunFolderError, RunLock
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
@@ -145,6 +146,10 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path, monkeypatch, kill_a
     rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("phase,timestep")
     assert len([row for row in rows if row.startswith("phase")]) == 1  # one header: the resumed run appended
+    # Each process that trained the run left a line naming its code, with the step it went on from.
+    versions = read_versions(tmp_path / "run")
+    assert [(line["event"], line["num_timesteps"]) for line in versions] == [("start", 0), ("resume", kill_at)]
+    assert all(line["packages"]["torch"] == th.__version__ for line in versions)
 
 
 def test_refuses_an_existing_run_folder_and_a_changed_configuration(tmp_path) -> None:

@@ -27,6 +27,7 @@ from typing import Any
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.training.evaluation import load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
+from sb3_toc.training.provenance import VERSIONS_FILE
 from sb3_toc.training.run_folder import (
     CONFIG_FILE,
     METRICS_FILE,
@@ -122,6 +123,8 @@ def branch_run(
     partial.mkdir(parents=True)
     copy_checkpoint(source / SWITCH, partial / SWITCH)
     shutil.copyfile(source / METRICS_FILE, partial / METRICS_FILE)
+    if (source / VERSIONS_FILE).exists():
+        shutil.copyfile(source / VERSIONS_FILE, partial / VERSIONS_FILE)  # the code of the exploration it reuses
     rewind_metrics(partial / METRICS_FILE, int(state["metrics_rows"]))
     if (source / "tb").is_dir():
         shutil.copytree(source / "tb", partial / "tb")  # the adapt phase's events are purged when it starts

@@ -17,6 +17,7 @@ The paper's two-phase training: :func:`explore_then_adapt`.
 The run folder::
 
     config.json          the resolved configuration (also in TensorBoard as text)
+    versions.jsonl       the code that trained it: a line per start and resume (sb3_toc.training.provenance)
     tb/                  TensorBoard logs (train/, curiosity/, explore/, adapt/ tags)
     metrics.csv          one row per finished episode, both phases (see sb3_toc.metrics)
     heatmaps_<phase>.npz object and hand x-y histograms, early and late in each phase
@@ -70,6 +71,7 @@ from sb3_toc.presets import (
     wrapper_kwargs,
 )
 from sb3_toc.sac.algorithm import SharedEncoderSAC
+from sb3_toc.training.provenance import record_version
 from sb3_toc.training.run_folder import (
     BUFFER_FILE,
     CHECKPOINT,
@@ -423,6 +425,7 @@ class TwoPhaseRun:
             temporary = config_file.with_name(CONFIG_FILE + ".partial")
             temporary.write_text(json.dumps(self.config, indent=2, sort_keys=True))
             temporary.replace(config_file)
+            record_version(self.run_dir, "start", 0)
             self.explore()
             return self.adapt()
 
@@ -476,10 +479,12 @@ class TwoPhaseRun:
             )
         if checkpoint is None:
             self._rewind(None)
+            record_version(self.run_dir, "resume", 0)
             self.explore()
             return self.adapt()
         state = verify_checkpoint(checkpoint, self.uses_curiosity)
         self._rewind(checkpoint, state)
+        record_version(self.run_dir, "resume", int(state["num_timesteps"]))
         if state["phase"] == "adapt":
             return self.adapt(resume_from=checkpoint, state=state)
         if state["num_timesteps"] < self.spec.explore_steps:
