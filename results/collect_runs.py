@@ -1,0 +1,65 @@
+"""
+Collect the finished runs of a sweep (or of branches) into ``results/``: evaluate each one that has no
+``evaluation.json`` yet, then copy its small files (never checkpoints or buffers) into ``OUT/<run>/``.
+
+    python results/collect_runs.py runs/downstream/pushing results/downstream/pushing --episodes 50
+
+A run is finished when it holds ``final/model.zip``; the others are listed and skipped, so a sweep part-way can be
+collected again later. The evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out
+RUN/evaluation.json`` (deterministic, episodes seeded from 1,000,000), the one every table in
+``results/downstream/`` reads. Copied: ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run
+has them, ``versions.jsonl`` (the code that trained it) and ``branch.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+from sb3_toc.cli import main as sb3_toc_main
+
+FILES = ("config.json", "metrics.csv", "evaluation.json", "versions.jsonl", "branch.json")
+REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
+
+
+def collect(runs: Path, out: Path, episodes: int) -> list[str]:
+    """:return: the names of the runs collected"""
+    if not runs.is_dir():
+        raise SystemExit(f"{runs} is not a folder of run folders")
+    collected = []
+    for run in sorted(path for path in runs.iterdir() if (path / "config.json").is_file()):
+        if not (run / "final" / "model.zip").is_file():
+            print(f"{run.name}: not finished, skipped")
+            continue
+        if not (run / "evaluation.json").is_file():
+            print(f"{run.name}: evaluating {episodes} episodes")
+            arguments = ["evaluate", str(run), "--episodes", str(episodes), "--device", "cpu"]
+            if sb3_toc_main([*arguments, "--out", str(run / "evaluation.json")]) != 0:
+                raise SystemExit(f"the evaluation of {run} failed")
+        target = out / run.name
+        target.mkdir(parents=True, exist_ok=True)
+        for name in FILES:
+            if (run / name).is_file():
+                shutil.copyfile(run / name, target / name)
+            elif name in REQUIRED:
+                raise SystemExit(f"{run / name} is missing")
+        collected.append(run.name)
+        print(f"{run.name}: copied to {target}")
+    return collected
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", type=Path, help="the folder holding the run folders (a sweep's or branches')")
+    parser.add_argument("out", type=Path, help="where their files go, one folder per run")
+    parser.add_argument("--episodes", type=int, default=50, help="deterministic episodes of each evaluation")
+    return parser.parse_args()
+
+
+if __name__ == "__main__":
+    arguments = parse_args()
+    if arguments.episodes < 1:
+        raise SystemExit(f"--episodes must be a positive integer, got {arguments.episodes}")
+    names = collect(arguments.runs, arguments.out, arguments.episodes)
+    print(f"{len(names)} finished runs collected into {arguments.out}")

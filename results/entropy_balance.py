@@ -1,0 +1,160 @@
+"""
+How large SAC's entropy bonus was against the reward it trained on, per run and 5k-step window of the exploration
+phase, from each run's TensorBoard logs (issue 15; results/downstream/README.md, "The entropy term outweighed every
+reward").
+
+    python results/entropy_balance.py runs/downstream/opening runs/downstream/pushing \
+        --out results/downstream/entropy_balance.csv
+
+SB3's SAC logs the entropy coefficient ``train/ent_coef`` (alpha) and, while alpha is learned, its loss
+``train/ent_coef_loss = -log(alpha) * (log_pi + target_entropy)`` averaged over the minibatch, with
+``target_entropy = -dim(action)``. So the minibatch's mean log-probability of the policy's own actions is
+``log_pi = -ent_coef_loss / log(alpha) - target_entropy`` (undefined where alpha is 1, at the first update). The
+soft value of a step then carries the entropy bonus ``-alpha * log_pi`` beside the reward times
+``sac.reward_scale``; the intrinsic reward's mean and std are ``curiosity/intrinsic_reward_mean`` and ``_std``
+(the normalised reward the wrapper hands to SAC). ``log_pi_uniform = -dim(action) * log 2`` is the log-density of
+uniform random actions in the ``[-1, 1]`` box: the largest entropy a policy can have there.
+
+Per window the first table gives the means of alpha, log_pi, the entropy bonus, the scaled intrinsic reward's mean
+and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), and the
+scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
+downstream phase fixes alpha (``adapt.ent_coef``), so SAC logs no loss to read ``log_pi`` from. The second table
+averages each task and method's runs per window. Branches (``sb3-toc branch``) copy their source's exploration
+logs: give the sources' folders, not the branches'.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+from minitouch_envs.tasks.base import SUCCESS_REWARD
+from sb3_toc.training import load_run_spec
+
+WINDOW = 5_000
+COLUMNS = (
+    "run",
+    "window_start",
+    "window_end",
+    "alpha",
+    "log_pi",
+    "log_pi_uniform",
+    "entropy_bonus",
+    "intrinsic_mean",
+    "intrinsic_std",
+    "success_reward",
+)
+
+
+def scalars(tb_dir: Path) -> dict[str, dict[int, float]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    logging.getLogger("tensorboard").setLevel(logging.ERROR)  # the resume's purge notices
+    events = EventAccumulator(str(tb_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    return {tag: {event.step: event.value for event in events.Scalars(tag)} for tag in events.Tags()["scalars"]}
+
+
+def window_mean(series: dict[int, float], start: int, end: int) -> float:
+    values = [value for step, value in series.items() if start < step <= end and math.isfinite(value)]
+    return float(np.mean(values)) if values else math.nan
+
+
+def run_rows(run_dir: Path) -> list[dict[str, object]]:
+    config = json.loads((run_dir / "config.json").read_text())
+    explore_steps = int(config["explore_steps"])
+    reward_scale = float(config["resolved"]["sac"]["reward_scale"])
+    env = load_run_spec(run_dir).make_env()
+    action_dim = int(np.prod(env.action_space.shape))  # 4, and 5 where the task controls the yaw (Opening)
+    env.close()
+    logged = scalars(run_dir / "tb")
+    alpha, loss = logged.get("train/ent_coef", {}), logged.get("train/ent_coef_loss", {})
+    log_pi = {
+        step: -loss[step] / math.log(alpha[step]) + action_dim
+        for step in loss
+        if step in alpha and step <= explore_steps and abs(math.log(alpha[step])) > 1e-4
+    }
+    rows = []
+    for start in range(0, explore_steps, WINDOW):
+        end = min(start + WINDOW, explore_steps)
+        mean_alpha, mean_log_pi = window_mean(alpha, start, end), window_mean(log_pi, start, end)
+        bonus = {step: -alpha[step] * value for step, value in log_pi.items()}
+        intrinsic_mean = window_mean(logged.get("curiosity/intrinsic_reward_mean", {}), start, end)
+        intrinsic_std = window_mean(logged.get("curiosity/intrinsic_reward_std", {}), start, end)
+        rows.append(
+            {
+                "run": run_dir.name,
+                "window_start": start,
+                "window_end": end,
+                "alpha": mean_alpha,
+                "log_pi": mean_log_pi,
+                "log_pi_uniform": -action_dim * math.log(2.0),
+                "entropy_bonus": window_mean(bonus, start, end),
+                "intrinsic_mean": reward_scale * intrinsic_mean,
+                "intrinsic_std": reward_scale * intrinsic_std,
+                "success_reward": reward_scale * SUCCESS_REWARD,
+            }
+        )
+    return rows
+
+
+def fmt(value: object) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.3g}"
+    return str(value)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="folders of run folders (each with config.json, tb/)")
+    parser.add_argument("--out", type=Path, default=None, help="CSV file to write")
+    arguments = parser.parse_args()
+    rows = []
+    for folder in arguments.folders:
+        for run_dir in sorted(path for path in folder.iterdir() if (path / "tb").is_dir()):
+            if (run_dir / "final" / "model.zip").is_file() and (run_dir / "config.json").is_file():
+                rows.extend(run_rows(run_dir))
+    if not rows:
+        raise SystemExit(f"no finished run with TensorBoard logs under {[str(f) for f in arguments.folders]}")
+    if arguments.out:
+        with arguments.out.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows({key: fmt(value) for key, value in row.items()} for row in rows)
+    print_table(COLUMNS, [[row[key] for key in COLUMNS] for row in rows])
+    print()
+    print_table(("task and method", "runs", *SUMMARY[1:]), summary(rows))
+
+
+#: The columns of the summary (means over a task and method's runs, per window).
+SUMMARY = ("window_end", "alpha", "log_pi", "log_pi_uniform", "entropy_bonus", "intrinsic_std", "success_reward")
+
+
+def summary(rows: list[dict[str, object]]) -> list[list[object]]:
+    """:return: per task and method (``<env>__<method>`` of the run names) and window, the means over its runs"""
+    groups: dict[tuple[str, int], list[dict[str, object]]] = {}
+    for row in rows:
+        env, method = str(row["run"]).split("__")[:2]
+        groups.setdefault((f"{env} {method}", int(row["window_end"])), []).append(row)
+    table = []
+    for (name, end), members in sorted(groups.items()):
+        means = [float(np.nanmean([float(m[key]) for m in members])) for key in SUMMARY[1:]]
+        table.append([name, len(members), end, *means])
+    return table
+
+
+def print_table(header: tuple[str, ...], rows: list[list[object]]) -> None:
+    print("| " + " | ".join(header) + " |")
+    print("|" + " --- |" * len(header))
+    for row in rows:
+        print("| " + " | ".join(fmt(value) for value in row) + " |")
+
+
+if __name__ == "__main__":
+    main()
