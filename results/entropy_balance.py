@@ -9,7 +9,8 @@ reward").
 SB3's SAC logs the entropy coefficient ``train/ent_coef`` (alpha) and, while alpha is learned, its loss
 ``train/ent_coef_loss = -log(alpha) * (log_pi + target_entropy)`` averaged over the minibatch, with
 ``target_entropy = -dim(action)``. So the minibatch's mean log-probability of the policy's own actions is
-``log_pi = -ent_coef_loss / log(alpha) - target_entropy`` (undefined where alpha is 1, at the first update). The
+``log_pi = -ent_coef_loss / log(alpha) - target_entropy`` (undefined where alpha is 1, at the first update; runs
+made since ``SharedEncoderSAC`` logs ``train/entropy`` give ``log_pi = -train/entropy`` directly). The
 soft value of a step then carries the entropy bonus ``-alpha * log_pi`` beside the reward times
 ``sac.reward_scale``; the intrinsic reward's mean and std are ``curiosity/intrinsic_reward_mean`` and ``_std``
 (the normalised reward the wrapper hands to SAC). ``log_pi_uniform = -dim(action) * log 2`` is the log-density of
@@ -18,7 +19,8 @@ uniform random actions in the ``[-1, 1]`` box: the largest entropy a policy can 
 Per window the first table gives the means of alpha, log_pi, the entropy bonus, the scaled intrinsic reward's mean
 and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), and the
 scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
-downstream phase fixes alpha (``adapt.ent_coef``), so SAC logs no loss to read ``log_pi`` from. The second table
+downstream phase fixes alpha (``adapt.ent_coef``), so runs made before ``train/entropy`` log no loss to read
+``log_pi`` from there. The second table
 averages each task and method's runs per window. Branches (``sb3-toc branch``) copy their source's exploration
 logs: give the sources' folders, not the branches'.
 """
@@ -30,6 +32,7 @@ import csv
 import json
 import logging
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +83,8 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
         for step in loss
         if step in alpha and step <= explore_steps and abs(math.log(alpha[step])) > 1e-4
     }
+    if "train/entropy" in logged:  # logged directly by runs made since SharedEncoderSAC logs it
+        log_pi = {step: -value for step, value in logged["train/entropy"].items() if step <= explore_steps}
     rows = []
     for start in range(0, explore_steps, WINDOW):
         end = min(start + WINDOW, explore_steps)
@@ -144,7 +149,9 @@ def summary(rows: list[dict[str, object]]) -> list[list[object]]:
         groups.setdefault((f"{env} {method}", int(row["window_end"])), []).append(row)
     table = []
     for (name, end), members in sorted(groups.items()):
-        means = [float(np.nanmean([float(m[key]) for m in members])) for key in SUMMARY[1:]]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # SAC's intrinsic columns: all NaN
+            means = [float(np.nanmean([float(m[key]) for m in members])) for key in SUMMARY[1:]]
         table.append([name, len(members), end, *means])
     return table
 

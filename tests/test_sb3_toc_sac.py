@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch as th
@@ -318,3 +320,17 @@ def test_rejects_other_policies() -> None:
 
 def test_policy_class_is_an_sb3_sac_policy() -> None:
     assert issubclass(SharedEncoderSACPolicy, SACPolicy)
+
+
+def test_train_logs_the_policy_entropy_that_the_entropy_loss_reads() -> None:
+    """``train/entropy`` is the minibatch's mean -log pi, which SB3's loss -log(alpha) * (log pi + target) holds."""
+    model = make_model(learning_starts=1_000)
+    model.learn(40)
+    model.log_ent_coef.data.fill_(math.log(0.5))  # at alpha = 1 the loss is 0 whatever log pi is
+    model.train(gradient_steps=1, batch_size=16)
+    logged = model.logger.name_to_value
+    from_loss = logged["train/ent_coef_loss"] / math.log(0.5) + model.target_entropy
+    assert logged["train/entropy"] == pytest.approx(from_loss, rel=1e-5, abs=1e-5)
+    action_dim = model.action_space.shape[0]
+    # An untrained policy (unit std before the tanh) is near uniform random actions: entropy just under dim * log 2.
+    assert 0.5 * action_dim * math.log(2) < logged["train/entropy"] < action_dim * math.log(2) + 0.3

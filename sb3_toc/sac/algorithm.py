@@ -17,6 +17,11 @@ as in SAC-AE and DrQ (Yarats et al.), where this is what made image SAC stable.
 
 ``reward_scale`` multiplies the rewards in the critic target (the paper's SAC table uses 100).
 
+Besides SB3's ``train/`` values it logs ``train/entropy``: the minibatch's mean ``-log pi`` of the policy's own
+actions, an estimate of the policy's entropy (at most ``dim(action) * log 2`` for a policy on the ``[-1, 1]`` box,
+the entropy of uniform random actions). Read beside ``train/ent_coef``: the entropy bonus a step carries in the soft
+value is their product, against the rewards times ``reward_scale`` (results/downstream/README.md).
+
 ``overlap_env_steps=True`` runs the env step of the next action while the gradient steps run: at the end of each
 collection (every ``train_freq`` env steps), the next action is sampled from the policy as it is *before* the
 updates and sent with ``VecEnv.step_async``; the updates run while the env steps, and the next collection starts
@@ -160,7 +165,7 @@ class SharedEncoderSAC(SAC):
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
         policy = self.policy
-        ent_coef_losses, ent_coefs, actor_losses, critic_losses = [], [], [], []
+        ent_coef_losses, ent_coefs, actor_losses, critic_losses, entropies = [], [], [], [], []
 
         for gradient_step in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
@@ -171,6 +176,7 @@ class SharedEncoderSAC(SAC):
             features = policy.encoder(policy.preprocess(replay_data.observations))
             actions_pi, log_prob = policy.actor_from_features(features.detach())
             log_prob = log_prob.reshape(-1, 1)
+            entropies.append(-log_prob.detach().mean())
 
             ent_coef_loss = None
             if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
@@ -223,6 +229,8 @@ class SharedEncoderSAC(SAC):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/ent_coef", np.mean(ent_coefs))
+        if entropies:
+            self.logger.record("train/entropy", th.stack(entropies).mean().item())
         self.logger.record("train/actor_loss", np.mean(actor_losses))
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         if ent_coef_losses:
