@@ -21,7 +21,7 @@ and std (``reward_scale`` times the logged ones; empty for SAC, which trains on 
 scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
 downstream phase fixes alpha (``adapt.ent_coef``), so runs made before ``train/entropy`` log no loss to read
 ``log_pi`` from there. The second table
-averages each task and method's runs per window. Branches (``sb3-toc branch``) copy their source's exploration
+averages each folder's task and method's runs per window. Branches (``sb3-toc branch``) copy their source's exploration
 logs: give the sources' folders, not the branches'.
 """
 
@@ -42,6 +42,7 @@ from sb3_toc.training import load_run_spec
 
 WINDOW = 5_000
 COLUMNS = (
+    "folder",
     "run",
     "window_start",
     "window_end",
@@ -94,6 +95,7 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
         intrinsic_std = window_mean(logged.get("curiosity/intrinsic_reward_std", {}), start, end)
         rows.append(
             {
+                "folder": run_dir.parent.name,
                 "run": run_dir.name,
                 "window_start": start,
                 "window_end": end,
@@ -134,7 +136,7 @@ def main() -> None:
             writer.writerows({key: fmt(value) for key, value in row.items()} for row in rows)
     print_table(COLUMNS, [[row[key] for key in COLUMNS] for row in rows])
     print()
-    print_table(("task and method", "runs", *SUMMARY[1:]), summary(rows))
+    print_table(("folder: task and method", "runs", *SUMMARY[1:]), summary(rows))
 
 
 #: The columns of the summary (means over a task and method's runs, per window).
@@ -142,11 +144,13 @@ SUMMARY = ("window_end", "alpha", "log_pi", "log_pi_uniform", "entropy_bonus", "
 
 
 def summary(rows: list[dict[str, object]]) -> list[list[object]]:
-    """:return: per task and method (``<env>__<method>`` of the run names) and window, the means over its runs"""
+    """
+    :return: per folder, task and method (``<env>__<method>`` of the run names) and window, the means over its runs
+    """
     groups: dict[tuple[str, int], list[dict[str, object]]] = {}
     for row in rows:
         env, method = str(row["run"]).split("__")[:2]
-        groups.setdefault((f"{env} {method}", int(row["window_end"])), []).append(row)
+        groups.setdefault((f"{row['folder']}: {env} {method}", int(row["window_end"])), []).append(row)
     table = []
     for (name, end), members in sorted(groups.items()):
         with warnings.catch_warnings():
