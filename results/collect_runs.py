@@ -18,6 +18,7 @@ import shutil
 from pathlib import Path
 
 from sb3_toc.cli import main as sb3_toc_main
+from sb3_toc.metrics.report import find_runs
 
 FILES = ("config.json", "metrics.csv", "evaluation.json", "versions.jsonl", "branch.json")
 REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
@@ -25,10 +26,8 @@ REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
 
 def collect(runs: Path, out: Path, episodes: int) -> list[str]:
     """:return: the names of the runs collected"""
-    if not runs.is_dir():
-        raise SystemExit(f"{runs} is not a folder of run folders")
     collected = []
-    for run in sorted(path for path in runs.iterdir() if (path / "config.json").is_file()):
+    for run in find_runs([runs]):
         if not (run / "final" / "model.zip").is_file():
             print(f"{run.name}: not finished, skipped")
             continue
@@ -61,5 +60,8 @@ if __name__ == "__main__":
     arguments = parse_args()
     if arguments.episodes < 1:
         raise SystemExit(f"--episodes must be a positive integer, got {arguments.episodes}")
-    names = collect(arguments.runs, arguments.out, arguments.episodes)
+    try:
+        names = collect(arguments.runs, arguments.out, arguments.episodes)
+    except ValueError as error:  # find_runs: not a run folder nor a folder of them
+        raise SystemExit(str(error)) from None
     print(f"{len(names)} finished runs collected into {arguments.out}")

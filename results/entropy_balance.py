@@ -20,9 +20,8 @@ Per window the first table gives the means of alpha, log_pi, the entropy bonus, 
 and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), and the
 scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
 downstream phase fixes alpha (``adapt.ent_coef``), so runs made before ``train/entropy`` log no loss to read
-``log_pi`` from there. The second table
-averages each folder's task and method's runs per window. Branches (``sb3-toc branch``) copy their source's exploration
-logs: give the sources' folders, not the branches'.
+``log_pi`` from there. The second table averages each folder's task and method's runs per window. Branches
+(``sb3-toc branch``) copy their source's exploration logs: give the sources' folders, not the branches'.
 """
 
 from __future__ import annotations
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from minitouch_envs.tasks.base import SUCCESS_REWARD
+from sb3_toc.metrics.report import find_runs
 from sb3_toc.training import load_run_spec
 
 WINDOW = 5_000
@@ -79,18 +79,19 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
     env.close()
     logged = scalars(run_dir / "tb")
     alpha, loss = logged.get("train/ent_coef", {}), logged.get("train/ent_coef_loss", {})
-    log_pi = {
-        step: -loss[step] / math.log(alpha[step]) + action_dim
-        for step in loss
-        if step in alpha and step <= explore_steps and abs(math.log(alpha[step])) > 1e-4
-    }
     if "train/entropy" in logged:  # logged directly by runs made since SharedEncoderSAC logs it
         log_pi = {step: -value for step, value in logged["train/entropy"].items() if step <= explore_steps}
+    else:
+        log_pi = {
+            step: -loss[step] / math.log(alpha[step]) + action_dim
+            for step in loss
+            if step in alpha and step <= explore_steps and abs(math.log(alpha[step])) > 1e-4
+        }
+    bonus = {step: -alpha[step] * value for step, value in log_pi.items() if step in alpha}
     rows = []
     for start in range(0, explore_steps, WINDOW):
         end = min(start + WINDOW, explore_steps)
         mean_alpha, mean_log_pi = window_mean(alpha, start, end), window_mean(log_pi, start, end)
-        bonus = {step: -alpha[step] * value for step, value in log_pi.items()}
         intrinsic_mean = window_mean(logged.get("curiosity/intrinsic_reward_mean", {}), start, end)
         intrinsic_std = window_mean(logged.get("curiosity/intrinsic_reward_std", {}), start, end)
         rows.append(
@@ -123,10 +124,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="CSV file to write")
     arguments = parser.parse_args()
     rows = []
-    for folder in arguments.folders:
-        for run_dir in sorted(path for path in folder.iterdir() if (path / "tb").is_dir()):
-            if (run_dir / "final" / "model.zip").is_file() and (run_dir / "config.json").is_file():
-                rows.extend(run_rows(run_dir))
+    for run_dir in find_runs(arguments.folders):
+        if (run_dir / "final" / "model.zip").is_file() and (run_dir / "tb").is_dir():
+            rows.extend(run_rows(run_dir))
     if not rows:
         raise SystemExit(f"no finished run with TensorBoard logs under {[str(f) for f in arguments.folders]}")
     if arguments.out:
