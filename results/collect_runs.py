@@ -8,7 +8,9 @@ A run is finished when it holds ``final/model.zip``; the others are listed and s
 collected again later. The evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out
 RUN/evaluation.json`` (deterministic, episodes seeded from 1,000,000), the one every table in
 ``results/downstream/`` reads. Copied: ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run
-has them, ``versions.jsonl`` (the code that trained it) and ``branch.json``.
+has them, ``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
+(``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB
+instead of 214 kB), which ``results/heatmaps.py`` reads.
 """
 
 from __future__ import annotations
@@ -17,18 +19,30 @@ import argparse
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from sb3_toc.cli import main as sb3_toc_main
+from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
 from sb3_toc.metrics.report import find_runs
+from sb3_toc.training import is_finished
 
 FILES = ("config.json", "metrics.csv", "evaluation.json", "versions.jsonl", "branch.json")
 REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
+HEATMAPS = ("heatmaps_explore.npz", "heatmaps_adapt.npz")
+HEATMAP_KEYS = ("x_edges", "y_edges", "early_steps", "late_steps", *HEATMAP_NAMES)
+
+
+def copy_heatmaps(source: Path, target: Path) -> None:
+    """Write ``source``'s counts and edges to ``target``, compressed, without the windows' resume state."""
+    with np.load(source) as saved:
+        np.savez_compressed(target, **{key: saved[key] for key in HEATMAP_KEYS})
 
 
 def collect(runs: Path, out: Path, episodes: int) -> list[str]:
     """:return: the names of the runs collected"""
     collected = []
     for run in find_runs([runs]):
-        if not (run / "final" / "model.zip").is_file():
+        if not is_finished(run):
             print(f"{run.name}: not finished, skipped")
             continue
         if not (run / "evaluation.json").is_file():
@@ -43,6 +57,9 @@ def collect(runs: Path, out: Path, episodes: int) -> list[str]:
                 shutil.copyfile(run / name, target / name)
             elif name in REQUIRED:
                 raise SystemExit(f"{run / name} is missing")
+        for name in HEATMAPS:
+            if (run / name).is_file():
+                copy_heatmaps(run / name, target / name)
         collected.append(run.name)
         print(f"{run.name}: copied to {target}")
     return collected

@@ -38,7 +38,7 @@ import numpy as np
 
 from minitouch_envs.tasks.base import SUCCESS_REWARD
 from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import load_run_spec
+from sb3_toc.training import is_finished, load_run_spec
 
 WINDOW = 5_000
 COLUMNS = (
@@ -125,7 +125,7 @@ def main() -> None:
     arguments = parser.parse_args()
     rows = []
     for run_dir in find_runs(arguments.folders):
-        if (run_dir / "final" / "model.zip").is_file() and (run_dir / "tb").is_dir():
+        if is_finished(run_dir) and (run_dir / "tb").is_dir():
             rows.extend(run_rows(run_dir))
     if not rows:
         raise SystemExit(f"no finished run with TensorBoard logs under {[str(f) for f in arguments.folders]}")

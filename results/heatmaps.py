@@ -1,22 +1,38 @@
 """One figure of the object and hand x-y heat maps, early and late in exploration, per method (seeds summed).
 
     python results/heatmaps.py runs/results/Playing-v0__* --out results/playing_heatmaps.png
+    python results/heatmaps.py results/downstream/opening/*/ --out opening.png --table opening_coverage.csv
 
 Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.MetricsCallback``: counts of positions over the
-first and the last ``heatmap_steps`` env steps of the phase) and ``config.json``. Each panel shows the share of
-steps per bin, on a log colour scale.
+first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without
+their resume state) and ``config.json``. Each panel shows the share of steps per bin, on a log colour scale; a
+panel with no counts in any run (Opening records no object position) is left out. ``--table`` writes, per run and
+window, how widely the hand ranged: the entropy (nats) of its bin distribution and the fewest bins that hold 90%
+of its steps (a hand held at one place: 0 nats, 1 bin).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
-PANELS = ("object_early", "object_late", "hand_early", "hand_late")
+from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
+
+PANELS = HEATMAP_NAMES
+
+
+def hand_range(counts: np.ndarray) -> tuple[float, int]:
+    """:return: the entropy (nats) of the distribution of ``counts`` over bins, and the fewest bins holding 90%"""
+    share = np.sort(counts.ravel())[::-1] / max(counts.sum(), 1)
+    nonzero = share[share > 0]
+    entropy = float(-(nonzero * np.log(nonzero)).sum()) + 0.0  # not -0.0
+    bins = int(np.searchsorted(np.cumsum(share), 0.9 - 1e-12) + 1) if nonzero.size else 0
+    return entropy, bins
 
 
 def main() -> None:
@@ -24,6 +40,7 @@ def main() -> None:
     parser.add_argument("run_dirs", nargs="+")
     parser.add_argument("--out", required=True)
     parser.add_argument("--phase", default="explore")
+    parser.add_argument("--table", default=None, help="CSV of the hand's range per run and window")
     args = parser.parse_args()
 
     import matplotlib
@@ -35,20 +52,33 @@ def main() -> None:
     counts: dict[str, dict[str, np.ndarray]] = defaultdict(dict)
     seeds: dict[str, int] = defaultdict(int)
     edges = None
+    rows = []
     for run_dir in map(Path, args.run_dirs):
-        method = json.loads((run_dir / "config.json").read_text())["method"]
+        config = json.loads((run_dir / "config.json").read_text())
+        method = config["method"]
         with np.load(run_dir / f"heatmaps_{args.phase}.npz") as saved:
             edges = (saved["x_edges"], saved["y_edges"])
             for panel in PANELS:
                 counts[method][panel] = counts[method].get(panel, 0) + saved[panel]
+            for window in ("early", "late"):
+                entropy, bins = hand_range(saved[f"hand_{window}"])
+                rows.append((run_dir.name, method, config["seed"], window, entropy, bins))
         seeds[method] += 1
-    assert edges is not None
+    if edges is None:
+        raise SystemExit("no run folders given")
+    if args.table is not None:
+        with open(args.table, "w", newline="") as file:
+            writer = csv.writer(file)
+            writer.writerow(("run", "method", "seed", "window", "hand_entropy_nats", "hand_bins_90"))
+            writer.writerows((*row[:4], f"{row[4]:.3f}", row[5]) for row in rows)
+        print(f"wrote {args.table}")
+    panels = [panel for panel in PANELS if any(counts[method][panel].sum() > 0 for method in counts)]
     methods = sorted(counts, key=lambda name: (name != "sac", name))
-    figure, axes = plt.subplots(len(methods), len(PANELS), figsize=(3.2 * len(PANELS), 3.0 * len(methods)))
+    figure, axes = plt.subplots(len(methods), len(panels), figsize=(3.2 * len(panels), 3.0 * len(methods)))
     axes = np.atleast_2d(axes)
     extent = (edges[1][0], edges[1][-1], edges[0][0], edges[0][-1])
     for row, method in enumerate(methods):
-        for column, panel in enumerate(PANELS):
+        for column, panel in enumerate(panels):
             share = counts[method][panel] / max(counts[method][panel].sum(), 1)
             axis = axes[row, column]
             axis.imshow(

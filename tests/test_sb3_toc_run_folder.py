@@ -13,7 +13,9 @@ from sb3_toc.training.run_folder import (
     RunLock,
     copy_checkpoint,
     count_rows,
+    final_model,
     find_checkpoint,
+    is_finished,
     load_file,
     read_json,
     rewind_metrics,
@@ -117,6 +119,18 @@ def test_rewind_metrics_refuses_a_file_shorter_than_the_checkpoint(tmp_path) -> 
     with pytest.raises(RunFolderError, match="is missing"):
         rewind_metrics(tmp_path / "none.csv", 1)
     assert rewind_metrics(tmp_path / "none.csv", 0) == 0
+
+
+def test_is_finished_reads_the_final_model_only(tmp_path) -> None:
+    assert final_model(tmp_path) == tmp_path / "final" / "model.zip"
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    (tmp_path / "final").mkdir()
+    assert not is_finished(tmp_path) and not is_finished(tmp_path / "absent")  # a checkpoint, an empty final/
+    (tmp_path / "final" / "model.zip").mkdir()
+    assert not is_finished(tmp_path)  # not a file
+    (tmp_path / "final" / "model.zip").rmdir()
+    (tmp_path / "final" / "model.zip").write_bytes(b"model")
+    assert is_finished(tmp_path) and is_finished(str(tmp_path))
 
 
 def test_read_json_and_load_file_name_the_file(tmp_path) -> None:

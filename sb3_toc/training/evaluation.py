@@ -11,8 +11,10 @@ import numpy as np
 from sb3_toc.metrics.report import wilson_interval
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.training.run_folder import (
+    CHECKPOINT,
     CONFIG_FILE,
     MODEL_FILE,
+    final_model,
     load_file,
     read_json,
 )
@@ -26,7 +28,7 @@ def find_model(run_dir: str | Path) -> Path:
     :raises FileNotFoundError: if it has neither
     """
     run_dir = Path(run_dir)
-    for candidate in (run_dir / "final" / MODEL_FILE, run_dir / "checkpoint" / MODEL_FILE):
+    for candidate in (final_model(run_dir), run_dir / CHECKPOINT / MODEL_FILE):
         if candidate.exists():
             return candidate
     raise FileNotFoundError(f"{run_dir} holds no model (looked for final/{MODEL_FILE} and checkpoint/{MODEL_FILE})")

@@ -86,6 +86,7 @@ from sb3_toc.training.run_folder import (
     RunLock,
     copy_checkpoint,
     count_rows,
+    final_model,
     find_checkpoint,
     is_complete,
     load_file,
@@ -393,8 +394,8 @@ class TwoPhaseRun:
             relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
         self._learn("adapt", self.spec.total_steps, [])
-        self.path("final").mkdir(exist_ok=True)
-        self.model.save(self.path("final", MODEL_FILE))
+        final_model(self.run_dir).parent.mkdir(exist_ok=True)
+        self.model.save(final_model(self.run_dir))
         self.env.close()
         return self.model
 
@@ -465,7 +466,7 @@ class TwoPhaseRun:
                 f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
                 f"the arguments in {self.path(CONFIG_FILE)}"
             )
-        final = self.path("final", MODEL_FILE)
+        final = final_model(self.run_dir)
         if final.exists():
             self.model = load_file(
                 final, lambda path: SharedEncoderSAC.load(path, device=self.device), "the run's final model is damaged"

@@ -38,10 +38,11 @@ METRICS_FILE = "metrics.csv"
 LOCK_FILE = ".lock"
 CHECKPOINT = "checkpoint"
 SWITCH = "switch"
+FINAL = "final"
 PARTIAL_SUFFIX = ".partial"
 OLD_SUFFIX = ".old"
 #: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
-RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, "final", "tb")
+RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, FINAL, "tb")
 
 T = TypeVar("T")
 
@@ -153,6 +154,16 @@ def copy_checkpoint(source: Path, destination: Path) -> None:
 
     state = read_json(source / STATE_FILE)
     write_checkpoint(destination, link_files, {key: value for key, value in state.items() if key != "files"})
+
+
+def final_model(run_dir: str | Path) -> Path:
+    """:return: where a run folder's final model is (``final/model.zip``, written last: the run has finished)"""
+    return Path(run_dir) / FINAL / MODEL_FILE
+
+
+def is_finished(run_dir: str | Path) -> bool:
+    """:return: whether ``run_dir`` holds a finished run (its final model)"""
+    return final_model(run_dir).is_file()
 
 
 def is_complete(folder: Path) -> bool:

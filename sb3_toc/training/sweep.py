@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_toc.training.phases import TwoPhaseRun
-from sb3_toc.training.run_folder import CHECKPOINT, CONFIG_FILE, MODEL_FILE, STATE_FILE, read_json
+from sb3_toc.training.run_folder import CHECKPOINT, CONFIG_FILE, STATE_FILE, is_finished, read_json
 from sb3_toc.training.spec import RunSpec, option_suffix
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
@@ -84,7 +84,7 @@ class SweepRun:
 
     def finished(self) -> bool:
         """:return: whether the run folder holds the final model"""
-        return (self.run_dir / "final" / MODEL_FILE).exists()
+        return is_finished(self.run_dir)
 
     def steps_done(self) -> int:
         """:return: the env steps the run folder holds (its latest checkpoint's; all of them when finished)"""
