@@ -1,7 +1,7 @@
 """One figure of the object and hand x-y heat maps, early and late in exploration, per method (seeds summed).
 
     python results/heatmaps.py runs/results/Playing-v0__* --out results/playing_heatmaps.png
-    python results/heatmaps.py results/downstream/opening/*/ --out opening.png --table opening_coverage.csv
+    python results/heatmaps.py results/downstream/opening --out heatmaps.png --table hand_range.csv
 
 Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.MetricsCallback``: counts of positions over the
 first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
+from sb3_toc.metrics.report import find_runs
 
 PANELS = HEATMAP_NAMES
 
@@ -37,7 +38,7 @@ def hand_range(counts: np.ndarray) -> tuple[float, int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dirs", nargs="+")
+    parser.add_argument("run_dirs", nargs="+", type=Path, help="run folders or folders holding them")
     parser.add_argument("--out", required=True)
     parser.add_argument("--phase", default="explore")
     parser.add_argument("--table", default=None, help="CSV of the hand's range per run and window")
@@ -53,7 +54,11 @@ def main() -> None:
     seeds: dict[str, int] = defaultdict(int)
     edges = None
     rows = []
-    for run_dir in map(Path, args.run_dirs):
+    try:
+        run_dirs = find_runs(args.run_dirs)
+    except ValueError as error:  # neither a run folder nor a folder of them
+        raise SystemExit(str(error)) from None
+    for run_dir in run_dirs:
         config = json.loads((run_dir / "config.json").read_text())
         method = config["method"]
         with np.load(run_dir / f"heatmaps_{args.phase}.npz") as saved:
