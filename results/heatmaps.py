@@ -7,8 +7,9 @@ Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.MetricsCallback`
 first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without
 their resume state) and ``config.json``. Each panel shows the share of steps per bin, on a log colour scale; a
 panel with no counts in any run (Opening records no object position) is left out. ``--table`` writes, per run and
-window, how widely the hand ranged: the entropy (nats) of its bin distribution and the fewest bins that hold 90%
-of its steps (a hand held at one place: 0 nats, 1 bin).
+window, how widely the hand ranged: the entropy (nats) of its bin distribution, the fewest bins that hold 90%
+of its steps (a hand held at one place: 0 nats, 1 bin), and its mean x and y (from the bin centres); and prints
+them per method (mean [min, max] over runs).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -34,6 +36,15 @@ def hand_range(counts: np.ndarray) -> tuple[float, int]:
     entropy = float(-(nonzero * np.log(nonzero)).sum()) + 0.0  # not -0.0
     bins = int(np.searchsorted(np.cumsum(share), 0.9 - 1e-12) + 1) if nonzero.size else 0
     return entropy, bins
+
+
+def mean_position(counts: np.ndarray, x_edges: np.ndarray, y_edges: np.ndarray) -> tuple[float, float]:
+    """:return: the mean x and y (m) of the positions counted in ``counts`` (bin centres; nan if none)"""
+    total = counts.sum()
+    if total == 0:
+        return math.nan, math.nan
+    x_centres, y_centres = (x_edges[:-1] + x_edges[1:]) / 2, (y_edges[:-1] + y_edges[1:]) / 2
+    return float(counts.sum(axis=1) @ x_centres / total), float(counts.sum(axis=0) @ y_centres / total)
 
 
 def main() -> None:
@@ -67,16 +78,29 @@ def main() -> None:
                 counts[method][panel] = counts[method].get(panel, 0) + saved[panel]
             for window in ("early", "late"):
                 entropy, bins = hand_range(saved[f"hand_{window}"])
-                rows.append((run_dir.name, method, config["seed"], window, entropy, bins))
+                x, y = mean_position(saved[f"hand_{window}"], *edges)
+                rows.append((run_dir.name, method, config["seed"], window, entropy, bins, x, y))
         seeds[method] += 1
     if edges is None:
         raise SystemExit("no run folders given")
     if args.table is not None:
         with open(args.table, "w", newline="") as file:
             writer = csv.writer(file)
-            writer.writerow(("run", "method", "seed", "window", "hand_entropy_nats", "hand_bins_90"))
-            writer.writerows((*row[:4], f"{row[4]:.3f}", row[5]) for row in rows)
+            header = ("run", "method", "seed", "window", "hand_entropy_nats", "hand_bins_90", "hand_x", "hand_y")
+            writer.writerow(header)
+            writer.writerows((*row[:4], f"{row[4]:.3f}", row[5], f"{row[6]:.3f}", f"{row[7]:.3f}") for row in rows)
         print(f"wrote {args.table}")
+        for method in sorted({row[1] for row in rows}, key=lambda name: (name != "sac", name)):
+            for window in ("early", "late"):
+                picked = [row for row in rows if row[1] == method and row[3] == window]
+                entropies, bins = [row[4] for row in picked], [row[5] for row in picked]
+                xs, ys = [row[6] for row in picked], [row[7] for row in picked]
+                print(
+                    f"{method} {window}: hand entropy {np.mean(entropies):.2f} nats [{min(entropies):.2f}, "
+                    f"{max(entropies):.2f}], bins holding 90% {np.mean(bins):.0f} [{min(bins)}, {max(bins)}], "
+                    f"mean x {np.mean(xs):.3f} m [{min(xs):.3f}, {max(xs):.3f}], mean y {np.mean(ys):.3f} m "
+                    f"[{min(ys):.3f}, {max(ys):.3f}] ({len(picked)} runs)"
+                )
     panels = [panel for panel in PANELS if any(counts[method][panel].sum() > 0 for method in counts)]
     methods = sorted(counts, key=lambda name: (name != "sac", name))
     figure, axes = plt.subplots(len(methods), len(panels), figsize=(3.2 * len(panels), 3.0 * len(methods)))
