@@ -12,7 +12,8 @@ Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``ev
 * ``late_success``: the same over the downstream phase's last quarter of env steps;
 * ``first_success_step``: the env step at the end of the first successful episode (either phase; NaN if none);
 * ``episode_steps``: mean episode length in the downstream phase (200 for an episode that never succeeds);
-* ``touch_interaction``, ``object_touch_interaction``: means over the exploration phase's episodes;
+* ``touch_interaction``, ``object_touch_interaction``, ``object_movement`` (the variance of the door angle, rad^2,
+  on Opening; of the object's position on the other tasks): means over the exploration phase's episodes;
 * ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists.
 
 and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
@@ -33,6 +34,7 @@ import numpy as np
 
 from sb3_toc.metrics.plotting import Run, load_run
 from sb3_toc.metrics.report import estimates, find_runs, run_score, wilson_interval
+from sb3_toc.training import is_finished
 
 #: Per-run figures, in column order.
 FIGURES = (
@@ -43,8 +45,17 @@ FIGURES = (
     "episode_steps",
     "touch_interaction",
     "object_touch_interaction",
+    "object_movement",
     "eval_success",
 )
+#: How a figure is printed in summary.md (the default: 3 decimals).
+FORMATS = {
+    "first_success_step": ".0f",
+    "episode_steps": ".0f",
+    "touch_interaction": ".0f",
+    "object_touch_interaction": ".0f",
+    "object_movement": ".2e",
+}
 
 
 def run_figures(run: Run) -> dict[str, float]:
@@ -55,6 +66,7 @@ def run_figures(run: Run) -> dict[str, float]:
         "episode_steps": run_score(run, "adapt", "episode_steps"),
         "touch_interaction": run_score(run, "explore", "touch_interaction"),
         "object_touch_interaction": run_score(run, "explore", "object_touch_interaction"),
+        "object_movement": run_score(run, "explore", "object_movement"),
     }
     adapt = run.phases.get("adapt", {})
     empty = np.array([])
@@ -135,12 +147,12 @@ def plot_success(
     figure.savefig(out, format="png", dpi=100)
 
 
-def _cell(point: float, low: float, high: float, digits: int) -> str:
+def _cell(point: float, low: float, high: float, form: str = ".3f") -> str:
     if math.isnan(point):
         return "-"
     if math.isnan(low):
-        return f"{point:.{digits}f}"
-    return f"{point:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+        return f"{point:{form}}"
+    return f"{point:{form}} [{low:{form}}, {high:{form}}]"
 
 
 def main() -> None:
@@ -157,10 +169,10 @@ def main() -> None:
         evaluated_final = evaluation.exists() and json.loads(evaluation.read_text()).get("model", "").startswith(
             "final"
         )
-        if (path / "final").is_dir() or evaluated_final:
+        if is_finished(path) or evaluated_final:
             runs.append(load_run(path))
         else:
-            print(f"skipping {path}: not finished (no final/)")
+            print(f"skipping {path}: not finished (no final/model.zip)")
     if not runs:
         parser.error(f"no finished run folder under {[str(folder) for folder in args.folders]}")
     rows = []
@@ -200,18 +212,13 @@ def main() -> None:
             if not len(scores):
                 continue
             found = estimates(scores)
-            digits = (
-                0
-                if name in ("first_success_step", "episode_steps", "touch_interaction", "object_touch_interaction")
-                else 3
-            )
-            cells = [_cell(*found[statistic], digits) for statistic in ("mean", "median", "iqm")]
+            cells = [_cell(*found[statistic], FORMATS.get(name, ".3f")) for statistic in ("mean", "median", "iqm")]
             lines.append(f"| {env} | {method} | {len(scores)} | {name} | " + " | ".join(cells) + " |")
     if args.random is not None:
         lines += ["", "Random policy (uniform actions; results/random_reference.py):", ""]
         lines += ["| task | episodes | success rate [95% Wilson] |", "| --- | ---: | ---: |"]
         for task, (rate, low, high, n) in random_rates(args.random).items():
-            lines.append(f"| {task} | {n} | {_cell(rate, low, high, 3)} |")
+            lines.append(f"| {task} | {n} | {_cell(rate, low, high)} |")
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out is not None:
