@@ -1,12 +1,12 @@
 # MiniTouch Opening with the cpu preset as it is: SAC learning rate 3e-4 in both phases and reward scale 1 (issue 15;
-# results/downstream/README.md, "The cpu preset's own learning rate"). SAC, ToC and ICM x seeds 0-2. Every other value is
-# that of results/downstream_opening.yaml (30k exploration steps on the intrinsic reward only, SAC on the task
-# reward throughout, then 30k downstream steps on the sparse task reward; adapt.ent_coef 0.01; intrinsic rewards
-# refreshed every 1k steps; two runs at a time with one CPU and one PyTorch thread each), so the two grids differ
-# in the learning rate alone. At lr 3e-5 with reward scale 1 every policy stayed within 0.2 nats of uniform random
-# actions (results/downstream/entropy_balance.md); at the preset's 3e-4 the entropy coefficient falls (the Playing
-# SAC pilot: 0.73 at 5k steps, 0.018 at 30k), so this grid is the first where the policies are free to follow the
-# rewards at reward scale 1. Seed-major, so a sweep stopped part-way leaves whole seeds. The tables:
+# results/downstream/README.md, "The cpu preset's own learning rate"). SAC and ToC x seeds 0-2. Every other value is
+# that of results/downstream_opening.yaml (30k exploration steps on the intrinsic reward only, SAC on the task reward
+# throughout, then 30k downstream steps on the sparse task reward; adapt.ent_coef 0.01; intrinsic rewards refreshed
+# every 1k steps; two runs at a time with one CPU and one PyTorch thread each), so the two grids differ in the learning
+# rate alone. At lr 3e-5 with reward scale 1 every policy stayed within 0.2 nats of uniform random actions
+# (results/downstream/entropy_balance.md); at the preset's 3e-4 the entropy coefficient falls (the Playing SAC pilot:
+# 0.73 at 5k steps, 0.018 at 30k), so this grid is the first where the policies are free to follow the rewards at reward
+# scale 1. Seed-major, so a sweep stopped part-way leaves whole seeds. The tables:
 #
 #   sb3-toc sweep results/downstream_opening_cpu.yaml --max-concurrent 2
 #   python results/collect_runs.py runs/downstream/opening_cpu results/downstream/opening_cpu --episodes 50
@@ -17,7 +17,7 @@ logdir: runs/downstream
 grid:
   env: [MiniTouch/Opening-v0]
   seed: [0, 1, 2]
-  method: [sac, toc, icm]
+  method: [sac, toc]
 explore_steps: 30000
 total_steps: 60000
 preset: cpu
