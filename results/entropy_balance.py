@@ -20,7 +20,8 @@ Per window the first table gives the means of alpha, log_pi, the entropy bonus, 
 and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), and the
 scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
 downstream phase fixes alpha (``adapt.ent_coef``), so runs made before ``train/entropy`` log no loss to read
-``log_pi`` from there. The second table averages each folder's task and method's runs per window. Branches
+``log_pi`` from there. The second table averages each folder's task and method's runs per window. ``--out``
+writes the first table as CSV and both, as printed, to the same path with ``.md``. Branches
 (``sb3-toc branch``) copy their source's exploration logs: give the sources' folders, not the branches'.
 """
 
@@ -121,7 +122,7 @@ def fmt(value: object) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folders", nargs="+", type=Path, help="folders of run folders (each with config.json, tb/)")
-    parser.add_argument("--out", type=Path, default=None, help="CSV file to write")
+    parser.add_argument("--out", type=Path, default=None, help="CSV file to write (and its tables beside it, .md)")
     arguments = parser.parse_args()
     rows = []
     for run_dir in find_runs(arguments.folders):
@@ -134,9 +135,11 @@ def main() -> None:
             writer = csv.DictWriter(file, fieldnames=COLUMNS)
             writer.writeheader()
             writer.writerows({key: fmt(value) for key, value in row.items()} for row in rows)
-    print_table(COLUMNS, [[row[key] for key in COLUMNS] for row in rows])
-    print()
-    print_table(("folder: task and method", "runs", *SUMMARY[1:]), summary(rows))
+    text = table(COLUMNS, [[row[key] for key in COLUMNS] for row in rows])
+    text += "\n" + table(("folder: task and method", "runs", *SUMMARY), summary(rows))
+    print(text, end="")
+    if arguments.out:
+        arguments.out.with_suffix(".md").write_text(text)
 
 
 #: The columns of the summary (means over a task and method's runs, per window).
@@ -160,11 +163,11 @@ def summary(rows: list[dict[str, object]]) -> list[list[object]]:
     return table
 
 
-def print_table(header: tuple[str, ...], rows: list[list[object]]) -> None:
-    print("| " + " | ".join(header) + " |")
-    print("|" + " --- |" * len(header))
-    for row in rows:
-        print("| " + " | ".join(fmt(value) for value in row) + " |")
+def table(header: tuple[str, ...], rows: list[list[object]]) -> str:
+    """:return: a Markdown table, one line per row"""
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += ["| " + " | ".join(fmt(value) for value in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
