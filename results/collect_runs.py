@@ -24,11 +24,10 @@ import numpy as np
 from sb3_toc.cli import main as sb3_toc_main
 from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
 from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import is_finished
+from sb3_toc.training import PHASES, heatmap_file, is_finished
 
 FILES = ("config.json", "metrics.csv", "evaluation.json", "versions.jsonl", "branch.json")
 REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
-HEATMAPS = ("heatmaps_explore.npz", "heatmaps_adapt.npz")
 HEATMAP_KEYS = ("x_edges", "y_edges", "early_steps", "late_steps", *HEATMAP_NAMES)
 
 
@@ -57,7 +56,7 @@ def collect(runs: Path, out: Path, episodes: int) -> list[str]:
                 shutil.copyfile(run / name, target / name)
             elif name in REQUIRED:
                 raise SystemExit(f"{run / name} is missing")
-        for name in HEATMAPS:
+        for name in map(heatmap_file, PHASES):
             if (run / name).is_file():
                 copy_heatmaps(run / name, target / name)
         collected.append(run.name)

@@ -25,8 +25,7 @@ import numpy as np
 
 from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
 from sb3_toc.metrics.report import find_runs
-
-PANELS = HEATMAP_NAMES
+from sb3_toc.training import heatmap_file
 
 
 def hand_range(counts: np.ndarray) -> tuple[float, int]:
@@ -72,9 +71,9 @@ def main() -> None:
     for run_dir in run_dirs:
         config = json.loads((run_dir / "config.json").read_text())
         method = config["method"]
-        with np.load(run_dir / f"heatmaps_{args.phase}.npz") as saved:
+        with np.load(run_dir / heatmap_file(args.phase)) as saved:
             edges = (saved["x_edges"], saved["y_edges"])
-            for panel in PANELS:
+            for panel in HEATMAP_NAMES:
                 counts[method][panel] = counts[method].get(panel, 0) + saved[panel]
             for window in ("early", "late"):
                 entropy, bins = hand_range(saved[f"hand_{window}"])
@@ -101,7 +100,7 @@ def main() -> None:
                     f"mean x {np.mean(xs):.3f} m [{min(xs):.3f}, {max(xs):.3f}], mean y {np.mean(ys):.3f} m "
                     f"[{min(ys):.3f}, {max(ys):.3f}] ({len(picked)} runs)"
                 )
-    panels = [panel for panel in PANELS if any(counts[method][panel].sum() > 0 for method in counts)]
+    panels = [panel for panel in HEATMAP_NAMES if any(counts[method][panel].sum() > 0 for method in counts)]
     methods = sorted(counts, key=lambda name: (name != "sac", name))
     figure, axes = plt.subplots(len(methods), len(panels), figsize=(3.2 * len(panels), 3.0 * len(methods)))
     axes = np.atleast_2d(axes)

@@ -15,7 +15,7 @@ from sb3_toc.training.phases import (
     relabel_with_task_reward,
     set_adapt_hyperparameters,
 )
-from sb3_toc.training.run_folder import is_finished
+from sb3_toc.training.run_folder import heatmap_file, is_finished
 from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, TRAIN_METHODS, RunSpec, check_device, run_config
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "evaluate_run",
     "explore_then_adapt",
     "find_model",
+    "heatmap_file",
     "is_finished",
     "load_run_spec",
     "relabel_with_task_reward",

@@ -88,6 +88,7 @@ from sb3_toc.training.run_folder import (
     count_rows,
     final_model,
     find_checkpoint,
+    heatmap_file,
     is_complete,
     load_file,
     read_json,
@@ -232,7 +233,7 @@ class TwoPhaseRun:
             if phase == "explore" and self.curiosity_callback is not None:
                 self.curiosity_callback.save(str(folder / CURIOSITY_FILE))
             if metrics is not None and metrics.heatmaps is not None:
-                metrics.save_heatmaps(folder / self._heatmap_file(phase))
+                metrics.save_heatmaps(folder / heatmap_file(phase))
 
         state = {
             "phase": phase,
@@ -240,10 +241,6 @@ class TwoPhaseRun:
             "metrics_rows": count_rows(self.path(METRICS_FILE)),
         }
         write_checkpoint(self.path(CHECKPOINT), write_files, state)
-
-    @staticmethod
-    def _heatmap_file(phase: str) -> str:
-        return f"heatmaps_{phase}.npz"
 
     # -- building ----------------------------------------------------------------------------------
 
@@ -325,7 +322,7 @@ class TwoPhaseRun:
         self.metrics_callback = MetricsCallback(
             prefix=phase,
             csv_path=str(self.path(METRICS_FILE)),
-            heatmap_path=str(self.path(self._heatmap_file(phase))),
+            heatmap_path=str(self.path(heatmap_file(phase))),
             **self.metrics_kwargs,
         )
         everything = CallbackList(
@@ -394,8 +391,9 @@ class TwoPhaseRun:
             relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
         self._learn("adapt", self.spec.total_steps, [])
-        final_model(self.run_dir).parent.mkdir(exist_ok=True)
-        self.model.save(final_model(self.run_dir))
+        final = final_model(self.run_dir)
+        final.parent.mkdir(exist_ok=True)
+        self.model.save(final)
         self.env.close()
         return self.model
 
@@ -515,8 +513,8 @@ class TwoPhaseRun:
             )
         later = PHASES if state is None else PHASES[PHASES.index(state["phase"]) :]
         for phase in later:
-            heatmaps = self.path(self._heatmap_file(phase))
-            saved = None if checkpoint is None else checkpoint / self._heatmap_file(phase)
+            heatmaps = self.path(heatmap_file(phase))
+            saved = None if checkpoint is None else checkpoint / heatmap_file(phase)
             if saved is not None and saved.exists():
                 shutil.copyfile(saved, heatmaps)
             elif heatmaps.exists():

@@ -161,6 +161,11 @@ def final_model(run_dir: str | Path) -> Path:
     return Path(run_dir) / FINAL / MODEL_FILE
 
 
+def heatmap_file(phase: str) -> str:
+    """:return: the name of a phase's heat-map file in a run folder (and in its checkpoints)"""
+    return f"heatmaps_{phase}.npz"
+
+
 def is_finished(run_dir: str | Path) -> bool:
     """:return: whether ``run_dir`` holds a finished run (its final model)"""
     return final_model(run_dir).is_file()
