@@ -1,5 +1,6 @@
 # MiniTouch Opening with the cpu preset as it is: SAC learning rate 3e-4 in both phases and reward scale 1 (issue 15;
-# results/downstream/README.md, "The cpu preset's own learning rate"). SAC and ToC x seeds 0-2. Every other value is
+# results/downstream/README.md, "The cpu preset's own learning rate"). SAC, ToC and ICM x seeds 0-2 (ICM added once SAC
+# and ToC had finished; the sweep skips finished runs, so the same command trains only ICM's). Every other value is
 # that of results/downstream_opening.yaml (30k exploration steps on the intrinsic reward only, SAC on the task reward
 # throughout, then 30k downstream steps on the sparse task reward; adapt.ent_coef 0.01; intrinsic rewards refreshed
 # every 1k steps; two runs at a time with one CPU and one PyTorch thread each), so the two grids differ in the learning
@@ -17,7 +18,7 @@ logdir: runs/downstream
 grid:
   env: [MiniTouch/Opening-v0]
   seed: [0, 1, 2]
-  method: [sac, toc]
+  method: [sac, toc, icm]
 explore_steps: 30000
 total_steps: 60000
 preset: cpu

@@ -1,15 +1,19 @@
 """
-Where do the final exploration policies take the hand? For each Playing run folder (its final model), and for a
-uniformly random policy, run ``--episodes`` episodes with sampled actions (the behaviour that collected the data)
-and print per policy: the mean x-y distance between the hand and the cube over the episodes' steps, the share of
-steps with the hand within 5 cm of the cube, cube contacts per episode (onsets), the share of steps touching the
-cube, the share of steps with the hand within 1 cm of an x-y bound of its workspace, and, for the trained
-policies, the share of steps whose squashed mean action is beyond 0.95 in magnitude on the x or y axis (a
-saturated actor: ``tanh`` of the actor's mean output), the actor's mean standard deviation before squashing,
-and the drift: the norm of the x-y squashed mean action averaged over all steps (0 for a policy without a
+Where do the final policies take the hand? For each run folder (its final model, else its latest checkpoint's; all
+on one task: Playing, Pushing or another task with a cube), and for a uniformly random policy, run ``--episodes``
+episodes with sampled actions (the behaviour that collected the data) and print per policy: on tasks that report
+success, the share of episodes that succeeded; the mean x-y distance between the hand and the cube over the
+episodes' steps, the share of steps with the hand within 5 cm of the cube, cube contacts per episode (onsets), the
+share of steps touching the cube, the share of steps with the hand within 1 cm of an x-y bound of its workspace,
+and, for the trained policies, the share of steps whose squashed mean action is beyond 0.95 in magnitude on the x or
+y axis (a saturated actor: ``tanh`` of the actor's mean output), the actor's mean standard deviation before
+squashing, and the drift: the norm of the x-y squashed mean action averaged over all steps (0 for a policy without a
 preferred direction; a hand moved by a constant bias ends at a bound).
 
     python results/policy_probe.py runs/results/Playing-v0__* --episodes 10
+    python results/policy_probe.py runs/downstream/pushing_cpu/Pushing-v0__* --episodes 20
+
+The episodes are built as each run's ``config.json`` says (the first run's: the runs must share their env).
 
 The models are not in the repository (the run folders are not committed); this prints what a run folder holds.
 """
@@ -17,6 +21,8 @@ The models are not in the repository (the run folders are not committed); this p
 from __future__ import annotations
 
 import argparse
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -25,17 +31,18 @@ import torch as th
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
-from sb3_toc.training import find_model
+from sb3_toc.training import find_model, load_run_spec
 
 
-def probe(policy, episodes: int, seed: int) -> dict[str, float]:
-    env = gym.make("MiniTouch/Playing-v0")
+def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> dict[str, float]:
+    env = make_env()
     task = env.unwrapped.task
     th.manual_seed(seed)  # the trained policies sample with torch's generator
     distances, near, contacts, touching, at_bound, saturated, stds, means = [], [], [], [], [], [], [], []
+    successes: list[bool] = []  # per episode, on tasks that report success
     for episode in range(episodes):
         observation, _ = env.reset(seed=seed + episode)
-        onsets, previous, done = 0, False, False
+        onsets, previous, done, succeeded = 0, False, False, None
         while not done:
             action, mean, std = policy(observation, env)
             if mean is not None:
@@ -52,10 +59,16 @@ def probe(policy, episodes: int, seed: int) -> dict[str, float]:
             previous = info["contact"]
             margin = np.minimum(hand - task.hand_low[:2], task.hand_high[:2] - hand)
             at_bound.append(bool(np.any(margin < 0.01)))
+            if "is_success" in info:
+                succeeded = bool(succeeded) or bool(info["is_success"])
             done = terminated or truncated
         contacts.append(onsets)
+        if succeeded is not None:
+            successes.append(succeeded)
     env.close()
+    success = {"success_rate": float(np.mean(successes))} if successes else {}
     return {
+        **success,
         "hand_cube_distance_cm": 100 * float(np.mean(distances)),
         "steps_within_5cm": float(np.mean(near)),
         "contacts_per_episode": float(np.mean(contacts)),
@@ -90,12 +103,17 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     policies = {"random": lambda observation, env: (rng.uniform(-1, 1, env.action_space.shape), None, None)}
-    for run_dir in sorted(args.run_dirs):
+    run_dirs = sorted(args.run_dirs)
+    envs = {json.loads((Path(run_dir) / "config.json").read_text())["env"] for run_dir in run_dirs}
+    if len(envs) != 1:
+        raise SystemExit(f"the runs must share their env to be probed on the same episodes; they use {sorted(envs)}")
+    make_env = load_run_spec(run_dirs[0]).make_env
+    for run_dir in run_dirs:
         model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
         policies[Path(run_dir).name] = model_policy(model)
     columns = None
     for name, policy in policies.items():
-        row = probe(policy, args.episodes, args.seed)
+        row = probe(policy, make_env, args.episodes, args.seed)
         if columns is None:
             columns = list(row)
             print("| policy | " + " | ".join(columns) + " |")
