@@ -5,17 +5,18 @@ Collect the finished runs of a sweep (or of branches) into ``results/``: evaluat
     python results/collect_runs.py runs/downstream/pushing results/downstream/pushing --episodes 50
 
 A run is finished when it holds ``final/model.zip``; the others are listed and skipped, so a sweep part-way can be
-collected again later. The evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out
-RUN/evaluation.json`` (deterministic, episodes seeded from 1,000,000), the one every table in
-``results/downstream/`` reads. Copied: ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run
-has them, ``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
-(``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB
-instead of 214 kB), which ``results/heatmaps.py`` reads.
+collected again later. An ``evaluation.json`` that cannot be read (cut short by a full disk) is evaluated again. The
+evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out RUN/evaluation.json`` (deterministic, episodes
+seeded from 1,000,000), the one every table in ``results/downstream/`` reads. Copied: ``config.json``,
+``metrics.csv``, ``evaluation.json`` and, where the run has them, ``versions.jsonl`` (the code that trained it) and
+``branch.json``; and each phase's heat maps (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows'
+resume state, compressed (a few kB instead of 214 kB), which ``results/heatmaps.py`` reads.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 from pathlib import Path
 
@@ -37,6 +38,15 @@ def copy_heatmaps(source: Path, target: Path) -> None:
         np.savez_compressed(target, **{key: saved[key] for key in HEATMAP_KEYS})
 
 
+def has_evaluation(run: Path) -> bool:
+    """:return: whether ``run`` holds a readable ``evaluation.json`` (one cut short by a full disk is not)"""
+    try:
+        saved = json.loads((run / "evaluation.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(saved, dict) and "success_rate" in saved
+
+
 def collect(runs: Path, out: Path, episodes: int) -> list[str]:
     """:return: the names of the runs collected"""
     collected = []
@@ -44,7 +54,7 @@ def collect(runs: Path, out: Path, episodes: int) -> list[str]:
         if not is_finished(run):
             print(f"{run.name}: not finished, skipped")
             continue
-        if not (run / "evaluation.json").is_file():
+        if not has_evaluation(run):
             print(f"{run.name}: evaluating {episodes} episodes")
             arguments = ["evaluate", str(run), "--episodes", str(episodes), "--device", "cpu"]
             if sb3_toc_main([*arguments, "--out", str(run / "evaluation.json")]) != 0:

@@ -34,6 +34,7 @@ from sb3_toc.training.branch import branch_name, branch_run
 from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
 from sb3_toc.training.provenance import code_version
+from sb3_toc.training.run_folder import write_text_atomic
 from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
 
 #: The module that registers the MiniTouch ids, imported by default for them (and only for them).
@@ -223,7 +224,7 @@ def _evaluate(args: argparse.Namespace) -> None:
             "deterministic": not args.stochastic,
             "code": code_version(),
         }
-        Path(args.out).write_text(json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
+        write_text_atomic(args.out, json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:
         from sb3_toc.training.video import record_video
 

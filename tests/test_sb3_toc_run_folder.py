@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from sb3_toc.training import run_folder
 from sb3_toc.training.run_folder import (
     RunFolderError,
     RunLock,
@@ -21,6 +22,7 @@ from sb3_toc.training.run_folder import (
     rewind_metrics,
     verify_checkpoint,
     write_checkpoint,
+    write_text_atomic,
 )
 
 STATE = {"phase": "explore", "num_timesteps": 40, "metrics_rows": 2}
@@ -131,6 +133,26 @@ def test_is_finished_reads_the_final_model_only(tmp_path) -> None:
     (tmp_path / "final" / "model.zip").rmdir()
     (tmp_path / "final" / "model.zip").write_bytes(b"model")
     assert is_finished(tmp_path) and is_finished(str(tmp_path))
+
+
+def test_write_text_atomic_leaves_the_old_file_when_a_write_fails(tmp_path, monkeypatch) -> None:
+    target = tmp_path / "evaluation.json"
+    write_text_atomic(target, '{"success_rate": 0.5}\n')
+    assert target.read_text() == '{"success_rate": 0.5}\n'
+    write_text_atomic(str(target), "new")  # replaces, from a str path too
+    assert target.read_text() == "new"
+
+    def full_disk(descriptor: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(run_folder.os, "fsync", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        write_text_atomic(target, "cut short")
+    assert target.read_text() == "new"  # neither truncated nor half written
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["evaluation.json"]  # no partial file left
+    with pytest.raises(OSError):
+        write_text_atomic(tmp_path / "fresh.json", "cut short")
+    assert not (tmp_path / "fresh.json").exists()
 
 
 def test_read_json_and_load_file_name_the_file(tmp_path) -> None:

@@ -95,6 +95,7 @@ from sb3_toc.training.run_folder import (
     rewind_metrics,
     verify_checkpoint,
     write_checkpoint,
+    write_text_atomic,
 )
 from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
 from sb3_toc.wrapper import CuriosityWrapper
@@ -421,9 +422,7 @@ class TwoPhaseRun:
             if resume:
                 return self._resume()
             self._refuse_fresh_start(resume)
-            temporary = config_file.with_name(CONFIG_FILE + ".partial")
-            temporary.write_text(json.dumps(self.config, indent=2, sort_keys=True))
-            temporary.replace(config_file)
+            write_text_atomic(config_file, json.dumps(self.config, indent=2, sort_keys=True))
             record_version(self.run_dir, "start", 0)
             self.explore()
             return self.adapt()

@@ -279,6 +279,27 @@ def rewind_metrics(path: Path, rows: int) -> int:
     return dropped
 
 
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """
+    Write ``text`` to ``path`` atomically: into ``<path>.partial``, then a rename. A write that fails (a full
+    disk) leaves ``path`` as it was, never a truncated file that a later reader would take for a result.
+
+    :param path: the file to create or replace
+    :param text: its new content
+    """
+    path = Path(path)
+    partial = path.with_name(path.name + PARTIAL_SUFFIX)
+    try:
+        with partial.open("w") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        partial.replace(path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+
+
 def _write_state(folder: Path, state: dict[str, Any]) -> None:
     with (folder / STATE_FILE).open("w") as file:
         json.dump(state, file)
