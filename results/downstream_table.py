@@ -18,8 +18,9 @@ Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``ev
 
 and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
 (:func:`sb3_toc.metrics.report.estimates`), beside the random policy's success rate with its Wilson interval.
-Writes ``runs.csv`` (one row per run), ``summary.md`` and ``success.png`` (the success rate over env steps of both
-phases, the switch marked) to ``--out`` and prints the Markdown.
+Writes ``runs.csv`` (one row per run), ``summary.md``, ``success_windows.csv`` (each run's success rate per twelfth
+of its env steps) and ``success.png`` (those rates over env steps of both phases, the switch marked) to ``--out``
+and prints the Markdown.
 """
 
 from __future__ import annotations
@@ -93,6 +94,35 @@ def random_rates(path: Path) -> dict[str, tuple[float, float, float, int]]:
     return rates
 
 
+def binned_success(run: Run, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    :return: the share of the run's episodes (both phases) that succeeded in each window of env steps between
+        ``edges`` (by the step an episode ends at; NaN for a window with no episode end), and the episodes per window
+    """
+    steps = np.concatenate([phase["timestep"] for phase in run.phases.values()])
+    success = np.concatenate([phase["success"] for phase in run.phases.values()])
+    which = np.clip(np.digitize(steps, edges) - 1, 0, len(edges) - 2)
+    counts = np.bincount(which, minlength=len(edges) - 1)
+    totals = np.bincount(which, weights=success, minlength=len(edges) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, totals / np.maximum(counts, 1), np.nan), counts
+
+
+def write_windows(runs: list[Run], out: Path, bins: int = 12) -> None:
+    """``success_windows.csv``: each run's success rate per window of env steps (:func:`binned_success`)."""
+    with out.open("w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(("run", "method", "seed", "window_start", "window_end", "phase", "episodes", "success"))
+        for run in runs:
+            edges = np.linspace(0, run.config["total_steps"], bins + 1)
+            rates, counts = binned_success(run, edges)
+            for start, end, rate, count in zip(edges[:-1], edges[1:], rates, counts):
+                phase = "explore" if end <= run.config["explore_steps"] else "adapt"
+                writer.writerow(
+                    (run.path.name, run.method, run.seed, int(start), int(end), phase, count, f"{rate:.4f}")
+                )
+
+
 def plot_success(
     runs: list[Run], out: Path, random: dict[str, tuple[float, float, float, int]], bins: int = 12
 ) -> None:
@@ -113,15 +143,7 @@ def plot_success(
         total = max(run.config["total_steps"] for run in members)
         edges = np.linspace(0, total, bins + 1)
         for method in sorted({run.method for run in members}, key=lambda name: (name != "sac", name)):
-            curves = []
-            for run in (run for run in members if run.method == method):
-                steps = np.concatenate([phase["timestep"] for phase in run.phases.values()])
-                success = np.concatenate([phase["success"] for phase in run.phases.values()])
-                which = np.clip(np.digitize(steps, edges) - 1, 0, bins - 1)
-                curves.append(
-                    [success[which == index].mean() if (which == index).any() else np.nan for index in range(bins)]
-                )
-            curves = np.array(curves)
+            curves = np.array([binned_success(run, edges)[0] for run in members if run.method == method])
             centres = (edges[:-1] + edges[1:]) / 2
             (line,) = ax.plot(
                 centres, np.nanmean(curves, axis=0), marker="o", markersize=3, label=f"{method} ({len(curves)} seeds)"
@@ -228,6 +250,7 @@ def main() -> None:
             writer.writeheader()
             writer.writerows(rows)
         (args.out / "summary.md").write_text(text)
+        write_windows(runs, args.out / "success_windows.csv")
         plot_success(runs, args.out / "success.png", random_rates(args.random) if args.random else {})
 
 
