@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +35,7 @@ import torch as th
 from sb3_toc.metrics.report import estimates, find_runs
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.training.evaluation import find_model, load_run_spec
+from sb3_toc.training.spec import RunSpec
 
 DIRECTIONS = np.array([[np.cos(angle), np.sin(angle)] for angle in np.arange(8) * np.pi / 4])
 COLUMNS = (
@@ -61,10 +61,10 @@ def unit(vector: np.ndarray) -> np.ndarray:
     return vector / norm if norm > 0 else vector
 
 
-def probe(run_dir: Path, episodes: int, seed: int) -> dict[str, float]:
-    """:return: the figures of the module docstring for one run"""
+def probe(run_dir: Path, spec: RunSpec, episodes: int, seed: int) -> dict[str, float]:
+    """:return: the figures of the module docstring for one run (``spec``: its definition)"""
     model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
-    env = load_run_spec(run_dir).make_env()
+    env = spec.make_env()
     env.action_space.seed(seed)
     critic_cube, critic_push, policy_cube, gaps, means, best, episode_of = [], [], [], [], [], [], []
     try:
@@ -129,9 +129,9 @@ def main() -> None:
         raise SystemExit(str(error)) from None
     rows = []
     for run_dir in run_dirs:
-        config = json.loads((run_dir / "config.json").read_text())
-        figures = probe(run_dir, args.episodes, args.seed)
-        row = {"run": run_dir.name, "method": config["method"], "seed": config["seed"], **figures}
+        spec = load_run_spec(run_dir)
+        figures = probe(run_dir, spec, args.episodes, args.seed)
+        row = {"run": run_dir.name, "method": spec.method, "seed": spec.seed, **figures}
         rows.append(row)
         print(
             ", ".join(

@@ -104,8 +104,7 @@ def binned_success(run: Run, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     which = np.clip(np.digitize(steps, edges) - 1, 0, len(edges) - 2)
     counts = np.bincount(which, minlength=len(edges) - 1)
     totals = np.bincount(which, weights=success, minlength=len(edges) - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counts > 0, totals / np.maximum(counts, 1), np.nan), counts
+    return np.where(counts > 0, totals / np.maximum(counts, 1), np.nan), counts
 
 
 def write_windows(runs: list[Run], out: Path, bins: int = 12) -> None:

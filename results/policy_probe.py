@@ -21,7 +21,6 @@ The models are not in the repository (the run folders are not committed); this p
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -104,10 +103,11 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     policies = {"random": lambda observation, env: (rng.uniform(-1, 1, env.action_space.shape), None, None)}
     run_dirs = sorted(args.run_dirs)
-    envs = {json.loads((Path(run_dir) / "config.json").read_text())["env"] for run_dir in run_dirs}
+    specs = [load_run_spec(run_dir) for run_dir in run_dirs]
+    envs = {spec.env for spec in specs}
     if len(envs) != 1:
         raise SystemExit(f"the runs must share their env to be probed on the same episodes; they use {sorted(envs)}")
-    make_env = load_run_spec(run_dirs[0]).make_env
+    make_env = specs[0].make_env
     for run_dir in run_dirs:
         model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
         policies[Path(run_dir).name] = model_policy(model)

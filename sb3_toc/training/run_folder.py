@@ -290,10 +290,7 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     path = Path(path)
     partial = path.with_name(path.name + PARTIAL_SUFFIX)
     try:
-        with partial.open("w") as file:
-            file.write(text)
-            file.flush()
-            os.fsync(file.fileno())
+        _write_synced(partial, text)
         partial.replace(path)
     except BaseException:
         partial.unlink(missing_ok=True)
@@ -301,8 +298,13 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 
 
 def _write_state(folder: Path, state: dict[str, Any]) -> None:
-    with (folder / STATE_FILE).open("w") as file:
-        json.dump(state, file)
+    _write_synced(folder / STATE_FILE, json.dumps(state))
+
+
+def _write_synced(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` and flush it to the disk before returning."""
+    with path.open("w") as file:
+        file.write(text)
         file.flush()
         os.fsync(file.fileno())
 
