@@ -21,7 +21,7 @@ import numpy as np
 
 import minitouch_envs
 
-TASK_IDS = ["MiniTouch/Playing-v0", "MiniTouch/Pushing-v0", "MiniTouch/Opening-v0", "MiniTouch/Picking-v0"]
+TASK_IDS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1"]
 
 
 def measure(env_id: str, steps: int, resets: int, seed: int = 0) -> dict[str, float]:

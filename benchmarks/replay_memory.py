@@ -1,6 +1,6 @@
 """Replay memory of SB3's DictReplayBuffer and sb3_toc's FrameOnceDictReplayBuffer for MiniTouch observations.
 
-    python benchmarks/replay_memory.py [--env MiniTouch/Pushing-v0] [--transitions 10000] [--samples 200]
+    python benchmarks/replay_memory.py [--env MiniTouch/Pushing-v1] [--transitions 10000] [--samples 200]
 
 Both buffers get the same synthetic transitions (random frames of the env's observation space, action Box(4),
 one env, episodes of the env's ``max_episode_steps`` ending truncated, as SAC stores them). Bytes per transition
@@ -69,7 +69,7 @@ def measure(buffer: DictReplayBuffer, steps: list[tuple[Any, ...]], samples: int
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Pushing-v0")
+    parser.add_argument("--env", default="MiniTouch/Pushing-v1")
     parser.add_argument("--transitions", type=int, default=10_000)
     parser.add_argument("--samples", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)

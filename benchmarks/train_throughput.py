@@ -1,6 +1,6 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
-    python benchmarks/train_throughput.py [--env MiniTouch/Playing-v0] [--presets cpu paper]
+    python benchmarks/train_throughput.py [--env MiniTouch/Playing-v1] [--presets cpu paper]
         [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
 
 For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
@@ -131,7 +131,7 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Playing-v0")
+    parser.add_argument("--env", default="MiniTouch/Playing-v1")
     parser.add_argument("--presets", nargs="+", default=["cpu", "paper"], choices=["cpu", "paper"])
     parser.add_argument("--steps", type=int, default=2000, help="timed env steps with the cpu preset")
     parser.add_argument("--paper-steps", type=int, default=200, help="timed env steps with the paper preset")

@@ -43,7 +43,7 @@ def main() -> None:
     args = parser.parse_args()
     config = resolve_config(args.preset, {"torch.num_threads": args.threads})
     apply_torch_settings(config)
-    env, callback = toc_env("MiniTouch/Playing-v0", config, seed=0)
+    env, callback = toc_env("MiniTouch/Playing-v1", config, seed=0)
     model = make_sac(env, config, seed=0)
     model.learn(config["sac"]["learning_starts"] + 100, callback=callback)
     curiosity = callback.curiosity

@@ -5,8 +5,13 @@
     import gymnasium as gym
     import minitouch_envs
 
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     obs, info = env.reset(seed=0)
+
+Versions: ``-v1`` (use these) moves each action's end-effector target from the last target, so a zero action holds
+the hand. ``-v0`` moves it from the hand's measured position, which drifts the hand 5-8 cm per 200 steps of zero
+actions towards the task's centre; it is kept so that runs made with it (every result in ``results/`` dated before
+2026-12-16) can be reproduced.
 """
 
 from gymnasium.envs.registration import register
@@ -22,21 +27,28 @@ _NAMES = {"playing": "Playing", "pushing": "Pushing", "opening": "Opening", "pic
 #: Tasks with an unseen-shapes variant: trained on 800 shapes, evaluated on the 200 others.
 _UNSEEN = ("playing", "pushing", "picking")
 
+#: The controller of each id version (:class:`~minitouch_envs.robot.Panda`'s ``controller``).
+VERSIONS = {"v0": "measured", "v1": "target"}
 #: Every registered id.
 ENV_IDS: list[str] = []
+#: The ids of the newest version.
+LATEST_IDS: list[str] = []
 
 for _task, _name in _NAMES.items():
     _variants = {"": {}}
     if _task in _UNSEEN:
         _variants.update({"Unseen": {"object_set": "train"}, "UnseenTest": {"object_set": "test"}})
     for _suffix, _extra in _variants.items():
-        _id = f"MiniTouch/{_name}{_suffix}-v0"
-        register(
-            id=_id,
-            entry_point="minitouch_envs.env:MiniTouchEnv",
-            kwargs={"task": _task, **_extra},
-            max_episode_steps=MAX_EPISODE_STEPS,
-        )
-        ENV_IDS.append(_id)
+        for _version, _controller in VERSIONS.items():
+            _id = f"MiniTouch/{_name}{_suffix}-{_version}"
+            register(
+                id=_id,
+                entry_point="minitouch_envs.env:MiniTouchEnv",
+                kwargs={"task": _task, "controller": _controller, **_extra},
+                max_episode_steps=MAX_EPISODE_STEPS,
+            )
+            ENV_IDS.append(_id)
+            if _version == "v1":
+                LATEST_IDS.append(_id)
 
-__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "MiniTouchEnv", "__version__"]
+__all__ = ["ENV_IDS", "LATEST_IDS", "MAX_EPISODE_STEPS", "VERSIONS", "MiniTouchEnv", "__version__"]

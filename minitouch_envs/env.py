@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from minitouch_envs.robot import SUBSTEPS, Panda
+from minitouch_envs.robot import CONTROLLERS, SUBSTEPS, Panda
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks import TASKS, Task
 from minitouch_envs.tasks.base import TABLE_Z
@@ -64,6 +64,10 @@ class MiniTouchEnv(gym.Env):
     :param touch_window: the physics steps at the end of each action whose contact forces are averaged into the
         force reading, and whose contacts set ``info["contact"]`` and ``info["table_contact"]`` (1: the last one,
         as the reference; up to 24, the whole action, for comparison).
+    :param controller: ``"target"`` (the ``-v1`` ids): each action moves the end-effector target of the last one,
+        so a zero action holds the hand; ``"measured"`` (the ``-v0`` ids, kept to reproduce runs made with them):
+        each action moves from the hand's measured position, and the hand drifts under zero actions. See
+        :class:`~minitouch_envs.robot.Panda`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -75,6 +79,7 @@ class MiniTouchEnv(gym.Env):
         render_mode: str | None = None,
         render_size: int = 256,
         touch_window: int = 1,
+        controller: str = "target",
     ) -> None:
         if task not in TASKS:
             raise ValueError(f"task={task!r} is not known; accepted: {', '.join(TASKS)}")
@@ -82,6 +87,8 @@ class MiniTouchEnv(gym.Env):
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array', 'human'")
         if isinstance(touch_window, bool) or not isinstance(touch_window, int) or not 1 <= touch_window <= SUBSTEPS:
             raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller={controller!r} is not known; accepted: {', '.join(map(repr, CONTROLLERS))}")
         self.touch_window = touch_window
         if object_set is None:
             object_set = "all" if task == "picking" else "cube"
@@ -107,6 +114,7 @@ class MiniTouchEnv(gym.Env):
             hand_roll_pitch=self.task.hand_roll_pitch,
             discrete_fingers=self.task.discrete_fingers,
             yaw_control=self.task.yaw_control,
+            controller=controller,
         )
         self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2)
         self.task.build(self.sim)

@@ -26,6 +26,20 @@ FINGER_TRAVEL = 0.04
 
 #: Largest end-effector move per step along each axis (m), as in the reference.
 MAX_MOVE = 0.06
+#: How far the end-effector target may lead the measured hand along each axis (m) with the ``"target"``
+#: controller: while an object or the table blocks the hand, further moves into it do not wind the target up
+#: beyond this, so the hand presses no harder than one full move would.
+MAX_LEAD = MAX_MOVE
+#: With the ``"target"`` controller, an axis whose target leads the hand by more than this (m; an object or the
+#: table blocks it) and whose action points back starts its move from the hand, so backing off from a press takes
+#: effect at once. Smaller leads (the arm's lag, about 7 mm at the end of a full move, and the 1 mm by which inverse
+#: kinematics misses) stay in the target, so they do not add up.
+BACK_OFF_LEAD = 0.01
+#: The ways an action's offset is applied (:class:`Panda`'s ``controller``).
+CONTROLLERS = ("target", "measured")
+#: Inverse kinematics passes at a reset with the ``"target"`` controller (each from the previous solution; the
+#: hand starts within about 2.5 mm of the task's start) and the ``"measured"`` one (up to 16 mm away).
+RESET_PASSES = {"target": 8, "measured": 2}
 #: Largest change of the finger opening (0..1) per step of continuous fingers: the reference's 0.075 m of the
 #: 0.08 m gap.
 MAX_FINGER_STEP = 0.075 / 0.08
@@ -66,6 +80,12 @@ class Panda:
     :param discrete_fingers: the finger command latches the fingers open or closed (past :data:`FINGER_LATCH`)
         instead of changing the opening by up to :data:`MAX_FINGER_STEP`.
     :param yaw_control: the action has a fifth element that turns the hand about the vertical axis.
+    :param controller: what an action's offset is added to. ``"target"`` (the default): the end-effector target
+        of the previous action, so a zero action holds the hand where it was sent; the target leads the measured
+        hand by at most :data:`MAX_LEAD` per axis. ``"measured"``: the hand's measured position, as MiniTouch
+        v0 does; the inverse kinematics misses each target by about 1 mm towards the rest pose and the
+        controller lags, and a zero action re-aims at wherever the hand is, so the misses add up (the hand drifts
+        5-8 cm per 200 steps of zero actions, ``results/hand_drift.py``).
     """
 
     def __init__(
@@ -76,9 +96,13 @@ class Panda:
         hand_roll_pitch: tuple[float, float] = (np.pi, 0.0),
         discrete_fingers: bool = False,
         yaw_control: bool = False,
+        controller: str = "target",
     ) -> None:
         if len(rest_pose) != len(ARM_JOINTS):
             raise ValueError(f"rest_pose needs {len(ARM_JOINTS)} joint angles, got {len(rest_pose)}")
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller={controller!r} is not known; accepted: {', '.join(map(repr, CONTROLLERS))}")
+        self.controller = controller
         self.sim = sim
         self.finger_force = float(finger_force)
         self.hand_roll_pitch = hand_roll_pitch
@@ -92,6 +116,7 @@ class Panda:
             sim.set_dynamics(self.body, link, lateralFriction=1.5, spinningFriction=0.05)
         self._arm_targets = np.array(self.rest_pose[:7])
         self._finger_target = FINGER_TRAVEL
+        self._target = np.zeros(3)
 
     # ----------------------------------------------------------------------------------------------- state
     @property
@@ -104,6 +129,11 @@ class Panda:
         """:return: each finger's opening in 0 (closed) .. 1 (open)."""
         positions = self.sim.joint_positions(self.body, FINGER_JOINTS)
         return np.clip(positions / FINGER_TRAVEL, 0.0, 1.0)
+
+    @property
+    def target(self) -> np.ndarray:
+        """:return: the end-effector target of the last action or reset (world position, a copy)."""
+        return self._target.copy()
 
     def read_contacts(self) -> tuple[np.ndarray, set[int]]:
         """
@@ -149,7 +179,9 @@ class Panda:
         self.gripper = GripperCommand(opening=float(finger_opening), yaw=float(yaw))
         fingers = float(np.clip(self.gripper.opening, 0.0, 1.0)) * FINGER_TRAVEL
         sim.reset_joints(self.body, ARM_JOINTS + FINGER_JOINTS, (*self.rest_pose[:7], fingers, fingers))
-        self._arm_targets = self._solve_exactly(position, self.orientation(self.gripper.yaw), passes=2)
+        passes = RESET_PASSES[self.controller]
+        self._arm_targets = self._solve_exactly(position, self.orientation(self.gripper.yaw), passes=passes)
+        self._target = np.array(position, dtype=np.float64)
         self._finger_target = fingers
         self._send_commands()
         self._finger_target = fingers
@@ -187,8 +219,12 @@ class Panda:
         """
         Carry out one action: :data:`SUBSTEPS` physics steps towards a new end-effector target.
 
-        The target is the end effector's position plus ``action[:3]`` times :data:`MAX_MOVE`, clipped to the hand
-        bounds. ``action[3]`` changes :attr:`gripper`'s opening (latched with ``discrete_fingers``), ``action[4]``
+        The target is the last target (``controller="target"``; an axis that moves back from a target leading
+        the hand by more than :data:`BACK_OFF_LEAD` starts from the hand, and the target stays within
+        :data:`MAX_LEAD` of it) or the end
+        effector's measured position (``"measured"``), plus ``action[:3]`` times :data:`MAX_MOVE`, clipped to the
+        hand bounds.
+        ``action[3]`` changes :attr:`gripper`'s opening (latched with ``discrete_fingers``), ``action[4]``
         its yaw (``yaw_control``: by up to :data:`MAX_YAW_STEP`, within +-:data:`YAW_LIMIT`). Inverse kinematics is
         solved :data:`IK_UPDATES` times during the action; contacts are read over its last ``touch_window`` steps.
 
@@ -203,7 +239,16 @@ class Panda:
             raise ValueError(f"action has {len(action)} elements; this Panda expects {self.action_size}")
         if not 1 <= touch_window <= SUBSTEPS:
             raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
-        target = np.clip(self.ee_position + action[:3] * MAX_MOVE, hand_low, hand_high)
+        hand = self.ee_position
+        if self.controller == "target":
+            lead = self._target - hand
+            backs_off = (action[:3] * lead < 0) & (np.abs(lead) > BACK_OFF_LEAD)
+            start = np.where(backs_off, hand, self._target)
+            target = np.clip(start + action[:3] * MAX_MOVE, hand - MAX_LEAD, hand + MAX_LEAD)
+        else:
+            target = hand + action[:3] * MAX_MOVE
+        target = np.clip(target, hand_low, hand_high)
+        self._target = target
         gripper = self.gripper
         if self.discrete_fingers:
             if action[3] > FINGER_LATCH:

@@ -3,11 +3,11 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
 
 .. code-block:: text
 
-    sb3-toc train --env MiniTouch/Pushing-v0 --method toc --explore-steps 50000 --total-steps 100000 \\
+    sb3-toc train --env MiniTouch/Pushing-v1 --method toc --explore-steps 50000 --total-steps 100000 \\
         --seed 0 --logdir runs/
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
-    sb3-toc evaluate runs/Pushing-v0__toc__0 --episodes 20 [--video pushing.gif]
-    sb3-toc plot runs/Playing-v0__* --out playing.png
+    sb3-toc evaluate runs/Pushing-v1__toc__0 --episodes 20 [--video pushing.gif]
+    sb3-toc plot runs/Playing-v1__* --out playing.png
     sb3-toc sweep results/playing.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
@@ -75,7 +75,7 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     train = commands.add_parser("train", help="two-phase training: explore with curiosity, then adapt to the task")
-    train.add_argument("--env", required=True, help="Gymnasium env id, e.g. MiniTouch/Pushing-v0")
+    train.add_argument("--env", required=True, help="Gymnasium env id, e.g. MiniTouch/Pushing-v1")
     train.add_argument("--method", default="toc", choices=TRAIN_METHODS)
     train.add_argument("--explore-steps", type=int, required=True, help="env steps of the exploration phase")
     train.add_argument("--total-steps", type=int, required=True, help="env steps of both phases")

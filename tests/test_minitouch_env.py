@@ -15,26 +15,34 @@ from stable_baselines3.common.env_util import make_vec_env
 import minitouch_envs
 from minitouch_envs.scripted import CONTROLLERS
 
-BASE_IDS = ["MiniTouch/Playing-v0", "MiniTouch/Pushing-v0", "MiniTouch/Opening-v0", "MiniTouch/Picking-v0"]
+BASE_IDS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1"]
 
 
 def test_env_ids_registered():
-    assert set(BASE_IDS) <= set(minitouch_envs.ENV_IDS)
-    for name in ("Playing", "Pushing", "Picking"):
-        assert f"MiniTouch/{name}Unseen-v0" in minitouch_envs.ENV_IDS
-        assert f"MiniTouch/{name}UnseenTest-v0" in minitouch_envs.ENV_IDS
+    assert set(BASE_IDS) <= set(minitouch_envs.LATEST_IDS)
+    for version, controller in minitouch_envs.VERSIONS.items():
+        for name in ("Playing", "Pushing", "Picking"):
+            for variant in ("", "Unseen", "UnseenTest"):
+                env_id = f"MiniTouch/{name}{variant}-{version}"
+                assert env_id in minitouch_envs.ENV_IDS
+                assert gym.spec(env_id).kwargs["controller"] == controller
+    assert len(minitouch_envs.ENV_IDS) == 2 * len(minitouch_envs.LATEST_IDS) == 20
     for env_id in minitouch_envs.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps == 200
 
 
-@pytest.mark.parametrize("env_id", minitouch_envs.ENV_IDS)
+@pytest.mark.parametrize("env_id", [*minitouch_envs.LATEST_IDS, *(env_id.replace("-v1", "-v0") for env_id in BASE_IDS)])
 def test_checkers_pass(env_id):
-    env = gym.make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # v0 is out of date, and gym.make says so
+        env = gym.make(env_id, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the headless fall-back of render_mode="human"
         check_env(env.unwrapped)
     env.close()
-    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        env = gym.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # SB3's checker only warns: any warning is a failure here
         sb3_check_env(env, warn=True)
@@ -85,7 +93,7 @@ def test_the_raw_env_refuses_a_step_before_reset(env_id):
 
 
 def test_actions_are_clipped_and_not_modified():
-    envs = [gym.make("MiniTouch/Pushing-v0") for _ in range(2)]
+    envs = [gym.make("MiniTouch/Pushing-v1") for _ in range(2)]
     for env in envs:
         env.reset(seed=3)
     big = np.array([5.0, -3.0, 2.0, 9.0], dtype=np.float32)
@@ -125,14 +133,14 @@ def test_seeded_replay_is_identical_whatever_came_before(task):
 
 
 def test_different_seeds_give_different_scenes():
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     a, _ = env.reset(seed=0)
     b, _ = env.reset(seed=1)
     assert not np.array_equal(a["image"], b["image"])
 
 
 def test_two_envs_in_one_process_do_not_interfere():
-    a, b, reference = (gym.make("MiniTouch/Pushing-v0") for _ in range(3))
+    a, b, reference = (gym.make("MiniTouch/Pushing-v1") for _ in range(3))
     b.reset(seed=2)
     reference.reset(seed=2)
     a.reset(seed=7)
@@ -147,7 +155,7 @@ def test_two_envs_in_one_process_do_not_interfere():
 
 
 def test_dummy_vec_env_with_four_envs():
-    vec = make_vec_env("MiniTouch/Picking-v0", n_envs=4, seed=0)
+    vec = make_vec_env("MiniTouch/Picking-v1", n_envs=4, seed=0)
     obs = vec.reset()
     assert obs["image"].shape == (4, 1, 84, 84) and obs["touch"].shape == (4, 11)
     assert len({obs["touch"][i, 0] for i in range(4)}) == 4  # four different scenes
@@ -158,7 +166,7 @@ def test_dummy_vec_env_with_four_envs():
 
 
 def test_reset_observation_shows_the_placed_scene():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     for seed in (0, 1):
         obs, _ = env.reset(seed=seed)
         inner = env.unwrapped
@@ -169,7 +177,7 @@ def test_reset_observation_shows_the_placed_scene():
         assert np.sum(now != without_cube) > 5  # the cube is in the returned image
 
 
-@pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v0", "MiniTouch/Opening-v0"])
+@pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v1", "MiniTouch/Opening-v1"])
 def test_table_backdrop_renders_the_same_pixels_as_the_table(env_id):
     env = gym.make(env_id)
     obs, _ = env.reset(seed=4)
@@ -186,7 +194,7 @@ def test_table_backdrop_renders_the_same_pixels_as_the_table(env_id):
 
 
 def test_time_limit_truncates_at_200_steps():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     zero = np.zeros(4, dtype=np.float32)
     for step in range(1, 201):
@@ -196,19 +204,19 @@ def test_time_limit_truncates_at_200_steps():
 
 
 def test_render_modes():
-    env = gym.make("MiniTouch/Opening-v0", render_mode="rgb_array", render_size=128)
+    env = gym.make("MiniTouch/Opening-v1", render_mode="rgb_array", render_size=128)
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8 and frame.std() > 1
-    headless = gym.make("MiniTouch/Pushing-v0")
+    headless = gym.make("MiniTouch/Pushing-v1")
     headless.reset(seed=0)
     assert headless.render() is None
     with pytest.raises(ValueError, match="render_mode"):
-        gym.make("MiniTouch/Pushing-v0", render_mode="Debug")
+        gym.make("MiniTouch/Pushing-v1", render_mode="Debug")
 
 
 def test_close_is_idempotent_and_final():
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     env.reset(seed=0)
     env.close()
     env.close()
@@ -218,16 +226,16 @@ def test_close_is_idempotent_and_final():
 
 def test_bad_constructor_arguments():
     with pytest.raises(ValueError, match="accepted"):
-        gym.make("MiniTouch/Pushing-v0", task="stacking")
+        gym.make("MiniTouch/Pushing-v1", task="stacking")
     with pytest.raises(ValueError, match="object_set"):
-        gym.make("MiniTouch/Pushing-v0", object_set="validation")
+        gym.make("MiniTouch/Pushing-v1", object_set="validation")
     with pytest.raises(ValueError, match="single cabinet"):
-        gym.make("MiniTouch/Opening-v0", object_set="train")
+        gym.make("MiniTouch/Opening-v1", object_set="train")
 
 
 @pytest.mark.parametrize("object_set", ["train", "test"])
 def test_unseen_variants_sample_only_their_split(object_set):
-    env = gym.make("MiniTouch/PickingUnseen-v0", object_set=object_set)
+    env = gym.make("MiniTouch/PickingUnseen-v1", object_set=object_set)
     allowed = set(minitouch_envs.assets.object_indices(object_set))
     seen = {env.reset(seed=seed)[1]["object_index"] for seed in range(12)}
     assert seen <= allowed and len(seen) > 5
@@ -237,19 +245,19 @@ def test_human_mode_without_a_display_warns_and_runs_headless(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.warns(UserWarning, match="needs a display"):
-        env = gym.make("MiniTouch/Pushing-v0", render_mode="human")
+        env = gym.make("MiniTouch/Pushing-v1", render_mode="human")
     obs, _ = env.reset(seed=0)
     assert not env.unwrapped.sim.gui and env.render() is None
-    reference, _ = gym.make("MiniTouch/Pushing-v0").reset(seed=0)
+    reference, _ = gym.make("MiniTouch/Pushing-v1").reset(seed=0)
     np.testing.assert_array_equal(obs["image"], reference["image"])
 
 
 _GUI_CHECK = """
 import gymnasium as gym, numpy as np, minitouch_envs
-env = gym.make("MiniTouch/Pushing-v0", render_mode="human")
+env = gym.make("MiniTouch/Pushing-v1", render_mode="human")
 obs, _ = env.reset(seed=0)
 assert env.unwrapped.sim.gui and env.render() is None
-reference, _ = gym.make("MiniTouch/Pushing-v0").reset(seed=0)
+reference, _ = gym.make("MiniTouch/Pushing-v1").reset(seed=0)
 assert np.array_equal(obs["image"], reference["image"])  # the GUI draws the real table, not the backdrop
 env.close()
 env.close()
@@ -277,7 +285,7 @@ def test_importing_and_making_an_env_prints_nothing():
     """PyBullet's build banner (stderr) and its "argv[0]=" at each connect (stdout) are silenced."""
     code = (
         "import gymnasium as gym, minitouch_envs\n"
-        "env = gym.make('MiniTouch/Playing-v0'); env.reset(seed=0); env.close()\n"
+        "env = gym.make('MiniTouch/Playing-v1'); env.reset(seed=0); env.close()\n"
         "print('done')"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -6,7 +6,17 @@ import numpy as np
 import pytest
 
 import minitouch_envs  # noqa: F401 - registers the ids
-from minitouch_envs.robot import EE_LINK, FINGER_LATCH, MAX_FINGER_STEP, MAX_YAW_STEP, YAW_LIMIT, Panda
+from minitouch_envs.env import MiniTouchEnv
+from minitouch_envs.robot import (
+    EE_LINK,
+    FINGER_LATCH,
+    MAX_FINGER_STEP,
+    MAX_LEAD,
+    MAX_MOVE,
+    MAX_YAW_STEP,
+    YAW_LIMIT,
+    Panda,
+)
 from minitouch_envs.scripted import PickingController, PlayingController
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks.base import Task
@@ -98,12 +108,76 @@ def test_apply_action_reads_zero_force_in_free_air_and_the_table_when_pressed(si
     assert robot.ee_position[2] > 0.0  # held up by the table, not sunk into it
 
 
+@pytest.mark.parametrize("task", ["Playing", "Pushing", "Opening", "Picking"])
+def test_a_zero_action_holds_the_hand_within_1_cm_for_a_whole_episode(task):
+    env = gym.make(f"MiniTouch/{task}-v1")
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for seed in (0, 8):  # Opening seed 8 starts where inverse kinematics needs more than two passes at the reset
+        _, info = env.reset(seed=seed)
+        start, farthest = np.array(info["ee_position"]), 0.0
+        for _ in range(200):
+            _, _, terminated, truncated, info = env.step(zero)
+            farthest = max(farthest, float(np.linalg.norm(info["ee_position"] - start)))
+            if terminated or truncated:
+                break
+        assert farthest < 0.01, f"{task} seed {seed}: the hand moved {100 * farthest:.2f} cm under zero actions"
+    env.close()
+
+
+def test_v0_keeps_the_measured_controller_whose_hand_drifts_under_zero_actions():
+    with pytest.warns(DeprecationWarning, match="out of date"):
+        env = gym.make("MiniTouch/Pushing-v0")
+    assert env.unwrapped.robot.controller == "measured"
+    _, info = env.reset(seed=0)
+    start = np.array(info["ee_position"])
+    for _ in range(50):
+        info = env.step(np.zeros(4, dtype=np.float32))[-1]
+    assert np.linalg.norm(info["ee_position"] - start) > 0.01  # results/hand_drift.csv: 2.8 cm after 50 steps
+    env.close()
+
+
+def test_the_target_leads_a_pressing_hand_by_at_most_one_move_and_backs_off_in_one_step(sim):
+    robot = _panda(sim)
+    table = sim.create_box([0.8, 0.8, 0.02], [0.5, 0.0, -0.02])
+    far_below = np.array([*LOW[:2], -1.0])  # the bounds do not stop the target: only the lead bound does
+    for _ in range(8):
+        _, touched = robot.apply_action(np.array([0.0, 0.0, -1.0, 1.0]), far_below, HIGH)
+        assert -MAX_LEAD - 1e-9 <= robot.target[2] - robot.ee_position[2] < 0.0
+    assert touched == {table}
+    pressed = robot.ee_position.copy()
+    forces, touched = robot.apply_action(np.array([0.0, 0.0, 0.0, 1.0]), far_below, HIGH)
+    assert touched == {table} and np.abs(forces).max() > 1.0  # a zero action holds the press
+    assert np.linalg.norm(robot.ee_position - pressed) < 0.005
+    _, touched = robot.apply_action(np.array([0.0, 0.0, 0.5, 1.0]), far_below, HIGH)
+    assert touched == set()  # moving up starts from the hand, not from the target under the table
+    assert robot.ee_position[2] - pressed[2] > 0.5 * MAX_MOVE * 0.5
+
+
+def test_free_moves_in_one_direction_per_axis_add_up_to_the_commanded_target(sim):
+    robot = _panda(sim)
+    moves = [np.array([0.5, 0.0, 0.0, 1.0]), np.array([0.0, -0.5, 0.25, 1.0]), np.array([0.2, -0.2, 0.5, 1.0])]
+    for action in moves:
+        robot.apply_action(action, LOW, HIGH)
+    commanded = CENTRE + MAX_MOVE * np.sum([action[:3] for action in moves], axis=0)
+    assert robot.target == pytest.approx(commanded)
+    for _ in range(10):  # the arm settles on the target
+        robot.apply_action(np.array([0.0, 0.0, 0.0, 1.0]), LOW, HIGH)
+    assert np.linalg.norm(robot.ee_position - commanded) < 0.003
+
+
+def test_an_unknown_controller_is_refused_with_the_accepted_ones(sim):
+    with pytest.raises(ValueError, match=r"controller='absolute'.*'target', 'measured'"):
+        Panda(sim, finger_force=25.0, rest_pose=Task.rest_pose, controller="absolute")
+    with pytest.raises(ValueError, match="controller='absolute'"):
+        MiniTouchEnv("pushing", controller="absolute")
+
+
 def _forces(obs):
     return obs["touch"][5:]
 
 
 def test_free_motion_reads_no_force():
-    env = gym.make("MiniTouch/Picking-v0", object_set="cube")
+    env = gym.make("MiniTouch/Picking-v1", object_set="cube")
     env.reset(seed=0)
     inner = env.unwrapped
     far = -0.15 if inner.task.object.position[1] > 0 else 0.15
@@ -117,7 +191,7 @@ def test_free_motion_reads_no_force():
 
 
 def test_grasp_squeezes_far_beyond_free_motion():
-    env = gym.make("MiniTouch/Picking-v0", object_set="cube")
+    env = gym.make("MiniTouch/Picking-v1", object_set="cube")
     obs, _ = env.reset(seed=1)
     controller = PickingController()
     squeezes, openings = [], []
@@ -138,7 +212,7 @@ def test_grasp_squeezes_far_beyond_free_motion():
 
 
 def test_pressing_on_the_cube_shows_on_the_finger_axis():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     controller = PlayingController()
     peak_press, contacts = 0.0, 0
@@ -152,7 +226,7 @@ def test_pressing_on_the_cube_shows_on_the_finger_axis():
 
 
 def test_forces_are_clipped_to_the_task_bound():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     inner = env.unwrapped
     space = env.observation_space["touch"]
@@ -161,7 +235,7 @@ def test_forces_are_clipped_to_the_task_bound():
     assert np.all(inner._touch()[5:] == inner.task.force_bound)
 
 
-TABLE_TASKS = ["MiniTouch/Playing-v0", "MiniTouch/Pushing-v0", "MiniTouch/Picking-v0"]
+TABLE_TASKS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Picking-v1"]
 
 
 def _down_pushing_steps(env_id: str, steps: int, seed: int = 0, floor: float | None = None, **kwargs):
@@ -198,7 +272,7 @@ def test_touch_is_read_at_the_end_of_the_step():
     With the hand let down to 1 cm (fingertips about 1 mm over the table, where they scrape it in sideways moves),
     a reading over the whole action (touch_window=24) sees contacts that the state the step ends in does not have.
     """
-    env_id = "MiniTouch/Playing-v0"
+    env_id = "MiniTouch/Playing-v1"
     end = list(_down_pushing_steps(env_id, 200, floor=0.01))
     whole = list(_down_pushing_steps(env_id, 200, floor=0.01, touch_window=24))
     # The same actions: the reading's window does not change the physics, only what is read.
@@ -212,7 +286,7 @@ def test_touch_is_read_at_the_end_of_the_step():
 
 
 def test_pressing_the_table_shows_as_table_contact_not_object_contact():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     inner = env.unwrapped
     inner.sim.park(inner.task.object_body)

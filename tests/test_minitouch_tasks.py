@@ -8,7 +8,7 @@ from minitouch_envs.tasks.base import SUCCESS_REWARD
 
 
 @pytest.mark.parametrize(
-    "env_id", ["MiniTouch/Pushing-v0", "MiniTouch/Opening-v0", "MiniTouch/Picking-v0", "MiniTouch/PickingUnseenTest-v0"]
+    "env_id", ["MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1", "MiniTouch/PickingUnseenTest-v1"]
 )
 def test_scripted_controller_solves_most_episodes(env_id):
     results = [run_episode(env_id, seed) for seed in range(8)]
@@ -23,7 +23,7 @@ def _zero(env):
 
 @pytest.mark.parametrize(("offset", "success"), [(0.02, True), (0.068, True), (0.072, False), (0.09, False)])
 def test_pushing_succeeds_within_7_cm_and_ends(offset, success):
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     env.reset(seed=0)
     inner = env.unwrapped
     goal = inner.task.goal
@@ -34,7 +34,7 @@ def test_pushing_succeeds_within_7_cm_and_ends(offset, success):
     assert (info["goal_distance"] < 0.07) == success
 
 
-@pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v0", "MiniTouch/Picking-v0"])
+@pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v1", "MiniTouch/Picking-v1"])
 def test_leaving_the_bounds_ends_the_episode_without_reward(env_id):
     env = gym.make(env_id)
     env.reset(seed=0)
@@ -45,7 +45,7 @@ def test_leaving_the_bounds_ends_the_episode_without_reward(env_id):
 
 
 def test_opening_succeeds_at_30_degrees():
-    env = gym.make("MiniTouch/Opening-v0")
+    env = gym.make("MiniTouch/Opening-v1")
     env.reset(seed=0)
     inner = env.unwrapped
     inner.sim.reset_joints(inner.task.cabinet, [0], [np.deg2rad(25.0)])
@@ -57,15 +57,15 @@ def test_opening_succeeds_at_30_degrees():
 
 
 def test_picking_lift_threshold():
-    env = gym.make("MiniTouch/Picking-v0", object_set="cube")
+    env = gym.make("MiniTouch/Picking-v1", object_set="cube")
     env.reset(seed=0)
     assert env.unwrapped.task.evaluate(env.unwrapped.sim).success is False
-    result = run_episode("MiniTouch/Picking-v0", seed=0, object_set="cube")
+    result = run_episode("MiniTouch/Picking-v1", seed=0, object_set="cube")
     assert result["success"] and result["info"]["object_height"] >= 0.05
 
 
 def test_playing_never_rewards_or_terminates():
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(40):
@@ -75,7 +75,7 @@ def test_playing_never_rewards_or_terminates():
 
 
 def test_pushing_placement_matches_the_paper():
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     for seed in range(20):
         _, info = env.reset(seed=seed)
         distance = np.linalg.norm(info["object_position"][:2] - info["goal_position"][:2])
@@ -83,7 +83,7 @@ def test_pushing_placement_matches_the_paper():
 
 
 def test_hand_stays_in_bounds():
-    env = gym.make("MiniTouch/Picking-v0")
+    env = gym.make("MiniTouch/Picking-v1")
     env.reset(seed=0)
     low, high = env.unwrapped.task.hand_low, env.unwrapped.task.hand_high
     for action in ([1, 1, 1, 0], [-1, -1, -1, 0]):
@@ -97,13 +97,13 @@ def test_pick_up_hands_pybullet_the_same_vertex_lists_for_a_shape():
     """PyBullet keeps references to the vertex rows it is given: new lists per env would leak (see simulator)."""
     from minitouch_envs import simulator
 
-    gym.make("MiniTouch/Picking-v0").close()  # the shape drawn at construction
+    gym.make("MiniTouch/Picking-v1").close()  # the shape drawn at construction
     for _ in range(2):
-        env = gym.make("MiniTouch/Picking-v0")
+        env = gym.make("MiniTouch/Picking-v1")
         env.reset(seed=7)
         before = simulator._vertex_rows.cache_info()
         env.close()
-    again = gym.make("MiniTouch/Picking-v0")
+    again = gym.make("MiniTouch/Picking-v1")
     again.reset(seed=7)
     after = simulator._vertex_rows.cache_info()
     again.close()

@@ -119,8 +119,8 @@ def test_bad_branches_are_refused_before_anything_is_written(source, tmp_path) -
 
 
 def test_branch_names() -> None:
-    assert branch_name("runs/x/Opening-v0__toc__0", {"adapt.ent_coef": "auto", "adapt.learning_rate": 3e-4}) == (
-        "Opening-v0__toc__0__adapt.ent_coef=auto__adapt.learning_rate=0.0003"
+    assert branch_name("runs/x/Opening-v1__toc__0", {"adapt.ent_coef": "auto", "adapt.learning_rate": 3e-4}) == (
+        "Opening-v1__toc__0__adapt.ent_coef=auto__adapt.learning_rate=0.0003"
     )
     assert branch_name("a", {}, total_steps=90_000) == "a__total_steps=90000"
 

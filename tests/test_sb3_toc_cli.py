@@ -22,7 +22,7 @@ minitouch_envs = pytest.importorskip("minitouch_envs")
 TRAIN = [
     "train",
     "--env",
-    "MiniTouch/Playing-v0",
+    "MiniTouch/Playing-v1",
     "--method",
     "toc",
     "--explore-steps",
@@ -47,7 +47,7 @@ def tags(folder) -> dict[str, list[str]]:
 
 def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     assert main([*TRAIN, "--logdir", str(tmp_path)]) == 0
-    run_dir = tmp_path / "Playing-v0__toc__0"
+    run_dir = tmp_path / "Playing-v1__toc__0"
     assert f"run folder: {run_dir}" in capsys.readouterr().out
     for name in (
         "config.json",
@@ -126,7 +126,7 @@ def test_parse_overrides_reads_json_values() -> None:
         "adapt.ent_coef": "auto",
         "callback.refresh_freq": None,
     }
-    assert run_name("MiniTouch/Pushing-v0", "toc", 3) == "Pushing-v0__toc__3"
+    assert run_name("MiniTouch/Pushing-v1", "toc", 3) == "Pushing-v1__toc__3"
 
 
 def test_python_m_sb3_toc_presets() -> None:
@@ -205,7 +205,7 @@ def test_a_cam_tactile_env_in_mixed_mode_through_the_cli(tmp_path) -> None:
 
 
 def test_default_env_module() -> None:
-    assert default_env_module("MiniTouch/Playing-v0") == "minitouch_envs"
+    assert default_env_module("MiniTouch/Playing-v1") == "minitouch_envs"
     assert default_env_module("Pendulum-v1") is None
 
 

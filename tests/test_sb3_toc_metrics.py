@@ -345,7 +345,7 @@ def test_heatmap_counts_without_heatmaps_raises() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- MiniTouch
-@pytest.mark.parametrize("env_id", ["MiniTouch/Playing-v0", "MiniTouch/Opening-v0"])
+@pytest.mark.parametrize("env_id", ["MiniTouch/Playing-v1", "MiniTouch/Opening-v1"])
 def test_metrics_of_minitouch_infos(env_id: str) -> None:
     pytest.importorskip("minitouch_envs")
     env = gym.make(env_id)

@@ -17,7 +17,7 @@ minitouch_envs = pytest.importorskip("minitouch_envs")
 
 
 def test_default_touch_target_is_the_force_torque() -> None:
-    env = gym.make("MiniTouch/Pushing-v0")
+    env = gym.make("MiniTouch/Pushing-v1")
     curiosity = make_curiosity("toc", env.observation_space, env.action_space)
     observation, _ = env.reset(seed=0)
     for _ in range(3):
@@ -29,13 +29,13 @@ def test_default_touch_target_is_the_force_torque() -> None:
 
 @pytest.mark.parametrize("method", list(METHODS))
 def test_learn_on_minitouch(method: str) -> None:
-    probe = gym.make("MiniTouch/Pushing-v0")
+    probe = gym.make("MiniTouch/Pushing-v1")
     th.manual_seed(0)
     # ToC with the paper's encoder (84 x 84 input), the others with tiny networks.
     kwargs = {} if method == "toc" else TINY
     curiosity = make_curiosity(method, probe.observation_space, probe.action_space, **kwargs)
     probe.close()
-    env = make_vec_env(lambda: CuriosityWrapper(gym.make("MiniTouch/Pushing-v0"), curiosity), n_envs=2, seed=0)
+    env = make_vec_env(lambda: CuriosityWrapper(gym.make("MiniTouch/Pushing-v1"), curiosity), n_envs=2, seed=0)
     model = SAC(
         "MultiInputPolicy",
         env,
@@ -72,7 +72,7 @@ def test_scripted_pressing_episode_touches_the_cube_not_the_table() -> None:
     from minitouch_envs.scripted import PlayingController
     from sb3_toc.metrics import EpisodeMetrics
 
-    env = gym.make("MiniTouch/Playing-v0")
+    env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)
     controller, episode = PlayingController(), EpisodeMetrics()
     for _ in range(40):

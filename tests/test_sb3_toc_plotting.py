@@ -15,7 +15,7 @@ import pytest
 from sb3_toc.metrics import CSV_COLUMNS
 from sb3_toc.metrics.plotting import learning_curves, load_run, plot_runs
 
-ENV = "MiniTouch/Pushing-v0"
+ENV = "MiniTouch/Pushing-v1"
 NAN = math.nan
 # Per (method, seed): explore episodes at timesteps 5, 15, 25, 35 as (success, steps_to_success, touch_interaction),
 # then adapt episodes at timesteps 40, 50 as (success,).

@@ -91,7 +91,7 @@ def test_cpu_preset_learns_on_minitouch() -> None:
         "callback.learning_starts": 100,
         "callback.refresh_freq": 100,
     }
-    model, callback, _ = make_run("cpu", "MiniTouch/Playing-v0", overrides)
+    model, callback, _ = make_run("cpu", "MiniTouch/Playing-v1", overrides)
     assert isinstance(model, SharedEncoderSAC)
     assert isinstance(model.replay_buffer, FrameOnceDictReplayBuffer)
     encoder = model.policy.encoder.encoders["image"][0]
@@ -117,7 +117,7 @@ def test_paper_preset_builds_the_paper_networks_and_learns() -> None:
         "callback.learning_starts": 130,
         "callback.refresh_freq": None,
     }
-    model, callback, _ = make_run("paper", "MiniTouch/Pushing-v0", overrides)
+    model, callback, _ = make_run("paper", "MiniTouch/Pushing-v1", overrides)
     encoder = model.policy.encoder.encoders["image"][0]
     assert [layer.out_channels for layer in encoder.cnn if isinstance(layer, th.nn.Conv2d)] == list(PAPER_CNN_CHANNELS)
     assert model.reward_scale == 100.0

@@ -39,7 +39,7 @@ TINY_OVERRIDES = {
 
 def tiny_spec(method: str = "toc", explore: int = 100, total: int = 160, **kwargs) -> RunSpec:
     return RunSpec(
-        env="MiniTouch/Pushing-v0",
+        env="MiniTouch/Pushing-v1",
         method=method,
         explore_steps=explore,
         total_steps=total,
@@ -205,7 +205,7 @@ def test_user_env_function(tmp_path) -> None:
 def test_bad_run_arguments(tmp_path, kwargs, match) -> None:
     arguments = {"method": "toc", "explore_steps": 10, "total_steps": 20, **kwargs}
     with pytest.raises(ValueError, match=match):
-        TwoPhaseRun(RunSpec(env="MiniTouch/Pushing-v0", **arguments), tmp_path / "run")
+        TwoPhaseRun(RunSpec(env="MiniTouch/Pushing-v1", **arguments), tmp_path / "run")
 
 
 def test_set_adapt_hyperparameters_rejects_bad_values(tmp_path) -> None:
@@ -438,7 +438,7 @@ def test_one_process_per_run_folder(tmp_path) -> None:
     ],
 )
 def test_bad_runs_are_refused_before_anything_is_written(tmp_path, kwargs, match) -> None:
-    spec = {"env": "MiniTouch/Pushing-v0", "explore_steps": 10, "total_steps": 20, "env_module": "minitouch_envs"}
+    spec = {"env": "MiniTouch/Pushing-v1", "explore_steps": 10, "total_steps": 20, "env_module": "minitouch_envs"}
     with pytest.raises(ValueError, match=match):
         TwoPhaseRun(RunSpec(**{**spec, **kwargs}), tmp_path / "run").train()
     assert not (tmp_path / "run").exists()

@@ -1,7 +1,7 @@
 # rl-zoo3 hyper-parameters for SAC with curiosity (sb3_toc), run with:
 #
 #   python -m rl_zoo3.train --algo sac --env Pendulum-v1 --conf-file examples/zoo/sac_curiosity.yml -f runs/zoo
-#   python -m rl_zoo3.train --algo sac --env MiniTouch/Playing-v0 --gym-packages minitouch_envs \
+#   python -m rl_zoo3.train --algo sac --env MiniTouch/Playing-v1 --gym-packages minitouch_envs \
 #       --conf-file examples/zoo/sac_curiosity.yml -f runs/zoo
 #
 # CuriosityWrapper builds the curiosity module from its name (curiosity: rnd) on each env's spaces, and
@@ -24,7 +24,7 @@ Pendulum-v1:
         batch_size: 64
 
 # ToC on MiniTouch Playing: exploration on the intrinsic reward alone, light encoders (as the cpu preset).
-MiniTouch/Playing-v0:
+MiniTouch/Playing-v1:
   n_timesteps: 5000
   policy: MultiInputPolicy
   buffer_size: 20000

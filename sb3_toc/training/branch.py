@@ -11,7 +11,7 @@ with ``resume=True`` goes on from a switch. A branch with no change trains what 
 switch (same seed; ``tests/test_sb3_toc_branch.py``). A branch is an ordinary run folder: it resumes, evaluates
 and reports as any other; ``branch.json`` records where it came from.
 
-    sb3-toc branch runs/opening/Opening-v0__toc__0 --set adapt.ent_coef=auto --set adapt.learning_rate=3e-4
+    sb3-toc branch runs/opening/Opening-v1__toc__0 --set adapt.ent_coef=auto --set adapt.learning_rate=3e-4
 """
 
 from __future__ import annotations

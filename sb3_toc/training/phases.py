@@ -593,7 +593,7 @@ def explore_then_adapt(
 
     .. code-block:: python
 
-        model = explore_then_adapt("MiniTouch/Pushing-v0", "runs/pushing_toc_0", method="toc",
+        model = explore_then_adapt("MiniTouch/Pushing-v1", "runs/pushing_toc_0", method="toc",
                                    explore_steps=50_000, total_steps=100_000)
 
     :param env: a Gymnasium env id, or a function that builds the env (then give ``env_name``)

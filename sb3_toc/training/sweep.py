@@ -6,7 +6,7 @@ Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a clus
     name: playing            # the sweep's folder under logdir
     logdir: runs/sweeps
     grid:                    # the cross product of these lists
-      env: [MiniTouch/Playing-v0]
+      env: [MiniTouch/Playing-v1]
       method: [sac, toc-pure, toc, icm]
       seed: [0, 1, 2]
     explore_steps: 30000     # any other `sb3-toc train` option, by its long name with _ for -

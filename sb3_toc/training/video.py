@@ -5,7 +5,7 @@ needs nothing more, an ``.mp4`` the ``imageio-ffmpeg`` plugin.
 
 .. code-block:: text
 
-    sb3-toc evaluate runs/Playing-v0__toc__0 --video playing.gif --video-episodes 2
+    sb3-toc evaluate runs/Playing-v1__toc__0 --video playing.gif --video-episodes 2
 """
 
 from __future__ import annotations
