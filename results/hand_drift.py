@@ -11,10 +11,11 @@ per task and policy:
   ``object_position``);
 - ``success``: the share of episodes that succeeded.
 
-The arm is driven by inverse kinematics towards the hand's measured position plus the action's offset
-(``minitouch_envs.robot.Panda.apply_action``); a zero action therefore re-aims at wherever the hand is, and any
-error of the solution (the null-space pull towards the rest pose, which ``Panda.calibrate`` puts at the task's
-centre) or of the tracking adds up from step to step.
+On the ``-v0`` ids the arm is driven by inverse kinematics towards the hand's measured position plus the action's
+offset (``controller="measured"``, ``minitouch_envs.robot.Panda.apply_action``); a zero action therefore re-aims at
+wherever the hand is, and any error of the solution (the null-space pull towards the rest pose, which
+``Panda.calibrate`` puts at the task's centre) or of the tracking adds up from step to step. The ``-v1`` ids move
+the last target instead (``controller="target"``), so a zero action holds it.
 
     python results/hand_drift.py --episodes 20 --out results/hand_drift.csv
 """
@@ -29,7 +30,9 @@ import numpy as np
 
 import minitouch_envs  # noqa: F401 - registers the ids
 
-TASKS = ("MiniTouch/Playing-v0", "MiniTouch/Pushing-v0", "MiniTouch/Opening-v0", "MiniTouch/Picking-v0")
+TASKS = tuple(
+    f"MiniTouch/{task}-{version}" for version in ("v0", "v1") for task in ("Playing", "Pushing", "Opening", "Picking")
+)
 COLUMNS = ("task", "policy", "episodes", "drift_50_cm", "drift_200_cm", "step_drift_mm", "object_moved", "success")
 
 

@@ -1,6 +1,8 @@
 """The random-policy reference of the downstream comparison: how often uniform random actions succeed by chance.
 
-    python results/random_reference.py --episodes 300 --out results/downstream/random_reference.csv
+    python results/random_reference.py --episodes 300 --out results/downstream/random_reference_v1.csv
+    python results/random_reference.py --episodes 300 --tasks MiniTouch/{Pushing,Opening,Picking}-v0 \
+        --out results/downstream/random_reference.csv      # the reference of the runs on v0
 
 For each task, ``--episodes`` episodes of ``gym.make(env_id)`` (200 steps, ending early on success or when the
 object leaves the bounding box) with actions drawn uniformly from the action space, env and action space seeded
@@ -22,7 +24,7 @@ import numpy as np
 import minitouch_envs  # noqa: F401  (registers the envs)
 from sb3_toc.metrics.report import wilson_interval
 
-TASKS = ("MiniTouch/Pushing-v0", "MiniTouch/Opening-v0", "MiniTouch/Picking-v0")
+TASKS = ("MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1")
 
 
 def random_episodes(env_id: str, episodes: int, seed: int) -> list[dict[str, object]]:
@@ -48,7 +50,7 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("results/downstream/random_reference.csv"))
+    parser.add_argument("--out", type=Path, default=Path("results/downstream/random_reference_v1.csv"))
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
