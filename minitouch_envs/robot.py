@@ -223,8 +223,9 @@ class Panda:
         the hand by more than :data:`BACK_OFF_LEAD` starts from the hand, and the target stays within
         :data:`MAX_LEAD` of it) or the end effector's measured position (``"measured"``), plus ``action[:3]``
         times :data:`MAX_MOVE`, clipped to the hand bounds. ``action[3]`` changes :attr:`gripper`'s opening
-        (latched with ``discrete_fingers``), ``action[4]`` its yaw (``yaw_control``: by up to :data:`MAX_YAW_STEP`, within +-:data:`YAW_LIMIT`). Inverse kinematics is
-        solved :data:`IK_UPDATES` times during the action; contacts are read over its last ``touch_window`` steps.
+        (latched with ``discrete_fingers``), ``action[4]`` its yaw (``yaw_control``: by up to :data:`MAX_YAW_STEP`,
+        within +-:data:`YAW_LIMIT`). Inverse kinematics is solved :data:`IK_UPDATES` times during the action;
+        contacts are read over its last ``touch_window`` steps.
 
         :param action: ``(4,)``, or ``(5,)`` with ``yaw_control``, in [-1, 1] (the caller clips it).
         :param hand_low: lower corner of the end effector's bounds (m).
