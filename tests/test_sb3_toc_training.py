@@ -88,7 +88,9 @@ def test_two_phases_reload_the_switch_model_and_relabel_the_buffer(tmp_path, mon
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)
     assert (run.path("final", "model.zip")).exists()
     state = json.loads(run.path("checkpoint", "state.json").read_text())
-    assert (state["phase"], state["num_timesteps"], state["metrics_rows"]) == ("adapt", 160, 6)
+    episodes = len(run.path("metrics.csv").read_text().splitlines()) - 1  # below the header
+    assert (state["phase"], state["num_timesteps"], state["metrics_rows"]) == ("adapt", 160, episodes)
+    assert episodes >= 160 // 30  # episodes of at most 30 steps; some end early on success
     assert set(state["files"]) == {"model.zip", "replay_buffer.pkl", "heatmaps_adapt.npz"}
 
 
