@@ -33,6 +33,7 @@ VERSIONS = {"v0": "measured", "v1": "target"}
 ENV_IDS: list[str] = []
 #: The ids of the newest version.
 LATEST_IDS: list[str] = []
+_LATEST = list(VERSIONS)[-1]
 
 for _task, _name in _NAMES.items():
     _variants = {"": {}}
@@ -48,7 +49,7 @@ for _task, _name in _NAMES.items():
                 max_episode_steps=MAX_EPISODE_STEPS,
             )
             ENV_IDS.append(_id)
-            if _version == "v1":
+            if _version == _LATEST:
                 LATEST_IDS.append(_id)
 
 __all__ = ["ENV_IDS", "LATEST_IDS", "MAX_EPISODE_STEPS", "VERSIONS", "MiniTouchEnv", "__version__"]
