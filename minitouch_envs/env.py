@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from minitouch_envs.robot import CONTROLLERS, SUBSTEPS, Panda
+from minitouch_envs.robot import SUBSTEPS, Panda, check_controller
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks import TASKS, Task
 from minitouch_envs.tasks.base import TABLE_Z
@@ -87,8 +87,7 @@ class MiniTouchEnv(gym.Env):
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array', 'human'")
         if isinstance(touch_window, bool) or not isinstance(touch_window, int) or not 1 <= touch_window <= SUBSTEPS:
             raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller={controller!r} is not known; accepted: {', '.join(map(repr, CONTROLLERS))}")
+        check_controller(controller)  # before the simulator starts
         self.touch_window = touch_window
         if object_set is None:
             object_set = "all" if task == "picking" else "cube"

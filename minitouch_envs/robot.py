@@ -40,6 +40,7 @@ CONTROLLERS = ("target", "measured")
 #: Inverse kinematics passes at a reset with the ``"target"`` controller (each from the previous solution; the
 #: hand starts within about 2.5 mm of the task's start) and the ``"measured"`` one (up to 16 mm away).
 RESET_PASSES = {"target": 8, "measured": 2}
+
 #: Largest change of the finger opening (0..1) per step of continuous fingers: the reference's 0.075 m of the
 #: 0.08 m gap.
 MAX_FINGER_STEP = 0.075 / 0.08
@@ -55,6 +56,12 @@ IK_UPDATES = 2
 _LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671, 0.0, 0.0)
 _UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671, FINGER_TRAVEL, FINGER_TRAVEL)
 _ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+
+
+def check_controller(controller: str) -> None:
+    """:raises ValueError: if ``controller`` is not one of :data:`CONTROLLERS`, naming it and the accepted ones"""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller={controller!r} is not known; accepted: {', '.join(map(repr, CONTROLLERS))}")
 
 
 @dataclass
@@ -100,8 +107,7 @@ class Panda:
     ) -> None:
         if len(rest_pose) != len(ARM_JOINTS):
             raise ValueError(f"rest_pose needs {len(ARM_JOINTS)} joint angles, got {len(rest_pose)}")
-        if controller not in CONTROLLERS:
-            raise ValueError(f"controller={controller!r} is not known; accepted: {', '.join(map(repr, CONTROLLERS))}")
+        check_controller(controller)
         self.controller = controller
         self.sim = sim
         self.finger_force = float(finger_force)

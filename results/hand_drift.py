@@ -28,10 +28,12 @@ import csv
 import gymnasium as gym
 import numpy as np
 
-import minitouch_envs  # noqa: F401 - registers the ids
+import minitouch_envs  # registers the ids
 
 TASKS = tuple(
-    f"MiniTouch/{task}-{version}" for version in ("v0", "v1") for task in ("Playing", "Pushing", "Opening", "Picking")
+    f"MiniTouch/{task}-{version}"
+    for version in minitouch_envs.VERSIONS
+    for task in ("Playing", "Pushing", "Opening", "Picking")
 )
 COLUMNS = ("task", "policy", "episodes", "drift_50_cm", "drift_200_cm", "step_drift_mm", "object_moved", "success")
 

@@ -90,7 +90,7 @@ def test_two_phases_reload_the_switch_model_and_relabel_the_buffer(tmp_path, mon
     state = json.loads(run.path("checkpoint", "state.json").read_text())
     episodes = len(run.path("metrics.csv").read_text().splitlines()) - 1  # below the header
     assert (state["phase"], state["num_timesteps"], state["metrics_rows"]) == ("adapt", 160, episodes)
-    assert episodes >= 160 // 30  # episodes of at most 30 steps; some end early on success
+    assert episodes >= 160 // 30  # episodes of at most 30 steps, which may end early on success
     assert set(state["files"]) == {"model.zip", "replay_buffer.pkl", "heatmaps_adapt.npz"}
 
 
