@@ -17,12 +17,15 @@ soft value of a step then carries the entropy bonus ``-alpha * log_pi`` beside t
 uniform random actions in the ``[-1, 1]`` box: the largest entropy a policy can have there.
 
 Per window the first table gives the means of alpha, log_pi, the entropy bonus, the scaled intrinsic reward's mean
-and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), and the
-scaled task reward of one success (``reward_scale * 25``, MiniTouch's success reward). Only the exploration phase: the
-downstream phase fixes alpha (``adapt.ent_coef``), so runs made before ``train/entropy`` log no loss to read
-``log_pi`` from there. The second table averages each folder's task and method's runs per window. ``--out``
-writes the first table as CSV and both, as printed, to the same path with ``.md``. Branches
-(``sb3-toc branch``) copy their source's exploration logs: give the sources' folders, not the branches'.
+and std (``reward_scale`` times the logged ones; empty for SAC, which trains on the sparse task reward), the scaled
+task reward of one success (``reward_scale * 25``, MiniTouch's success reward), and ``q_policy``, the critic's mean
+score of the policy's own actions, ``min(Q1, Q2)``: SB3's actor loss is ``alpha * log_pi - min(Q1, Q2)`` averaged
+over the minibatch, so ``q_policy = alpha * log_pi - train/actor_loss`` at each logged step. By default only the
+exploration phase; ``--phase all`` adds the downstream phase's windows, for runs that log ``train/entropy`` (the
+downstream phase may fix alpha, ``adapt.ent_coef``, and then logs no loss to read ``log_pi`` from). The second table
+averages each folder's task and method's runs per window. ``--out`` writes the first table as CSV and both, as
+printed, to the same path with ``.md``. Branches (``sb3-toc branch``) copy their source's exploration logs: for the
+exploration give the sources' folders, not the branches' (a branch's downstream windows are its own).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ WINDOW = 5_000
 COLUMNS = (
     "folder",
     "run",
+    "phase",
     "window_start",
     "window_end",
     "alpha",
@@ -54,6 +58,7 @@ COLUMNS = (
     "intrinsic_mean",
     "intrinsic_std",
     "success_reward",
+    "q_policy",
 )
 
 
@@ -71,9 +76,10 @@ def window_mean(series: dict[int, float], start: int, end: int) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
-def run_rows(run_dir: Path) -> list[dict[str, object]]:
+def run_rows(run_dir: Path, phase: str = "explore") -> list[dict[str, object]]:
+    """:return: the run's rows per window of its exploration (``phase="all"``: and of its downstream phase)"""
     config = json.loads((run_dir / "config.json").read_text())
-    explore_steps = int(config["explore_steps"])
+    explore_steps, total_steps = int(config["explore_steps"]), int(config["total_steps"])
     reward_scale = float(config["resolved"]["sac"]["reward_scale"])
     env = load_run_spec(run_dir).make_env()
     action_dim = int(np.prod(env.action_space.shape))  # 4, and 5 where the task controls the yaw (Opening)
@@ -81,17 +87,25 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
     logged = scalars(run_dir / "tb")
     alpha, loss = logged.get("train/ent_coef", {}), logged.get("train/ent_coef_loss", {})
     if "train/entropy" in logged:  # logged directly by runs made since SharedEncoderSAC logs it
-        log_pi = {step: -value for step, value in logged["train/entropy"].items() if step <= explore_steps}
+        log_pi = {step: -value for step, value in logged["train/entropy"].items()}
+        end_steps = total_steps if phase == "all" else explore_steps
     else:
         log_pi = {
             step: -loss[step] / math.log(alpha[step]) + action_dim
             for step in loss
             if step in alpha and step <= explore_steps and abs(math.log(alpha[step])) > 1e-4
         }
+        end_steps = explore_steps
     bonus = {step: -alpha[step] * value for step, value in log_pi.items() if step in alpha}
+    actor_loss = logged.get("train/actor_loss", {})
+    q_policy = {
+        step: alpha[step] * value - actor_loss[step]
+        for step, value in log_pi.items()
+        if step in alpha and step in actor_loss
+    }
     rows = []
-    for start in range(0, explore_steps, WINDOW):
-        end = min(start + WINDOW, explore_steps)
+    for start in range(0, end_steps, WINDOW):
+        end = min(start + WINDOW, explore_steps if start < explore_steps else end_steps)
         mean_alpha, mean_log_pi = window_mean(alpha, start, end), window_mean(log_pi, start, end)
         intrinsic_mean = window_mean(logged.get("curiosity/intrinsic_reward_mean", {}), start, end)
         intrinsic_std = window_mean(logged.get("curiosity/intrinsic_reward_std", {}), start, end)
@@ -99,6 +113,7 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
             {
                 "folder": run_dir.parent.name,
                 "run": run_dir.name,
+                "phase": "explore" if start < explore_steps else "adapt",
                 "window_start": start,
                 "window_end": end,
                 "alpha": mean_alpha,
@@ -108,6 +123,7 @@ def run_rows(run_dir: Path) -> list[dict[str, object]]:
                 "intrinsic_mean": reward_scale * intrinsic_mean,
                 "intrinsic_std": reward_scale * intrinsic_std,
                 "success_reward": reward_scale * SUCCESS_REWARD,
+                "q_policy": window_mean(q_policy, start, end),
             }
         )
     return rows
@@ -123,11 +139,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folders", nargs="+", type=Path, help="folders of run folders (each with config.json, tb/)")
     parser.add_argument("--out", type=Path, default=None, help="CSV file to write (and its tables beside it, .md)")
+    parser.add_argument(
+        "--phase", choices=("explore", "all"), default="explore", help="all: the downstream phase's windows too"
+    )
     arguments = parser.parse_args()
     rows = []
     for run_dir in find_runs(arguments.folders):
         if is_finished(run_dir) and (run_dir / "tb").is_dir():
-            rows.extend(run_rows(run_dir))
+            rows.extend(run_rows(run_dir, arguments.phase))
     if not rows:
         raise SystemExit(f"no finished run with TensorBoard logs under {[str(f) for f in arguments.folders]}")
     if arguments.out:
@@ -143,7 +162,16 @@ def main() -> None:
 
 
 #: The columns of the summary (means over a task and method's runs, per window).
-SUMMARY = ("window_end", "alpha", "log_pi", "log_pi_uniform", "entropy_bonus", "intrinsic_std", "success_reward")
+SUMMARY = (
+    "window_end",
+    "alpha",
+    "log_pi",
+    "log_pi_uniform",
+    "entropy_bonus",
+    "intrinsic_std",
+    "success_reward",
+    "q_policy",
+)
 
 
 def summary(rows: list[dict[str, object]]) -> list[list[object]]:

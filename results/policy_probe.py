@@ -8,10 +8,13 @@ share of steps touching the cube, the share of steps with the hand within 1 cm o
 and, for the trained policies, the share of steps whose squashed mean action is beyond 0.95 in magnitude on the x or
 y axis (a saturated actor: ``tanh`` of the actor's mean output), the actor's mean standard deviation before
 squashing, and the drift: the norm of the x-y squashed mean action averaged over all steps (0 for a policy without a
-preferred direction; a hand moved by a constant bias ends at a bound).
+preferred direction; a hand moved by a constant bias ends at a bound), with its x and y components (signed), and
+the hand's mean x over the steps. ``--model switch`` probes the policy each run had at the end of its exploration
+(``switch/``) instead of its final one.
 
     python results/policy_probe.py runs/results/Playing-v0__* --episodes 10
     python results/policy_probe.py runs/downstream/pushing_cpu/Pushing-v0__* --episodes 20
+    python results/policy_probe.py runs/downstream/pushing_v1/Pushing-v1__* --episodes 20 --model switch
 
 The episodes are built as each run's ``config.json`` says (the first run's: the runs must share their env).
 
@@ -31,13 +34,14 @@ import torch as th
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
 from sb3_toc.training import find_model, load_run_spec
+from sb3_toc.training.run_folder import MODEL_FILE, SWITCH
 
 
 def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> dict[str, float]:
     env = make_env()
     task = env.unwrapped.task
     th.manual_seed(seed)  # the trained policies sample with torch's generator
-    distances, near, contacts, touching, at_bound, saturated, stds, means = [], [], [], [], [], [], [], []
+    distances, near, contacts, touching, at_bound, saturated, stds, means, hand_x = [], [], [], [], [], [], [], [], []
     successes: list[bool] = []  # per episode, on tasks that report success
     for episode in range(episodes):
         observation, _ = env.reset(seed=seed + episode)
@@ -52,6 +56,7 @@ def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> 
             hand, cube = info["ee_position"][:2], info["object_position"][:2]
             distance = float(np.linalg.norm(hand - cube))
             distances.append(distance)
+            hand_x.append(float(hand[0]))
             near.append(distance < 0.05)
             touching.append(info["contact"])
             onsets += int(info["contact"] and not previous)
@@ -65,6 +70,7 @@ def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> 
         if succeeded is not None:
             successes.append(succeeded)
     env.close()
+    drift = np.mean(means, axis=0) if means else np.full(2, np.nan)
     success = {"success_rate": float(np.mean(successes))} if successes else {}
     return {
         **success,
@@ -75,7 +81,10 @@ def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> 
         "steps_at_a_bound": float(np.mean(at_bound)),
         "steps_saturated_xy": float(np.mean(saturated)) if saturated else float("nan"),
         "actor_std": float(np.mean(stds)) if stds else float("nan"),
-        "mean_drift_xy": float(np.linalg.norm(np.mean(means, axis=0))) if means else float("nan"),
+        "mean_drift_xy": float(np.linalg.norm(drift)),
+        "mean_drift_x": float(drift[0]),
+        "mean_drift_y": float(drift[1]),
+        "hand_x": float(np.mean(hand_x)),
     }
 
 
@@ -99,6 +108,12 @@ def main() -> None:
     parser.add_argument("run_dirs", nargs="+")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=2_000_000, help="seed of the first probe episode")
+    parser.add_argument(
+        "--model",
+        choices=("final", "switch"),
+        default="final",
+        help="final: each run's final model (else its latest checkpoint's); switch: its model at the switch",
+    )
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     policies = {"random": lambda observation, env: (rng.uniform(-1, 1, env.action_space.shape), None, None)}
@@ -109,7 +124,10 @@ def main() -> None:
         raise SystemExit(f"the runs must share their env to be probed on the same episodes; they use {sorted(envs)}")
     make_env = specs[0].make_env
     for run_dir in run_dirs:
-        model = SharedEncoderSAC.load(find_model(run_dir), device="cpu")
+        path = find_model(run_dir) if args.model == "final" else Path(run_dir) / SWITCH / MODEL_FILE
+        if not path.exists():
+            raise SystemExit(f"{run_dir} holds no {path.relative_to(run_dir)}: has its exploration finished?")
+        model = SharedEncoderSAC.load(path, device="cpu")
         policies[Path(run_dir).name] = model_policy(model)
     columns = None
     for name, policy in policies.items():
