@@ -70,6 +70,13 @@ def run_name(env: str, method: str, seed: int) -> str:
     return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
 
 
+#: The help of ``--keep-checkpoint`` (train and branch; a grid file's ``keep_checkpoint``).
+KEEP_HELP = (
+    "keep checkpoint/ once the run has finished (the default); --no-keep-checkpoint removes it then: it holds the "
+    "final model again and the last replay buffer (0.7 GB at the cpu preset), which nothing reads once final/ exists"
+)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-toc", description="Touch-based curiosity for Stable-Baselines3.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -89,6 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--n-envs", type=int, default=1)
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     train.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    train.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
     train.add_argument("--resume", action="store_true", help="continue the run folder from its latest checkpoint")
     train.add_argument(
         "--env-kwargs",
@@ -114,6 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     branch.add_argument("--run-name", default=None, help="folder name (default <source>__<key>=<value>...)")
     branch.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     branch.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    branch.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
     branch.add_argument("--resume", action="store_true", help="go on with the branch made earlier in that folder")
     branch.add_argument("--no-progress-bar", action="store_true")
     branch.add_argument("-v", "--verbose", type=int, default=0)
@@ -177,6 +186,7 @@ def _train(args: argparse.Namespace) -> None:
         checkpoint_freq=args.checkpoint_freq,
         progress_bar=not args.no_progress_bar,
         verbose=args.verbose,
+        keep_checkpoint=args.keep_checkpoint,
     )
     print(f"run folder: {run_dir}")
     model = run.train(resume=args.resume)
@@ -200,6 +210,7 @@ def _branch(args: argparse.Namespace) -> None:
         checkpoint_freq=args.checkpoint_freq,
         progress_bar=not args.no_progress_bar,
         verbose=args.verbose,
+        keep_checkpoint=args.keep_checkpoint,
     )
     print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
 

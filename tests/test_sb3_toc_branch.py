@@ -135,3 +135,13 @@ def test_command_line_branch(source, tmp_path, capsys) -> None:
         main(["branch", str(source), "--set", "sac.tau=0.1", "--logdir", str(logdir)])
     assert exit_info.value.code == 2
     assert "only the downstream settings" in capsys.readouterr().err
+
+
+def test_a_branch_without_keep_checkpoint_keeps_its_switch_and_final_model(source, tmp_path, capsys) -> None:
+    logdir = tmp_path / "branches"
+    argv = ["branch", str(source), "--set", "adapt.ent_coef=auto", "--logdir", str(logdir), "--no-progress-bar"]
+    assert main([*argv, "--checkpoint-freq", "50", "--no-keep-checkpoint"]) == 0
+    branch = logdir / f"{source.name}__adapt.ent_coef=auto"
+    assert (branch / "final" / "model.zip").is_file() and (branch / "switch" / "replay_buffer.pkl").is_file()
+    assert not (branch / "checkpoint").exists()
+    assert (source / "checkpoint" / "replay_buffer.pkl").is_file()  # the source's own folder is not touched

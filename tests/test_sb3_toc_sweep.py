@@ -84,13 +84,14 @@ def assert_one_timeline(run_dir: Path) -> None:
 
 def test_a_grid_runs_to_the_end_then_is_skipped(tmp_path, local_ray) -> None:
     lines: list[str] = []
-    result = sweep(tiny_grid(tmp_path), progress_interval=5, print_fn=lines.append)
+    result = sweep(tiny_grid(tmp_path, keep_checkpoint=False), progress_interval=5, print_fn=lines.append)
     assert result.ok and sorted(result.trained) == sorted(
         f"TouchImage-v0__{method}__{seed}" for method in ("sac", "toc") for seed in (0, 1)
     )
     folder = tmp_path / "sweeps" / "tiny"
     for name in result.trained:
         assert (folder / name / "final" / "model.zip").exists()
+        assert not (folder / name / "checkpoint").exists()  # keep_checkpoint: false
         assert_one_timeline(folder / name)
         config = json.loads((folder / name / "config.json").read_text())
         assert config["resolved"]["torch"]["num_threads"] == 1  # one thread per CPU asked for
@@ -131,7 +132,7 @@ def test_a_sweep_killed_midway_resumes_its_runs(tmp_path, local_ray, monkeypatch
     result = sweep(tiny_grid(tmp_path), dry_run=True, print_fn=lines.append)
     assert "TouchImage-v0__toc__1: 100 env steps (resume at 40)" in lines
     assert "TouchImage-v0__sac__0: 100 env steps (new)" in lines
-    result = sweep(tiny_grid(tmp_path), progress_interval=5, print_fn=lines.append)
+    result = sweep(tiny_grid(tmp_path, keep_checkpoint=False), progress_interval=5, print_fn=lines.append)
     assert result.ok and len(result.trained) == 4
     for run in plan.runs:
         assert_one_timeline(run.run_dir)
@@ -176,12 +177,19 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, local_ray, ca
         ({"grid": {"seed": [0]}, "resources": {"gpu": 1}}, r"unknown resources key\(s\) \['gpu'\]"),
         ({"grid": {"seed": [0, 1]}, "seed": 3}, r"\['seed'\] are given both in grid and outside it"),
         ({"grid": {"seed": [0]}, "name": "a/b"}, "name must be a folder name"),
+        ({"grid": {"seed": [0]}, "keep_checkpoint": "no"}, "keep_checkpoint must be True or False, got 'no'"),
     ],
 )
 def test_bad_grids_are_refused_before_any_run_starts(tmp_path, changes, match) -> None:
     with pytest.raises(ValueError, match=match):
         sweep(tiny_grid(tmp_path, **changes), print_fn=lambda line: None)
     assert not (tmp_path / "sweeps").exists()
+
+
+def test_keep_checkpoint_reaches_every_run(tmp_path) -> None:
+    assert all(run.trainer().keep_checkpoint for run in load_sweep(tiny_grid(tmp_path)).runs)  # the default
+    plan = load_sweep(tiny_grid(tmp_path, keep_checkpoint=False))
+    assert [run.trainer().keep_checkpoint for run in plan.runs] == [False] * 4
 
 
 def test_a_changed_grid_over_existing_runs_is_refused(tmp_path) -> None:

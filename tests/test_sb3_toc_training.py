@@ -109,6 +109,33 @@ def test_sac_method_trains_both_phases_on_the_task_reward(tmp_path) -> None:
     np.testing.assert_allclose(stored, [float(row["task_return"]) for row in episodes], rtol=1e-5, atol=1e-6)
 
 
+def test_keep_checkpoint_false_removes_the_finished_runs_checkpoint(tmp_path) -> None:
+    run = TwoPhaseRun(tiny_spec("sac", explore=60, total=100), tmp_path / "run", keep_checkpoint=False)
+    assert run.train().num_timesteps == 100
+    assert run.path("final", "model.zip").is_file() and not run.path("checkpoint").exists()
+    assert run.path("switch", "replay_buffer.pkl").is_file()  # what branches start from stays
+    assert evaluate_run(run.run_dir, episodes=1)["episodes"] == 1  # from final/model.zip
+    again = TwoPhaseRun(tiny_spec("sac", explore=60, total=100), run.run_dir, keep_checkpoint=False)
+    assert again.train(resume=True).num_timesteps == 100  # a finished run resumes to its final model
+    assert [line["event"] for line in read_versions(run.run_dir)] == ["start"]
+
+
+def test_resuming_a_finished_run_without_keep_checkpoint_removes_what_it_kept(tmp_path) -> None:
+    kept = TwoPhaseRun(tiny_spec("sac", explore=60, total=100), tmp_path / "run")
+    kept.train()
+    assert kept.path("checkpoint", "replay_buffer.pkl").is_file()  # kept by default
+    kept.path("checkpoint.old").mkdir()  # as a kill between a checkpoint's renames leaves it
+    TwoPhaseRun(kept.spec, kept.run_dir, keep_checkpoint=False).train(resume=True)
+    assert not kept.path("checkpoint").exists() and not kept.path("checkpoint.old").exists()
+    assert kept.path("final", "model.zip").is_file()
+
+
+def test_keep_checkpoint_must_be_a_bool(tmp_path) -> None:
+    with pytest.raises(ValueError, match="keep_checkpoint must be True or False, got 'no'"):
+        TwoPhaseRun(tiny_spec(), tmp_path / "run", keep_checkpoint="no")
+    assert not (tmp_path / "run").exists()
+
+
 class Killed(RuntimeError):
     pass
 

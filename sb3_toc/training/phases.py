@@ -26,6 +26,10 @@ The run folder::
     final/model.zip      the model at the end of training
     .lock                held by the process training the run
 
+A finished run's ``checkpoint/`` is its final model again plus the replay buffer at the end (0.7 GB per run at
+the cpu preset), which nothing reads once ``final/model.zip`` exists (resuming a finished run returns the final
+model; branches start from ``switch/``). ``keep_checkpoint=False`` removes it when the run finishes.
+
 Checkpoints are written every ``checkpoint_freq`` steps and at the end of each phase, atomically
 (:mod:`sb3_toc.training.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
 are trained again, and the ``metrics.csv`` rows and TensorBoard events they had written are dropped,
@@ -79,6 +83,8 @@ from sb3_toc.training.run_folder import (
     CURIOSITY_FILE,
     METRICS_FILE,
     MODEL_FILE,
+    OLD_SUFFIX,
+    PARTIAL_SUFFIX,
     RUN_FILES,
     STATE_FILE,
     SWITCH,
@@ -90,6 +96,7 @@ from sb3_toc.training.run_folder import (
     find_checkpoint,
     heatmap_file,
     is_complete,
+    is_finished,
     load_file,
     read_json,
     rewind_metrics,
@@ -175,6 +182,8 @@ class TwoPhaseRun:
     :param progress_bar: show SB3's progress bar (tqdm / rich)
     :param verbose: SB3 verbosity
     :param metrics_kwargs: extra arguments of :class:`~sb3_toc.metrics.MetricsCallback` (e.g. the heat-map range)
+    :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (``False``: remove it when
+        ``final/model.zip`` is written, and when a finished run is resumed; ``switch/`` stays)
     """
 
     def __init__(
@@ -187,7 +196,10 @@ class TwoPhaseRun:
         progress_bar: bool = False,
         verbose: int = 0,
         metrics_kwargs: Mapping[str, Any] | None = None,
+        keep_checkpoint: bool = True,
     ) -> None:
+        if not isinstance(keep_checkpoint, bool):
+            raise ValueError(f"keep_checkpoint must be True or False, got {keep_checkpoint!r}")
         if isinstance(checkpoint_freq, bool) or not isinstance(checkpoint_freq, int) or checkpoint_freq < 1:
             raise ValueError(f"checkpoint_freq must be a positive integer, got {checkpoint_freq!r}")
         check_device(device)
@@ -201,6 +213,7 @@ class TwoPhaseRun:
         self.progress_bar = progress_bar
         self.verbose = verbose
         self.metrics_kwargs = dict(metrics_kwargs or {})
+        self.keep_checkpoint = keep_checkpoint
         self.model: SharedEncoderSAC | None = None
         self.curiosity_callback: CuriosityCallback | None = None
         self.metrics_callback: MetricsCallback | None = None
@@ -242,6 +255,13 @@ class TwoPhaseRun:
             "metrics_rows": count_rows(self.path(METRICS_FILE)),
         }
         write_checkpoint(self.path(CHECKPOINT), write_files, state)
+
+    def drop_checkpoint(self) -> None:
+        """Remove a finished run's ``checkpoint/`` (and what a kill between its renames left) unless it is kept."""
+        if self.keep_checkpoint or not is_finished(self.run_dir):
+            return
+        for name in (CHECKPOINT, CHECKPOINT + PARTIAL_SUFFIX, CHECKPOINT + OLD_SUFFIX):
+            shutil.rmtree(self.path(name), ignore_errors=True)
 
     # -- building ----------------------------------------------------------------------------------
 
@@ -396,6 +416,7 @@ class TwoPhaseRun:
         final.parent.mkdir(exist_ok=True)
         self.model.save(final)
         self.env.close()
+        self.drop_checkpoint()
         return self.model
 
     def train(self, resume: bool = False) -> SharedEncoderSAC:
@@ -468,6 +489,7 @@ class TwoPhaseRun:
             self.model = load_file(
                 final, lambda path: SharedEncoderSAC.load(path, device=self.device), "the run's final model is damaged"
             )
+            self.drop_checkpoint()  # a run killed between its final model and the removal
             return self.model
         checkpoint = find_checkpoint(self.run_dir)
         if checkpoint is None and is_complete(self.path(SWITCH)):
@@ -587,6 +609,7 @@ def explore_then_adapt(
     env_module: str | None = None,
     metrics_kwargs: Mapping[str, Any] | None = None,
     verbose: int = 0,
+    keep_checkpoint: bool = True,
 ) -> SharedEncoderSAC:
     """
     Explore with the intrinsic reward, then adapt to the task reward (see the module docstring).
@@ -616,6 +639,7 @@ def explore_then_adapt(
     :param env_module: a module to import before ``gym.make`` (one that registers the env id)
     :param metrics_kwargs: extra arguments of :class:`~sb3_toc.metrics.MetricsCallback`
     :param verbose: SB3 verbosity
+    :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (see :class:`TwoPhaseRun`)
     :return: the trained model
     """
     if callable(env):
@@ -647,5 +671,6 @@ def explore_then_adapt(
         progress_bar=progress_bar,
         verbose=verbose,
         metrics_kwargs=metrics_kwargs,
+        keep_checkpoint=keep_checkpoint,
     )
     return run.train(resume=resume)

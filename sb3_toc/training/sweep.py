@@ -15,6 +15,7 @@ Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a clus
     set:                     # the --set overrides
       callback.refresh_freq: 1000
     checkpoint_freq: 5000
+    keep_checkpoint: false   # remove each run's checkpoint/ once it has finished (0.7 GB each at the cpu preset)
 
 ``sb3-toc sweep GRID.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]`` or :func:`sweep`. Every key of
 ``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``, ...;
@@ -63,6 +64,7 @@ RUN_OPTIONS = (
     "env_kwargs",
     "env_module",
     "checkpoint_freq",
+    "keep_checkpoint",
     "device",
     "set",
 )
@@ -81,6 +83,17 @@ class SweepRun:
     spec: RunSpec
     checkpoint_freq: int = 10_000
     device: str = "auto"
+    keep_checkpoint: bool = True
+
+    def trainer(self) -> TwoPhaseRun:
+        """:return: the run's :class:`TwoPhaseRun`, as ``sb3-toc train`` builds it (its values are checked)"""
+        return TwoPhaseRun(
+            self.spec,
+            self.run_dir,
+            device=self.device,
+            checkpoint_freq=self.checkpoint_freq,
+            keep_checkpoint=self.keep_checkpoint,
+        )
 
     def finished(self) -> bool:
         """:return: whether the run folder holds the final model"""
@@ -245,8 +258,9 @@ def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
                 spec,
                 options.get("checkpoint_freq", 10_000),
                 options.get("device", "auto"),
+                options.get("keep_checkpoint", True),
             )
-            trainer = TwoPhaseRun(spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
+            trainer = run.trainer()
             trainer.validate()
             _check_existing(run, trainer)
         except (ValueError, TypeError, FileNotFoundError, ImportError) as error:
@@ -271,8 +285,7 @@ def _check_existing(run: SweepRun, trainer: TwoPhaseRun) -> None:
 def _train_run(run: SweepRun) -> int:
     """The Ray task: train (or resume) one run folder; :return: its env steps."""
     resume = (run.run_dir / CONFIG_FILE).exists()
-    trainer = TwoPhaseRun(run.spec, run.run_dir, device=run.device, checkpoint_freq=run.checkpoint_freq)
-    return int(trainer.train(resume=resume).num_timesteps)
+    return int(run.trainer().train(resume=resume).num_timesteps)
 
 
 def _duration(seconds: float) -> str:
