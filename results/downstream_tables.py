@@ -1,0 +1,102 @@
+"""
+Regenerate every table and figure of ``results/downstream/`` from the committed run files, in one command (issue 15).
+
+    python results/downstream_tables.py              # every folder of results/downstream/ that holds runs
+    python results/downstream_tables.py pushing_v1   # some of them
+
+For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv``, ``evaluation.json``, from
+``results/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
+``results/downstream/README.md``:
+
+- ``results/downstream_table.py FOLDER --random REFERENCE --out FOLDER`` (``runs.csv``, ``summary.md``,
+  ``success.png``, ``success_windows.csv``), against the random-policy reference of the runs' MiniTouch version
+  (``random_reference.csv`` for ``-v0`` ids, ``random_reference_<version>.csv`` for later ones);
+- ``sb3-toc report FOLDER --out FOLDER/report`` where the folder has a ``report/``;
+- ``results/heatmaps.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
+  ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``).
+
+Outputs computed from the run folders themselves (``entropy_balance``, ``policy_probe``, ``critic_probe``) need
+the models and TensorBoard logs, which are not committed; their commands are in the README. ``git status`` after
+this script shows any output that its committed files no longer reproduce.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
+DOWNSTREAM = RESULTS / "downstream"
+
+
+def run_folders(folder: Path) -> list[Path]:
+    """:return: the collected runs in ``folder`` (sub-folders with a ``config.json``)"""
+    return sorted(path.parent.relative_to(ROOT) for path in (ROOT / folder).glob("*/config.json"))
+
+
+def random_reference(runs: list[Path]) -> Path:
+    """:return: the random-policy reference of the runs' MiniTouch version (one version per folder)"""
+    versions = {json.loads((ROOT / run / "config.json").read_text())["env"].rsplit("-", 1)[-1] for run in runs}
+    if len(versions) != 1:
+        raise SystemExit(f"{runs[0].parent} mixes env versions {sorted(versions)}: one random reference per folder")
+    (version,) = versions
+    reference = DOWNSTREAM / ("random_reference.csv" if version == "v0" else f"random_reference_{version}.csv")
+    if not (ROOT / reference).exists():
+        raise SystemExit(f"no random reference for {version}: run results/random_reference.py --out {reference}")
+    return reference
+
+
+def commands(folder: Path) -> list[list[str]]:
+    """:return: the commands that regenerate ``folder``'s outputs"""
+    runs = run_folders(folder)
+    reference = str(random_reference(runs))
+    found = [
+        [sys.executable, str(RESULTS / "downstream_table.py"), str(folder), "--random", reference, "--out", str(folder)]
+    ]
+    if (ROOT / folder / "report").is_dir():
+        found.append([sys.executable, "-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")])
+    for suffix, phase in (("", []), ("_adapt", ["--phase", "adapt"])):
+        if (ROOT / folder / f"heatmaps{suffix}.png").exists():
+            figure, table = folder / f"heatmaps{suffix}.png", folder / f"hand_range{suffix}.csv"
+            found.append(
+                [
+                    sys.executable,
+                    str(RESULTS / "heatmaps.py"),
+                    str(folder),
+                    *phase,
+                    "--out",
+                    str(figure),
+                    "--table",
+                    str(table),
+                ]
+            )
+    return found
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("folders", nargs="*", help="folder names under results/downstream/ (default: all with runs)")
+    arguments = parser.parse_args()
+    if arguments.folders:
+        folders = [DOWNSTREAM / name for name in arguments.folders]
+        empty = [str(folder) for folder in folders if not run_folders(folder)]
+        if empty:
+            raise SystemExit(f"no collected runs in {empty}")
+    else:
+        folders = [
+            folder.relative_to(ROOT)
+            for folder in sorted((ROOT / DOWNSTREAM).iterdir())
+            if folder.is_dir() and run_folders(folder.relative_to(ROOT))
+        ]
+    for folder in folders:
+        for command in commands(folder):
+            print("$", " ".join(Path(part).name if part == sys.executable else part for part in command), flush=True)
+            subprocess.run(command, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+
+
+if __name__ == "__main__":
+    main()
