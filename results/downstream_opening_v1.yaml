@@ -1,5 +1,6 @@
 # MiniTouch Opening-v1 (the controller that holds a zero action; results/README.md, first section), SAC, ToC and ICM
-# x seeds 0-2, with the settings of results/downstream_opening_cpu.yaml (cpu preset, SAC learning rate 3e-4 in both
+# x seeds 0-2 (ToC-Pure added once they had finished; the sweep skips finished runs, so the same command trains only
+# its runs), with the settings of results/downstream_opening_cpu.yaml (cpu preset, SAC learning rate 3e-4 in both
 # phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), which ran the same on Opening-v0, whose hand drifts
 # under zero actions. Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
@@ -12,7 +13,7 @@ logdir: runs/downstream
 grid:
   env: [MiniTouch/Opening-v1]
   seed: [0, 1, 2]
-  method: [sac, toc, icm]
+  method: [sac, toc, icm, toc-pure]
 explore_steps: 30000
 total_steps: 60000
 preset: cpu
@@ -20,4 +21,5 @@ set:
   callback.refresh_freq: 1000
   torch.num_threads: 1
 checkpoint_freq: 5000
+keep_checkpoint: false  # a finished run's checkpoint/ is 0.7 GB that nothing reads (switch/ stays)
 resources: {cpus: 1, gpus: 0}
