@@ -28,14 +28,24 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sb3_toc.metrics.report import find_runs
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
 DOWNSTREAM = RESULTS / "downstream"
 
 
 def run_folders(folder: Path) -> list[Path]:
-    """:return: the collected runs in ``folder`` (sub-folders with a ``config.json``)"""
-    return sorted(path.parent.relative_to(ROOT) for path in (ROOT / folder).glob("*/config.json"))
+    """:return: the collected runs in ``folder`` (relative to ``ROOT``; ``sb3_toc.metrics.report.find_runs``)"""
+    return [run.relative_to(ROOT) for run in find_runs([ROOT / folder])]
+
+
+def holds_runs(folder: Path) -> bool:
+    """:return: whether ``folder`` holds collected runs"""
+    try:
+        return bool(run_folders(folder))
+    except ValueError:  # find_runs: neither a run folder nor a folder of them
+        return False
 
 
 def random_reference(runs: list[Path]) -> Path:
@@ -83,15 +93,12 @@ def main() -> None:
     arguments = parser.parse_args()
     if arguments.folders:
         folders = [DOWNSTREAM / name for name in arguments.folders]
-        empty = [str(folder) for folder in folders if not run_folders(folder)]
+        empty = [str(folder) for folder in folders if not holds_runs(folder)]
         if empty:
             raise SystemExit(f"no collected runs in {empty}")
     else:
-        folders = [
-            folder.relative_to(ROOT)
-            for folder in sorted((ROOT / DOWNSTREAM).iterdir())
-            if folder.is_dir() and run_folders(folder.relative_to(ROOT))
-        ]
+        folders = [folder.relative_to(ROOT) for folder in sorted((ROOT / DOWNSTREAM).iterdir())]
+        folders = [folder for folder in folders if holds_runs(folder)]
     for folder in folders:
         for command in commands(folder):
             print("$", " ".join(Path(part).name if part == sys.executable else part for part in command), flush=True)
