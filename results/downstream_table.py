@@ -4,7 +4,9 @@
         [--out results/downstream/opening]
 
 Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``evaluation.json`` written by
-``sb3-toc evaluate RUN --out RUN/evaluation.json``) under the given folders. Per run it computes:
+``sb3-toc evaluate RUN --out RUN/evaluation.json`` and ``evaluation_stochastic.json`` written by
+``sb3-toc evaluate RUN --stochastic --out RUN/evaluation_stochastic.json``) under the given folders. Per run it
+computes:
 
 * ``exploration_success``: share of the exploration phase's episodes that reached the goal (the paper's
   "exploration success": no task reward is used in that phase, except by SAC, which trains on it throughout);
@@ -14,7 +16,10 @@ Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``ev
 * ``episode_steps``: mean episode length in the downstream phase (200 for an episode that never succeeds);
 * ``touch_interaction``, ``object_touch_interaction``, ``object_movement`` (the variance of the door angle, rad^2,
   on Opening; of the object's position on the other tasks): means over the exploration phase's episodes;
-* ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists.
+* ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists;
+* ``eval_success_sampled``: the same with actions sampled from the policy, when ``evaluation_stochastic.json``
+  exists (SAC's deterministic action is the mean of its squashed Gaussian, which can stop short of what its
+  samples do).
 
 and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
 (:func:`sb3_toc.metrics.report.estimates`), beside the random policy's success rate with its Wilson interval.
@@ -48,6 +53,7 @@ FIGURES = (
     "object_touch_interaction",
     "object_movement",
     "eval_success",
+    "eval_success_sampled",
 )
 #: How a figure is printed in summary.md (the default: 3 decimals).
 FORMATS = {
@@ -76,8 +82,18 @@ def run_figures(run: Run) -> dict[str, float]:
     figures["late_success"] = float(np.nanmean(adapt["success"][late])) if late.any() else math.nan
     steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
-    evaluation = run.path / "evaluation.json"
-    figures["eval_success"] = json.loads(evaluation.read_text())["success_rate"] if evaluation.exists() else math.nan
+    for name, file, deterministic in (
+        ("eval_success", "evaluation.json", True),
+        ("eval_success_sampled", "evaluation_stochastic.json", False),
+    ):
+        evaluation = run.path / file
+        found = json.loads(evaluation.read_text()) if evaluation.exists() else {"success_rate": math.nan}
+        if found.get("deterministic", deterministic) != deterministic:
+            raise ValueError(
+                f"{evaluation} has deterministic={found['deterministic']}; this file must hold "
+                f"deterministic={deterministic} (sb3-toc evaluate{'' if deterministic else ' --stochastic'})"
+            )
+        figures[name] = found["success_rate"]
     return {name: figures[name] for name in FIGURES}
 
 
