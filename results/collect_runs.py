@@ -7,10 +7,12 @@ Collect the finished runs of a sweep (or of branches) into ``results/``: evaluat
 A run is finished when it holds ``final/model.zip``; the others are listed and skipped, so a sweep part-way can be
 collected again later. An ``evaluation.json`` that cannot be read (cut short by a full disk) is evaluated again. The
 evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out RUN/evaluation.json`` (deterministic, episodes
-seeded from 1,000,000), the one every table in ``results/downstream/`` reads. Copied: ``config.json``,
-``metrics.csv``, ``evaluation.json`` and, where the run has them, ``versions.jsonl`` (the code that trained it) and
-``branch.json``; and each phase's heat maps (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows'
-resume state, compressed (a few kB instead of 214 kB), which ``results/heatmaps.py`` reads.
+seeded from 1,000,000), the one every table in ``results/downstream/`` reads. With ``--sampled`` each run also gets
+``evaluation_stochastic.json``: the same episodes with actions sampled from the policy (``--stochastic``). Copied:
+``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run has them, ``evaluation_stochastic.json``,
+``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
+(``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB instead
+of 214 kB), which ``results/heatmaps.py`` reads.
 """
 
 from __future__ import annotations
@@ -27,7 +29,16 @@ from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
 from sb3_toc.metrics.report import find_runs
 from sb3_toc.training import PHASES, heatmap_file, is_finished
 
-FILES = ("config.json", "metrics.csv", "evaluation.json", "versions.jsonl", "branch.json")
+FILES = (
+    "config.json",
+    "metrics.csv",
+    "evaluation.json",
+    "evaluation_stochastic.json",
+    "versions.jsonl",
+    "branch.json",
+)
+#: The evaluation files: (name, extra ``sb3-toc evaluate`` arguments).
+EVALUATIONS = {"evaluation.json": (), "evaluation_stochastic.json": ("--stochastic",)}
 REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
 HEATMAP_KEYS = ("x_edges", "y_edges", "early_steps", "late_steps", *HEATMAP_NAMES)
 
@@ -38,27 +49,29 @@ def copy_heatmaps(source: Path, target: Path) -> None:
         np.savez_compressed(target, **{key: saved[key] for key in HEATMAP_KEYS})
 
 
-def has_evaluation(run: Path) -> bool:
-    """:return: whether ``run`` holds a readable ``evaluation.json`` (one cut short by a full disk is not)"""
+def has_evaluation(run: Path, name: str = "evaluation.json") -> bool:
+    """:return: whether ``run`` holds a readable evaluation file ``name`` (one cut short by a full disk is not)"""
     try:
-        saved = json.loads((run / "evaluation.json").read_text())
+        saved = json.loads((run / name).read_text())
     except (OSError, ValueError):
         return False
     return isinstance(saved, dict) and "success_rate" in saved
 
 
-def collect(runs: Path, out: Path, episodes: int) -> list[str]:
-    """:return: the names of the runs collected"""
+def collect(runs: Path, out: Path, episodes: int, sampled: bool = False) -> list[str]:
+    """:return: the names of the runs collected (``sampled``: evaluate with sampled actions as well)"""
     collected = []
     for run in find_runs([runs]):
         if not is_finished(run):
             print(f"{run.name}: not finished, skipped")
             continue
-        if not has_evaluation(run):
-            print(f"{run.name}: evaluating {episodes} episodes")
-            arguments = ["evaluate", str(run), "--episodes", str(episodes), "--device", "cpu"]
-            if sb3_toc_main([*arguments, "--out", str(run / "evaluation.json")]) != 0:
-                raise SystemExit(f"the evaluation of {run} failed")
+        for name, extra in EVALUATIONS.items():
+            if has_evaluation(run, name) or (extra and not sampled):
+                continue
+            print(f"{run.name}: evaluating {episodes} episodes{' with sampled actions' if extra else ''}")
+            arguments = ["evaluate", str(run), "--episodes", str(episodes), "--device", "cpu", *extra]
+            if sb3_toc_main([*arguments, "--out", str(run / name)]) != 0:
+                raise SystemExit(f"the evaluation of {run} ({name}) failed")
         target = out / run.name
         target.mkdir(parents=True, exist_ok=True)
         for name in FILES:
@@ -78,7 +91,10 @@ def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path, help="the folder holding the run folders (a sweep's or branches')")
     parser.add_argument("out", type=Path, help="where their files go, one folder per run")
-    parser.add_argument("--episodes", type=int, default=50, help="deterministic episodes of each evaluation")
+    parser.add_argument("--episodes", type=int, default=50, help="episodes of each evaluation")
+    parser.add_argument(
+        "--sampled", action="store_true", help="also evaluate with sampled actions (evaluation_stochastic.json)"
+    )
     return parser.parse_args()
 
 
@@ -87,7 +103,7 @@ if __name__ == "__main__":
     if arguments.episodes < 1:
         raise SystemExit(f"--episodes must be a positive integer, got {arguments.episodes}")
     try:
-        names = collect(arguments.runs, arguments.out, arguments.episodes)
+        names = collect(arguments.runs, arguments.out, arguments.episodes, arguments.sampled)
     except ValueError as error:  # find_runs: not a run folder nor a folder of them
         raise SystemExit(str(error)) from None
     print(f"{len(names)} finished runs collected into {arguments.out}")

@@ -1,4 +1,4 @@
-"""results/downstream_table.py's per-run figures, on a committed run folder (issue 15)."""
+"""The results/ scripts of the downstream comparison (issue 15): collect_runs.py and downstream_table.py."""
 
 from __future__ import annotations
 
@@ -16,11 +16,15 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "results" / "downstream" / "opening_v1" / "Opening-v1__toc__0"
 
 
-def _table_module():
-    spec = importlib.util.spec_from_file_location("downstream_table", ROOT / "results" / "downstream_table.py")
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "results" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _table_module():
+    return _script("downstream_table")
 
 
 @pytest.fixture()
@@ -52,3 +56,28 @@ def test_run_figures_refuse_a_deterministic_file_as_sampled(run_copy: Path):
     shutil.copy(run_copy / "evaluation.json", run_copy / "evaluation_stochastic.json")
     with pytest.raises(ValueError, match="deterministic=True"):
         _table_module().run_figures(load_run(run_copy))
+
+
+def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path):
+    pytest.importorskip("minitouch_envs")
+    from test_sb3_toc_cli import TRAIN
+
+    from sb3_toc.cli import main
+
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    assert main([*TRAIN, "--logdir", str(runs)]) == 0
+    collect_runs = _script("collect_runs")
+    assert collect_runs.collect(runs, out, episodes=1) == ["Playing-v1__toc__0"]
+    copied = out / "Playing-v1__toc__0"
+    assert not (copied / "evaluation_stochastic.json").exists()
+    assert json.loads((copied / "evaluation.json").read_text())["deterministic"] is True
+    # Again with sampled actions: the deterministic evaluation is kept, the sampled one added and copied.
+    before = (copied / "evaluation.json").read_text()
+    assert collect_runs.collect(runs, out, episodes=1, sampled=True) == ["Playing-v1__toc__0"]
+    assert (copied / "evaluation.json").read_text() == before
+    sampled = json.loads((copied / "evaluation_stochastic.json").read_text())
+    assert sampled["deterministic"] is False and sampled["episodes"] == 1
+    assert {path.name for path in copied.iterdir()} >= {"config.json", "metrics.csv", "heatmaps_explore.npz"}
+    assert not any(path.suffix in (".zip", ".pkl", ".pt") for path in copied.rglob("*"))
+    figures = _table_module().run_figures(load_run(copied))
+    assert figures["eval_success_sampled"] == sampled["success_rate"]
