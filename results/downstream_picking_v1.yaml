@@ -1,0 +1,25 @@
+# MiniTouch Picking-v1 (Pick-up; the controller that holds a zero action), SAC, ToC and ICM x seeds 0-2, with the
+# settings of results/downstream_opening_v1.yaml and downstream_pushing_v1.yaml (cpu preset, SAC learning rate 3e-4
+# in both phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), so the three tasks compare at one scale.
+# Random actions succeed in 4 of 300 episodes on Picking-v1 (results/downstream/random_reference_v1.csv). Nine runs
+# take about 2 hours on 2 cores, which fits one session; a fresh machine has no runs/, so a grid that cannot finish
+# in one session is lost. Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
+#
+#   sb3-toc sweep results/downstream_picking_v1.yaml --max-concurrent 2
+#   python results/collect_runs.py runs/downstream/picking_v1 results/downstream/picking_v1 --episodes 50 --sampled
+#   python results/downstream_tables.py picking_v1
+name: picking_v1
+logdir: runs/downstream
+grid:
+  env: [MiniTouch/Picking-v1]
+  seed: [0, 1, 2]
+  method: [sac, toc, icm]
+explore_steps: 30000
+total_steps: 60000
+preset: cpu
+set:
+  callback.refresh_freq: 1000
+  torch.num_threads: 1
+checkpoint_freq: 5000
+keep_checkpoint: false  # a finished run's checkpoint/ is 0.7 GB that nothing reads (switch/ stays)
+resources: {cpus: 1, gpus: 0}
