@@ -12,7 +12,10 @@ computes:
   "exploration success": no task reward is used in that phase, except by SAC, which trains on it throughout);
 * ``success``: share of the downstream phase's episodes that reached the goal (the paper's "success");
 * ``late_success``: the same over the downstream phase's last quarter of env steps;
-* ``first_success_step``: the env step at the end of the first successful episode (either phase; NaN if none);
+* ``first_success_step``: the env step at the end of the first successful episode (either phase; NaN if none); with
+  the same seeds every method acts at random until SAC's learning starts, so an early one measures that warm-up;
+* ``first_adapt_success_step``: env steps after the switch until the end of the first successful downstream episode
+  (NaN if none): how soon the task reward's policy succeeds;
 * ``episode_steps``: mean episode length in the downstream phase (200 for an episode that never succeeds);
 * ``touch_interaction``, ``object_touch_interaction``, ``object_movement`` (the variance of the door angle, rad^2,
   on Opening; of the object's position on the other tasks): means over the exploration phase's episodes;
@@ -48,6 +51,7 @@ FIGURES = (
     "success",
     "late_success",
     "first_success_step",
+    "first_adapt_success_step",
     "episode_steps",
     "touch_interaction",
     "object_touch_interaction",
@@ -58,6 +62,7 @@ FIGURES = (
 #: How a figure is printed in summary.md (the default: 3 decimals).
 FORMATS = {
     "first_success_step": ".0f",
+    "first_adapt_success_step": ".0f",
     "episode_steps": ".0f",
     "touch_interaction": ".0f",
     "object_touch_interaction": ".0f",
@@ -82,6 +87,10 @@ def run_figures(run: Run) -> dict[str, float]:
     figures["late_success"] = float(np.nanmean(adapt["success"][late])) if late.any() else math.nan
     steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
+    adapt_steps = adapt.get("timestep", empty)[adapt.get("success", empty) > 0]
+    figures["first_adapt_success_step"] = (
+        float(adapt_steps.min() - run.config["explore_steps"]) if len(adapt_steps) else math.nan
+    )
     for name, file, deterministic in (
         ("eval_success", "evaluation.json", True),
         ("eval_success_sampled", "evaluation_stochastic.json", False),

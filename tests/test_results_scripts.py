@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import math
@@ -43,6 +44,15 @@ def test_run_figures_read_both_evaluations(run_copy: Path):
     assert figures["eval_success"] == deterministic
     assert figures["eval_success_sampled"] == sampled
     assert 0.0 <= figures["exploration_success"] <= 1.0 and 0.0 <= figures["success"] <= 1.0
+    # The first downstream success, counted from the switch, against metrics.csv's own rows.
+    with (run_copy / "metrics.csv").open(newline="") as file:
+        rows = [row for row in csv.DictReader(file) if row["phase"] == "adapt" and float(row["success"]) > 0]
+    first = min(int(row["timestep"]) for row in rows)
+    assert (
+        figures["first_adapt_success_step"]
+        == first - json.loads((run_copy / "config.json").read_text())["explore_steps"]
+    )
+    assert 0 < figures["first_adapt_success_step"] <= 30000
 
 
 def test_run_figures_without_sampled_evaluation_is_nan(run_copy: Path):
