@@ -2,7 +2,8 @@
 # settings of results/downstream_opening_v1.yaml and downstream_pushing_v1.yaml (cpu preset, SAC learning rate 3e-4
 # in both phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), so the three tasks compare at one scale.
 # Random actions succeed in 4 of 300 episodes on Picking-v1 (results/downstream/random_reference_v1.csv). Nine runs
-# take about 2 hours on 2 cores; a fresh machine has no runs/, so a grid that cannot finish in one session is lost.
+# on Opening-v1 took 1h59m on 2 cores, and the five here 21-27 min each, two at a time; a fresh machine has no
+# runs/, so a grid that cannot finish in one session is lost.
 # Run so far (2026-12-15, code 78acd9d): SAC seeds 0-1 and ToC seeds 0-2; SAC seed 2 and ICM's three remain, and
 # the same command on a machine without them trains all nine (a grid with only the missing runs, same name, trains
 # only those). Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:

@@ -24,10 +24,6 @@ def _script(name: str):
     return module
 
 
-def _table_module():
-    return _script("downstream_table")
-
-
 @pytest.fixture()
 def run_copy(tmp_path: Path) -> Path:
     copy = tmp_path / RUN.name
@@ -36,7 +32,7 @@ def run_copy(tmp_path: Path) -> Path:
 
 
 def test_run_figures_read_both_evaluations(run_copy: Path):
-    table = _table_module()
+    table = _script("downstream_table")
     figures = table.run_figures(load_run(run_copy))
     assert list(figures) == list(table.FIGURES)
     deterministic = json.loads((run_copy / "evaluation.json").read_text())["success_rate"]
@@ -57,7 +53,7 @@ def test_run_figures_read_both_evaluations(run_copy: Path):
 
 def test_run_figures_without_sampled_evaluation_is_nan(run_copy: Path):
     (run_copy / "evaluation_stochastic.json").unlink()
-    figures = _table_module().run_figures(load_run(run_copy))
+    figures = _script("downstream_table").run_figures(load_run(run_copy))
     assert math.isnan(figures["eval_success_sampled"])
     assert not math.isnan(figures["eval_success"])
 
@@ -65,7 +61,7 @@ def test_run_figures_without_sampled_evaluation_is_nan(run_copy: Path):
 def test_run_figures_refuse_a_deterministic_file_as_sampled(run_copy: Path):
     shutil.copy(run_copy / "evaluation.json", run_copy / "evaluation_stochastic.json")
     with pytest.raises(ValueError, match="deterministic=True"):
-        _table_module().run_figures(load_run(run_copy))
+        _script("downstream_table").run_figures(load_run(run_copy))
 
 
 def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path):
@@ -89,5 +85,5 @@ def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path)
     assert sampled["deterministic"] is False and sampled["episodes"] == 1
     assert {path.name for path in copied.iterdir()} >= {"config.json", "metrics.csv", "heatmaps_explore.npz"}
     assert not any(path.suffix in (".zip", ".pkl", ".pt") for path in copied.rglob("*"))
-    figures = _table_module().run_figures(load_run(copied))
+    figures = _script("downstream_table").run_figures(load_run(copied))
     assert figures["eval_success_sampled"] == sampled["success_rate"]
