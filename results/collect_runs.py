@@ -27,19 +27,12 @@ import numpy as np
 from sb3_toc.cli import main as sb3_toc_main
 from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
 from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import PHASES, heatmap_file, is_finished
+from sb3_toc.training import EVALUATION_FILES, PHASES, heatmap_file, is_finished
 
-FILES = (
-    "config.json",
-    "metrics.csv",
-    "evaluation.json",
-    "evaluation_stochastic.json",
-    "versions.jsonl",
-    "branch.json",
-)
 #: The evaluation files: (name, extra ``sb3-toc evaluate`` arguments).
-EVALUATIONS = {"evaluation.json": (), "evaluation_stochastic.json": ("--stochastic",)}
-REQUIRED = ("config.json", "metrics.csv", "evaluation.json")
+EVALUATIONS = {EVALUATION_FILES[True]: (), EVALUATION_FILES[False]: ("--stochastic",)}
+FILES = ("config.json", "metrics.csv", *EVALUATIONS, "versions.jsonl", "branch.json")
+REQUIRED = ("config.json", "metrics.csv", EVALUATION_FILES[True])
 HEATMAP_KEYS = ("x_edges", "y_edges", "early_steps", "late_steps", *HEATMAP_NAMES)
 
 
@@ -49,7 +42,7 @@ def copy_heatmaps(source: Path, target: Path) -> None:
         np.savez_compressed(target, **{key: saved[key] for key in HEATMAP_KEYS})
 
 
-def has_evaluation(run: Path, name: str = "evaluation.json") -> bool:
+def has_evaluation(run: Path, name: str = EVALUATION_FILES[True]) -> bool:
     """:return: whether ``run`` holds a readable evaluation file ``name`` (one cut short by a full disk is not)"""
     try:
         saved = json.loads((run / name).read_text())

@@ -43,7 +43,7 @@ import numpy as np
 
 from sb3_toc.metrics.plotting import Run, load_run
 from sb3_toc.metrics.report import estimates, find_runs, run_score, wilson_interval
-from sb3_toc.training import is_finished
+from sb3_toc.training import EVALUATION_FILES, is_finished
 
 #: Per-run figures, in column order.
 FIGURES = (
@@ -91,11 +91,8 @@ def run_figures(run: Run) -> dict[str, float]:
     figures["first_adapt_success_step"] = (
         float(adapt_steps.min() - run.config["explore_steps"]) if len(adapt_steps) else math.nan
     )
-    for name, file, deterministic in (
-        ("eval_success", "evaluation.json", True),
-        ("eval_success_sampled", "evaluation_stochastic.json", False),
-    ):
-        evaluation = run.path / file
+    for name, deterministic in (("eval_success", True), ("eval_success_sampled", False)):
+        evaluation = run.path / EVALUATION_FILES[deterministic]
         found = json.loads(evaluation.read_text()) if evaluation.exists() else {"success_rate": math.nan}
         if found.get("deterministic", deterministic) != deterministic:
             raise ValueError(
@@ -211,7 +208,7 @@ def main() -> None:
     for path in find_runs(args.folders):
         # A run counts once it has finished (its final model is written last; a committed copy has no model, but
         # its evaluation.json names the model evaluated); a run part-way is never reported.
-        evaluation = path / "evaluation.json"
+        evaluation = path / EVALUATION_FILES[True]
         evaluated_final = evaluation.exists() and json.loads(evaluation.read_text()).get("model", "").startswith(
             "final"
         )

@@ -3,6 +3,7 @@ Regenerate every table and figure of ``results/downstream/`` from the committed 
 
     python results/downstream_tables.py              # every folder of results/downstream/ that holds runs
     python results/downstream_tables.py pushing_v1   # some of them
+    python results/downstream_tables.py picking_v1 --all-outputs   # a new folder: its report/ and heat maps too
 
 For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv``, ``evaluation.json``, from
 ``results/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
@@ -13,7 +14,11 @@ For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv`
   (``random_reference.csv`` for ``-v0`` ids, ``random_reference_<version>.csv`` for later ones);
 - ``sb3-toc report FOLDER --out FOLDER/report`` where the folder has a ``report/``;
 - ``results/heatmaps.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
-  ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``).
+  ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``);
+
+with ``--all-outputs``, the report and both heat maps whether or not the folder has them yet (for a folder just
+collected). Last, ``results/downstream_overview.py`` rewrites ``overview_v1.md`` / ``.csv`` from the v1 grids'
+``runs.csv``.
 
 Outputs computed from the run folders themselves (``entropy_balance``, ``policy_probe``, ``critic_probe``) need
 the models and TensorBoard logs, which are not committed; their commands are in the README. ``git status`` after
@@ -60,17 +65,17 @@ def random_reference(runs: list[Path]) -> Path:
     return reference
 
 
-def commands(folder: Path) -> list[list[str]]:
-    """:return: the commands that regenerate ``folder``'s outputs"""
+def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
+    """:return: the commands that regenerate ``folder``'s outputs (all of them with ``all_outputs``)"""
     runs = run_folders(folder)
     reference = str(random_reference(runs))
     found = [
         [sys.executable, str(RESULTS / "downstream_table.py"), str(folder), "--random", reference, "--out", str(folder)]
     ]
-    if (ROOT / folder / "report").is_dir():
+    if all_outputs or (ROOT / folder / "report").is_dir():
         found.append([sys.executable, "-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")])
     for suffix, phase in (("", []), ("_adapt", ["--phase", "adapt"])):
-        if (ROOT / folder / f"heatmaps{suffix}.png").exists():
+        if all_outputs or (ROOT / folder / f"heatmaps{suffix}.png").exists():
             figure, table = folder / f"heatmaps{suffix}.png", folder / f"hand_range{suffix}.csv"
             found.append(
                 [
@@ -90,6 +95,9 @@ def commands(folder: Path) -> list[list[str]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folders", nargs="*", help="folder names under results/downstream/ (default: all with runs)")
+    parser.add_argument(
+        "--all-outputs", action="store_true", help="also make the report/ and heat maps a folder does not have yet"
+    )
     arguments = parser.parse_args()
     if arguments.folders:
         folders = [DOWNSTREAM / name for name in arguments.folders]
@@ -99,10 +107,11 @@ def main() -> None:
     else:
         folders = [folder.relative_to(ROOT) for folder in sorted((ROOT / DOWNSTREAM).iterdir())]
         folders = [folder for folder in folders if holds_runs(folder)]
-    for folder in folders:
-        for command in commands(folder):
-            print("$", " ".join(Path(part).name if part == sys.executable else part for part in command), flush=True)
-            subprocess.run(command, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    found = [command for folder in folders for command in commands(folder, arguments.all_outputs)]
+    found.append([sys.executable, str(RESULTS / "downstream_overview.py")])  # reads the v1 folders' runs.csv
+    for command in found:
+        print("$", " ".join(Path(part).name if part == sys.executable else part for part in command), flush=True)
+        subprocess.run(command, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 
 
 if __name__ == "__main__":

@@ -87,3 +87,59 @@ def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path)
     assert not any(path.suffix in (".zip", ".pkl", ".pt") for path in copied.rglob("*"))
     figures = _script("downstream_table").run_figures(load_run(copied))
     assert figures["eval_success_sampled"] == sampled["success_rate"]
+
+
+def _runs_csv(path: Path, rows: list[dict[str, object]]) -> Path:
+    columns = ["run", "method", "seed", *(name for name, *_ in _script("downstream_overview").FIGURES)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=columns, restval="nan")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def test_overview_means_and_improvement_over_sac(tmp_path: Path):
+    overview = _script("downstream_overview")
+    rows = [
+        {"run": f"sac{seed}", "method": "sac", "seed": seed, "exploration_success": value, "success": 0.1}
+        for seed, value in enumerate((0.1, 0.2, 0.3))
+    ]
+    rows += [
+        {"run": f"toc{seed}", "method": "toc", "seed": seed, "exploration_success": value, "success": 0.1}
+        for seed, value in enumerate((0.25, 0.4, 0.5))
+    ]
+    table = overview.task_rows(overview.read_runs(_runs_csv(tmp_path / "runs.csv", rows)))
+    by = {(row["method"], row["figure"]): row for row in table}
+    table = overview.task_rows(overview.read_runs(_runs_csv(tmp_path / "reversed.csv", rows[::-1])))
+    assert list(dict.fromkeys(row["method"] for row in table)) == ["sac", "toc"]  # SAC first, as in every table
+    toc = by[("toc", "exploration_success")]
+    assert toc["n"] == 3 and toc["mean"] == pytest.approx(0.38333333) and toc["median"] == pytest.approx(0.4)
+    assert toc["mean_low"] <= toc["mean"] <= toc["mean_high"]
+    # 8 of the 9 (ToC, SAC) pairs have ToC above; the ninth (0.25 against 0.3) below.
+    assert toc["p_over_sac"] == pytest.approx(8 / 9)
+    assert by[("toc", "success")]["p_over_sac"] == pytest.approx(0.5)  # all ties count half
+    assert math.isnan(by[("sac", "exploration_success")]["p_over_sac"])
+    # A column the runs leave empty (no sampled evaluation): no seeds, no estimate, no comparison.
+    empty = by[("toc", "eval_success_sampled")]
+    assert empty["n"] == 0 and math.isnan(empty["mean"]) and math.isnan(empty["p_over_sac"])
+
+
+def test_overview_names_a_missing_folder_and_reads_the_random_reference(tmp_path: Path, monkeypatch):
+    overview = _script("downstream_overview")
+    _runs_csv(tmp_path / "pushing_v1" / "runs.csv", [{"run": "a", "method": "sac", "seed": 0, "success": 0.5}])
+    reference = tmp_path / "random.csv"
+    reference.write_text("task,episode,success,steps\nMiniTouch/Pushing-v1,0,1,9\nMiniTouch/Pushing-v1,1,0,200\n")
+    monkeypatch.setattr(overview, "DOWNSTREAM", tmp_path)
+    monkeypatch.setattr(overview, "RANDOM", reference)
+    monkeypatch.setattr("sys.argv", ["downstream_overview.py", "--out", str(tmp_path / "overview")])
+    overview.main()
+    text = (tmp_path / "overview.md").read_text()
+    assert "No `opening_v1/runs.csv` yet." in text and "No `picking_v1/runs.csv` yet." in text
+    assert "| random actions | 2 episodes | 0.500 [Wilson" in text
+    assert "exploration success toc 0.403" in text  # the paper's Pushing number beside ours
+    with (tmp_path / "overview.csv").open(newline="") as file:
+        written = list(csv.DictReader(file))
+    assert {row["task"] for row in written} == {"MiniTouch/Pushing-v1"}
+    assert float(next(row for row in written if row["figure"] == "success")["mean"]) == 0.5
+    assert overview.random_rate(reference, "MiniTouch/Opening-v1") is None

@@ -7,7 +7,7 @@ videos (:mod:`~sb3_toc.training.video`, imported on its own: it needs imageio).
 """
 
 from sb3_toc.training.branch import branch_name, branch_run, branch_spec
-from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
+from sb3_toc.training.evaluation import EVALUATION_FILES, evaluate_run, find_model, load_run_spec
 from sb3_toc.training.phases import (
     PhaseCheckpointCallback,
     TwoPhaseRun,
@@ -20,6 +20,7 @@ from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, TRAIN_METHODS, RunS
 
 __all__ = [
     "ADAPT_SEED_OFFSET",
+    "EVALUATION_FILES",
     "PHASES",
     "TRAIN_METHODS",
     "PhaseCheckpointCallback",

@@ -20,6 +20,10 @@ from sb3_toc.training.run_folder import (
 )
 from sb3_toc.training.spec import RunSpec, check_device
 
+#: The file a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
+#: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).
+EVALUATION_FILES = {True: "evaluation.json", False: "evaluation_stochastic.json"}
+
 
 def find_model(run_dir: str | Path) -> Path:
     """
