@@ -143,3 +143,21 @@ def test_overview_names_a_missing_folder_and_reads_the_random_reference(tmp_path
     assert {row["task"] for row in written} == {"MiniTouch/Pushing-v1"}
     assert float(next(row for row in written if row["figure"] == "success")["mean"]) == 0.5
     assert overview.random_rate(reference, "MiniTouch/Opening-v1") is None
+
+
+def test_downstream_tables_all_outputs_for_a_new_folder(tmp_path: Path, monkeypatch):
+    tables = _script("downstream_tables")
+    folder = tables.DOWNSTREAM / "new_grid"
+    shutil.copytree(RUN, tmp_path / folder / RUN.name, ignore=shutil.ignore_patterns("*.npz"))
+    shutil.copy(ROOT / tables.DOWNSTREAM / "random_reference_v1.csv", tmp_path / tables.DOWNSTREAM)
+    monkeypatch.setattr(tables, "ROOT", tmp_path)
+    (table,) = tables.commands(folder)  # a new folder has no report/ nor heat maps yet: its tables only
+    assert Path(table[1]).name == "downstream_table.py" and table[2] == str(folder)
+    assert table[table.index("--random") + 1] == str(tables.DOWNSTREAM / "random_reference_v1.csv")
+    table_again, report, heatmaps, heatmaps_adapt = tables.commands(folder, all_outputs=True)
+    assert table_again == table
+    assert report[1:] == ["-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")]
+    assert Path(heatmaps[1]).name == "heatmaps.py" and "--phase" not in heatmaps
+    assert heatmaps[heatmaps.index("--out") + 1] == str(folder / "heatmaps.png")
+    assert heatmaps_adapt[3:5] == ["--phase", "adapt"]
+    assert heatmaps_adapt[heatmaps_adapt.index("--table") + 1] == str(folder / "hand_range_adapt.csv")
