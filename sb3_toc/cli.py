@@ -127,7 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     branch.add_argument("--no-progress-bar", action="store_true")
     branch.add_argument("-v", "--verbose", type=int, default=0)
 
-    evaluate = commands.add_parser("evaluate", help="deterministic evaluation of a run's policy")
+    evaluate = commands.add_parser("evaluate", help="evaluate a run's policy (its mean action; --stochastic samples)")
     evaluate.add_argument("run_dir")
     evaluate.add_argument("--episodes", type=int, default=10)
     evaluate.add_argument("--seed", type=int, default=1_000_000, help="seed of the first evaluation episode")
