@@ -18,11 +18,15 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.metrics.report import estimates, probability_of_improvement, wilson_interval
+from sb3_toc.metrics.report import estimates, probability_of_improvement
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the results/ scripts are not a package
+from downstream_table import random_rates  # the random reference's rates and Wilson bounds
 
 ROOT = Path(__file__).resolve().parent.parent
 DOWNSTREAM = ROOT / "results" / "downstream"
@@ -76,16 +80,6 @@ def read_runs(path: Path) -> dict[str, dict[str, np.ndarray]]:
     return {
         method: {name: np.array(values) for name, values in columns.items()} for method, columns in by_method.items()
     }
-
-
-def random_rate(path: Path, task: str) -> tuple[float, float, float, int] | None:
-    """:return: the random policy's success rate on ``task``, its 95% Wilson bounds and the episodes (None if absent)"""
-    successes = []
-    with path.open(newline="") as file:
-        successes = [int(row["success"]) for row in csv.DictReader(file) if row["task"] == task]
-    if not successes:
-        return None
-    return (sum(successes) / len(successes), *wilson_interval(sum(successes), len(successes)), len(successes))
 
 
 def _number(value: float, form: str) -> str:
@@ -169,6 +163,7 @@ def main() -> None:
         "per run.",
         "",
     ]
+    random = random_rates(RANDOM) if RANDOM.exists() else {}
     table = []
     for task, folder in TASKS:
         path = DOWNSTREAM / folder / "runs.csv"
@@ -176,7 +171,7 @@ def main() -> None:
             lines += [f"## {task}", "", f"No `{folder}/runs.csv` yet.", ""]
             continue
         rows = task_rows(read_runs(path))
-        lines += markdown(task, folder, rows, random_rate(RANDOM, task) if RANDOM.exists() else None)
+        lines += markdown(task, folder, rows, random.get(task))
         table += [{"task": task, **row} for row in rows]
     text = "\n".join(lines)
     print(text)

@@ -142,7 +142,7 @@ def test_overview_names_a_missing_folder_and_reads_the_random_reference(tmp_path
         written = list(csv.DictReader(file))
     assert {row["task"] for row in written} == {"MiniTouch/Pushing-v1"}
     assert float(next(row for row in written if row["figure"] == "success")["mean"]) == 0.5
-    assert overview.random_rate(reference, "MiniTouch/Opening-v1") is None
+    assert "MiniTouch/Opening-v1" not in overview.random_rates(reference)
 
 
 def test_downstream_tables_all_outputs_for_a_new_folder(tmp_path: Path, monkeypatch):
