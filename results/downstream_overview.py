@@ -45,6 +45,7 @@ FIGURES = (
     ("first_adapt_success_step", "steps to first downstream success", ".0f", False),
     ("touch_interaction", "touch (explore)", ".0f", True),
     ("object_movement", "object movement (explore)", ".2e", True),
+    ("exploration_out_of_bounds", "explore episodes ended with the object out of bounds", ".3f", True),
     ("eval_success", "final policy, deterministic", ".3f", False),
     ("eval_success_sampled", "final policy, sampled", ".3f", False),
 )

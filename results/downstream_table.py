@@ -19,6 +19,11 @@ computes:
 * ``episode_steps``: mean episode length in the downstream phase (200 for an episode that never succeeds);
 * ``touch_interaction``, ``object_touch_interaction``, ``object_movement`` (the variance of the door angle, rad^2,
   on Opening; of the object's position on the other tasks): means over the exploration phase's episodes;
+* ``exploration_out_of_bounds``: share of the exploration phase's episodes that ended before the env's time limit
+  without success. A MiniTouch episode ends early only on success or, on Pushing and Pick-up, when the object
+  leaves the hand's x-y bounds (``minitouch_envs/tasks``), so this is the share in which the object was pushed out
+  of reach (0 on Opening, whose episodes end early only on success; an object leaving on the last step counts as a
+  time-out); NaN for an env without a registered time limit;
 * ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists;
 * ``eval_success_sampled``: the same with actions sampled from the policy, when ``evaluation_stochastic.json``
   exists (SAC's deterministic action is the mean of its squashed Gaussian, which can stop short of what its
@@ -39,8 +44,10 @@ import json
 import math
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 
+import minitouch_envs  # noqa: F401  (registers the MiniTouch ids, whose time limits are read)
 from sb3_toc.metrics.plotting import Run, load_run
 from sb3_toc.metrics.report import estimates, find_runs, run_score, wilson_interval
 from sb3_toc.training import EVALUATION_FILES, is_finished
@@ -56,6 +63,7 @@ FIGURES = (
     "touch_interaction",
     "object_touch_interaction",
     "object_movement",
+    "exploration_out_of_bounds",
     "eval_success",
     "eval_success_sampled",
 )
@@ -67,7 +75,17 @@ FORMATS = {
     "touch_interaction": ".0f",
     "object_touch_interaction": ".0f",
     "object_movement": ".2e",
+    "exploration_out_of_bounds": ".3f",
 }
+
+
+def time_limit(env_id: str) -> float:
+    """:return: the registered env's ``max_episode_steps`` (NaN for an id without one or not registered)"""
+    try:
+        steps = gymnasium.spec(env_id).max_episode_steps
+    except gymnasium.error.Error:
+        return math.nan
+    return math.nan if steps is None else float(steps)
 
 
 def run_figures(run: Run) -> dict[str, float]:
@@ -87,6 +105,12 @@ def run_figures(run: Run) -> dict[str, float]:
     figures["late_success"] = float(np.nanmean(adapt["success"][late])) if late.any() else math.nan
     steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
+    explore = run.phases.get("explore", {})
+    lengths, successes = explore.get("episode_steps", empty), explore.get("success", empty)
+    limit = time_limit(run.env)
+    figures["exploration_out_of_bounds"] = (
+        float(np.mean((lengths < limit) & (successes <= 0))) if len(lengths) and math.isfinite(limit) else math.nan
+    )
     adapt_steps = adapt.get("timestep", empty)[adapt.get("success", empty) > 0]
     figures["first_adapt_success_step"] = (
         float(adapt_steps.min() - run.config["explore_steps"]) if len(adapt_steps) else math.nan

@@ -64,6 +64,31 @@ def test_run_figures_refuse_a_deterministic_file_as_sampled(run_copy: Path):
         _script("downstream_table").run_figures(load_run(run_copy))
 
 
+def test_exploration_out_of_bounds_counts_early_ends_without_success(tmp_path: Path):
+    pytest.importorskip("minitouch_envs")
+    import numpy as np
+
+    from sb3_toc.metrics.plotting import Run
+
+    table = _script("downstream_table")
+    # Four exploration episodes: a time-out, an early end without success (the cube left the bounds), a success
+    # (also early) and another time-out; one downstream episode that ended early does not count.
+    explore = {"timestep": [200, 257, 377, 577], "episode_steps": [200, 57, 120, 200], "success": [0, 0, 1, 0]}
+    adapt = {"timestep": [640], "episode_steps": [63], "success": [0]}
+    phases = {
+        name: {key: np.array(values, dtype=float) for key, values in columns.items()}
+        for name, columns in (("explore", explore), ("adapt", adapt))
+    }
+    config = {"explore_steps": 600, "total_steps": 1200}
+    run = Run(tmp_path, "toc", 0, "MiniTouch/Picking-v1", phases, config)
+    assert table.time_limit("MiniTouch/Picking-v1") == 200
+    assert table.run_figures(run)["exploration_out_of_bounds"] == 0.25
+    # An id with no registered time limit gives NaN, not a share computed against a guessed one.
+    assert math.isnan(table.time_limit("NoSuchEnv-v0"))
+    unknown = Run(tmp_path, "toc", 0, "NoSuchEnv-v0", phases, config)
+    assert math.isnan(table.run_figures(unknown)["exploration_out_of_bounds"])
+
+
 def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path):
     pytest.importorskip("minitouch_envs")
     from test_sb3_toc_cli import TRAIN
