@@ -267,18 +267,30 @@ def test_a_sweep_process_killed_mid_run_and_started_again_completes_every_run(tm
     grid_file.write_text(yaml.safe_dump(tiny_grid(tmp_path, explore_steps=200, total_steps=400)))
     command = [sys.executable, "-m", "sb3_toc", "sweep", str(grid_file), "--progress-interval", "5"]
     folder = tmp_path / "sweeps" / "tiny"
-    process = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = tmp_path / "first_sweep.log"
+    with log.open("w") as output:
+        process = subprocess.Popen(command, start_new_session=True, stdout=output, stderr=subprocess.STDOUT)
     try:
+        # Wait for a run part-way, giving up when the sweep ends by itself (a crash is then reported, not waited out).
         deadline = time.monotonic() + 600
-        while time.monotonic() < deadline and not any(
-            (run / "checkpoint" / "state.json").exists() and not (run / "final").exists() for run in folder.glob("*")
+        while (
+            time.monotonic() < deadline
+            and process.poll() is None
+            and not any(
+                (run / "checkpoint" / "state.json").exists() and not (run / "final").exists()
+                for run in folder.glob("*")
+            )
         ):
             time.sleep(0.2)
+        ended = process.poll()
     finally:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
     part_way = [run for run in folder.glob("*") if (run / "checkpoint").exists() and not (run / "final").exists()]
-    assert part_way, "no run was part-way when the sweep was killed"
+    state = "was still running" if ended is None else f"had exited with {ended}"
+    assert part_way, (
+        f"no run was part-way when the sweep was killed (it {state}); its output:\n{log.read_text()[-3000:]}"
+    )
     again = subprocess.run(command, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr[-2000:]
     for run in sorted(folder.glob("*__*")):
