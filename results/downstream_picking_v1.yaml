@@ -1,10 +1,11 @@
-# MiniTouch Picking-v1 (Pick-up; the controller that holds a zero action), SAC, ToC and ICM x seeds 0-2, with the
+# MiniTouch Picking-v1 (Pick-up; the controller that holds a zero action), SAC, ToC, ICM and ToC-Pure x seeds 0-2, with the
 # settings of results/downstream_opening_v1.yaml and downstream_pushing_v1.yaml (cpu preset, SAC learning rate 3e-4
 # in both phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), so the three tasks compare at one scale.
 # Random actions succeed in 4 of 300 episodes on Picking-v1 (results/downstream/random_reference_v1.csv). Run
-# (all nine, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 on 2026-12-15 (78acd9d-b02d494; 21 min
+# (all twelve, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 on 2026-12-15 (78acd9d-b02d494; 21 min
 # a SAC run, 24-27 min a ToC run, two at a time on 2 cores), SAC seed 2 and ICM seeds 0-2 on 2026-12-16 (ba280a3,
-# on a Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run). A fresh machine has no runs/, so a grid that
+# on a Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run), ToC-Pure seeds 0-2 on 2026-12-16 (29be882, the
+# same Xeon, three at a time on 2 cores and the test suite beside them for 22 min: 89-96 min a run). A fresh machine has no runs/, so a grid that
 # cannot finish in one session is lost; a grid with only the missing runs, same name, trains only those.
 # Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
@@ -16,7 +17,7 @@ logdir: runs/downstream
 grid:
   env: [MiniTouch/Picking-v1]
   seed: [0, 1, 2]
-  method: [sac, toc, icm]
+  method: [sac, toc, icm, toc-pure]
 explore_steps: 30000
 total_steps: 60000
 preset: cpu
