@@ -5,8 +5,9 @@
 # (all twelve, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 on 2026-12-15 (78acd9d-b02d494; 21 min
 # a SAC run, 24-27 min a ToC run, two at a time on 2 cores), SAC seed 2 and ICM seeds 0-2 on 2026-12-16 (ba280a3,
 # on a Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run), ToC-Pure seeds 0-2 on 2026-12-16 (29be882, the
-# same Xeon, three at a time on 2 cores and the test suite beside them for 22 min: 89-96 min a run). A fresh machine has no runs/, so a grid that
-# cannot finish in one session is lost; a grid with only the missing runs, same name, trains only those.
+# same Xeon, three at a time on 2 cores and the test suite beside them for 22 min: 89-96 min a run). A fresh
+# machine has no runs/, so a grid that cannot finish in one session is lost; a grid with only the missing runs,
+# same name, trains only those.
 # Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
 #   sb3-toc sweep results/downstream_picking_v1.yaml --max-concurrent 2
