@@ -294,8 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run the command line.
 
     :param argv: the arguments (``None``: ``sys.argv[1:]``)
-    :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training or a
-        sweep with a failed run (the error on stderr)
+    :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training, a
+        sweep with a failed run or a sweep whose Ray did not start (the error on stderr)
     """
     parser = _parser()
     args = parser.parse_args(argv)
@@ -314,6 +314,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
     except FloatingPointError as error:
         parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")
+    except ConnectionError as error:  # a sweep's Ray that did not start or could not be reached
+        parser.exit(1, f"sb3-toc {args.command}: error: {error}\n")
     return status or 0
 
 

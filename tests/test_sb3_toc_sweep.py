@@ -300,6 +300,26 @@ def test_a_sweep_process_killed_mid_run_and_started_again_completes_every_run(tm
         assert (run / "final" / "model.zip").exists()
 
 
+def test_a_ray_that_does_not_start_is_a_clear_error_and_no_run_starts(tmp_path, monkeypatch, capsys) -> None:
+    ray = pytest.importorskip("ray")
+
+    def timed_out(**kwargs):
+        raise Exception("The current node timed out during startup.")  # what Ray raises on a busy machine
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", timed_out)
+    with pytest.raises(ConnectionError, match=r"could not start a local Ray node .*timed out.*ray start --head"):
+        sweep(tiny_grid(tmp_path), print_fn=lambda line: None)
+    with pytest.raises(ConnectionError, match=r"connect to the Ray cluster at 'auto'"):
+        sweep(tiny_grid(tmp_path), address="auto", print_fn=lambda line: None)
+    assert not any((tmp_path / "sweeps" / "tiny").glob("*__*"))  # no run folder was made
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(tiny_grid(tmp_path)))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(grid_file)])
+    assert exit_info.value.code == 1 and "could not start a local Ray node" in capsys.readouterr().err
+
+
 def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)
     with pytest.raises(ImportError, match=r'pip install -e "\.\[sweep\]"'):

@@ -330,6 +330,7 @@ def sweep(
     :param progress_interval: seconds between progress lines
     :param print_fn: where the lines go
     :return: what was skipped, trained and failed
+    :raises ConnectionError: if Ray cannot start a local node or reach ``address`` (no run is started)
     """
     if max_concurrent is not None and (isinstance(max_concurrent, bool) or max_concurrent < 1):
         raise ValueError(f"max_concurrent must be a positive integer or None, got {max_concurrent!r}")
@@ -373,7 +374,15 @@ def _run_on_ray(
     plan.folder.mkdir(parents=True, exist_ok=True)
     started_ray = not ray.is_initialized()
     if started_ray:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        except Exception as error:  # Ray raises a bare Exception when its local node does not start in time
+            where = "start a local Ray node" if address is None else f"connect to the Ray cluster at {address!r}"
+            raise ConnectionError(
+                f"could not {where} ({type(error).__name__}: {error}); no run was started. On a busy machine a "
+                "local node can time out at startup: run the same command again, or start a node once with "
+                "`ray start --head` and pass --address auto"
+            ) from error
     task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
     queue, pending = list(todo), {}
     start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)
