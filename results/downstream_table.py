@@ -23,7 +23,8 @@ computes:
   without success. A MiniTouch episode ends early only on success or, on Pushing and Pick-up, when the object
   leaves the hand's x-y bounds (``minitouch_envs/tasks``), so this is the share in which the object was pushed out
   of reach (0 on Opening, whose episodes end early only on success; an object leaving on the last step counts as a
-  time-out); NaN for an env without a registered time limit;
+  time-out; the limit is the run's ``env_kwargs["max_episode_steps"]`` if it set one); NaN for an env without a
+  registered time limit;
 * ``eval_success``: the deterministic evaluation's success rate, when ``evaluation.json`` exists;
 * ``eval_success_sampled``: the same with actions sampled from the policy, when ``evaluation_stochastic.json``
   exists (SAC's deterministic action is the mean of its squashed Gaussian, which can stop short of what its
@@ -79,12 +80,17 @@ FORMATS = {
 }
 
 
-def time_limit(env_id: str) -> float:
-    """:return: the registered env's ``max_episode_steps`` (NaN for an id without one or not registered)"""
-    try:
-        steps = gymnasium.spec(env_id).max_episode_steps
-    except gymnasium.error.Error:
-        return math.nan
+def time_limit(env_id: str, env_kwargs: dict | None = None) -> float:
+    """
+    :return: the episode step limit a run's env had: ``env_kwargs["max_episode_steps"]`` where the run gave one to
+        ``gym.make``, else the registered ``max_episode_steps`` (NaN for an id without one or not registered)
+    """
+    steps = (env_kwargs or {}).get("max_episode_steps")
+    if steps is None:
+        try:
+            steps = gymnasium.spec(env_id).max_episode_steps
+        except gymnasium.error.Error:
+            return math.nan
     return math.nan if steps is None else float(steps)
 
 
@@ -107,7 +113,7 @@ def run_figures(run: Run) -> dict[str, float]:
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
     explore = run.phases.get("explore", {})
     lengths, successes = explore.get("episode_steps", empty), explore.get("success", empty)
-    limit = time_limit(run.env)
+    limit = time_limit(run.env, run.config.get("env_kwargs"))
     figures["exploration_out_of_bounds"] = (
         float(np.mean((lengths < limit) & (successes <= 0))) if len(lengths) and math.isfinite(limit) else math.nan
     )

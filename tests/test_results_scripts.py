@@ -83,6 +83,17 @@ def test_exploration_out_of_bounds_counts_early_ends_without_success(tmp_path: P
     run = Run(tmp_path, "toc", 0, "MiniTouch/Picking-v1", phases, config)
     assert table.time_limit("MiniTouch/Picking-v1") == 200
     assert table.run_figures(run)["exploration_out_of_bounds"] == 0.25
+    # A run that gave gym.make its own limit (57 steps) is read against that one: two of its three episodes are
+    # time-outs, not the three of three that the registered 200 steps would make them.
+    short = {"timestep": [57, 87, 144], "episode_steps": [57, 30, 57], "success": [0, 0, 0]}
+    short_phases = {
+        "explore": {key: np.array(values, dtype=float) for key, values in short.items()},
+        "adapt": phases["adapt"],
+    }
+    short_config = {**config, "env_kwargs": {"max_episode_steps": 57}}
+    assert table.time_limit("MiniTouch/Picking-v1", short_config["env_kwargs"]) == 57
+    short_run = Run(tmp_path, "toc", 0, "MiniTouch/Picking-v1", short_phases, short_config)
+    assert table.run_figures(short_run)["exploration_out_of_bounds"] == 1 / 3
     # An id with no registered time limit gives NaN, not a share computed against a guessed one.
     assert math.isnan(table.time_limit("NoSuchEnv-v0"))
     unknown = Run(tmp_path, "toc", 0, "NoSuchEnv-v0", phases, config)
