@@ -27,8 +27,9 @@ _NAMES = {"playing": "Playing", "pushing": "Pushing", "opening": "Opening", "pic
 #: Tasks with an unseen-shapes variant: trained on 800 shapes, evaluated on the 200 others.
 _UNSEEN = ("playing", "pushing", "picking")
 
-#: The controller of each id version (:class:`~minitouch_envs.robot.Panda`'s ``controller``).
-VERSIONS = {"v0": "measured", "v1": "target"}
+#: The keyword arguments of each id version: the controller of v0 and v1 (:class:`~minitouch_envs.robot.Panda`'s
+#: ``controller``), and v2's world, the reference MiniTouch's (:mod:`minitouch_envs.tasks.v2`).
+VERSIONS = {"v0": {"controller": "measured"}, "v1": {"controller": "target"}, "v2": {"version": "v2"}}
 #: Every registered id.
 ENV_IDS: list[str] = []
 #: The ids of the newest version.
@@ -40,12 +41,12 @@ for _task, _name in _NAMES.items():
     if _task in _UNSEEN:
         _variants.update({"Unseen": {"object_set": "train"}, "UnseenTest": {"object_set": "test"}})
     for _suffix, _extra in _variants.items():
-        for _version, _controller in VERSIONS.items():
+        for _version, _kwargs in VERSIONS.items():
             _id = f"MiniTouch/{_name}{_suffix}-{_version}"
             register(
                 id=_id,
                 entry_point="minitouch_envs.env:MiniTouchEnv",
-                kwargs={"task": _task, "controller": _controller, **_extra},
+                kwargs={"task": _task, **_kwargs, **_extra},
                 max_episode_steps=MAX_EPISODE_STEPS,
             )
             ENV_IDS.append(_id)

@@ -44,6 +44,11 @@ def cabinet_urdf() -> str:
     return str(ASSETS_DIR / "cabinet.urdf")
 
 
+def cabinet_v2_urdf() -> str:
+    """:return: the path of MiniTouch v2's cabinet (the reference's, measured; in world coordinates)."""
+    return str(ASSETS_DIR / "cabinet_v2.urdf")
+
+
 def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     """
     Return the path of a Panda URDF whose visual meshes are its collision meshes.

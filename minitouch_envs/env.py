@@ -17,14 +17,27 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from minitouch_envs.robot import SUBSTEPS, Panda, check_controller
+from minitouch_envs.robot import (
+    IK_EVERY,
+    SETTLE_STEPS,
+    SETTLE_TOLERANCE,
+    SUBSTEPS,
+    Panda,
+    SettlingPanda,
+    check_controller,
+    check_touch_sensor,
+)
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks import TASKS, Task
 from minitouch_envs.tasks.base import TABLE_Z
+from minitouch_envs.tasks.v2 import FRICTION, TABLE_CENTRE, TABLE_HALF_EXTENTS, TASKS_V2, ReferenceTask
+from minitouch_envs.tasks.v2 import TABLE_RGBA as TABLE_RGBA_V2
 
 IMAGE_SIZE = 84
 #: Colours are chosen for contrast in grayscale: table mid grey, objects dark, Pushing target light, robot white.
 TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
+#: The worlds of the ids: ``"v1"`` (ids ``-v0`` and ``-v1``) and ``"v2"`` (the reference MiniTouch's).
+VERSIONS = ("v1", "v2")
 
 
 def _display_available() -> bool:
@@ -44,9 +57,11 @@ class MiniTouchEnv(gym.Env):
     A MiniTouch task: a Franka Panda at a table, seen by a static grayscale camera, with touch sensing.
 
     Observation ``Dict(image=Box(0, 255, (1, 84, 84), uint8), touch=Box((11,), float32))``; ``touch`` is the
-    end-effector position (3), the two finger openings in 0..1 (2) and the contact forces on the left and the
-    right finger in the hand frame (3 + 3, N, clipped to the task's bound), read at the last physics step of the
-    action, as the reference does: the touch of the state the step ends in.
+    end-effector position (3), the two finger openings in 0..1 (2) and the left and the right finger's force
+    reading (3 + 3, N, clipped to the task's bound), read at the last physics step of the action, as the reference
+    does: the touch of the state the step ends in. The reading is the contact force on each finger in the hand frame
+    (``version="v1"``, or ``touch_sensor="contact"``), or the reaction force of each finger's joint
+    (``touch_sensor="joint"``, v2's default, the reference's sensor: 0.98 N in free air, the finger's weight).
 
     Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive
     opens); Opening adds a fifth element that turns the gripper about the vertical axis. Out-of-range values are
@@ -54,6 +69,10 @@ class MiniTouchEnv(gym.Env):
     ``gymnasium.error.ResetNeeded``.
 
     Register ids are in :data:`minitouch_envs.ENV_IDS`; ``gym.make`` adds the 200-step time limit.
+
+    ``version="v2"`` (the ``-v2`` ids) is the reference MiniTouch's benchmark, measured beside it
+    (:mod:`minitouch_envs.tasks.v2`, :class:`~minitouch_envs.robot.SettlingPanda`): its world, objects, contact
+    physics, arm (each action settles for up to 100 physics steps), camera and touch sensor.
 
     :param task: ``"playing"``, ``"pushing"``, ``"opening"`` or ``"picking"``.
     :param object_set: ``"cube"`` (Playing, Pushing, Opening default), or shapes of ``pybullet_data/random_urdfs``:
@@ -63,11 +82,16 @@ class MiniTouchEnv(gym.Env):
     :param render_size: edge of the ``rgb_array`` frame (pixels).
     :param touch_window: the physics steps at the end of each action whose contact forces are averaged into the
         force reading, and whose contacts set ``info["contact"]`` and ``info["table_contact"]`` (1: the last one,
-        as the reference; up to 24, the whole action, for comparison).
+        as the reference; up to 24, the whole action, for comparison; v2: up to 100).
     :param controller: ``"target"`` (the ``-v1`` ids): each action moves the end-effector target of the last one,
         so a zero action holds the hand; ``"measured"`` (the ``-v0`` ids, kept to reproduce runs made with them):
         each action moves from the hand's measured position, and the hand drifts under zero actions. See
-        :class:`~minitouch_envs.robot.Panda`.
+        :class:`~minitouch_envs.robot.Panda`. v1 only (v2's arm settles at each action).
+    :param version: ``"v1"`` (the world of the ``-v0`` and ``-v1`` ids) or ``"v2"`` (the ``-v2`` ids).
+    :param touch_sensor: v2: ``"joint"`` (the default) or ``"contact"``; v1 reads contacts only.
+    :param ik_every: v2: physics steps between inverse kinematics solutions within an action (the reference's: 1).
+    :param settle_tolerance: v2: the distance of the hand to its target that ends an action (m; the reference's:
+        1e-4). The defaults cost about half the reference's settling; ``results/parity`` compares both with it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -80,42 +104,78 @@ class MiniTouchEnv(gym.Env):
         render_size: int = 256,
         touch_window: int = 1,
         controller: str = "target",
+        version: str = "v1",
+        touch_sensor: str | None = None,
+        ik_every: int = IK_EVERY,
+        settle_tolerance: float = SETTLE_TOLERANCE,
     ) -> None:
-        if task not in TASKS:
-            raise ValueError(f"task={task!r} is not known; accepted: {', '.join(TASKS)}")
+        if version not in VERSIONS:
+            raise ValueError(f"version={version!r} is not known; accepted: {', '.join(map(repr, VERSIONS))}")
+        tasks = TASKS if version == "v1" else TASKS_V2
+        if task not in tasks:
+            raise ValueError(f"task={task!r} is not known; accepted: {', '.join(tasks)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: None, 'rgb_array', 'human'")
-        if isinstance(touch_window, bool) or not isinstance(touch_window, int) or not 1 <= touch_window <= SUBSTEPS:
-            raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {SUBSTEPS}] (physics steps)")
+        window = SUBSTEPS if version == "v1" else SETTLE_STEPS
+        if isinstance(touch_window, bool) or not isinstance(touch_window, int) or not 1 <= touch_window <= window:
+            raise ValueError(f"touch_window={touch_window!r} must be an integer in [1, {window}] (physics steps)")
         check_controller(controller)  # before the simulator starts
+        if version == "v1" and touch_sensor not in (None, "contact"):
+            raise ValueError(f"touch_sensor={touch_sensor!r}: version 'v1' reads contact forces only ('contact')")
+        touch_sensor = touch_sensor or ("contact" if version == "v1" else "joint")
+        check_touch_sensor(touch_sensor)
+        self.version = version
+        self.task_name = task
+        self.touch_sensor = touch_sensor
         self.touch_window = touch_window
         if object_set is None:
             object_set = "all" if task == "picking" else "cube"
-        self.task: Task = TASKS[task](object_set=object_set)
+        self.task: Task = tasks[task](object_set=object_set)
         self.render_mode = render_mode
         self.render_size = int(render_size)
 
-        self.sim = Simulator(gui=render_mode == "human" and _display_available())
+        gui = render_mode == "human" and _display_available()
+        self.sim = Simulator(gui=gui) if version == "v1" else Simulator(gui=gui, solver_iterations=50, gravity=9.8)
         self._needs_reset = True
         self._forces = np.zeros(6)
         camera = self.task.camera
         self._view, self._projection = self.sim.camera_matrices(
             camera.target, camera.distance, camera.yaw, camera.pitch, camera.fov, camera.near, camera.far
         )
-        self.table = self.sim.create_box(
-            [0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5
-        )
+        if version == "v1":
+            self.table = self.sim.create_box(
+                [0.8, 0.8, 0.02], [0.5, 0.0, TABLE_Z - 0.02], rgba=TABLE_RGBA, lateral_friction=0.5
+            )
+        else:
+            self.table = self.sim.create_box(
+                TABLE_HALF_EXTENTS, TABLE_CENTRE, rgba=TABLE_RGBA_V2, lateral_friction=FRICTION
+            )
         self.sim.use_as_backdrop(self.table, self._view, self._projection)
-        self.robot = Panda(
-            self.sim,
-            finger_force=self.task.finger_force,
-            rest_pose=self.task.rest_pose,
-            hand_roll_pitch=self.task.hand_roll_pitch,
-            discrete_fingers=self.task.discrete_fingers,
-            yaw_control=self.task.yaw_control,
-            controller=controller,
-        )
-        self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2)
+        if isinstance(self.task, ReferenceTask):
+            if controller != "target":
+                raise ValueError(f"controller={controller!r}: version 'v2' has the reference's settling arm only")
+            self.robot: Panda = SettlingPanda(
+                self.sim,
+                finger_forces=self.task.finger_forces,
+                hand_euler=self.task.hand_euler,
+                discrete_fingers=self.task.discrete_fingers,
+                yaw_control=self.task.yaw_control,
+                max_turn_step=self.task.max_turn_step,
+                touch_sensor=touch_sensor,
+                ik_every=ik_every,
+                settle_tolerance=settle_tolerance,
+            )
+        else:
+            self.robot = Panda(
+                self.sim,
+                finger_force=self.task.finger_force,
+                rest_pose=self.task.rest_pose,
+                hand_roll_pitch=self.task.hand_roll_pitch,
+                discrete_fingers=self.task.discrete_fingers,
+                yaw_control=self.task.yaw_control,
+                controller=controller,
+            )
+            self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2)
         self.task.build(self.sim)
 
         bound = self.task.force_bound
@@ -138,7 +198,10 @@ class MiniTouchEnv(gym.Env):
             self.sim.park(body)
         self.sim.update_contacts()
         start = self.task.reset(self.sim, self.np_random)
-        self.robot.reset(start.position, start.finger_opening, start.yaw)
+        if isinstance(self.robot, SettlingPanda):
+            self.robot.reset_to(start.joints, start.position, start.yaw)
+        else:
+            self.robot.reset(start.position, start.finger_opening, start.yaw)
         self._forces = np.zeros(6)
         outcome = self.task.evaluate(self.sim)
         self._needs_reset = False

@@ -8,13 +8,42 @@ from __future__ import annotations
 import numpy as np
 
 from minitouch_envs.env import MiniTouchEnv
-from minitouch_envs.robot import MAX_MOVE
+from minitouch_envs.robot import FINGER_TRAVEL, MAX_MOVE
+from minitouch_envs.tasks.v2 import EDGE_OFFSET, HANDLE_OFFSET, HANDLE_Z, door_point
 
 
-def _move(env: MiniTouchEnv, target: np.ndarray, fingers: float, yaw: float = 0.0) -> np.ndarray:
-    delta = np.clip((np.asarray(target) - env.robot.ee_position) / MAX_MOVE, -1.0, 1.0)
+def _move(env: MiniTouchEnv, target: np.ndarray, fingers: float, yaw: float = 0.0, speed: float = 1.0) -> np.ndarray:
+    delta = np.clip((np.asarray(target) - env.robot.ee_position) / MAX_MOVE, -speed, speed)
     action = [*delta, fingers] + ([yaw] if env.task.yaw_control else [])
     return np.asarray(action, dtype=np.float32)
+
+
+#: Close for at least this many steps, and then until the fingers stop closing, or at most :data:`MAX_CLOSE_STEPS`.
+MIN_CLOSE_STEPS = 3
+MAX_CLOSE_STEPS = 25
+
+
+class _Grasping:
+    """A controller that closes its fingers on something: it counts the closing steps and watches the fingers."""
+
+    def __init__(self) -> None:
+        self.closed_steps = 0
+        self._openings: np.ndarray | None = None
+
+    def _closed(self, env: MiniTouchEnv) -> bool:
+        """
+        Count one more closing step. :return: whether the grasp has closed: after :data:`MIN_CLOSE_STEPS` steps,
+        once the fingers moved less than 0.5 mm in the last step (or after :data:`MAX_CLOSE_STEPS`). v1 closes the
+        fingers within one action; v2's arm ends an action once the hand has settled, so a still hand closes its
+        fingers by a few millimetres an action, as the reference's does.
+        """
+        self.closed_steps += 1
+        openings, previous = env.robot.finger_openings, self._openings
+        self._openings = openings
+        if self.closed_steps < MIN_CLOSE_STEPS:
+            return False
+        still = previous is not None and float(np.max(np.abs(openings - previous))) * FINGER_TRAVEL < 0.0005
+        return still or self.closed_steps >= MAX_CLOSE_STEPS
 
 
 class PushingController:
@@ -33,12 +62,12 @@ class PushingController:
         return _move(env, [ahead[0], ahead[1], height], -1.0)
 
 
-class PickingController:
+class PickingController(_Grasping):
     """Hover above the object, descend with open fingers, close, lift."""
 
     def __init__(self) -> None:
+        super().__init__()
         self.phase = "hover"
-        self.closed_steps = 0
 
     def __call__(self, env: MiniTouchEnv) -> np.ndarray:
         obj = env.task.object
@@ -56,19 +85,18 @@ class PickingController:
                 self.phase = "close"
             return _move(env, [centre[0], centre[1], grasp_z], 1.0)
         if self.phase == "close":
-            self.closed_steps += 1
-            if self.closed_steps >= 3:
+            if self._closed(env):
                 self.phase = "lift"
             return _move(env, hand, -1.0)
         return _move(env, [position[0], position[1], env.task.hand_high[2]], -1.0)
 
 
-class OpeningController:
+class OpeningController(_Grasping):
     """Approach the handle, grasp it, pull it along the door's arc; start over if the handle slips out."""
 
     def __init__(self) -> None:
+        super().__init__()
         self.phase = "approach"
-        self.closed_steps = 0
 
     @staticmethod
     def _handle(env: MiniTouchEnv, angle: float) -> np.ndarray:
@@ -93,14 +121,70 @@ class OpeningController:
                 self.phase = "close"
             return _move(env, handle, 1.0)
         if self.phase == "close":
-            self.closed_steps += 1
-            if self.closed_steps >= 3:
+            if self._closed(env):
                 self.phase = "pull"
             return _move(env, hand, -1.0)
         if np.linalg.norm(hand - handle) > 0.02:
             self.phase, self.closed_steps = "approach", 0
             return _move(env, hand - [0.03, 0, 0], 1.0)
         return _move(env, self._handle(env, angle + 0.12), -1.0)
+
+
+class ReferenceOpeningController(_Grasping):
+    """
+    Opening on v2 (the reference's cabinet): turn the hand level, grasp the handle bar and pull it along the door's
+    arc until the hand's bounds stop it (about 0.3 rad), let go, then go round the door's free edge and sweep it open
+    towards the robot.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.phase = "approach"
+
+    def __call__(self, env: MiniTouchEnv) -> np.ndarray:
+        angle = env.task.door_angle(env.sim)
+        hand = env.robot.ee_position
+        turn = float(np.clip(-env.robot.gripper.yaw / env.task.max_turn_step, -1.0, 1.0))
+        handle = np.array([*door_point(angle, HANDLE_OFFSET), HANDLE_Z])
+        low = env.task.hand_low
+        if self.phase == "approach":
+            if np.linalg.norm(hand - (handle - [0.06, 0, 0])) < 0.01 and abs(env.robot.gripper.yaw) < 0.05:
+                self.phase = "insert"
+            return _move(env, handle - [0.06, 0, 0], 1.0, turn)
+        if self.phase == "insert":
+            if np.linalg.norm(hand - handle) < 0.008:
+                self.phase = "close"
+            return _move(env, handle, 1.0, turn)
+        if self.phase == "close":
+            if self._closed(env):
+                self.phase = "pull"
+            return _move(env, hand, -1.0, turn)
+        if self.phase == "pull":
+            ahead = np.array([*door_point(angle + 0.12, HANDLE_OFFSET), HANDLE_Z])
+            if ahead[0] < low[0] + 0.01 or np.linalg.norm(hand - handle) > 0.03:
+                self.phase = "release"
+            return _move(env, ahead, -1.0, turn, speed=0.3)
+        edge = door_point(angle, EDGE_OFFSET)
+        if self.phase == "release":
+            if hand[0] < low[0] + 0.015 and np.all(env.robot.finger_openings > 0.9):
+                # The handle slipped before the door opened: grasp it again.
+                self.phase, self.closed_steps = ("round", 0) if angle > 0.15 else ("approach", 0)
+            return _move(env, [low[0], hand[1], HANDLE_Z], 1.0, turn)
+        if angle < 0.1:  # the door swung back before the sweep: start over
+            self.phase, self.closed_steps = "approach", 0
+            return _move(env, [low[0], hand[1], HANDLE_Z], 1.0, turn)
+        # The hand is 20 cm wide across its fingers: it passes the free edge 12 cm beyond it, fingers closed.
+        if self.phase == "round":
+            beyond = np.array([low[0], edge[1] + 0.12, HANDLE_Z])
+            if np.linalg.norm(hand[:2] - beyond[:2]) < 0.015:
+                self.phase = "enter"
+            return _move(env, beyond, -1.0, turn)
+        if self.phase == "enter":
+            inside = np.array([edge[0] + 0.05, edge[1] + 0.12, HANDLE_Z])
+            if np.linalg.norm(hand[:2] - inside[:2]) < 0.015:
+                self.phase = "sweep"
+            return _move(env, inside, -1.0, turn, speed=0.5)
+        return _move(env, [low[0] + 0.02, low[1] + 0.05, HANDLE_Z], -1.0, turn, speed=0.5)
 
 
 class PlayingController:
@@ -114,6 +198,8 @@ class PlayingController:
         return _move(env, [cube[0], cube[1], env.task.hand_low[2]], -1.0)
 
 
+#: The scripted controllers of the v2 tasks that differ from v1's.
+V2_CONTROLLERS = {"opening": ReferenceOpeningController}
 CONTROLLERS = {
     "playing": PlayingController,
     "pushing": PushingController,
@@ -137,7 +223,8 @@ def run_episode(env_id: str, seed: int, **kwargs: object) -> dict:
     try:
         _, info = env.reset(seed=seed)
         inner: MiniTouchEnv = env.unwrapped
-        controller = CONTROLLERS[inner.task.__class__.__name__.lower()]()
+        controllers = {**CONTROLLERS, **V2_CONTROLLERS} if inner.version == "v2" else CONTROLLERS
+        controller = controllers[inner.task_name]()
         steps = 0
         while True:
             _, _, terminated, truncated, info = env.step(controller(inner))

@@ -40,10 +40,11 @@ class Simulator:
     One PyBullet world.
 
     :param gui: open the PyBullet GUI (``render_mode="human"``) instead of a headless DIRECT client.
-    :param solver_iterations: constraint-solver iterations per physics step.
+    :param solver_iterations: constraint-solver iterations per physics step (PyBullet's default is 50).
+    :param gravity: the gravitational acceleration (m/s^2).
     """
 
-    def __init__(self, gui: bool = False, solver_iterations: int = 25) -> None:
+    def __init__(self, gui: bool = False, solver_iterations: int = 25, gravity: float = 9.81) -> None:
         self.gui = gui
         with quiet_output():  # and "argv[0]=" when connecting
             self._client: BulletClient | None = BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
@@ -52,7 +53,7 @@ class Simulator:
             bc.configureDebugVisualizer(bc.COV_ENABLE_GUI, 0)
         bc.setAdditionalSearchPath(str(assets.data_path()))
         bc.setTimeStep(1.0 / PHYSICS_HZ)
-        bc.setGravity(0.0, 0.0, -9.81)
+        bc.setGravity(0.0, 0.0, -gravity)
         # Bit-exact replays need a deterministic order of overlapping pairs.
         bc.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=solver_iterations)
         self._backdrop: np.ndarray | None = None
@@ -228,12 +229,27 @@ class Simulator:
         link: int,
         position: Sequence[float],
         orientation: Sequence[float],
-        lower: Sequence[float],
-        upper: Sequence[float],
-        rest: Sequence[float],
+        lower: Sequence[float] | None = None,
+        upper: Sequence[float] | None = None,
+        rest: Sequence[float] | None = None,
         iterations: int = 20,
     ) -> np.ndarray:
-        """:return: joint positions (all movable joints) that put ``link`` at the given pose (null-space IK)."""
+        """
+        Solve inverse kinematics from the body's current joint positions.
+
+        :param lower: lower joint limits of every movable joint; with ``upper`` and ``rest``, null-space IK that
+            prefers the ``rest`` pose. Without them (``None``), PyBullet's plain damped least squares, as the
+            reference MiniTouch calls it.
+        :return: joint positions (all movable joints) that put ``link`` at the given pose.
+        """
+        limits = (lower, upper, rest)
+        if any(limit is None for limit in limits) and any(limit is not None for limit in limits):
+            raise ValueError("give all of lower, upper and rest (null-space IK) or none of them (plain IK)")
+        if lower is None:
+            solution = self.client.calculateInverseKinematics(
+                body, link, list(position), list(orientation), maxNumIterations=iterations, residualThreshold=1e-4
+            )
+            return np.array(solution)
         ranges = [hi - lo for lo, hi in zip(lower, upper)]
         solution = self.client.calculateInverseKinematics(
             body,
@@ -248,6 +264,18 @@ class Simulator:
             residualThreshold=1e-4,
         )
         return np.array(solution)
+
+    def enable_force_torque_sensors(self, body: int, joints: Sequence[int]) -> None:
+        """Have PyBullet compute the reaction force and torque of the given joints at every physics step."""
+        for joint in joints:
+            self.client.enableJointForceTorqueSensor(body, joint, True)
+
+    def joint_reaction_forces(self, body: int, joints: Sequence[int]) -> np.ndarray:
+        """
+        :return: ``(len(joints), 6)``: the reaction force (N) and torque (N m) of each joint in its joint frame after
+            the last physics step (zero unless :meth:`enable_force_torque_sensors` was called for it).
+        """
+        return np.array([state[2] for state in self.client.getJointStates(body, list(joints))], dtype=np.float64)
 
     # ----------------------------------------------------------------------------------------------- physics
     def step(self) -> None:

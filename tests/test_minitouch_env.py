@@ -19,19 +19,21 @@ BASE_IDS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Opening-v
 
 
 def test_env_ids_registered():
-    assert set(BASE_IDS) <= set(minitouch_envs.LATEST_IDS)
-    for version, controller in minitouch_envs.VERSIONS.items():
+    assert {env_id.replace("-v1", "-v2") for env_id in BASE_IDS} <= set(minitouch_envs.LATEST_IDS)
+    for version, kwargs in minitouch_envs.VERSIONS.items():
         for name in ("Playing", "Pushing", "Picking"):
             for variant in ("", "Unseen", "UnseenTest"):
                 env_id = f"MiniTouch/{name}{variant}-{version}"
                 assert env_id in minitouch_envs.ENV_IDS
-                assert gym.spec(env_id).kwargs["controller"] == controller
-    assert len(minitouch_envs.ENV_IDS) == 2 * len(minitouch_envs.LATEST_IDS) == 20
+                assert {key: gym.spec(env_id).kwargs[key] for key in kwargs} == kwargs
+    assert len(minitouch_envs.ENV_IDS) == 3 * len(minitouch_envs.LATEST_IDS) == 30
     for env_id in minitouch_envs.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps == 200
 
 
-@pytest.mark.parametrize("env_id", [*minitouch_envs.LATEST_IDS, *(env_id.replace("-v1", "-v0") for env_id in BASE_IDS)])
+@pytest.mark.parametrize(
+    "env_id", [*minitouch_envs.LATEST_IDS, *BASE_IDS, *(env_id.replace("-v1", "-v0") for env_id in BASE_IDS)]
+)
 def test_checkers_pass(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # v0 is out of date, and gym.make says so

@@ -27,6 +27,10 @@ class ObjectSlot:
     :param cube_size: edge of the cube (m).
     :param mass: mass of the object (kg).
     :param rgba: colour of the object.
+    :param scale: scale of the ``random_urdfs`` shapes.
+    :param table_z: height of the table top the object rests on (m).
+    :param cube_dynamics: ``changeDynamics`` keywords of the cube.
+    :param random_yaw: turn the object about z at random at each reset (else it keeps its model's orientation).
     """
 
     def __init__(
@@ -36,8 +40,15 @@ class ObjectSlot:
         cube_size: float,
         mass: float,
         rgba: tuple[float, float, float, float] = (0.1, 0.1, 0.6, 1.0),
+        scale: float = RANDOM_OBJECT_SCALE,
+        table_z: float = TABLE_Z,
+        cube_dynamics: dict[str, float] | None = None,
+        random_yaw: bool = True,
     ) -> None:
         self.sim = sim
+        self.scale = scale
+        self.table_z = table_z
+        self.random_yaw = random_yaw
         self.object_set = object_set
         self.mass = mass
         self.rgba = rgba
@@ -47,6 +58,8 @@ class ObjectSlot:
         if self.indices is None:
             half = cube_size / 2
             self.body = sim.create_box([half] * 3, [0.0, 0.0, -1.0], mass=mass, rgba=rgba, lateral_friction=0.6)
+            if cube_dynamics:
+                sim.set_dynamics(self.body, -1, **cube_dynamics)
         else:
             self.body = self._load(self.indices[0])
 
@@ -54,7 +67,7 @@ class ObjectSlot:
         if index not in self._shapes:
             mesh, scale = assets.random_object_mesh(index)
             hull = assets.random_object_hull(index)
-            self._shapes[index] = self.sim.create_mesh_shapes(mesh, hull, scale * RANDOM_OBJECT_SCALE, self.rgba)
+            self._shapes[index] = self.sim.create_mesh_shapes(mesh, hull, scale * self.scale, self.rgba)
         collision, visual = self._shapes[index]
         body = self.sim.create_body(self.mass, collision, visual, (0.0, 0.0, -1.0))
         self.sim.set_dynamics(body, -1, lateralFriction=1.0)
@@ -62,17 +75,18 @@ class ObjectSlot:
         return body
 
     def reset(self, rng: np.random.Generator, xy: np.ndarray) -> None:
-        """Sample the object (random shapes), turn it about z at random and rest it on the table at ``xy``."""
+        """Sample the object (random shapes), turn it about z at random (``random_yaw``) and rest it on the table at
+        ``xy``."""
         if self.indices is not None:
             index = int(self.indices[rng.integers(len(self.indices))])
             if index != self.object_index:
                 self.sim.remove_body(self.body)
                 self.body = self._load(index)
-        yaw = float(rng.uniform(-np.pi, np.pi))
+        yaw = float(rng.uniform(-np.pi, np.pi)) if self.random_yaw else 0.0
         orientation = self.sim.quaternion_from_euler([0.0, 0.0, yaw])
         self.sim.set_base_pose(self.body, [xy[0], xy[1], 1.0], orientation)
         low, _ = self.sim.aabb(self.body)
-        self.sim.set_base_pose(self.body, [xy[0], xy[1], 1.0 - low[2] + TABLE_Z + 1e-4], orientation)
+        self.sim.set_base_pose(self.body, [xy[0], xy[1], 1.0 - low[2] + self.table_z + 1e-4], orientation)
 
     @property
     def position(self) -> np.ndarray:
@@ -82,4 +96,4 @@ class ObjectSlot:
     @property
     def bottom(self) -> float:
         """:return: height of the object's lowest point above the table (m)."""
-        return float(self.sim.aabb(self.body)[0][2] - TABLE_Z)
+        return float(self.sim.aabb(self.body)[0][2] - self.table_z)
