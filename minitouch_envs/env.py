@@ -90,8 +90,8 @@ class MiniTouchEnv(gym.Env):
     :param version: ``"v1"`` (the world of the ``-v0`` and ``-v1`` ids) or ``"v2"`` (the ``-v2`` ids).
     :param touch_sensor: v2: ``"joint"`` (the default) or ``"contact"``; v1 reads contacts only.
     :param ik_every: v2: physics steps between inverse kinematics solutions within an action (the reference's: 1).
-    :param settle_tolerance: v2: the distance of the hand to its target that ends an action (m; the reference's:
-        1e-4). The defaults cost about half the reference's settling; ``results/parity`` compares both with it.
+    :param settle_tolerance: v2: the distance of the hand to its target that ends an action (m; the reference's).
+        The default ``ik_every`` costs about half the reference's settling; ``results/parity`` compares both with it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}

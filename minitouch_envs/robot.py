@@ -322,15 +322,14 @@ TOUCH_SENSORS = ("joint", "contact")
 #: MiniTouch v2 (the reference's arm): motor force of each of the seven arm joints (N m).
 SETTLE_ARM_FORCE = 500.0
 #: Each v2 action runs physics steps until the end effector is within this distance of its target (m) ...
-SETTLE_TOLERANCE = 1e-3
+SETTLE_TOLERANCE = 1e-4
 #: ... or this many physics steps have run (the reference's loop; 92-96 physics steps per random action).
 SETTLE_STEPS = 100
 #: v2 solves inverse kinematics every this many physics steps of an action.
 IK_EVERY = 4
-#: The reference's settling: inverse kinematics at every physics step until the hand is within 0.1 mm. v2's default
-#: (:data:`IK_EVERY`, :data:`SETTLE_TOLERANCE`) costs about half as much; ``results/parity`` measures both.
+#: The reference's settling: inverse kinematics at every physics step. v2's default (:data:`IK_EVERY`) costs about
+#: half as much; ``results/parity`` measures both beside the reference.
 REFERENCE_IK_EVERY = 1
-REFERENCE_SETTLE_TOLERANCE = 1e-4
 #: The reference's fingers (its ``panda.urdf``): ``pybullet_data``'s friction, with ten times the contact stiffness.
 V2_FINGER_DYNAMICS = {
     "lateralFriction": 1.0,

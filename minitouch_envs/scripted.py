@@ -130,6 +130,87 @@ class OpeningController(_Grasping):
         return _move(env, self._handle(env, angle + 0.12), -1.0)
 
 
+class ReferencePickingController(PickingController):
+    """
+    Pick-up on v2: the hand starts low (z 0.039) among the objects, so it first rises straight up; then hover,
+    descend to the hand's floor with open fingers, close until the fingers stop, and lift at half speed (the object
+    weighs 10 kg). Shapes wider than the open gripper (8 cm) along x, where the fingers close, cannot be grasped.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.phase = "rise"
+
+    def __call__(self, env: MiniTouchEnv) -> np.ndarray:
+        hand = env.robot.ee_position
+        if self.phase == "rise":
+            if hand[2] > 0.09:
+                self.phase = "hover"
+            return _move(env, [hand[0], hand[1], 0.10], 1.0)
+        if self.phase == "lift":
+            position = env.task.object.position
+            return _move(env, [position[0], position[1], env.task.hand_high[2]], -1.0, speed=0.5)
+        return super().__call__(env)
+
+
+class ReferencePushingController:
+    """
+    Pushing on v2: a 50 kg cube that friction holds with some 490 N and that tips over when pushed above half its
+    height. The hand closes its fingers along world x, and the backs of the closed fingers are sloped, so a push along
+    x with them wedges under the cube. The cube therefore goes in two legs. Along y, with the flat sides of the closed
+    fingers: line up 8 cm behind the cube at the hand's lowest height (round the cube when the hand is on its far
+    side) and push, until the cube is within 2 cm of the target's y. Then along x, with the flat pad of an open finger:
+    come from the side with the cube between the open fingers (the palm clears it) and push. A leg lines up again when
+    the cube slips off the hand. Pushes go at full speed: the arm's force grows with how far its target leads it.
+    """
+
+    def __init__(self) -> None:
+        self.phase = "align"
+        self.leg = "y"
+
+    def __call__(self, env: MiniTouchEnv) -> np.ndarray:
+        cube, goal = env.task.object.position[:2], env.task.goal[:2]
+        hand = env.robot.ee_position[:2]
+        height = env.task.hand_low[2]
+        leg = "y" if abs(goal[1] - cube[1]) > 0.02 else "x"
+        if leg != self.leg:
+            self.leg, self.phase = leg, "align"
+        axis = 1 if leg == "y" else 0
+        push = np.zeros(2)
+        push[axis] = np.sign(goal[axis] - cube[axis]) or 1.0
+        across = 1 - axis
+        if leg == "y":
+            behind = cube - push * 0.08
+            if self.phase == "align":
+                if np.linalg.norm(hand - behind) < 0.01:
+                    self.phase = "push"
+                if np.dot(hand - cube, push) > -0.05 and abs(hand[across] - cube[across]) < 0.09:  # go round
+                    side = np.zeros(2)
+                    side[across] = 1.0 if hand[across] >= cube[across] else -1.0
+                    return _move(env, [*(cube + side * 0.09 - push * 0.06), height], -1.0)
+                return _move(env, [*behind, height], -1.0)
+            passed = np.dot(hand - cube, push) > -0.02  # the hand slid past the cube
+            if passed or abs(hand[across] - cube[across]) > 0.02 or np.linalg.norm(hand - cube) > 0.1:
+                self.phase = "align"
+            return _move(env, [*(cube + push * 0.04), height], -1.0)
+        side = np.zeros(2)
+        side[across] = 1.0 if hand[across] >= cube[across] else -1.0
+        beside = cube + side * 0.08
+        if self.phase == "align":
+            if np.linalg.norm(hand - beside) < 0.01 and np.all(env.robot.finger_openings > 0.9):
+                self.phase = "enter"
+            return _move(env, [*beside, height + 0.01], 1.0)
+        if self.phase == "enter":
+            if abs(hand[across] - cube[across]) < 0.01:
+                self.phase = "push"
+            return _move(env, [cube[0], cube[1], height], 1.0, speed=0.5)
+        if abs(hand[across] - cube[across]) > 0.02 or abs(hand[axis] - cube[axis]) > 0.05:
+            self.phase = "align"
+        target = cube + push * 0.04
+        target[across] = cube[across]
+        return _move(env, [*target, height], 1.0)
+
+
 class ReferenceOpeningController(_Grasping):
     """
     Opening on v2 (the reference's cabinet): turn the hand level, grasp the handle bar and pull it along the door's
@@ -199,7 +280,11 @@ class PlayingController:
 
 
 #: The scripted controllers of the v2 tasks that differ from v1's.
-V2_CONTROLLERS = {"opening": ReferenceOpeningController}
+V2_CONTROLLERS = {
+    "pushing": ReferencePushingController,
+    "opening": ReferenceOpeningController,
+    "picking": ReferencePickingController,
+}
 CONTROLLERS = {
     "playing": PlayingController,
     "pushing": PushingController,

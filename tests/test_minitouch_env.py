@@ -179,7 +179,9 @@ def test_reset_observation_shows_the_placed_scene():
         assert np.sum(now != without_cube) > 5  # the cube is in the returned image
 
 
-@pytest.mark.parametrize("env_id", ["MiniTouch/Pushing-v1", "MiniTouch/Opening-v1"])
+@pytest.mark.parametrize(
+    "env_id", ["MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Playing-v2", "MiniTouch/Opening-v2"]
+)
 def test_table_backdrop_renders_the_same_pixels_as_the_table(env_id):
     env = gym.make(env_id)
     obs, _ = env.reset(seed=4)
@@ -187,12 +189,18 @@ def test_table_backdrop_renders_the_same_pixels_as_the_table(env_id):
     sim = inner.sim
     frames = {size: sim.render(size, size, inner._view, inner._projection) for size in (84, 128)}
     sim._backdrop = None  # draw the real table again
-    # The table is the first body of every scene; make it visible again.
-    sim.client.changeVisualShape(0, -1, rgbaColor=[*minitouch_envs.env.TABLE_RGBA[:3], 1.0])
+    rgba = sim.client.getVisualShapeData(inner.table)[0][7]
+    sim.client.changeVisualShape(inner.table, -1, rgbaColor=[*rgba[:3], 1.0])
     for size, with_backdrop in frames.items():
         with_table = sim.render(size, size, inner._view, inner._projection)
         np.testing.assert_array_equal(with_table, with_backdrop)
     np.testing.assert_array_equal(obs["image"][0], sim.render(84, 84, inner._view, inner._projection, gray=True))
+    if inner.version == "v2":  # and the same as with the reference's far plane at 100 m
+        camera = inner.task.camera
+        view, projection = sim.camera_matrices(
+            camera.target, camera.distance, camera.yaw, camera.pitch, camera.fov, camera.near, 100.0
+        )
+        np.testing.assert_array_equal(obs["image"][0], sim.render(84, 84, view, projection, gray=True))
 
 
 def test_time_limit_truncates_at_200_steps():
@@ -287,7 +295,7 @@ def test_importing_and_making_an_env_prints_nothing():
     """PyBullet's build banner (stderr) and its "argv[0]=" at each connect (stdout) are silenced."""
     code = (
         "import gymnasium as gym, minitouch_envs\n"
-        "env = gym.make('MiniTouch/Playing-v1'); env.reset(seed=0); env.close()\n"
+        "env = gym.make('MiniTouch/Playing-v2'); env.reset(seed=0); env.close()\n"
         "print('done')"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

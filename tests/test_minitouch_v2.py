@@ -11,7 +11,6 @@ import pytest
 import minitouch_envs
 from minitouch_envs.robot import (
     REFERENCE_IK_EVERY,
-    REFERENCE_SETTLE_TOLERANCE,
     SETTLE_ARM_FORCE,
     SETTLE_STEPS,
     SettlingPanda,
@@ -111,7 +110,7 @@ def test_zero_actions_hold_the_hand(env_id):
 
 
 def test_an_action_settles_within_its_physics_steps():
-    env = gym.make("MiniTouch/Pushing-v2", ik_every=REFERENCE_IK_EVERY, settle_tolerance=REFERENCE_SETTLE_TOLERANCE)
+    env = gym.make("MiniTouch/Pushing-v2", ik_every=REFERENCE_IK_EVERY)
     env.reset(seed=0)
     robot = env.unwrapped.robot
     env.step(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))

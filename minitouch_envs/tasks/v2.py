@@ -40,10 +40,16 @@ def _down(turn: float) -> tuple[float, float, float]:
     return (0.0, -np.pi, np.pi / 2)
 
 
+#: The camera's far plane (m). The reference's is 100 m, but nothing in view is 2 m away; at 100 m TinyRenderer's
+#: empty pixels no longer read a depth of 1, which the table backdrop (``Simulator.use_as_backdrop``) relies on.
+#: The frames are the same, pixel for pixel (``tests/test_minitouch_env.py``).
+FAR = 2.0
+
+
 def _reference_camera(low: np.ndarray, high: np.ndarray) -> Camera:
     """The reference's camera: yaw 90, pitch -60, 0.7 m from a point 0.2 m below z = 0 over the bounds' centre."""
     centre = (low + high) / 2
-    return Camera(target=(float(centre[0]), float(centre[1]), -0.2), near=0.26, far=100.0)
+    return Camera(target=(float(centre[0]), float(centre[1]), -0.2), near=0.26, far=FAR)
 
 
 class ReferenceTask(Task):
@@ -207,7 +213,7 @@ class OpeningV2(ReferenceTask):
     @property
     def camera(self) -> Camera:
         centre = (self.hand_low + self.hand_high) / 2
-        return Camera(target=(float(centre[0]), float(centre[1]), 0.05), yaw=0.0, pitch=-89.9, near=0.01, far=100.0)
+        return Camera(target=(float(centre[0]), float(centre[1]), 0.05), yaw=0.0, pitch=-89.9, near=0.01, far=FAR)
 
     def build(self, sim: Simulator) -> None:
         self.cabinet = sim.load_urdf(assets.cabinet_v2_urdf(), fixed_base=True)
