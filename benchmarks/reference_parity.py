@@ -268,7 +268,7 @@ def run_side(
     results = {}
     for task in tasks:
         side = ReferenceSide(task) if name == "reference" else OurSide(task, version, env_kwargs)
-        figures = play(side, episodes, seed)
+        figures = play(side, episodes, seed) if episodes > 0 else {}
         if name != "reference" and scripted > 0:
             figures["scripted"] = side.scripted(scripted, seed)
         side.close()
@@ -293,9 +293,12 @@ def _rate(figures: dict) -> str:
 
 
 def table(sides: dict[str, dict]) -> str:
-    """:return: the Markdown table of the sides' figures, a row per figure, a column per task and side."""
-    names = list(sides)
-    tasks = [task for task in TASKS if all(task in sides[name] for name in names)]
+    """
+    :param sides: the figures of each side (a file's name: its figures per task).
+    :return: the Markdown table of the random-action protocol, a row per figure and a column per task and side that
+        played it, and a line per side and task of the scripted solvers' success.
+    """
+    columns = [(task, name) for task in TASKS for name in sides if "episodes" in sides[name].get(task, {})]
     rows = {
         "random-action success [95% Wilson]": _rate,
         "steps touching the object": lambda f: f"{f['touching_share']:.3f}",
@@ -308,16 +311,23 @@ def table(sides: dict[str, dict]) -> str:
             f"{f['displacement_median']:.3f} / {f['displacement_max']:.3f}"
         ),
         "hand drift, 200 zero actions (cm, median of 5)": lambda f: f"{f['hold_drift_cm_median']:.3f}",
-        "env steps/s (one core)": lambda f: f"{f['steps_per_second']:.0f}",
+        "env steps/s": lambda f: f"{f['steps_per_second']:.0f}",
         "reset (ms)": lambda f: f"{f['reset_ms']:.1f}",
-        "scripted solver success": lambda f: (
-            f"{f['scripted']['successes']}/{f['scripted']['episodes']}" if "scripted" in f else "-"
-        ),
     }
-    header = [f"{task} ({name})" for task in tasks for name in names]
+    header = [f"{task} ({name})" for task, name in columns]
     lines = ["| | " + " | ".join(header) + " |", "| --- |" + " ---: |" * len(header)]
     for label, cell in rows.items():
-        lines.append(f"| {label} | " + " | ".join(cell(sides[name][task]) for task in tasks for name in names) + " |")
+        lines.append(f"| {label} | " + " | ".join(cell(sides[name][task]) for task, name in columns) + " |")
+    for name, figures in sides.items():
+        for task in TASKS:
+            scripted = figures.get(task, {}).get("scripted")
+            if scripted is not None:
+                successes, episodes = scripted["successes"], scripted["episodes"]
+                low, high = _wilson(successes, episodes)
+                lines.append(
+                    f"\nScripted solver, {task} ({name}): {successes}/{episodes} seeded episodes "
+                    f"[{low:.2f}, {high:.2f}]"
+                )
     return "\n".join(lines)
 
 
@@ -333,7 +343,7 @@ def main() -> None:
     parser.add_argument("--reference-python", default=sys.executable, help="the Python of the reference's venv")
     parser.add_argument("--side", choices=("ours", "reference"), help="play one side and print its JSON")
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
-    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--episodes", type=int, default=200, help="random-action episodes per task (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--version", default="v2", help="the MiniTouch id version of our side")
     parser.add_argument("--scripted", type=int, default=20, help="seeded episodes of our scripted solvers")
@@ -342,8 +352,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="folder for reference.json, ours_<version>.json and table.md")
     parser.add_argument("--table", type=Path, help="print the table of the sides saved in this folder")
     args = parser.parse_args()
-    if args.episodes < 1:
-        parser.error(f"--episodes must be at least 1, got {args.episodes}")
+    if args.episodes < 0 or (args.episodes == 0 and args.scripted < 1):
+        parser.error(f"--episodes must be at least 1 (or 0 with --scripted), got {args.episodes}")
 
     if not isinstance(args.env_kwargs, dict):
         parser.error(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")

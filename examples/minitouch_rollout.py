@@ -1,6 +1,6 @@
 """Roll out a MiniTouch task and save what the agent sees.
 
-    python examples/minitouch_rollout.py --env MiniTouch/Pushing-v1 --out runs/pushing_rollout.png
+    python examples/minitouch_rollout.py --env MiniTouch/Pushing-v2 --out runs/pushing_rollout.png
 
 Writes a grid of the 84 x 84 grayscale observations (every ``--every``-th step) and prints, per step, whether
 the robot touched the object and the largest finger force it read.
@@ -15,12 +15,12 @@ import numpy as np
 
 import minitouch_envs
 from minitouch_envs.images import frame_grid, save_png
-from minitouch_envs.scripted import CONTROLLERS
+from minitouch_envs.scripted import controller_for
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Pushing-v1", choices=minitouch_envs.ENV_IDS)
+    parser.add_argument("--env", default="MiniTouch/Pushing-v2", choices=minitouch_envs.ENV_IDS)
     parser.add_argument("--policy", default="scripted", choices=["scripted", "random"])
     parser.add_argument("--steps", type=int, default=48, help="largest number of steps (the episode may end first)")
     parser.add_argument("--every", type=int, default=2, help="keep every n-th observation in the picture")
@@ -32,7 +32,7 @@ def main() -> None:
     obs, _ = env.reset(seed=args.seed)
     env.action_space.seed(args.seed)
     inner = env.unwrapped
-    controller = CONTROLLERS[inner.task.__class__.__name__.lower()]()
+    controller = controller_for(inner)
     frames, contacts, peak_force, total_reward = [obs["image"]], 0, 0.0, 0.0
     for step in range(1, args.steps + 1):
         action = controller(inner) if args.policy == "scripted" else env.action_space.sample()

@@ -159,7 +159,7 @@ def write_picture(path: Path, trace: Trace, episodes: list[dict[str, float]], he
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Playing-v1", choices=minitouch_envs.ENV_IDS)
+    parser.add_argument("--env", default="MiniTouch/Playing-v2", choices=minitouch_envs.ENV_IDS)
     parser.add_argument("--method", default="toc", choices=list(METHODS))
     parser.add_argument("--steps", type=int, default=5000, help="environment steps (at least 8)")
     parser.add_argument("--seed", type=int, default=0)

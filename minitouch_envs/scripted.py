@@ -293,6 +293,12 @@ CONTROLLERS = {
 }
 
 
+def controller_for(env: MiniTouchEnv) -> object:
+    """:return: a new scripted controller for the task and version of ``env`` (the unwrapped environment)."""
+    controllers = {**CONTROLLERS, **V2_CONTROLLERS} if env.version == "v2" else CONTROLLERS
+    return controllers[env.task_name]()
+
+
 def run_episode(env_id: str, seed: int, **kwargs: object) -> dict:
     """
     Run one episode of a task's scripted controller.
@@ -308,8 +314,7 @@ def run_episode(env_id: str, seed: int, **kwargs: object) -> dict:
     try:
         _, info = env.reset(seed=seed)
         inner: MiniTouchEnv = env.unwrapped
-        controllers = {**CONTROLLERS, **V2_CONTROLLERS} if inner.version == "v2" else CONTROLLERS
-        controller = controllers[inner.task_name]()
+        controller = controller_for(inner)
         steps = 0
         while True:
             _, _, terminated, truncated, info = env.step(controller(inner))

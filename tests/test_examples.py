@@ -22,7 +22,7 @@ def _run(script: str, *args: str) -> str:
 
 def test_rollout_writes_a_png(tmp_path):
     out = tmp_path / "rollout.png"
-    stdout = _run("minitouch_rollout.py", "--env", "MiniTouch/Picking-v1", "--out", str(out))
+    stdout = _run("minitouch_rollout.py", "--env", "MiniTouch/Picking-v2", "--out", str(out))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "success True" in stdout
 
@@ -71,7 +71,7 @@ def test_custom_env_trains_curiosity_on_a_gymnasium_env(tmp_path):
     assert updates == 800 - 500
 
 
-@pytest.mark.parametrize(("env_id", "steps"), [("Pendulum-v1", 300), ("MiniTouch/Playing-v1", 250)])
+@pytest.mark.parametrize(("env_id", "steps"), [("Pendulum-v1", 300), ("MiniTouch/Playing-v2", 250)])
 def test_rl_zoo3_trains_sac_with_curiosity_from_the_yaml_example(tmp_path, env_id, steps):
     """examples/zoo/sac_curiosity.yml, shrunk, through `python -m rl_zoo3.train` (skipped without rl-zoo3)."""
     pytest.importorskip("rl_zoo3")

@@ -13,7 +13,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.env_util import make_vec_env
 
 import minitouch_envs
-from minitouch_envs.scripted import CONTROLLERS
+from minitouch_envs.scripted import controller_for
 
 BASE_IDS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1"]
 
@@ -107,11 +107,11 @@ def test_actions_are_clipped_and_not_modified():
     np.testing.assert_array_equal(obs_big["image"], obs_clipped["image"])
 
 
-def _rollout(env, seed, n_steps, controller=None):
+def _rollout(env, seed, n_steps, scripted=False):
     obs, _ = env.reset(seed=seed)
     frames, touches = [obs["image"]], [obs["touch"]]
     rng = np.random.default_rng(seed)
-    ctrl = controller() if controller else None
+    ctrl = controller_for(env.unwrapped) if scripted else None
     for _ in range(n_steps):
         action = ctrl(env.unwrapped) if ctrl else rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
         obs, _, terminated, truncated, _ = env.step(action)
@@ -122,14 +122,15 @@ def _rollout(env, seed, n_steps, controller=None):
     return np.array(frames), np.array(touches)
 
 
+@pytest.mark.parametrize("version", ["v1", "v2"])
 @pytest.mark.parametrize("task", ["playing", "pushing", "opening", "picking"])
-def test_seeded_replay_is_identical_whatever_came_before(task):
-    env_id = BASE_IDS[["playing", "pushing", "opening", "picking"].index(task)]
+def test_seeded_replay_is_identical_whatever_came_before(task, version):
+    env_id = BASE_IDS[["playing", "pushing", "opening", "picking"].index(task)].replace("-v1", f"-{version}")
     fresh, used = gym.make(env_id), gym.make(env_id)
-    _rollout(used, seed=11, n_steps=25, controller=CONTROLLERS[task])  # a contact-rich history
-    for controller in (None, CONTROLLERS[task]):
-        frames_a, touch_a = _rollout(fresh, seed=5, n_steps=30, controller=controller)
-        frames_b, touch_b = _rollout(used, seed=5, n_steps=30, controller=controller)
+    _rollout(used, seed=11, n_steps=25, scripted=True)  # a contact-rich history
+    for scripted in (False, True):
+        frames_a, touch_a = _rollout(fresh, seed=5, n_steps=30, scripted=scripted)
+        frames_b, touch_b = _rollout(used, seed=5, n_steps=30, scripted=scripted)
         np.testing.assert_array_equal(frames_a, frames_b)
         np.testing.assert_array_equal(touch_a, touch_b)
 

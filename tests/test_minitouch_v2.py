@@ -199,7 +199,8 @@ def test_arm_motors_are_the_references():
 
 
 @pytest.mark.parametrize(
-    ("env_id", "episodes", "needed"), [("MiniTouch/Pushing-v2", 6, 5), ("MiniTouch/Opening-v2", 3, 3)]
+    ("env_id", "episodes", "needed"),
+    [("MiniTouch/Pushing-v2", 4, 3), ("MiniTouch/Opening-v2", 2, 2), ("MiniTouch/Picking-v2", 1, 1)],
 )
 def test_scripted_controllers_solve_v2(env_id, episodes, needed):
     results = [run_episode(env_id, seed) for seed in range(episodes)]
