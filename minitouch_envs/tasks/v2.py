@@ -179,16 +179,19 @@ class PickingV2(ReferenceTask):
 
 class OpeningV2(ReferenceTask):
     """
-    Opening on the reference's world: a 1 m wide cabinet at a fixed place, front at x 0.674, whose left door
-    (0.5 x 0.85 m, hinged on a vertical axis at (0.712, -0.486)) opens towards the robot. The hand points at the door
-    (fingers level), a fifth action element turns it about its pointing axis by up to 0.3 rad per step within
-    +-45 degrees, and the fingers are discretised. Success (+25, episode ends): door angle above 0.58 rad.
+    Opening on the reference's world: a 1 m wide cabinet at a fixed place, open at the front but for its left door
+    (0.5 x 0.85 m, front at x 0.674, hinged on a vertical axis at (0.712, -0.486)), which opens towards the robot.
+    The hand points at the door (fingers level), a fifth action element turns it about its pointing axis by up to
+    0.3 rad per step within +-45 degrees, and the fingers are discretised. Success (+25, episode ends): door angle
+    above 30 degrees, the paper's (the reference's 0.58 rad is out of reach: within the hand's bounds the door's
+    free edge meets the arm at 0.55 rad).
 
     Two deviations, each reproducing an effect of the reference rather than its accident (README, deviation table):
     its door has no handle in its collision shape and PyBullet's default hinge motor, never disabled, holds it
-    with some 200-450 N m (400 N at its edge does not move it), so that no controller opens it; v2's door has a bar
-    handle near its free edge and a hinge that resists with a constant :attr:`hinge_torque`. Its turn angle is never
-    reset, so each episode starts at the last one's; v2 draws it uniformly in +-45 degrees at each reset.
+    with some 190-470 N m (400 N at its edge does not move it, 1,000 N does), so that its arm cannot open it; v2's
+    door has a bar handle near its free edge and a hinge that resists with a constant :attr:`hinge_torque`. Its turn
+    angle is never reset, so each episode starts at the last one's; v2 draws it uniformly in +-45 degrees at each
+    reset.
     """
 
     hand_low = np.array([0.50, -0.20, 0.10])
@@ -197,7 +200,8 @@ class OpeningV2(ReferenceTask):
     yaw_control = True
     max_turn_step = 0.3
     success_angle = float(np.deg2rad(30.0))
-    #: The torque the hinge resists with (N m): the reference's door does not move under its arm.
+    #: The torque the hinge resists with (N m): random actions do not open the door (0 of 200 episodes,
+    #: ``results/parity``), a grasped pull on the handle does.
     hinge_torque = 2.0
     #: The reference's arm joints at the start of Opening (its end effector at 0.599, 0.211, 0.046).
     start_joints = (-0.77, 1.50, 0.98, -2.18, 2.83, 1.66, -0.25)
