@@ -89,9 +89,10 @@ class MiniTouchEnv(gym.Env):
         :class:`~minitouch_envs.robot.Panda`. v1 only (v2's arm settles at each action).
     :param version: ``"v1"`` (the world of the ``-v0`` and ``-v1`` ids) or ``"v2"`` (the ``-v2`` ids).
     :param touch_sensor: v2: ``"joint"`` (the default) or ``"contact"``; v1 reads contacts only.
-    :param ik_every: v2: physics steps between inverse kinematics solutions within an action (the reference's: 1).
+    :param ik_every: v2: physics steps between inverse kinematics solutions within an action (default 1, the
+        reference's; 4 costs about half as much, with spurious force readings, ``results/parity``).
     :param settle_tolerance: v2: the distance of the hand to its target that ends an action (m; the reference's).
-        The default ``ik_every`` costs about half the reference's settling; ``results/parity`` compares both with it.
+        ``results/parity`` compares both settings with the reference.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}

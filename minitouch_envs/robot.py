@@ -325,10 +325,10 @@ SETTLE_ARM_FORCE = 500.0
 SETTLE_TOLERANCE = 1e-4
 #: ... or this many physics steps have run (the reference's loop; 92-96 physics steps per random action).
 SETTLE_STEPS = 100
-#: v2 solves inverse kinematics every this many physics steps of an action.
-IK_EVERY = 4
-#: The reference's settling: inverse kinematics at every physics step. v2's default (:data:`IK_EVERY`) costs about
-#: half as much; ``results/parity`` measures both beside the reference.
+#: v2 solves inverse kinematics at every physics step of an action, as the reference does. Every 4th step costs about
+#: half as much, but the arm then jerks at each new solution: on random Pushing the share of steps reading more than
+#: 1 N rose from 0.052 to 0.069 (the reference's: 0.047) with the share touching the cube unchanged (results/parity).
+IK_EVERY = 1
 REFERENCE_IK_EVERY = 1
 #: The reference's fingers (its ``panda.urdf``): ``pybullet_data``'s friction, with ten times the contact stiffness.
 V2_FINGER_DYNAMICS = {

@@ -142,10 +142,11 @@ def test_picking_succeeds_when_the_object_base_is_above_0_075():
     env.reset(seed=0)
     inner = env.unwrapped
     x, y, _ = inner.task.object.position
-    for z, success in ((0.07, False), (0.08, True)):
+    for z, success in ((0.07, False), (0.08, True)):  # the rule on the state, before the shape falls again
         inner.sim.set_base_pose(inner.task.object_body, [x, y, z])
-        _, _, terminated, _, info = env.step(_zero(env))
-        assert info["is_success"] == success and terminated == success
+        outcome = inner.task.evaluate(inner.sim)
+        assert outcome.success == success and outcome.terminated == success
+        assert outcome.reward == (SUCCESS_REWARD if success else 0.0)
     env.close()
 
 
