@@ -554,9 +554,13 @@ def test_constructor_parameters_after_the_spaces_are_keyword_only(method: str) -
         METHODS[method](env.observation_space, env.action_space, "random")
 
 
-@pytest.mark.parametrize(("channels", "atol"), [(LIGHT_CNN_CHANNELS, 0.0), (PAPER_CNN_CHANNELS, 1e-6)])
+@pytest.mark.parametrize(("channels", "atol"), [(LIGHT_CNN_CHANNELS, 1e-6), (PAPER_CNN_CHANNELS, 1e-6)])
 def test_channels_last_encoder_computes_the_channel_first_encoder(channels, atol) -> None:
-    """The encoder's channels-last convolutions give the outputs and gradients of the same weights channel-first."""
+    """
+    The encoder's channels-last convolutions give the outputs and gradients of the same weights channel-first, to
+    float rounding: the two layouts sum in different orders (bit-identical on an Intel Xeon, 8.6e-8 apart on an AMD
+    EPYC for the light channels).
+    """
     th.manual_seed(0)
     encoder = ConvEncoder(spaces.Box(0, 255, (1, 84, 84), np.uint8), 32, channels)
     assert encoder.cnn[0].weight.is_contiguous(memory_format=th.channels_last)
