@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import random
 import subprocess
@@ -278,29 +277,22 @@ def run_side(
 
 
 # ------------------------------------------------------------------------------------------------ table
-def _wilson(successes: int, trials: int) -> tuple[float, float]:
-    z = 1.959963984540054
-    rate = successes / trials
-    centre = (rate + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
-    return (0.0 if successes == 0 else max(0.0, centre - half)), (1.0 if successes == trials else centre + half)
-
-
-def _rate(figures: dict) -> str:
-    low, high = _wilson(figures["successes"], figures["episodes"])
-    successes, episodes = figures["successes"], figures["episodes"]
-    return f"{successes}/{episodes} = {successes / episodes:.3f} [{low:.3f}, {high:.3f}]"
-
-
 def table(sides: dict[str, dict]) -> str:
     """
     :param sides: the figures of each side (a file's name: its figures per task).
     :return: the Markdown table of the random-action protocol, a row per figure and a column per task and side that
         played it, and a line per side and task of the scripted solvers' success.
     """
+    from sb3_toc.metrics.report import wilson_interval  # here, not at the top: the reference's side lacks sb3_toc
+
+    def rate(figures: dict) -> str:
+        successes, episodes = figures["successes"], figures["episodes"]
+        low, high = wilson_interval(successes, episodes)
+        return f"{successes}/{episodes} = {successes / episodes:.3f} [{low:.3f}, {high:.3f}]"
+
     columns = [(task, name) for task in TASKS for name in sides if "episodes" in sides[name].get(task, {})]
     rows = {
-        "random-action success [95% Wilson]": _rate,
+        "random-action success [95% Wilson]": rate,
         "steps touching the object": lambda f: f"{f['touching_share']:.3f}",
         "steps reading > 1 N": lambda f: f"{f['force_share']:.3f}",
         "force reading (N): median / 90% / 99% / max": lambda f: " / ".join(
@@ -323,7 +315,7 @@ def table(sides: dict[str, dict]) -> str:
             scripted = figures.get(task, {}).get("scripted")
             if scripted is not None:
                 successes, episodes = scripted["successes"], scripted["episodes"]
-                low, high = _wilson(successes, episodes)
+                low, high = wilson_interval(successes, episodes)
                 lines.append(
                     f"\nScripted solver, {task} ({name}): {successes}/{episodes} seeded episodes "
                     f"[{low:.2f}, {high:.2f}]"

@@ -75,8 +75,6 @@ class Task(ABC):
     hand_roll_pitch: tuple[float, float] = (np.pi, 0.0)
     #: The arm's preferred joint angles for inverse kinematics.
     rest_pose: tuple[float, ...] = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, np.pi / 4)
-    #: Height of the table top (m).
-    table_z: float = TABLE_Z
 
     def __init__(self, object_set: str = "cube") -> None:
         if object_set not in assets.OBJECT_SETS:

@@ -17,6 +17,10 @@ from minitouch_envs.robot import REFERENCE_START_JOINTS
 from minitouch_envs.simulator import Simulator
 from minitouch_envs.tasks.base import SUCCESS_REWARD, Camera, HandStart, Outcome, Task, inside
 from minitouch_envs.tasks.objects import ObjectSlot
+from minitouch_envs.tasks.opening import DOOR_JOINT, Opening
+from minitouch_envs.tasks.picking import Picking
+from minitouch_envs.tasks.playing import Playing
+from minitouch_envs.tasks.pushing import Pushing
 
 #: The reference's table: a 1.5 x 1 x 0.05 m box centred at (0.5, 0, -0.05), friction 1.0; its top at -0.025.
 TABLE_HALF_EXTENTS = (0.75, 0.5, 0.025)
@@ -53,9 +57,11 @@ def _reference_camera(low: np.ndarray, high: np.ndarray) -> Camera:
 
 
 class ReferenceTask(Task):
-    """What the four v2 tasks share: the reference's world, arm and camera."""
+    """
+    What the four v2 tasks share: the reference's world, arm and camera. Each v2 task also derives from its v1 task,
+    whose object, metrics and door it keeps where the reference's are the same.
+    """
 
-    table_z = TABLE_TOP
     #: The motor force of the left and the right finger (N).
     finger_forces: tuple[float, float] = (25.0, 20.0)
     #: The largest turn of the hand per action (rad), with ``yaw_control``.
@@ -70,7 +76,7 @@ class ReferenceTask(Task):
         return _reference_camera(self.hand_low, self.hand_high)
 
 
-class PlayingV2(ReferenceTask):
+class PlayingV2(ReferenceTask, Playing):
     """Playing on the reference's world: a 5.5 cm, 50 kg cube at random on the table; the hand starts at the
     reference's joint start (end effector at 0.70, -0.03, 0.039). No reward, no termination."""
 
@@ -81,28 +87,19 @@ class PlayingV2(ReferenceTask):
     def build(self, sim: Simulator) -> None:
         self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS)
 
-    @property
-    def object_body(self) -> int:
-        return self.object.body
-
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         xy = rng.uniform(self.hand_low[:2] + 0.05, self.hand_high[:2] - 0.05)
         self.object.reset(rng, xy)
         self.start = self.object.position
         return HandStart(position=None, joints=REFERENCE_START_JOINTS)
 
-    def evaluate(self, sim: Simulator) -> Outcome:
-        position = self.object.position
-        displacement = float(np.linalg.norm(position[:2] - self.start[:2]))
-        return Outcome(0.0, False, False, {"object_position": position, "object_displacement": displacement})
 
-
-class PushingV2(ReferenceTask):
+class PushingV2(ReferenceTask, Pushing):
     """
     Pushing on the reference's world: a 5 cm, 50 kg cube in a 5 x 5 cm square at (0.30-0.35, 0.00-0.05), the target
     10-20 cm from it at a uniform angle (drawn at the reference's z 0.02, without collision), the hand 12-14 cm
     behind the cube at z 0.02. Success (+25, episode ends): the 3-d distance of the cube's centre to the target
-    under 0.077 m (the cube resting on the table sits 0.019 m below the target, so about 7.5 cm in the table plane).
+    under 0.077 m (the cube resting on the table sits 0.02 m below the target, so about 7.4 cm in the table plane).
     The episode also ends when the cube leaves the hand's x-y bounds.
     """
 
@@ -115,10 +112,6 @@ class PushingV2(ReferenceTask):
         self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS)
         half = self.cube_size / 2
         self.target = sim.create_box([half] * 3, [0.3, 0.0, SPAWN_Z], rgba=TARGET_RGBA, collision=False)
-
-    @property
-    def object_body(self) -> int:
-        return self.object.body
 
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         cube = rng.uniform([0.30, 0.00], [0.35, 0.05])
@@ -139,7 +132,7 @@ class PushingV2(ReferenceTask):
         return Outcome(SUCCESS_REWARD if success else 0.0, success, success or out_of_bounds, info)
 
 
-class PickingV2(ReferenceTask):
+class PickingV2(ReferenceTask, Picking):
     """
     Pick-up on the reference's world: a ``random_urdfs`` shape at scale 0.8 and 10 kg at random in
     (0.55-0.70, -0.15-0.15), continuous fingers of 350 and 400 N, touch clipped at 200 N. Success (+25, episode
@@ -150,6 +143,7 @@ class PickingV2(ReferenceTask):
     hand_low = np.array([0.50, -0.20, 0.0])
     hand_high = np.array([0.75, 0.20, 0.15])
     finger_forces = (350.0, 400.0)
+    discrete_fingers = False  # the reference's Pick-up has continuous fingers (v1's latch)
     force_bound = 200.0
     cube_size = 0.05
     object_scale = 0.8
@@ -158,10 +152,6 @@ class PickingV2(ReferenceTask):
 
     def build(self, sim: Simulator) -> None:
         self.object = _object(sim, self.object_set, self.cube_size, self.object_mass, scale=self.object_scale)
-
-    @property
-    def object_body(self) -> int:
-        return self.object.body
 
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         self.object.reset(rng, rng.uniform([0.55, -0.15], [0.70, 0.15]))
@@ -177,7 +167,7 @@ class PickingV2(ReferenceTask):
         return Outcome(SUCCESS_REWARD if success else 0.0, success, success or out_of_bounds, info)
 
 
-class OpeningV2(ReferenceTask):
+class OpeningV2(ReferenceTask, Opening):
     """
     Opening on the reference's world: a 1 m wide cabinet at a fixed place, open at the front but for its left door
     (0.5 x 0.85 m, front at x 0.674, hinged on a vertical axis at (0.712, -0.486)), which opens towards the robot.
@@ -206,11 +196,6 @@ class OpeningV2(ReferenceTask):
     #: The reference's arm joints at the start of Opening (its end effector at 0.599, 0.211, 0.046).
     start_joints = (-0.77, 1.50, 0.98, -2.18, 2.83, 1.66, -0.25)
 
-    def __init__(self, object_set: str = "cube") -> None:
-        if object_set != "cube":
-            raise ValueError(f"Opening has a single cabinet; object_set={object_set!r} is not accepted, use 'cube'")
-        super().__init__(object_set)
-
     def hand_euler(self, turn: float) -> Sequence[float]:
         return (turn, np.pi / 2, 0.0)
 
@@ -223,18 +208,6 @@ class OpeningV2(ReferenceTask):
         self.cabinet = sim.load_urdf(assets.cabinet_v2_urdf(), fixed_base=True)
         sim.disable_motor(self.cabinet, DOOR_JOINT, friction=self.hinge_torque)
 
-    @property
-    def object_body(self) -> int:
-        return self.cabinet
-
-    @property
-    def movable_bodies(self) -> tuple[int, ...]:
-        return ()
-
-    def door_angle(self, sim: Simulator) -> float:
-        """:return: the door's opening angle (rad)."""
-        return float(sim.joint_positions(self.cabinet, [DOOR_JOINT])[0])
-
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         sim.reset_joints(self.cabinet, [DOOR_JOINT], [0.0])
         turn = float(rng.uniform(-np.pi / 4, np.pi / 4))
@@ -246,7 +219,6 @@ class OpeningV2(ReferenceTask):
         return Outcome(SUCCESS_REWARD if success else 0.0, success, success, {"door_angle": angle})
 
 
-DOOR_JOINT = 0
 #: The door's hinge (x, y) and, from it with the door closed, its handle bar and its free edge (m), as in the URDF.
 HINGE_XY = np.array([0.712, -0.486])
 HANDLE_OFFSET = np.array([-0.078, 0.44])
