@@ -483,7 +483,7 @@ class SettlingPanda(Panda):
                 self._send_commands()
             sim.step()
             done = float(np.linalg.norm(target - self.ee_position)) < self.settle_tolerance
-            if done or substep >= SETTLE_STEPS - touch_window:
+            if touch_window > 1 or done or substep == SETTLE_STEPS - 1:  # the last steps run, however many
                 readings.append(self._read_touch())
                 readings = readings[-touch_window:]
             if done:

@@ -122,6 +122,21 @@ def test_an_action_settles_within_its_physics_steps():
     env.close()
 
 
+def test_a_touch_window_averages_the_last_steps_of_an_action_that_settles_early():
+    env = gym.make("MiniTouch/Pushing-v2", touch_window=10)
+    env.reset(seed=0)
+    robot = env.unwrapped.robot
+    for dz in (0.05, 0.1):
+        env.step(np.array([0.0, 0.0, dz, 0.0], dtype=np.float32))
+    calls = []
+    read = robot._read_touch
+    robot._read_touch = lambda: calls.append(robot.settle_steps) or read()
+    env.step(np.array([0.0, 0.0, 0.2, 0.0], dtype=np.float32))  # from here a 1.2 cm move settles in 90 steps
+    assert robot.settle_steps <= SETTLE_STEPS - 10  # it ends before the last ten steps of the budget
+    assert len(calls) >= 10  # every step is read, and the last ten are averaged
+    env.close()
+
+
 @pytest.mark.parametrize(("offset", "success"), [(0.0, True), (0.07, True), (0.076, False), (0.09, False)])
 def test_pushing_succeeds_on_the_3d_distance_to_the_raised_target(offset, success):
     env = gym.make("MiniTouch/Pushing-v2")
