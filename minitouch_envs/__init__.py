@@ -11,7 +11,9 @@
 Versions: ``-v1`` (use these) moves each action's end-effector target from the last target, so a zero action holds
 the hand. ``-v0`` moves it from the hand's measured position, which drifts the hand 5-8 cm per 200 steps of zero
 actions towards the task's centre; it is kept so that runs made with it (every result in ``results/`` but the
-``results/downstream/*_v1*`` folders; each run's ``config.json`` names its id) can be reproduced.
+``results/downstream/*_v1*`` folders; each run's ``config.json`` names its id) can be reproduced. ``-v2`` is the
+reference MiniTouch's benchmark (:mod:`minitouch_envs.tasks.v2`), and ``MiniTouch/<Task>State-v2`` the same tasks
+with the scene as numbers in place of the camera (:class:`MiniTouchEnv`'s ``obs_mode="state"``).
 """
 
 from gymnasium.envs.registration import register
@@ -32,8 +34,10 @@ _UNSEEN = ("playing", "pushing", "picking")
 VERSIONS = {"v0": {"controller": "measured"}, "v1": {"controller": "target"}, "v2": {"version": "v2"}}
 #: Every registered id.
 ENV_IDS: list[str] = []
-#: The ids of the newest version.
+#: The ids of the newest version (image observations).
 LATEST_IDS: list[str] = []
+#: The ids with state observations instead of the camera (``obs_mode="state"``), on v2: ``MiniTouch/<Task>State-v2``.
+STATE_IDS: list[str] = []
 _LATEST = list(VERSIONS)[-1]
 
 for _task, _name in _NAMES.items():
@@ -52,5 +56,14 @@ for _task, _name in _NAMES.items():
             ENV_IDS.append(_id)
             if _version == _LATEST:
                 LATEST_IDS.append(_id)
+        _state_id = f"MiniTouch/{_name}{_suffix}State-{_LATEST}"
+        register(
+            id=_state_id,
+            entry_point="minitouch_envs.env:MiniTouchEnv",
+            kwargs={"task": _task, **VERSIONS[_LATEST], **_extra, "obs_mode": "state"},
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
+        ENV_IDS.append(_state_id)
+        STATE_IDS.append(_state_id)
 
-__all__ = ["ENV_IDS", "LATEST_IDS", "MAX_EPISODE_STEPS", "VERSIONS", "MiniTouchEnv", "__version__"]
+__all__ = ["ENV_IDS", "LATEST_IDS", "MAX_EPISODE_STEPS", "STATE_IDS", "VERSIONS", "MiniTouchEnv", "__version__"]

@@ -38,6 +38,14 @@ IMAGE_SIZE = 84
 TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
 #: The worlds of the ids: ``"v1"`` (ids ``-v0`` and ``-v1``) and ``"v2"`` (the reference MiniTouch's).
 VERSIONS = ("v1", "v2")
+#: What ``obs["image"]`` is replaced by: ``"image"`` (the camera) or ``"state"`` (the scene as numbers, no camera).
+OBS_MODES = ("image", "state")
+#: The hand's part of ``obs["state"]``: ``(name, low offset, high offset)``, the offsets from the hand's bounds.
+HAND_STATE_FIELDS = (
+    *((f"hand {axis}", -0.1, 0.1) for axis in "xyz"),
+    ("left finger opening", 0.0, 1.0),
+    ("right finger opening", 0.0, 1.0),
+)
 
 
 def _display_available() -> bool:
@@ -93,6 +101,13 @@ class MiniTouchEnv(gym.Env):
         reference's; 4 costs about half as much, with spurious force readings, ``results/parity``).
     :param settle_tolerance: v2: the distance of the hand to its target that ends an action (m; the reference's).
         ``results/parity`` compares both settings with the reference.
+    :param obs_mode: ``"image"`` (the default) or ``"state"``: ``Dict(state=Box((n,), float32), touch=...)``, no
+        camera rendered. ``state`` holds what the image shows, as numbers (names in :attr:`state_fields`): the
+        hand's position and both finger openings (as ``touch`` has them), the hand's turn (rad) on tasks with
+        ``yaw_control``, then the task's :meth:`~minitouch_envs.tasks.base.Task.object_state`: the object's
+        position, orientation quaternion and linear and angular velocity (Playing, Pick-up), and the target's
+        position (Pushing); the door's angle and angular velocity and the cabinet's position (Opening). Velocities
+        stand in for the motion a stack of frames would show. The ``*State-v2`` ids select it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -109,7 +124,10 @@ class MiniTouchEnv(gym.Env):
         touch_sensor: str | None = None,
         ik_every: int = IK_EVERY,
         settle_tolerance: float = SETTLE_TOLERANCE,
+        obs_mode: str = "image",
     ) -> None:
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode={obs_mode!r} is not known; accepted: {', '.join(map(repr, OBS_MODES))}")
         if version not in VERSIONS:
             raise ValueError(f"version={version!r} is not known; accepted: {', '.join(map(repr, VERSIONS))}")
         tasks = TASKS if version == "v1" else TASKS_V2
@@ -126,6 +144,7 @@ class MiniTouchEnv(gym.Env):
         touch_sensor = touch_sensor or ("contact" if version == "v1" else "joint")
         check_touch_sensor(touch_sensor)
         self.version = version
+        self.obs_mode = obs_mode
         self.task_name = task
         self.touch_sensor = touch_sensor
         self.touch_window = touch_window
@@ -182,12 +201,13 @@ class MiniTouchEnv(gym.Env):
         bound = self.task.force_bound
         low = np.concatenate([self.task.hand_low - 0.1, np.zeros(2), np.full(6, -bound)]).astype(np.float32)
         high = np.concatenate([self.task.hand_high + 0.1, np.ones(2), np.full(6, bound)]).astype(np.float32)
-        self.observation_space = spaces.Dict(
-            {
-                "image": spaces.Box(0, 255, (1, IMAGE_SIZE, IMAGE_SIZE), np.uint8),
-                "touch": spaces.Box(low, high, dtype=np.float32),
-            }
-        )
+        touch_space = spaces.Box(low, high, dtype=np.float32)
+        if obs_mode == "image":
+            vision = spaces.Box(0, 255, (1, IMAGE_SIZE, IMAGE_SIZE), np.uint8)
+            self.state_fields: tuple[str, ...] = ()
+        else:
+            vision = self._state_space()
+        self.observation_space = spaces.Dict({obs_mode: vision, "touch": touch_space})
         self.action_space = spaces.Box(-1.0, 1.0, (5 if self.task.yaw_control else 4,), np.float32)
 
     # ----------------------------------------------------------------------------------------------- gym API
@@ -248,9 +268,34 @@ class MiniTouchEnv(gym.Env):
         position, openings = self.robot.ee_position, self.robot.finger_openings
         return np.concatenate([position, openings, self._force_reading()]).astype(np.float32)
 
+    def _state_space(self) -> spaces.Box:
+        """:return: the ``state`` space; sets :attr:`state_fields`, the names of its elements."""
+        task = self.task
+        fields = [
+            (name, float(task.hand_low[i] + low), float(task.hand_high[i] + high)) if i < 3 else (name, low, high)
+            for i, (name, low, high) in enumerate(HAND_STATE_FIELDS)
+        ]
+        if task.yaw_control:
+            fields.append(("hand turn (rad)", -np.pi, np.pi))
+        fields += list(task.object_state_fields)
+        self.state_fields = tuple(name for name, _, _ in fields)
+        low = np.array([low for _, low, _ in fields], dtype=np.float32)
+        high = np.array([high for _, _, high in fields], dtype=np.float32)
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def _state(self) -> np.ndarray:
+        parts = [self.robot.ee_position, self.robot.finger_openings]
+        if self.task.yaw_control:
+            parts.append([self.robot.gripper.yaw])
+        parts.append(self.task.object_state(self.sim))
+        return np.concatenate(parts).astype(np.float32)
+
     def _observation(self) -> dict[str, np.ndarray]:
+        space = self.observation_space
+        touch = np.clip(self._touch(), space["touch"].low, space["touch"].high)
+        if self.obs_mode == "state":
+            return {"state": np.clip(self._state(), space["state"].low, space["state"].high), "touch": touch}
         image = self.sim.render(IMAGE_SIZE, IMAGE_SIZE, self._view, self._projection, gray=True)
-        touch = np.clip(self._touch(), self.observation_space["touch"].low, self.observation_space["touch"].high)
         return {"image": image[None], "touch": touch}
 
     def _info(self, success: bool, extra: dict) -> dict[str, Any]:

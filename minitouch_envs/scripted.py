@@ -161,12 +161,27 @@ class ReferencePushingController:
     fingers: line up 8 cm behind the cube at the hand's lowest height (round the cube when the hand is on its far
     side) and push, until the cube is within 2 cm of the target's y. Then along x, with the flat pad of an open finger:
     come from the side with the cube between the open fingers (the palm clears it) and push. A leg lines up again when
-    the cube slips off the hand. Pushes go at full speed: the arm's force grows with how far its target leads it.
+    the cube slips off the hand. Pushes go at full speed: the arm's force grows with how far its target leads it. A
+    push that has moved neither hand nor cube by :attr:`STUCK_DISTANCE` in :attr:`STUCK_STEPS` steps (the hand wedged
+    on the cube's edge, or the cube held against the hand's bounds) lines up again.
     """
+
+    #: A push is stuck when hand and cube each moved less than this (m) over the last :attr:`STUCK_STEPS` steps.
+    STUCK_DISTANCE = 0.002
+    STUCK_STEPS = 5
 
     def __init__(self) -> None:
         self.phase = "align"
         self.leg = "y"
+        self._pushes: list[np.ndarray] = []
+
+    def _stuck(self, hand: np.ndarray, cube: np.ndarray) -> bool:
+        """Record one push step. :return: whether the last :attr:`STUCK_STEPS` pushes moved neither hand nor cube."""
+        self._pushes = [*self._pushes[-self.STUCK_STEPS :], np.concatenate([hand, cube])]
+        if len(self._pushes) <= self.STUCK_STEPS:
+            return False
+        moved = np.abs(self._pushes[-1] - self._pushes[0])
+        return bool(np.linalg.norm(moved[:2]) < self.STUCK_DISTANCE and np.linalg.norm(moved[2:]) < self.STUCK_DISTANCE)
 
     def __call__(self, env: MiniTouchEnv) -> np.ndarray:
         cube, goal = env.task.object.position[:2], env.task.goal[:2]
@@ -174,7 +189,7 @@ class ReferencePushingController:
         height = env.task.hand_low[2]
         leg = "y" if abs(goal[1] - cube[1]) > 0.02 else "x"
         if leg != self.leg:
-            self.leg, self.phase = leg, "align"
+            self.leg, self.phase, self._pushes = leg, "align", []
         axis = 1 if leg == "y" else 0
         push = np.zeros(2)
         push[axis] = np.sign(goal[axis] - cube[axis]) or 1.0
@@ -190,8 +205,9 @@ class ReferencePushingController:
                     return _move(env, [*(cube + side * 0.09 - push * 0.06), height], -1.0)
                 return _move(env, [*behind, height], -1.0)
             passed = np.dot(hand - cube, push) > -0.02  # the hand slid past the cube
-            if passed or abs(hand[across] - cube[across]) > 0.02 or np.linalg.norm(hand - cube) > 0.1:
-                self.phase = "align"
+            off = abs(hand[across] - cube[across]) > 0.02 or np.linalg.norm(hand - cube) > 0.1
+            if self._stuck(hand, cube) or passed or off:
+                self.phase, self._pushes = "align", []
             return _move(env, [*(cube + push * 0.04), height], -1.0)
         side = np.zeros(2)
         side[across] = 1.0 if hand[across] >= cube[across] else -1.0
@@ -204,8 +220,9 @@ class ReferencePushingController:
             if abs(hand[across] - cube[across]) < 0.01:
                 self.phase = "push"
             return _move(env, [cube[0], cube[1], height], 1.0, speed=0.5)
-        if abs(hand[across] - cube[across]) > 0.02 or abs(hand[axis] - cube[axis]) > 0.05:
-            self.phase = "align"
+        off = abs(hand[across] - cube[across]) > 0.02 or abs(hand[axis] - cube[axis]) > 0.05
+        if self._stuck(hand, cube) or off:
+            self.phase, self._pushes = "align", []
         target = cube + push * 0.04
         target[across] = cube[across]
         return _move(env, [*target, height], 1.0)

@@ -168,6 +168,16 @@ class Simulator:
         """:return: the world position of a body's base."""
         return np.array(self.client.getBasePositionAndOrientation(body)[0])
 
+    def base_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """:return: the world position and the orientation quaternion (x, y, z, w) of a body's base."""
+        position, orientation = self.client.getBasePositionAndOrientation(body)
+        return np.array(position), np.array(orientation)
+
+    def base_velocity(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """:return: the linear (m/s) and angular (rad/s) velocity of a body's base, world frame."""
+        linear, angular = self.client.getBaseVelocity(body)
+        return np.array(linear), np.array(angular)
+
     def aabb(self, body: int, link: int = -1) -> tuple[np.ndarray, np.ndarray]:
         """:return: lower and upper corners of a link's axis-aligned bounding box."""
         low, high = self.client.getAABB(body, link)

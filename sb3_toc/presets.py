@@ -5,6 +5,17 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
   replay buffer 1e6, two hidden layers of 128 with LeakyReLU, discount 0.99) and its encoder (four
   convolutions, 256 features) for both SAC and the curiosity module; one gradient step per env step.
   Meant for CUDA: on a 2-core CPU it runs at a few env steps per second (see the README).
+* ``"state"``: the paper's SAC table exactly, for state observations (MiniTouch's ``*State-v2`` ids, whose
+  ``state`` key stands for the image): ``"paper"`` with SAC reading ``state`` alone (``policy.input="state"``,
+  through :func:`~sb3_toc.sac.policies.symlog` into the paper's two hidden layers of 128 with LeakyReLU, so no
+  convolution anywhere) and the curiosity module's vision encoder an MLP on ``state``
+  (:class:`~sb3_toc.networks.MlpEncoder`: the paper's 256 features and 128-wide hidden layers). One PyTorch thread
+  (a 128-wide MLP gains nothing from a second; two runs share a 2-core machine). Its ``adapt`` values are
+  ``"paper"``'s: the paper lowers the entropy coefficient and changes the learning rate for the downstream phase
+  without giving either; alpha is fixed at 0.01 for the downstream phase (instead of tuned towards a target entropy
+  that keeps the policy near uniform, ``results/downstream/entropy_balance.md``), so that the sparse task reward
+  is not outweighed by the entropy bonus, and the learning rate stays at the paper's 3e-5, since nothing
+  measured says which other one.
 * ``"cpu"``: sized for a 2-core machine. What differs from ``"paper"``, and why:
 
   - the encoders are the paper's first two convolutions at half width (16 and 32 channels) with 128
@@ -56,9 +67,10 @@ from sb3_toc.wrapper import REWARD_MODES
 Config = dict[str, dict[str, Any]]
 
 #: What SAC's policy reads (``policy.input``): ``"image"``, the image keys of a ``Dict`` observation alone (the
-#: paper: "the input to RL agent consists of visual features alone"; touch goes to the curiosity module only), or
-#: ``"image+touch"``, every key. A ``Box`` observation is read whole either way.
-POLICY_INPUTS = ("image", "image+touch")
+#: paper: "the input to RL agent consists of visual features alone"; touch goes to the curiosity module only),
+#: ``"state"``, its ``state`` key alone (MiniTouch's ``obs_mode="state"``: the same split with the scene as numbers),
+#: or ``"image+touch"``, every key. A ``Box`` observation is read whole either way.
+POLICY_INPUTS = ("image", "state", "image+touch")
 
 
 @dataclass(frozen=True)
@@ -216,11 +228,19 @@ CPU_PRESET = replace(
     adapt=replace(PAPER_PRESET.adapt, learning_rate=3e-4),
 )
 
+#: The paper's SAC table for state observations (the module docstring).
+STATE_PRESET = replace(
+    PAPER_PRESET,
+    policy=replace(PAPER_PRESET.policy, input="state"),
+    curiosity=replace(PAPER_PRESET.curiosity, vision_key="state"),
+    torch=TorchSettings(num_threads=1),
+)
+
 #: The presets by name, as read-only nested dicts (:func:`preset_config` returns a copy to modify).
 PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
     {
         name: MappingProxyType({group: MappingProxyType(values) for group, values in preset.to_config().items()})
-        for name, preset in (("cpu", CPU_PRESET), ("paper", PAPER_PRESET))
+        for name, preset in (("cpu", CPU_PRESET), ("paper", PAPER_PRESET), ("state", STATE_PRESET))
     }
 )
 
@@ -356,7 +376,7 @@ def check_config(config: Config) -> None:
 
 def preset_config(name: str) -> Config:
     """
-    :param name: ``"cpu"`` or ``"paper"``
+    :param name: ``"cpu"``, ``"paper"`` or ``"state"``
     :return: a deep copy of the preset's configuration
     :raises ValueError: for an unknown preset
     """
@@ -428,6 +448,13 @@ def make_sac(
         "cnn_output_dim": int(policy["cnn_output_dim"]),
         "bf16": bool(config["torch"]["bf16"]),
     }
+    if policy["input"] == "state" and isinstance(env.observation_space, spaces.Dict):
+        if "state" not in env.observation_space.spaces:
+            raise ValueError(
+                f"policy.input='state' but the observation has no 'state' key ({list(env.observation_space.spaces)}):"
+                f" use a state env (e.g. MiniTouch/OpeningState-v2) or policy.input='image' / 'image+touch'"
+            )
+        extractor_kwargs["keys"] = ["state"]
     if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
         images = [
             key

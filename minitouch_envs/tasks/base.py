@@ -109,6 +109,24 @@ class Task(ABC):
     def object_body(self) -> int:
         """:return: the body whose contact with the robot counts as an interaction."""
 
+    #: The task's part of the state observation (``obs_mode="state"``): one ``(name, low, high)`` per element of
+    #: :meth:`object_state`, in order. The default is the pose and velocity of :attr:`object_body`.
+    object_state_fields: tuple[tuple[str, float, float], ...] = (
+        *((f"object {axis}", -2.0, 2.0) for axis in "xyz"),
+        *((f"object quaternion {axis}", -1.0, 1.0) for axis in "xyzw"),
+        *((f"object velocity {axis} (m/s)", -10.0, 10.0) for axis in "xyz"),
+        *((f"object angular velocity {axis} (rad/s)", -50.0, 50.0) for axis in "xyz"),
+    )
+
+    def object_state(self, sim: Simulator) -> np.ndarray:
+        """
+        :return: what the camera shows of the task's bodies, as numbers (:attr:`object_state_fields`): by default
+            the position, orientation quaternion (x, y, z, w), linear and angular velocity of :attr:`object_body`
+        """
+        position, orientation = sim.base_pose(self.object_body)
+        linear, angular = sim.base_velocity(self.object_body)
+        return np.concatenate([position, orientation, linear, angular])
+
 
 def inside(position: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
     """:return: whether the x, y of ``position`` lie within the x, y of the box ``low``..``high``."""

@@ -52,6 +52,17 @@ class Opening(Task):
         """:return: the door's opening angle (rad)."""
         return float(sim.joint_positions(self.cabinet, [DOOR_JOINT])[0])
 
+    #: The door's angle and angular velocity, then where the cabinet stands (v1 places it at random).
+    object_state_fields = (
+        ("door angle (rad)", -np.pi, np.pi),
+        ("door angular velocity (rad/s)", -50.0, 50.0),
+        *((f"cabinet {axis}", -2.0, 2.0) for axis in "xyz"),
+    )
+
+    def object_state(self, sim: Simulator) -> np.ndarray:
+        positions, velocities = sim.joint_states(self.cabinet, [DOOR_JOINT])
+        return np.concatenate([positions, velocities, sim.base_position(self.cabinet)])
+
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         front = rng.uniform([0.70, -0.08], [0.76, 0.04])
         sim.set_base_pose(self.cabinet, [front[0], front[1], TABLE_Z])

@@ -34,6 +34,12 @@ class Pushing(Task):
     def object_body(self) -> int:
         return self.object.body
 
+    #: The cube's pose and velocity, then the target's position (the light square the camera shows).
+    object_state_fields = (*Task.object_state_fields, *((f"target {axis}", -2.0, 2.0) for axis in "xyz"))
+
+    def object_state(self, sim: Simulator) -> np.ndarray:
+        return np.concatenate([super().object_state(sim), self.goal])
+
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         margin = np.array([0.04, 0.04])
         for _ in range(1000):

@@ -208,6 +208,12 @@ class OpeningV2(ReferenceTask, Opening):
         self.cabinet = sim.load_urdf(assets.cabinet_v2_urdf(), fixed_base=True)
         sim.disable_motor(self.cabinet, DOOR_JOINT, friction=self.hinge_torque)
 
+    #: The door's angle and angular velocity (the cabinet never moves).
+    object_state_fields = Opening.object_state_fields[:2]
+
+    def object_state(self, sim: Simulator) -> np.ndarray:
+        return super().object_state(sim)[:2]
+
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         sim.reset_joints(self.cabinet, [DOOR_JOINT], [0.0])
         turn = float(rng.uniform(-np.pi / 4, np.pi / 4))

@@ -625,7 +625,7 @@ def explore_then_adapt(
     :param explore_steps: env steps of the exploration phase
     :param total_steps: env steps of both phases
     :param seed: the seed
-    :param preset: ``"cpu"`` or ``"paper"``
+    :param preset: ``"cpu"``, ``"paper"`` or ``"state"``
     :param overrides: ``"group.key"`` -> value changes to the preset (:func:`sb3_toc.presets.resolve_config`)
     :param features: ``"learned"``, ``"random"`` or ``"idf"`` (``None``: the method's default)
     :param forward_weight: ToC's lambda

@@ -55,7 +55,7 @@ class RunSpec:
     :param explore_steps: env steps of the exploration phase
     :param total_steps: env steps of both phases together
     :param seed: the seed of the model and the envs
-    :param preset: ``"cpu"`` or ``"paper"`` (:mod:`sb3_toc.presets`)
+    :param preset: ``"cpu"``, ``"paper"`` or ``"state"`` (:mod:`sb3_toc.presets`)
     :param overrides: ``"group.key"`` -> value changes to the preset
     :param features: the curiosity features (``None``: the method's default)
     :param forward_weight: ToC's lambda (``None``: the method's default)

@@ -1,0 +1,20 @@
+# The state-observation comparison at the paper's settings and step count (issue 30; the plan, written before the
+# runs started, is results/state/README.md): MiniTouch OpeningState-v2, SAC, ToC and ICM x seeds 0-2, 1M env steps
+# in total: 500k exploration steps (intrinsic reward only; SAC trains on the task reward throughout; the paper does
+# not give the split, so half) then 500k downstream steps on the sparse task reward. The `state` preset: the paper's
+# SAC table exactly (lr 3e-5, minibatch 128, reward scale 100, buffer 1M, 2 x 128 LeakyReLU, one update per step).
+# Two runs at a time, one core and one PyTorch thread each, run folders outside the checkout, resumed on restart.
+#
+#   sb3-toc sweep results/state_opening.yaml --max-concurrent 2
+#   sb3-toc report /work/runs/state/state_opening --out results/state/opening
+name: state_opening
+logdir: /work/runs/state
+grid:
+  env: [MiniTouch/OpeningState-v2]
+  method: [sac, toc, icm]
+  seed: [0, 1, 2]
+explore_steps: 500000
+total_steps: 1000000
+preset: state
+checkpoint_freq: 25000
+resources: {cpus: 1, gpus: 0}
