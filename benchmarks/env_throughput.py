@@ -1,4 +1,4 @@
-"""Steps per second and reset time of every MiniTouch task, single process, camera on.
+"""Steps per second and reset time of every MiniTouch task, single process (camera on, but for the *State ids).
 
     python benchmarks/env_throughput.py [--steps 2000] [--resets 200] [--repeats 3] [--env-kwargs '{"ik_every": 1}']
 

@@ -9,10 +9,10 @@
 #   sb3-toc report /work/runs/state/state_opening --out results/state/opening
 name: state_opening
 logdir: /work/runs/state
-grid:
+grid:                          # seed-major: sac and toc of seed 0 run first, side by side
   env: [MiniTouch/OpeningState-v2]
-  method: [sac, toc, icm]
   seed: [0, 1, 2]
+  method: [sac, toc, icm]
 explore_steps: 500000
 total_steps: 1000000
 preset: state

@@ -26,7 +26,7 @@ def test_env_ids_registered():
                 env_id = f"MiniTouch/{name}{variant}-{version}"
                 assert env_id in minitouch_envs.ENV_IDS
                 assert {key: gym.spec(env_id).kwargs[key] for key in kwargs} == kwargs
-    assert len(minitouch_envs.ENV_IDS) == 3 * len(minitouch_envs.LATEST_IDS) == 30
+    assert len(minitouch_envs.ENV_IDS) - len(minitouch_envs.STATE_IDS) == 3 * len(minitouch_envs.LATEST_IDS) == 30
     for env_id in minitouch_envs.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps == 200
 

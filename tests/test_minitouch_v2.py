@@ -215,12 +215,30 @@ def test_arm_motors_are_the_references():
 
 
 @pytest.mark.parametrize(
-    ("env_id", "episodes", "needed"),
-    [("MiniTouch/Pushing-v2", 4, 3), ("MiniTouch/Opening-v2", 2, 2), ("MiniTouch/Picking-v2", 1, 1)],
+    ("env_id", "seeds", "needed"),
+    [
+        ("MiniTouch/Pushing-v2", [0, 1, 2, 3], 4),
+        ("MiniTouch/Pushing-v2", [6, 8, 9], 3),  # pushes that jammed before the controller lined up again when stuck
+        ("MiniTouch/Opening-v2", [0, 1], 2),
+        ("MiniTouch/Picking-v2", [0], 1),
+    ],
 )
-def test_scripted_controllers_solve_v2(env_id, episodes, needed):
-    results = [run_episode(env_id, seed) for seed in range(episodes)]
+def test_scripted_controllers_solve_v2(env_id, seeds, needed):
+    results = [run_episode(env_id, seed) for seed in seeds]
     assert sum(r["success"] for r in results) >= needed, [(r["success"], r["steps"]) for r in results]
+
+
+def test_a_stuck_push_lines_up_again():
+    from minitouch_envs.scripted import ReferencePushingController
+
+    controller = ReferencePushingController()
+    hand, cube = np.array([0.30, 0.00]), np.array([0.30, 0.04])
+    still = [controller._stuck(hand, cube) for _ in range(controller.STUCK_STEPS + 1)]
+    assert still == [False] * controller.STUCK_STEPS + [True]
+    moving = ReferencePushingController()
+    step = np.array([0.0, 0.001])
+    steps = [moving._stuck(hand + i * step, cube + i * step) for i in range(10)]
+    assert not any(steps)  # 1 mm a step: 5 mm over the window
 
 
 def _parity_module():
