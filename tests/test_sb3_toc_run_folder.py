@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
+import zipfile
 
 import pytest
 
@@ -39,7 +41,10 @@ def test_write_checkpoint_records_state_and_sizes_and_replaces_the_folder(tmp_pa
     write_checkpoint(folder, write_files, STATE)
     write_checkpoint(folder, write_files, {**STATE, "num_timesteps": 80})
     state = read_json(folder / "state.json")
-    assert state == {**STATE, "num_timesteps": 80, "files": {"curiosity.pt": 1, "model.zip": 5, "replay_buffer.pkl": 7}}
+    sums = {name: hashlib.sha256(data).hexdigest() for name, data in (("curiosity.pt", b"c"), ("model.zip", b"model"),
+            ("replay_buffer.pkl", b"buffer!"))}  # fmt: skip
+    files = {"curiosity.pt": 1, "model.zip": 5, "replay_buffer.pkl": 7}
+    assert state == {**STATE, "num_timesteps": 80, "files": files, "sha256": sums}
     assert sorted(path.name for path in tmp_path.iterdir()) == ["checkpoint"]
     assert verify_checkpoint(folder, uses_curiosity=True) == state
 
@@ -132,7 +137,18 @@ def test_is_finished_reads_the_final_model_only(tmp_path) -> None:
     assert not is_finished(tmp_path)  # not a file
     (tmp_path / "final" / "model.zip").rmdir()
     (tmp_path / "final" / "model.zip").write_bytes(b"model")
+    assert not is_finished(tmp_path)  # not a zip archive
+    with zipfile.ZipFile(tmp_path / "final" / "model.zip", "w") as archive:
+        archive.writestr("data", "{}" * 500)
+        archive.writestr("policy.pth", bytes(range(256)) * 40)
     assert is_finished(tmp_path) and is_finished(str(tmp_path))
+    whole = (tmp_path / "final" / "model.zip").read_bytes()
+    (tmp_path / "final" / "model.zip").write_bytes(whole[: len(whole) // 2])
+    assert not is_finished(tmp_path)  # cut short
+    garbled = bytearray(whole)
+    garbled[len(whole) // 3] ^= 0xFF
+    (tmp_path / "final" / "model.zip").write_bytes(bytes(garbled))
+    assert not is_finished(tmp_path)  # garbled at the same size: a member's CRC fails
 
 
 def test_write_text_atomic_leaves_the_old_file_when_a_write_fails(tmp_path, monkeypatch) -> None:

@@ -501,3 +501,164 @@ def test_exploration_is_non_episodic_and_the_switch_restores_the_terminations(tm
     model = run.adapt()
     assert np.all(model.replay_buffer.timeouts[ends, 0] == 0.0)  # terminations again, with the task reward
     assert np.all(model.replay_buffer.rewards[ends, 0] == 25.0)
+
+
+# -- silent faults (issue 31): checkpoints of complete steps, once per step; an atomic final model; checksums -------
+
+
+def spy_checkpoints(monkeypatch) -> list[tuple[str, int, int, int]]:
+    """Record (phase, step, buffer position, SAC updates) at each checkpoint write."""
+    saved: list[tuple[str, int, int, int]] = []
+    save = TwoPhaseRun.save_checkpoint
+
+    def spy(self, phase):
+        model = self.model
+        saved.append((phase, model.num_timesteps, model.replay_buffer.pos, model._n_updates))
+        save(self, phase)
+
+    monkeypatch.setattr(TwoPhaseRun, "save_checkpoint", spy)
+    return saved
+
+
+def test_checkpoints_hold_complete_steps_once_each(tmp_path, monkeypatch) -> None:
+    # Phases of 60 and 40 steps with checkpoints every 20: each phase ends on a checkpoint step.
+    saved = spy_checkpoints(monkeypatch)
+    model = touch_run(tmp_path / "run", checkpoint_freq=20).train()
+    steps = [(phase, step) for phase, step, _, _ in saved]
+    assert steps == [("explore", 20), ("explore", 40), ("explore", 60), ("adapt", 80), ("adapt", 100)]
+    # Each step's transition is in the buffer (one env: the position is the step count) and its update taken.
+    assert all(position == step for _, step, position, _ in saved), saved
+    updates = [n for *_, n in saved]
+    assert updates == sorted(updates) and updates[-1] == model._n_updates
+    state = json.loads((tmp_path / "run" / "checkpoint" / "state.json").read_text())
+    assert (state["buffer_pos"], state["buffer_full"], state["n_updates"]) == (100, False, model._n_updates)
+
+
+def test_a_mid_phase_resume_keeps_the_checkpoint_steps_transition(tmp_path, monkeypatch) -> None:
+    with monkeypatch.context() as patch:
+        kill_at_step(patch, 30)
+        with pytest.raises(Killed):
+            touch_run(tmp_path / "run", checkpoint_freq=20).train()
+    saved = spy_checkpoints(monkeypatch)
+    touch_run(tmp_path / "run", checkpoint_freq=20).train(resume=True)
+    # The resume goes on from step 20 with 20 transitions, and the buffer then holds one per step.
+    assert saved[0][:3] == ("explore", 40, 40)
+
+
+@pytest.mark.parametrize("kill", ["after_the_explorations_last_checkpoint", "in_the_switch_copy", "in_the_final_model"])
+def test_kills_at_the_phase_ends_resume_to_the_uninterrupted_run(tmp_path, monkeypatch, kill) -> None:
+    reference = touch_run(tmp_path / "reference", checkpoint_freq=20)
+    reference_model = reference.train()
+    with monkeypatch.context() as patch:
+        if kill == "after_the_explorations_last_checkpoint":
+            kill_after_checkpoint_at(patch, 60)
+        elif kill == "in_the_switch_copy":
+
+            def killed_copy(source, destination):
+                (destination.with_name(destination.name + ".partial")).mkdir()
+                raise Killed("killed while the switch files were copied")
+
+            patch.setattr(phases, "copy_checkpoint", killed_copy)
+        else:
+
+            def killed_save(model, path):
+                path.parent.mkdir(exist_ok=True)
+                model.save(path.with_name(path.name + ".partial"))
+                raise Killed("killed while the final model was written")
+
+            patch.setattr(phases, "save_model_atomic", killed_save)
+        with pytest.raises(Killed):
+            touch_run(tmp_path / "killed", checkpoint_freq=20).train()
+    run = touch_run(tmp_path / "killed", checkpoint_freq=20)
+    assert not training.is_finished(run.run_dir)
+    model = run.train(resume=True)
+    assert run.path("metrics.csv").read_bytes() == reference.path("metrics.csv").read_bytes()
+    np.testing.assert_array_equal(model.replay_buffer.rewards[:100], reference_model.replay_buffer.rewards[:100])
+    final = SharedEncoderSAC.load(run.path("final", "model.zip"), device="cpu")
+    for name, value in state_of(reference_model).items():
+        assert th.equal(state_of(final)[name], value), name
+
+
+def test_a_cut_final_model_is_not_a_finished_run_and_resume_rebuilds_it(tmp_path) -> None:
+    reference = touch_run(tmp_path / "run", checkpoint_freq=20)
+    reference_model = reference.train()
+    final = reference.path("final", "model.zip")
+    truncate(final)
+    assert not training.is_finished(reference.run_dir)
+    with pytest.warns(UserWarning, match=r"model\.zip is not a whole model"):
+        model = touch_run(tmp_path / "run", checkpoint_freq=20).train(resume=True)
+    assert training.is_finished(reference.run_dir)
+    for name, value in state_of(reference_model).items():
+        assert th.equal(state_of(model)[name], value), name
+
+
+def rewrite_state(checkpoint, **changes) -> None:
+    """Edit a checkpoint's state.json, recording the files as they are now (as if they had been written so)."""
+    from sb3_toc.training.run_folder import file_sha256
+
+    path = checkpoint / "state.json"
+    state = json.loads(path.read_text())
+    state["files"] = {name: (checkpoint / name).stat().st_size for name in state["files"]}
+    state["sha256"] = {name: file_sha256(checkpoint / name) for name in state["files"]}
+    path.write_text(json.dumps({**state, **changes}))
+
+
+def garble_in_place(path) -> None:
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 64] = bytes(byte ^ 0xFF for byte in data[middle : middle + 64])  # the same size
+    path.write_bytes(bytes(data))
+
+
+def nan_reward(checkpoint) -> None:
+    import pickle
+
+    path = checkpoint / "replay_buffer.pkl"
+    with path.open("rb") as file:
+        buffer = pickle.load(file)
+    buffer.rewards[3, 0] = np.nan
+    with path.open("wb") as file:
+        pickle.dump(buffer, file)
+    rewrite_state(checkpoint)
+
+
+@pytest.mark.parametrize(
+    ("damage", "match"),
+    [
+        (lambda run: (run / "metrics.csv").write_bytes(b""), r"metrics\.csv holds 0 complete rows but the checkpoint"),
+        (lambda run: garble_in_place(run / "checkpoint" / "replay_buffer.pkl"), r"replay_buffer\.pkl does not match"),
+        (lambda run: garble_in_place(run / "checkpoint" / "model.zip"), r"model\.zip does not match the SHA-256"),
+        (lambda run: nan_reward(run / "checkpoint"), r"holds NaN or inf in rewards"),
+        (lambda run: rewrite_state(run / "checkpoint", buffer_pos=49), r"buffer_pos 50 \(state: 49\)"),
+        (lambda run: rewrite_state(run / "checkpoint", n_updates=3), r"n_updates \d+ \(state: 3\)"),
+    ],
+)
+def test_silently_damaged_run_files_are_refused(tmp_path, monkeypatch, damage, match) -> None:
+    with monkeypatch.context() as patch:
+        kill_after_checkpoint_at(patch, 50)
+        with pytest.raises(Killed):
+            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train()
+    damage(tmp_path / "run")
+    with pytest.raises(RunFolderError, match=match):
+        TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train(resume=True)
+
+
+def test_a_refused_resume_writes_nothing(tmp_path, monkeypatch) -> None:
+    spec = tiny_spec(explore=150, total=160)
+    spec.env_kwargs = {"max_episode_steps": 10}
+    run_dir = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        kill_at_step(patch, 125)  # checkpoints at 50 and 100, rows written after 100
+        with pytest.raises(Killed):
+            TwoPhaseRun(spec, run_dir, checkpoint_freq=50).train()
+    # The curiosity state is damaged in a way the checksums cannot see (recorded as it is now), so only loading it
+    # fails: after the model and the buffer have loaded.
+    (run_dir / "checkpoint" / "curiosity.pt").write_bytes(b"not a torch file")
+    rewrite_state(run_dir / "checkpoint")
+    before = {path.relative_to(run_dir): path.read_bytes() for path in run_dir.rglob("*") if path.is_file()}
+    with pytest.raises(RunFolderError, match=r"curiosity\.pt could not be loaded"):
+        TwoPhaseRun(spec, run_dir, checkpoint_freq=50).train(resume=True)
+    after = {path.relative_to(run_dir): path.read_bytes() for path in run_dir.rglob("*") if path.is_file()}
+    assert after.keys() == before.keys()
+    changed = [str(path) for path in before if before[path] != after[path]]
+    assert changed == [], changed

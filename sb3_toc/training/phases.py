@@ -55,6 +55,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import HumanOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
@@ -100,12 +101,27 @@ from sb3_toc.training.run_folder import (
     load_file,
     read_json,
     rewind_metrics,
+    save_model_atomic,
     verify_checkpoint,
     write_checkpoint,
     write_text_atomic,
 )
 from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
 from sb3_toc.wrapper import CuriosityWrapper
+
+
+def non_finite_arrays(buffer: ReplayBuffer) -> list[str]:
+    """:return: the names of a replay buffer's float arrays that hold NaN or inf in its filled slots"""
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+    bad = []
+    for name in ("observations", "next_observations", "actions", "rewards"):
+        arrays = getattr(buffer, name, None)
+        items = arrays.items() if isinstance(arrays, dict) else [("", arrays)]
+        for key, array in items:
+            if isinstance(array, np.ndarray) and np.issubdtype(array.dtype, np.floating):
+                if not np.isfinite(array[:filled]).all():
+                    bad.append(f"{name}[{key!r}]" if key else name)
+    return bad
 
 
 def _segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
@@ -125,6 +141,11 @@ class PhaseCheckpointCallback(BaseCallback):
     Save the model, its replay buffer, the curiosity state, the metrics' state and the step counter
     to ``<run_dir>/checkpoint`` every ``save_freq`` env steps.
 
+    A checkpoint is taken when a collection starts, where every step counted so far is complete: its
+    transition stored in the replay buffer (and the reward ledger) and the gradient steps that follow it taken.
+    (``on_step`` comes before SB3 stores the step's transition and trains.) The last steps of a phase are
+    saved by :meth:`TwoPhaseRun._learn` once ``learn()`` returns, so no step is saved twice.
+
     :param run: the run being trained (owns the files)
     :param phase: ``"explore"`` or ``"adapt"``
     :param save_freq: env steps between checkpoints
@@ -138,10 +159,12 @@ class PhaseCheckpointCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self.last_save = self.num_timesteps
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
         if self.num_timesteps - self.last_save >= self.save_freq:
             self.run.save_checkpoint(self.phase)
             self.last_save = self.num_timesteps
+
+    def _on_step(self) -> bool:
         return True
 
 
@@ -249,10 +272,15 @@ class TwoPhaseRun:
             if metrics is not None and metrics.heatmaps is not None:
                 metrics.save_heatmaps(folder / heatmap_file(phase))
 
+        buffer = model.replay_buffer
+        assert buffer is not None
         state = {
             "phase": phase,
             "num_timesteps": model.num_timesteps,
             "metrics_rows": count_rows(self.path(METRICS_FILE)),
+            "buffer_pos": int(buffer.pos),
+            "buffer_full": bool(buffer.full),
+            "n_updates": int(model._n_updates),
         }
         write_checkpoint(self.path(CHECKPOINT), write_files, state)
 
@@ -325,6 +353,19 @@ class TwoPhaseRun:
                 f"{state['num_timesteps']}: {remedy}"
             )
         load_file(source / BUFFER_FILE, model.load_replay_buffer, remedy)
+        bad = non_finite_arrays(model.replay_buffer)
+        if bad:
+            raise RunFolderError(f"{source / BUFFER_FILE} holds NaN or inf in {', '.join(bad)}: {remedy}")
+        buffer = model.replay_buffer
+        loaded = {"buffer_pos": buffer.pos, "buffer_full": buffer.full, "n_updates": model._n_updates}
+        # Checkpoints written before these counters were recorded lack them; every newer one is checked.
+        differing = [
+            f"{key} {loaded[key]} (state: {state[key]})" for key in loaded if state.get(key, loaded[key]) != loaded[key]
+        ]
+        if differing:
+            raise RunFolderError(
+                f"{source} does not hold the state {source / STATE_FILE} records: {', '.join(differing)}: {remedy}"
+            )
         return model
 
     def _log_config(self) -> None:
@@ -352,20 +393,30 @@ class TwoPhaseRun:
         steps = until - self.model.num_timesteps
         if steps > 0:
             self.model.learn(steps, callback=everything, reset_num_timesteps=False, progress_bar=self.progress_bar)
+            self.save_checkpoint(phase)
         else:
-            # Nothing to train: bind the callbacks anyway, so that the state they restore (the reward ledger,
-            # the heat maps) is what the checkpoint saves.
+            # Nothing to train: bind the callbacks anyway, so that the state they restore (the reward ledger, the
+            # heat maps) is what a checkpoint saves; resumed from the phase's last checkpoint, that one holds it.
             everything.init_callback(self.model)
-        self.save_checkpoint(phase)
+            saved = self.checkpoint_state()
+            if saved is None or (saved["phase"], saved["num_timesteps"]) != (phase, self.model.num_timesteps):
+                self.save_checkpoint(phase)
 
     # -- phases ------------------------------------------------------------------------------------
 
-    def explore(self, resume_from: Path | None = None, state: Mapping[str, Any] | None = None) -> None:
+    def explore(
+        self,
+        resume_from: Path | None = None,
+        state: Mapping[str, Any] | None = None,
+        prepare: Callable[[], None] | None = None,
+    ) -> None:
         """
         Train the exploration phase up to ``explore_steps`` and save the switch files.
 
         :param resume_from: a checkpoint of this phase to go on from (``None``: start)
         :param state: its verified ``state.json``
+        :param prepare: called once everything of ``resume_from`` is loaded and checked, before anything is
+            written (the resume's rewind of the metrics)
         """
         at = None if resume_from is None else int(state["num_timesteps"])  # type: ignore[index]
         seed = _segment_seed(self.spec.seed, "explore", at)
@@ -377,9 +428,6 @@ class TwoPhaseRun:
         else:
             self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
             self.model.set_random_seed(seed)
-        self._attach_logger(purge_step=0 if at is None else at + 1)
-        if resume_from is None:
-            self._log_config()
         callbacks: list[BaseCallback] = []
         if curiosity is not None:
             self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
@@ -387,17 +435,29 @@ class TwoPhaseRun:
                 remedy = f"the checkpoint {resume_from} is damaged; remove it to resume from the start"
                 load_file(resume_from / CURIOSITY_FILE, lambda path: self.curiosity_callback.load(str(path)), remedy)
             callbacks.append(self.curiosity_callback)
+        if prepare is not None:
+            prepare()
+        self._attach_logger(purge_step=0 if at is None else at + 1)
+        if resume_from is None:
+            self._log_config()
         self._learn("explore", self.spec.explore_steps, callbacks)
         copy_checkpoint(self.path(CHECKPOINT), self.path(SWITCH))
         self.env.close()
 
-    def adapt(self, resume_from: Path | None = None, state: Mapping[str, Any] | None = None) -> SharedEncoderSAC:
+    def adapt(
+        self,
+        resume_from: Path | None = None,
+        state: Mapping[str, Any] | None = None,
+        prepare: Callable[[], None] | None = None,
+    ) -> SharedEncoderSAC:
         """
         Reload the switch files (or, resuming, the latest downstream checkpoint), relabel the buffer
         with the task reward, switch the entropy coefficient and learning rate, train to ``total_steps``.
 
         :param resume_from: a downstream checkpoint to go on from (``None``: start from the switch files)
         :param state: its verified ``state.json``
+        :param prepare: called once the model, the buffer (and the switch's reward ledger) are loaded and checked,
+            before anything is written (the resume's rewind of the metrics)
         """
         source = resume_from or self.path(SWITCH)
         if state is None:
@@ -407,14 +467,14 @@ class TwoPhaseRun:
         self.env = self._make_env("adapt", None, seed)
         self.model = self._load_model(source, state)
         self.model.set_random_seed(seed)
-        self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
         if resume_from is None:
             relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
+        if prepare is not None:
+            prepare()
+        self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
         self._learn("adapt", self.spec.total_steps, [])
-        final = final_model(self.run_dir)
-        final.parent.mkdir(exist_ok=True)
-        self.model.save(final)
+        save_model_atomic(self.model, final_model(self.run_dir))
         self.env.close()
         self.drop_checkpoint()
         return self.model
@@ -485,12 +545,19 @@ class TwoPhaseRun:
                 f"the arguments in {self.path(CONFIG_FILE)}"
             )
         final = final_model(self.run_dir)
-        if final.exists():
+        if is_finished(self.run_dir):
             self.model = load_file(
                 final, lambda path: SharedEncoderSAC.load(path, device=self.device), "the run's final model is damaged"
             )
             self.drop_checkpoint()  # a run killed between its final model and the removal
             return self.model
+        if final.exists():
+            warnings.warn(
+                f"{final} is not a whole model (cut short or garbled): it is removed and rebuilt from the latest "
+                f"checkpoint",
+                stacklevel=3,
+            )
+            final.unlink()
         checkpoint = find_checkpoint(self.run_dir)
         if checkpoint is None and is_complete(self.path(SWITCH)):
             checkpoint = self.path(SWITCH)
@@ -503,15 +570,19 @@ class TwoPhaseRun:
             self.explore()
             return self.adapt()
         state = verify_checkpoint(checkpoint, self.uses_curiosity)
-        self._rewind(checkpoint, state)
-        record_version(self.run_dir, "resume", int(state["num_timesteps"]))
+
+        def prepare() -> None:  # once everything the resume reads has been loaded and checked
+            self._rewind(checkpoint, state)
+            record_version(self.run_dir, "resume", int(state["num_timesteps"]))
+
         if state["phase"] == "adapt":
-            return self.adapt(resume_from=checkpoint, state=state)
+            return self.adapt(resume_from=checkpoint, state=state, prepare=prepare)
         if state["num_timesteps"] < self.spec.explore_steps:
-            self.explore(resume_from=checkpoint, state=state)
-        elif checkpoint != self.path(SWITCH):
-            self._ensure_switch(checkpoint, state)
-        return self.adapt()
+            self.explore(resume_from=checkpoint, state=state, prepare=prepare)
+            return self.adapt()
+        if checkpoint != self.path(SWITCH):
+            self._ensure_switch(checkpoint, state)  # a copy of the checkpoint just verified
+        return self.adapt(prepare=prepare)
 
     def _ensure_switch(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
         """The exploration ended at ``checkpoint``: make ``switch/`` its copy unless it already is."""

@@ -2,12 +2,13 @@
 The files of a run folder (see :mod:`sb3_toc.training`) and what keeps them trustworthy.
 
 - **Checkpoints** are written into ``<name>.partial/``, with ``state.json`` written last as the mark
-  of a complete folder (the size of every file in it, the phase, the step counter and the number of
-  ``metrics.csv`` rows at that step), then renamed over ``<name>/``. A run killed at any moment
+  of a complete folder (the size and SHA-256 of every file in it, the phase, the step counter, the number of
+  ``metrics.csv`` rows, the replay buffer's position and the SAC update count at that step), then renamed over
+  ``<name>/``. A run killed at any moment
   leaves one complete checkpoint: :func:`find_checkpoint` takes ``checkpoint/``, or where a kill fell
   between the two renames, the complete ``checkpoint.partial/`` or ``checkpoint.old/``.
-- :func:`verify_checkpoint` checks a checkpoint's files against its ``state.json`` before anything
-  is loaded; every file that cannot be read raises :class:`RunFolderError`, one line naming the file
+- :func:`verify_checkpoint` checks a checkpoint's files against its ``state.json`` (sizes and checksums) before
+  anything is loaded; every file that cannot be read raises :class:`RunFolderError`, one line naming the file
   and what to do.
 - :func:`rewind_metrics` cuts ``metrics.csv`` back to the rows of the checkpoint a run resumes from,
   so that the steps after it, which the resumed run trains again, are not counted twice (and a row
@@ -17,9 +18,11 @@ The files of a run folder (see :mod:`sb3_toc.training`) and what keeps them trus
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -128,13 +131,23 @@ def write_checkpoint(folder: Path, write_files: Callable[[Path], None], state: d
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     write_files(partial)
-    sizes = {path.name: path.stat().st_size for path in sorted(partial.iterdir())}
-    _write_state(partial, {**state, "files": sizes})
+    paths = sorted(partial.iterdir())
+    sizes = {path.name: path.stat().st_size for path in paths}
+    _write_state(partial, {**state, "files": sizes, "sha256": {path.name: file_sha256(path) for path in paths}})
     shutil.rmtree(old, ignore_errors=True)
     if folder.exists():
         folder.rename(old)
     partial.rename(folder)
     shutil.rmtree(old, ignore_errors=True)
+
+
+def file_sha256(path: Path) -> str:
+    """:return: the SHA-256 of a file's bytes, hex (about 1 GB/s here: 0.66 s for a 0.7 GB replay buffer)"""
+    digest = hashlib.sha256()
+    with path.open("rb") as file:
+        for chunk in iter(lambda: file.read(1 << 22), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 def copy_checkpoint(source: Path, destination: Path) -> None:
@@ -153,7 +166,8 @@ def copy_checkpoint(source: Path, destination: Path) -> None:
                 _link_or_copy(path, partial / path.name)
 
     state = read_json(source / STATE_FILE)
-    write_checkpoint(destination, link_files, {key: value for key, value in state.items() if key != "files"})
+    kept = {key: value for key, value in state.items() if key not in ("files", "sha256")}
+    write_checkpoint(destination, link_files, kept)
 
 
 def final_model(run_dir: str | Path) -> Path:
@@ -167,8 +181,38 @@ def heatmap_file(phase: str) -> str:
 
 
 def is_finished(run_dir: str | Path) -> bool:
-    """:return: whether ``run_dir`` holds a finished run (its final model)"""
-    return final_model(run_dir).is_file()
+    """
+    :return: whether ``run_dir`` holds a finished run: its final model, a whole zip archive (every member's CRC
+        checked, SB3's ``data`` among them). A final model cut short or garbled is not a finished run.
+    """
+    path = final_model(run_dir)
+    if not path.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "data" in archive.namelist() and archive.testzip() is None
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError):
+        return False
+
+
+def save_model_atomic(model: Any, path: Path) -> None:
+    """
+    Save an SB3 model to ``path`` atomically: into ``<path>.partial``, flushed to the disk, then a rename, so
+    that a kill or a full disk never leaves a cut file at ``path`` (which would count as a finished run).
+
+    :param model: the model (``model.save``)
+    :param path: the ``.zip`` file to create or replace
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + PARTIAL_SUFFIX)
+    try:
+        model.save(partial)
+        with partial.open("rb+") as file:
+            os.fsync(file.fileno())
+        partial.replace(path)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
 
 
 def is_complete(folder: Path) -> bool:
@@ -238,6 +282,13 @@ def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
                 f"{file} has {file.stat().st_size} bytes where {files[name]} were written (truncated or replaced): "
                 f"{remedy}"
             )
+    # Checkpoints written before the checksums were recorded have sizes only.
+    for name, digest in sorted(state.get("sha256", {}).items()):
+        if file_sha256(folder / name) != digest:
+            raise RunFolderError(
+                f"{folder / name} does not match the SHA-256 recorded in {path} (changed after it was written): "
+                f"{remedy}"
+            )
     return state
 
 
@@ -266,7 +317,7 @@ def rewind_metrics(path: Path, rows: int) -> int:
         return 0
     lines = path.read_bytes().split(b"\n")
     complete = lines[:-1]  # the text after the last newline is empty or a row cut short
-    kept = rows + 1 if complete else 0
+    kept = rows + 1 if complete or rows else 0  # the header and the rows; an empty file keeps nothing
     if len(complete) < kept:
         raise RunFolderError(
             f"{path} holds {max(len(complete) - 1, 0)} complete rows but the checkpoint counted {rows}: restore it"
