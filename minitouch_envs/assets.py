@@ -49,12 +49,33 @@ def cabinet_v2_urdf() -> str:
     return str(ASSETS_DIR / "cabinet_v2.urdf")
 
 
+@functools.cache
+def _private_cache_dir() -> Path:
+    """
+    :return: a folder only this user can write: ``$XDG_CACHE_HOME/minitouch_envs`` (default
+        ``~/.cache/minitouch_envs``), created with mode 0700; where that is not possible, or the folder is not
+        this user's or others can write it, a new private folder of the temp dir (``tempfile.mkdtemp``).
+    """
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    folder = root / "minitouch_envs"
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        info = folder.stat()
+        owned = not hasattr(os, "getuid") or info.st_uid == os.getuid()
+        if owned and not info.st_mode & 0o022 and os.access(folder, os.W_OK):
+            return folder
+    except OSError:
+        pass
+    return Path(tempfile.mkdtemp(prefix="minitouch_envs_"))
+
+
 def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     """
     Return the path of a Panda URDF whose visual meshes are its collision meshes.
 
-    :param cache_dir: folder to write the URDF into; default: ``<tmp>/minitouch_envs_cache`` (not named like the
-        package, which a script run from the temp folder would import instead).
+    :param cache_dir: folder to write the URDF into; default: a per-user cache folder (:func:`_private_cache_dir`).
+        A file already there is used only if it holds exactly the URDF this function writes (else it is rewritten),
+        so nothing planted in the folder is ever loaded.
     :return: the path of the URDF file (written atomically on first use).
     """
     panda_dir = data_path() / "franka_panda"
@@ -63,9 +84,13 @@ def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     text = re.sub(r"package://meshes/visual/(\w+)\.obj", rf"{collision_dir}/\1.obj", source)
     text = text.replace("package://meshes/collision/", f"{collision_dir}/")
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "minitouch_envs_cache"
+    folder = Path(cache_dir) if cache_dir is not None else _private_cache_dir()
     target = folder / f"panda_lowpoly_{digest}.urdf"
-    if not target.exists():
+    try:
+        current = target.read_text() if target.is_file() and not target.is_symlink() else None
+    except (OSError, UnicodeDecodeError):
+        current = None
+    if current != text:
         folder.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(dir=folder, suffix=".urdf")
         with os.fdopen(fd, "w") as handle:

@@ -180,6 +180,9 @@ class CuriosityCallback(BaseCallback):
             if not wrapped[0]:
                 raise ValueError("CuriosityCallback made without a module needs envs wrapped in CuriosityWrapper")
             self.curiosity = self.training_env.get_attr("curiosity", indices=[0])[0]
+        wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
+        if any(wrapped):  # the wrappers stop warning that nothing adds the curiosity reward
+            self.training_env.env_method("attach_callback", indices=[i for i, flag in enumerate(wrapped) if flag])
         buffer = getattr(self.model, "replay_buffer", None)
         if not isinstance(buffer, ReplayBuffer):
             raise ValueError(

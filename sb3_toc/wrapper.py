@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
@@ -127,6 +128,8 @@ class CuriosityWrapper(gym.Wrapper):
         self.curiosity_method = curiosity.name
         #: The module (a CuriosityCallback made without one trains the module of the first env's wrapper).
         self.curiosity = curiosity
+        self._callback_attached = False
+        self._warned_no_callback = False
         self._extrinsic_coef = 0.0
         self._intrinsic_coef = 1.0
         self._reward_mode = "intrinsic"
@@ -157,12 +160,20 @@ class CuriosityWrapper(gym.Wrapper):
         self._extrinsic_coef, self._intrinsic_coef = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
         self._reward_mode = reward_mode
 
+    def attach_callback(self) -> None:
+        """Called by :class:`~sb3_toc.CuriosityCallback` when it starts training with this env: it adds the reward."""
+        self._callback_attached = True
+
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """
         :param action: the action
         :return: the env's step, with the reward weighted by ``extrinsic_coef`` and the info
             extended by the extrinsic reward and both weights
         :raises FloatingPointError: if the env's reward is NaN or infinite
+
+        The curiosity reward is the callback's to add: stepped to the end of an episode with a non-zero
+        ``intrinsic_coef`` and no :class:`~sb3_toc.CuriosityCallback` attached, the wrapper warns (once) that the
+        agent is training on ``extrinsic_coef * r_task`` alone (0 in ``"intrinsic"`` mode).
         """
         observation, reward, terminated, truncated, info = self.env.step(action)
         if not math.isfinite(float(reward)):
@@ -176,4 +187,16 @@ class CuriosityWrapper(gym.Wrapper):
             EXTRINSIC_COEF_KEY: self._extrinsic_coef,
             INTRINSIC_COEF_KEY: self._intrinsic_coef,
         }
+        unrewarded = self._intrinsic_coef and not (self._callback_attached or self._warned_no_callback)
+        if (terminated or truncated) and unrewarded:
+            self._warned_no_callback = True
+            warnings.warn(
+                f"CuriosityWrapper ({self.curiosity_method}, reward_mode={self._reward_mode!r}) finished an episode "
+                f"without a CuriosityCallback: the rewards it returns are {self._extrinsic_coef:g} x the task reward "
+                f"only, with no curiosity reward, which CuriosityCallback adds. Pass "
+                f"callback=CuriosityCallback(curiosity) to model.learn(), or reward_mode='extrinsic' to roll out "
+                f"on the task reward",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         return observation, self._extrinsic_coef * float(reward), terminated, truncated, info

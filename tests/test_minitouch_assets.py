@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,6 +61,37 @@ def test_lowpoly_panda_uses_collision_meshes(tmp_path):
     assert "meshes/visual" not in text and "package://" not in text
     assert text.count("meshes/collision/") >= 20
     assert assets.lowpoly_panda_urdf(cache_dir=str(tmp_path)) == path  # cached, same file
+
+
+def test_a_planted_urdf_is_never_loaded(tmp_path, monkeypatch):
+    path = Path(assets.lowpoly_panda_urdf(cache_dir=str(tmp_path)))
+    genuine = path.read_text()
+    path.write_text("<robot name='planted'/>")  # someone wrote the expected name first
+    assert Path(assets.lowpoly_panda_urdf(cache_dir=str(tmp_path))).read_text() == genuine
+    elsewhere = tmp_path / "elsewhere.urdf"
+    elsewhere.write_text("<robot name='planted'/>")
+    path.unlink()
+    path.symlink_to(elsewhere)
+    assert Path(assets.lowpoly_panda_urdf(cache_dir=str(tmp_path))).read_text() == genuine
+    assert not path.is_symlink() and elsewhere.read_text() == "<robot name='planted'/>"
+
+
+def test_the_default_cache_is_private_to_the_user(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assets._private_cache_dir.cache_clear()
+    try:
+        path = Path(assets.lowpoly_panda_urdf())
+        assert path.parent == tmp_path / "cache" / "minitouch_envs"
+        assert path.parent.stat().st_mode & 0o777 == 0o700
+        shared = tmp_path / "shared"
+        (shared / "minitouch_envs").mkdir(parents=True)
+        (shared / "minitouch_envs").chmod(0o777)  # a folder others can write is not used
+        monkeypatch.setenv("XDG_CACHE_HOME", str(shared))
+        assets._private_cache_dir.cache_clear()
+        other = Path(assets.lowpoly_panda_urdf())
+        assert other.parent != shared / "minitouch_envs" and other.parent.stat().st_mode & 0o777 == 0o700
+    finally:
+        assets._private_cache_dir.cache_clear()
 
 
 def test_cabinet_asset_ships_with_package():

@@ -136,6 +136,21 @@ def test_touch_target_selects_the_decoded_entries(touch_data: tuple) -> None:
         build("toc", env, touch_target=[11])
 
 
+def test_a_touch_vector_shorter_than_the_default_target_is_refused() -> None:
+    space = spaces.Dict(
+        {"image": spaces.Box(0, 255, (1, 16, 16), np.uint8), "touch": spaces.Box(-1.0, 1.0, (3,), np.float32)}
+    )
+    actions = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    small = {"features_dim": 8, "hidden_dims": (8,), "cnn_channels": (4,)}
+    # Python would clip slice(-6, None) to all 3 entries: the decoder would predict what the user never chose.
+    with pytest.raises(ValueError, match=r"touch_target slice\(-6, None, None\) reaches past the 3 entries"):
+        make_curiosity("toc", space, actions, **small)
+    with pytest.raises(ValueError, match=r"reaches past the 3 entries"):
+        make_curiosity("toc-pure", space, actions, touch_target=slice(0, 4), **small)
+    chosen = make_curiosity("toc", space, actions, touch_target=slice(None), **small)
+    assert chosen.touch_indices.tolist() == [0, 1, 2]
+
+
 def test_reward_normalisation_and_scale(touch_data: tuple) -> None:
     env = TouchImageEnv()
     raw = build("icm", env, normalize_reward=False).intrinsic_reward(*touch_data)

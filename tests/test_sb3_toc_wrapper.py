@@ -113,3 +113,55 @@ def test_builds_its_module_from_a_method_name() -> None:
         CuriosityWrapper(TouchImageEnv(), env.curiosity, curiosity_kwargs={"forward_weight": 0.3})
     with pytest.raises(ValueError, match="unknown curiosity method 'tocc'"):
         CuriosityWrapper(TouchImageEnv(), "tocc")
+
+
+def run_episode(env: CuriosityWrapper) -> None:
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    while True:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            return
+
+
+def test_warns_once_when_no_callback_adds_the_curiosity_reward() -> None:
+    import gymnasium as gym
+
+    env = wrap(gym.wrappers.TimeLimit(TouchImageEnv(), 5))
+    with pytest.warns(RuntimeWarning, match=r"without a CuriosityCallback: the rewards it returns are 0 x the task"):
+        run_episode(env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run_episode(env)  # once
+        quiet = wrap(gym.wrappers.TimeLimit(TouchImageEnv(), 5), reward_mode="extrinsic")
+        run_episode(quiet)  # nothing to add in extrinsic mode
+        attached = wrap(gym.wrappers.TimeLimit(TouchImageEnv(), 5))
+        attached.attach_callback()
+        run_episode(attached)
+
+
+@pytest.mark.parametrize("vec_env", ["dummy", "subproc"])
+def test_the_callback_tells_every_wrapper_it_adds_the_reward(vec_env: str) -> None:
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from sb3_toc import CuriosityCallback
+
+    probe = TouchImageEnv()
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    env = make_vec_env(
+        lambda: gym.wrappers.TimeLimit(TouchImageEnv(), 5),
+        n_envs=2,
+        wrapper_class=CuriosityWrapper,
+        wrapper_kwargs={"curiosity": curiosity},
+        vec_env_cls=DummyVecEnv if vec_env == "dummy" else SubprocVecEnv,
+    )
+    assert env.get_attr("_callback_attached") == [False, False]
+    model = SAC("MultiInputPolicy", env, buffer_size=100, learning_starts=50, policy_kwargs={"net_arch": [8]})
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*without a CuriosityCallback")
+        model.learn(20, callback=CuriosityCallback(curiosity, learning_starts=50))  # 2 x 10 steps: 4 episode ends
+    assert env.get_attr("_callback_attached") == [True, True]
+    env.close()

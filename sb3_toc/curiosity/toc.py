@@ -83,9 +83,17 @@ def resolve_touch_target(touch_target: slice | Sequence[int], touch_dim: int) ->
     :param touch_target: a slice or a list of indices of the touch vector
     :param touch_dim: size of the touch vector
     :return: the selected indices
-    :raises ValueError: if the selection is empty or out of range
+    :raises ValueError: if the selection is empty or out of range, or a slice reaches past the vector's ends (the
+        default, the last 6 entries, on a touch vector of fewer: Python would clip it to the whole vector)
     """
     if isinstance(touch_target, slice):
+        outside = [bound for bound in (touch_target.start, touch_target.stop) if bound is not None]
+        if any(not -touch_dim <= int(bound) <= touch_dim for bound in outside):
+            raise ValueError(
+                f"touch_target {touch_target!r} reaches past the {touch_dim} entries of the touch vector (the "
+                f"default asks for the last 6, the fingers' forces): pass touch_target, e.g. slice(None) for all "
+                f"{touch_dim} entries or the indices to predict"
+            )
         indices = list(range(touch_dim))[touch_target]
     else:
         indices = [int(index) for index in touch_target]
