@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.utils import set_random_seed
 
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
 
@@ -32,6 +33,7 @@ def main() -> None:
     parser.add_argument("--logdir", default="runs")
     args = parser.parse_args()
 
+    set_random_seed(args.seed)  # before the curiosity module draws its initial weights: --seed gives one run
     probe = gym.make(args.env)
     curiosity = make_curiosity(args.method, probe.observation_space, probe.action_space, features_dim=64)
     probe.close()

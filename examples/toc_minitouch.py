@@ -31,6 +31,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import set_random_seed
 
 import minitouch_envs
 from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
@@ -173,6 +174,7 @@ def main() -> None:
     overrides = {"sac.learning_starts": starts, "callback.learning_starts": starts, "callback.refresh_freq": 1000}
     config = resolve_config("cpu", overrides)
     apply_torch_settings(config)
+    set_random_seed(args.seed)  # before the curiosity module draws its initial weights: --seed gives one run
     probe = gym.make(args.env)
     curiosity = make_curiosity(args.method, probe.observation_space, probe.action_space, **curiosity_kwargs(config))
     low, high = np.asarray(probe.unwrapped.task.hand_low), np.asarray(probe.unwrapped.task.hand_high)

@@ -92,3 +92,17 @@ def test_rl_zoo3_trains_sac_with_curiosity_from_the_yaml_example(tmp_path, env_i
     assert "intrinsic_reward_mean" in result.stdout  # the callback labelled transitions with its module
     (saved,) = (tmp_path / "logs" / "sac").glob("*/*/config.yml")
     assert saved.stat().st_size < 5_000  # the module is built from its name: no pickled module in the config
+
+
+def _measured(stdout: str) -> list[str]:
+    """:return: the lines of what a run measured (its table and counts), without timings, bars and paths"""
+    return [line for line in stdout.splitlines() if line.startswith("|") or line.startswith("SAC updates")]
+
+
+def test_the_examples_are_reproducible_from_their_seed(tmp_path):
+    runs = [_run("toc_minitouch.py", "--steps", "220", "--logdir", str(tmp_path / name)) for name in ("a", "b")]
+    first, second = ((tmp_path / name).iterdir().__next__() / "metrics.csv" for name in ("a", "b"))
+    assert first.read_bytes() == second.read_bytes() and len(first.read_text().splitlines()) == 2
+    assert _measured(runs[0]) == _measured(runs[1]) and len(_measured(runs[0])) > 5
+    custom = [_run("custom_env.py", "--steps", "700", "--logdir", str(tmp_path / name)) for name in ("c", "d")]
+    assert custom[0] == custom[1] and "mean task return" in custom[0]
