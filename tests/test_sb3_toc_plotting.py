@@ -63,6 +63,29 @@ def test_load_run_reads_config_and_phases(run_dirs: list[Path]) -> None:
     assert np.isnan(run.phases["adapt"]["touch_interaction"]).all()
 
 
+def test_rows_cut_short_or_garbled_are_refused_with_their_line(run_dirs: list[Path]) -> None:
+    path = run_dirs[0] / "metrics.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    cut = lines[2][: len(lines[2]) // 3] + "\n"  # row 2 of 6 (line 3) lost its end mid-file
+    path.write_text("".join([*lines[:2], cut, *lines[3:]]))
+    with pytest.raises(ValueError, match=r"metrics\.csv line 3 has \d+ cells where the header has"):
+        load_run(run_dirs[0])
+    path.write_text("".join(lines).replace("explore,25,", "explore,2x5,", 1))
+    with pytest.raises(ValueError, match=r"metrics\.csv line 4: timestep='2x5' is not a number"):
+        load_run(run_dirs[0])
+    path.write_bytes(b"\x80\x81\xfe binary")
+    with pytest.raises(ValueError, match=r"metrics\.csv is not a text CSV file"):
+        load_run(run_dirs[0])
+    (run_dirs[1] / "config.json").write_text('{"method": ')
+    with pytest.raises(ValueError, match=r"config\.json is not readable JSON"):
+        load_run(run_dirs[1])
+    # The last line of a run killed while writing it is dropped with a warning (a resume drops it too).
+    (run_dirs[2] / "metrics.csv").write_text("".join(lines) + "adapt,60,2,0,1")
+    with pytest.warns(UserWarning, match="dropped its last line 8, cut short"):
+        run = load_run(run_dirs[2])
+    np.testing.assert_array_equal(run.phases["adapt"]["timestep"], ADAPT_TIMESTEPS)
+
+
 def test_learning_curves_bin_by_timestep(run_dirs: list[Path]) -> None:
     curves = learning_curves(run_dirs, metrics=["success"], bins=2)
     explore_toc, explore_icm, adapt_toc, adapt_icm = curves

@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +62,47 @@ def _float(text: str | None) -> float:
     return math.nan if text is None or text == "" else float(text)
 
 
+def _read_metrics(path: Path) -> dict[str, list[dict[str, str]]]:
+    """
+    :return: the rows of a ``metrics.csv`` per phase, as ``{column: text}``
+    :raises ValueError: naming the file and the line, for a file that is not text, a row with another number of
+        cells than the header (but the last line of a run killed while writing it, which is dropped with a warning:
+        a resume drops it too) or a metric cell that is not a number
+    """
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path} is not a text CSV file ({error}): restore it from the run") from error
+    lines = text.splitlines()
+    reader = csv.reader(lines)
+    header = next(reader, None)
+    missing = [column for column in ("phase", "timestep") if column not in (header or [])]
+    if header is None or missing:
+        raise ValueError(f"{path} lacks the columns {missing or ['phase', 'timestep']}: write it with MetricsCallback")
+    numeric = {"timestep", *METRIC_NAMES}
+    rows: dict[str, list[dict[str, str]]] = {}
+    for cells in reader:
+        line = reader.line_num
+        if len(cells) != len(header):
+            if line == len(lines) and not text.endswith("\n"):
+                warnings.warn(
+                    f"{path}: dropped its last line {line}, cut short (a run killed while writing it)", stacklevel=3
+                )
+                break
+            raise ValueError(
+                f"{path} line {line} has {len(cells)} cells where the header has {len(header)} (cut short or "
+                f"garbled): restore the file, or resume the run to rewind it"
+            )
+        row = dict(zip(header, cells))
+        for column in numeric & row.keys():
+            try:
+                _float(row[column])
+            except ValueError:
+                raise ValueError(f"{path} line {line}: {column}={row[column]!r} is not a number") from None
+        rows.setdefault(row["phase"], []).append(row)
+    return rows
+
+
 def load_run(run_dir: str | Path) -> Run:
     """
     Read a run folder.
@@ -77,7 +119,10 @@ def load_run(run_dir: str | Path) -> Run:
                 f"run folder {path} has no {name}: a run folder holds {CONFIG_FILE} and {METRICS_FILE} "
                 f"(written by MetricsCallback)"
             )
-    config = json.loads((path / CONFIG_FILE).read_text())
+    try:
+        config = json.loads((path / CONFIG_FILE).read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path / CONFIG_FILE} is not readable JSON ({error}): restore it from the run") from error
     if not isinstance(config, dict):
         raise ValueError(f"{path / CONFIG_FILE} must hold a JSON object, got {type(config).__name__}")
     for key, kind in _CONFIG_TYPES.items():
@@ -87,14 +132,7 @@ def load_run(run_dir: str | Path) -> Run:
                 f"{path / CONFIG_FILE} needs {key!r} as a {kind.__name__}, got {value!r}; "
                 f"required settings: {list(_CONFIG_TYPES)}"
             )
-    rows: dict[str, list[dict[str, str]]] = {}
-    with (path / METRICS_FILE).open(newline="") as file:
-        reader = csv.DictReader(file)
-        missing = [column for column in ("phase", "timestep") if column not in (reader.fieldnames or [])]
-        if missing:
-            raise ValueError(f"{path / METRICS_FILE} lacks the columns {missing}: write it with MetricsCallback")
-        for row in reader:
-            rows.setdefault(row["phase"], []).append(row)
+    rows = _read_metrics(path / METRICS_FILE)
     phases = {
         phase: {
             column: np.array([_float(row.get(column)) for row in phase_rows]) for column in ("timestep", *METRIC_NAMES)
