@@ -118,6 +118,35 @@ def test_bad_branches_are_refused_before_anything_is_written(source, tmp_path) -
     assert not (tmp_path / "a").exists() and not (tmp_path / "a.partial").exists()
 
 
+def test_a_branch_that_fails_before_training_leaves_nothing_and_can_be_run_again(source, tmp_path, monkeypatch) -> None:
+    class EnvFault(RuntimeError):
+        pass
+
+    def failing_adapt(self, *args, **kwargs):
+        raise EnvFault("the env could not start")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(TwoPhaseRun, "adapt", failing_adapt)
+        with pytest.raises(EnvFault):
+            branch_run(source, tmp_path / "branch", {"adapt.ent_coef": 0.05})
+    assert not (tmp_path / "branch").exists() and not (tmp_path / "branch.partial").exists()
+    assert branch_run(source, tmp_path / "branch", {"adapt.ent_coef": 0.05}).num_timesteps == 160  # the retry
+
+
+def test_a_branch_of_a_garbled_switch_is_refused_before_anything_is_made(source, tmp_path) -> None:
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(source, copy)
+    buffer = copy / "switch" / "replay_buffer.pkl"
+    data = bytearray(buffer.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # the same size
+    buffer.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match=r"replay_buffer\.pkl does not match the SHA-256"):
+        branch_run(copy, tmp_path / "branch", {})
+    assert not (tmp_path / "branch").exists() and not (tmp_path / "branch.partial").exists()
+
+
 def test_branch_names() -> None:
     assert branch_name("runs/x/Opening-v1__toc__0", {"adapt.ent_coef": "auto", "adapt.learning_rate": 3e-4}) == (
         "Opening-v1__toc__0__adapt.ent_coef=auto__adapt.learning_rate=0.0003"

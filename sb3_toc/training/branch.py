@@ -29,14 +29,15 @@ from sb3_toc.training.evaluation import load_run_spec
 from sb3_toc.training.phases import TwoPhaseRun
 from sb3_toc.training.provenance import VERSIONS_FILE
 from sb3_toc.training.run_folder import (
+    CHECKPOINT,
     CONFIG_FILE,
+    FINAL,
     METRICS_FILE,
-    STATE_FILE,
     SWITCH,
     copy_checkpoint,
     is_complete,
-    read_json,
     rewind_metrics,
+    verify_checkpoint,
 )
 from sb3_toc.training.spec import RunSpec, option_suffix
 
@@ -116,7 +117,7 @@ def branch_run(
     if run_dir.exists():
         raise FileExistsError(f"{run_dir} already exists: choose another folder, or pass resume to go on with it")
     run.validate()
-    state = read_json(source / SWITCH / STATE_FILE)
+    state = verify_checkpoint(source / SWITCH, run.uses_curiosity)  # sizes and checksums, before anything is made
     partial = run_dir.with_name(run_dir.name + ".partial")
     if partial.exists():
         shutil.rmtree(partial)  # left by a branch killed while it was being made
@@ -143,7 +144,14 @@ def branch_run(
     )
     (partial / CONFIG_FILE).write_text(json.dumps(run.config, indent=2, sort_keys=True))
     partial.rename(run_dir)
-    return _train_from_switch(run)
+    try:
+        return _train_from_switch(run)
+    except Exception:
+        if not any((run_dir / name).exists() for name in (CHECKPOINT, FINAL)):
+            # Nothing trained yet (the switch did not load, the env failed, ...): leave no half-made branch, so
+            # that the same command can be run again once the cause is fixed.
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
 
 
 def _train_from_switch(run: TwoPhaseRun) -> SharedEncoderSAC:
