@@ -295,7 +295,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     :param argv: the arguments (``None``: ``sys.argv[1:]``)
     :return: the exit status: 2 for a bad argument or a damaged run folder, 1 for a NaN or inf in training, a
-        sweep with a failed run or a sweep whose Ray did not start (the error on stderr)
+        sweep with a failed run, a sweep whose Ray did not start, or a fault of the machine (a folder that cannot be
+        written, a full disk: an ``OSError``), the error on stderr in one line
     """
     parser = _parser()
     args = parser.parse_args(argv)
@@ -316,6 +317,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")
     except ConnectionError as error:  # a sweep's Ray that did not start or could not be reached
         parser.exit(1, f"sb3-toc {args.command}: error: {error}\n")
+    except OSError as error:  # the machine's fault: a read-only folder, a full disk, ...
+        where = f" ({error.filename})" if getattr(error, "filename", None) else ""
+        parser.exit(
+            1,
+            f"sb3-toc {args.command}: error: {error.strerror or error}{where}: check that the folder can be written "
+            f"(not a file, not read-only, disk space) and retry\n",
+        )
     return status or 0
 
 

@@ -153,6 +153,8 @@ def test_python_m_sb3_toc_presets() -> None:
         (["--set", "adapt.learning_rate=0"], "adapt.learning_rate=0"),
         (["--checkpoint-freq", "0"], "checkpoint_freq must be a positive integer"),
         (["--run-name", "../../escaped"], "--run-name must be a folder name inside --logdir"),
+        (["--env", "CartPole-v1", "--method", "sac"], "has a Discrete action space: the two-phase runs train SAC"),
+        (["--env-kwargs", '{"bogus": 1}'], "could not be made with env_kwargs {'bogus': 1}"),
     ],
 )
 def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, change, message) -> None:
@@ -163,6 +165,15 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, chang
     assert message in capsys.readouterr().err
     assert not (tmp_path / "logs").exists()
     assert not (tmp_path / "escaped").exists()
+
+
+def test_a_folder_that_cannot_be_written_is_one_line_and_exit_1(tmp_path, capsys) -> None:
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit) as refused:
+        main([*TRAIN, "--logdir", str(tmp_path / "a_file" / "logs")])
+    assert refused.value.code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Not a directory" in err and "check that the folder can be written" in err
 
 
 def test_device_cuda_without_cuda_is_refused(tmp_path, capsys) -> None:

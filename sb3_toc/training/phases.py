@@ -301,11 +301,22 @@ class TwoPhaseRun:
 
         :raises ValueError: for an env that cannot be made or curiosity arguments the method refuses
         """
-        probe = self.env_fn()
+        try:
+            probe = self.env_fn()
+        except TypeError as error:  # gym.make with a keyword argument the env does not take
+            raise ValueError(
+                f"the env {self.spec.env!r} could not be made with env_kwargs {self.spec.env_kwargs} ({error}): "
+                f"pass only the arguments its constructor or gym.make accepts"
+            ) from error
         try:
             self._spaces = (probe.observation_space, probe.action_space)
         finally:
             probe.close()
+        if not isinstance(self._spaces[1], gym.spaces.Box):
+            raise ValueError(
+                f"the env {self.spec.env!r} has a {type(self._spaces[1]).__name__} action space: the two-phase runs "
+                f"train SAC, which needs continuous (Box) actions"
+            )
         if self.uses_curiosity:
             with th.random.fork_rng(devices=[]):
                 self._make_curiosity()
