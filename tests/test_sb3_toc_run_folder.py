@@ -102,12 +102,12 @@ def test_verify_checkpoint_refuses_a_missing_file(tmp_path) -> None:
 @pytest.mark.parametrize(
     ("text", "rows", "kept", "dropped"),
     [
-        ("h\n1\n2\n3\n", 3, "h\n1\n2\n3\n", 0),
-        ("h\n1\n2\n3\n", 1, "h\n1\n", 2),
-        ("h\n1\n2\n3", 2, "h\n1\n2\n", 1),  # a row cut short by a kill
-        ("h\n1\n2,", 1, "h\n1\n", 1),
-        ("h\n1\n", 0, "h\n", 1),
-        ("he", 0, "", 1),  # a header cut short
+        ("phase,t\n1\n2\n3\n", 3, "phase,t\n1\n2\n3\n", 0),
+        ("phase,t\n1\n2\n3\n", 1, "phase,t\n1\n", 2),
+        ("phase,t\n1\n2\n3", 2, "phase,t\n1\n2\n", 1),  # a row cut short by a kill
+        ("phase,t\n1\n2,", 1, "phase,t\n1\n", 1),
+        ("phase,t\n1\n", 0, "phase,t\n", 1),
+        ("pha", 0, "", 1),  # a header cut short
     ],
 )
 def test_rewind_metrics(tmp_path, text, rows, kept, dropped) -> None:
@@ -120,9 +120,15 @@ def test_rewind_metrics(tmp_path, text, rows, kept, dropped) -> None:
 
 def test_rewind_metrics_refuses_a_file_shorter_than_the_checkpoint(tmp_path) -> None:
     path = tmp_path / "metrics.csv"
-    path.write_text("h\n1\n")
+    path.write_text("phase,t\n1\n")
     with pytest.raises(RunFolderError, match="holds 1 complete rows but the checkpoint counted 3"):
         rewind_metrics(path, 3)
+    path.write_bytes(b"\x80\xff\n\x01\n\x02\n")  # garbage with enough lines
+    with pytest.raises(RunFolderError, match=r"metrics\.csv is not a text CSV file"):
+        rewind_metrics(path, 2)
+    path.write_text("1,2\n3,4\n")
+    with pytest.raises(RunFolderError, match="does not start with the metrics header"):
+        rewind_metrics(path, 1)
     with pytest.raises(RunFolderError, match="is missing"):
         rewind_metrics(tmp_path / "none.csv", 1)
     assert rewind_metrics(tmp_path / "none.csv", 0) == 0

@@ -322,6 +322,12 @@ def rewind_metrics(path: Path, rows: int) -> int:
         raise RunFolderError(
             f"{path} holds {max(len(complete) - 1, 0)} complete rows but the checkpoint counted {rows}: restore it"
         )
+    try:
+        text = b"\n".join(complete[:kept]).decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise RunFolderError(f"{path} is not a text CSV file ({error}): restore it") from error
+    if kept and not text.startswith("phase,"):
+        raise RunFolderError(f"{path} does not start with the metrics header (phase,timestep,...): restore it")
     dropped = len(complete) - kept + (1 if lines[-1] else 0)
     if dropped:
         temporary = path.with_name(path.name + PARTIAL_SUFFIX)
