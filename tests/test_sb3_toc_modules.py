@@ -553,7 +553,7 @@ def test_a_parameter_a_method_lacks_is_a_value_error() -> None:
     space = spaces.Box(-1, 1, (4,))
     with pytest.raises(ValueError, match=r"icm takes no parameter \['forward_weight'\]: it accepts \["):
         make_curiosity("icm", space, space, forward_weight=0.5)
-    touch_space = spaces.Dict({"image": space, "touch": space})
+    touch_space = spaces.Dict({"image": space, "touch": spaces.Box(-1, 1, (6,))})  # the default target: 6 entries
     with pytest.raises(ValueError, match="toc-pure takes no parameter"):
         make_curiosity("toc-pure", touch_space, space, forward_weight=0.5)
     # ToC-Pure fixes forward_weight at 0 (a class attribute); built directly, it refuses one too.
