@@ -7,6 +7,7 @@ checks the action, evaluates the task and builds the observation and the info.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -477,12 +478,15 @@ class SettlingPanda(Panda):
         orientation = self.orientation(gripper.yaw)
 
         readings: list[tuple[np.ndarray, set[int]]] = []
+        self._send_finger_command()  # the fingers' target holds for the whole action
+        tolerance, (x, y, z) = self.settle_tolerance, (float(value) for value in target)
         for substep in range(SETTLE_STEPS):
             if substep % self.ik_every == 0:
                 self._arm_targets = sim.inverse_kinematics(self.body, EE_LINK, target, orientation)[:7]
-                self._send_commands()
+                self._send_arm_command()
             sim.step()
-            done = float(np.linalg.norm(target - self.ee_position)) < self.settle_tolerance
+            hand = sim.link_position(self.body, EE_LINK)
+            done = math.sqrt((x - hand[0]) ** 2 + (y - hand[1]) ** 2 + (z - hand[2]) ** 2) < tolerance
             if touch_window > 1 or done or substep == SETTLE_STEPS - 1:  # the last steps run, however many
                 readings.append(self._read_touch())
                 readings = readings[-touch_window:]
@@ -500,10 +504,15 @@ class SettlingPanda(Panda):
         return reactions[:, :3].reshape(6), touched
 
     def _send_commands(self) -> None:
-        sim = self.sim
-        sim.control_joints(self.body, ARM_JOINTS, self._arm_targets, (SETTLE_ARM_FORCE,) * len(ARM_JOINTS))
+        self._send_arm_command()
+        self._send_finger_command()
+
+    def _send_arm_command(self) -> None:
+        self.sim.control_joints(self.body, ARM_JOINTS, self._arm_targets, (SETTLE_ARM_FORCE,) * len(ARM_JOINTS))
+
+    def _send_finger_command(self) -> None:
         target = self._finger_target
-        sim.control_joints(self.body, FINGER_JOINTS, (target, target), self.finger_forces)
+        self.sim.control_joints(self.body, FINGER_JOINTS, (target, target), self.finger_forces)
 
 
 def check_touch_sensor(touch_sensor: str) -> None:

@@ -65,6 +65,11 @@ class Simulator:
             raise RuntimeError("the simulator was closed; create a new environment")
         return self._client
 
+    @property
+    def _id(self) -> int:
+        """:return: the PyBullet client id, for the calls of the settle loop made without ``BulletClient``'s lookup."""
+        return self.client._client
+
     def close(self) -> None:
         """Disconnect from PyBullet. Safe to call more than once."""
         if self._client is not None:
@@ -215,22 +220,27 @@ class Simulator:
         position_gain: float = 0.1,
     ) -> None:
         """Drive joints to target positions with position control limited to ``forces``."""
-        self.client.setJointMotorControlArray(
+        p.setJointMotorControlArray(
             body,
             list(joints),
             p.POSITION_CONTROL,
             targetPositions=list(targets),
             forces=list(forces),
             positionGains=[position_gain] * len(joints),
+            physicsClientId=self._id,
         )
 
     def disable_motor(self, body: int, joint: int, friction: float = 0.0) -> None:
         """Let a joint move freely, resisted only by ``friction`` (N or Nm)."""
         self.client.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=friction)
 
+    def link_position(self, body: int, link: int) -> tuple[float, float, float]:
+        """:return: the world position of a link frame, as PyBullet gives it (the fast path of :meth:`link_pose`)."""
+        return p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=self._id)[4]
+
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         """:return: world position and orientation (quaternion) of a link frame."""
-        state = self.client.getLinkState(body, link, computeForwardKinematics=True)
+        state = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=self._id)
         return np.array(state[4]), np.array(state[5])
 
     def inverse_kinematics(
@@ -256,8 +266,14 @@ class Simulator:
         if any(limit is None for limit in limits) and any(limit is not None for limit in limits):
             raise ValueError("give all of lower, upper and rest (null-space IK) or none of them (plain IK)")
         if lower is None:
-            solution = self.client.calculateInverseKinematics(
-                body, link, list(position), list(orientation), maxNumIterations=iterations, residualThreshold=1e-4
+            solution = p.calculateInverseKinematics(
+                body,
+                link,
+                list(position),
+                list(orientation),
+                maxNumIterations=iterations,
+                residualThreshold=1e-4,
+                physicsClientId=self._id,
             )
             return np.array(solution)
         ranges = [hi - lo for lo, hi in zip(lower, upper)]
@@ -290,7 +306,7 @@ class Simulator:
     # ----------------------------------------------------------------------------------------------- physics
     def step(self) -> None:
         """Advance the physics by one step of ``1 / PHYSICS_HZ`` seconds."""
-        self.client.stepSimulation()
+        p.stepSimulation(physicsClientId=self._id)
 
     def update_contacts(self) -> None:
         """
