@@ -253,8 +253,12 @@ def test_report_groups_ablations_and_compares_with_sac(tmp_path) -> None:
     assert high["p_improvement_over_sac"] == 0.0 and math.isnan(high["mean_low"])  # one run: no interval
     assert table[("toc", "forward_weight=0.2", "success")]["mean"] == 0.75  # run means 0.5 and 1
     assert math.isnan(table[("sac", "", "episode_steps")]["p_improvement_over_sac"])
-    csv_path, md_path = report([tmp_path], out_dir=tmp_path / "out", metrics=["episode_steps"], reps=200)
-    assert "| E-v0 | toc | forward_weight=0.2 | episode_steps | 2 | 35 [" in md_path.read_text()
+    with pytest.warns(UserWarning, match=r"too few runs .*adapt/E-v0/toc/forward_weight=0\.8 \(n=1\)"):
+        csv_path, md_path = report([tmp_path], out_dir=tmp_path / "out", metrics=["episode_steps"], reps=200)
+    summary = md_path.read_text()
+    assert "| E-v0 | toc | forward_weight=0.2 | episode_steps | 2 | 35 [" in summary
+    assert "| E-v0 | toc | forward_weight=0.8 | episode_steps | 1 | 100 (one run: no interval) |" in summary
+    assert "**Too few runs to read as statistics**: adapt/E-v0/sac (n=2)" in summary
     assert len(list(csv.DictReader(csv_path.open()))) == 3
     with pytest.raises(ValueError, match="neither a run folder"):
         find_runs([tmp_path / "out"])

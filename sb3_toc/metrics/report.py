@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from statistics import NormalDist
@@ -254,7 +255,23 @@ def _cell(row: dict[str, Any], name: str) -> str:
     point = row[name]
     if not math.isfinite(point):
         return "-"
-    return f"{point:.4g} [{row[f'{name}_low']:.4g}, {row[f'{name}_high']:.4g}]"
+    low, high = row[f"{name}_low"], row[f"{name}_high"]
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return f"{point:.4g} (one run: no interval)"
+    return f"{point:.4g} [{low:.4g}, {high:.4g}]"
+
+
+#: Fewer runs than this in a group get a warning: 3 is the least the project reports.
+FEW_RUNS = 3
+
+
+def few_run_groups(table: list[dict[str, Any]]) -> list[str]:
+    """:return: ``phase/env/method[/ablation] (n=k)`` of every group with fewer than :data:`FEW_RUNS` runs"""
+    groups = {}
+    for row in table:
+        name = "/".join(part for part in (row["phase"], row["env"], row["method"], row["ablation"]) if part)
+        groups[name] = max(groups.get(name, 0), int(row["n"]))
+    return [f"{name} (n={n})" for name, n in groups.items() if n < FEW_RUNS]
 
 
 def write_summary(table: list[dict[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
@@ -276,6 +293,13 @@ def write_summary(table: list[dict[str, Any]], out_dir: str | Path) -> tuple[Pat
         "their episodes, with 95% bootstrap confidence intervals, and the probability of improvement over SAC.",
         "",
     ]
+    few = few_run_groups(table)
+    if few:
+        lines += [
+            f"**Too few runs to read as statistics**: {', '.join(few)} (n < {FEW_RUNS}). One run has no interval,",
+            "and a P(better than SAC) between single runs is one comparison (0, 0.5 or 1), not a probability.",
+            "",
+        ]
     for phase in dict.fromkeys(row["phase"] for row in table):
         lines += [
             f"## {phase}",
@@ -311,4 +335,12 @@ def report(
     :return: the two files
     """
     runs = [load_run(path) for path in find_runs(paths) if (path / METRICS_FILE).is_file()]  # skip unstarted runs
-    return write_summary(summarize(runs, metrics, reps, seed), out_dir if out_dir is not None else paths[0])
+    table = summarize(runs, metrics, reps, seed)
+    few = few_run_groups(table)
+    if few:
+        warnings.warn(
+            f"too few runs for intervals and P(better than SAC) to mean much: {', '.join(few)}; run at least "
+            f"{FEW_RUNS} seeds per group",
+            stacklevel=2,
+        )
+    return write_summary(table, out_dir if out_dir is not None else paths[0])
