@@ -106,3 +106,19 @@ def test_the_examples_are_reproducible_from_their_seed(tmp_path):
     assert _measured(runs[0]) == _measured(runs[1]) and len(_measured(runs[0])) > 5
     custom = [_run("custom_env.py", "--steps", "700", "--logdir", str(tmp_path / name)) for name in ("c", "d")]
     assert custom[0] == custom[1] and "mean task return" in custom[0]
+
+
+def test_the_readmes_python_snippet_runs(tmp_path, monkeypatch):
+    """The first Python block of the README, as written but for its step counts (60 steps, learning from step 20)."""
+    text = (ROOT / "README.md").read_text()
+    snippet = text.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "model.learn(2_000" in snippet and "learning_starts=500" in snippet
+    short = snippet.replace("model.learn(2_000", "model.learn(60").replace("learning_starts=500", "learning_starts=20")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(short, "README.md", "exec"), namespace)
+    model = namespace["model"]
+    assert model.num_timesteps == 60 and model.replay_buffer.size() == 60
+    assert namespace["curiosity"].vision_key == "state"
+    rewards = model.replay_buffer.rewards[:60, 0]
+    assert np.isfinite(rewards).all() and rewards.std() > 0  # the callback added the curiosity reward
