@@ -200,11 +200,11 @@ class CuriosityCallback(BaseCallback):
                 "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
                 "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
             )
-        if self.model.observation_space != self.curiosity.observation_space:
+        if self.model.observation_space != self.curiosity.model_observation_space:
             raise ValueError(
-                f"the model's observation space {self.model.observation_space} is not the curiosity module's "
-                f"{self.curiosity.observation_space} (SB3 transposes channel-last images: give the env "
-                f"channel-first images)"
+                f"the model's observation space {self.model.observation_space} is not the one the curiosity module "
+                f"expects, {self.curiosity.model_observation_space} (the env's {self.curiosity.observation_space} "
+                f"with channel-last images transposed, as SB3 does): build the module on the training env's space"
             )
         if not self.episodic and not getattr(buffer, "handle_timeout_termination", False):
             raise ValueError(

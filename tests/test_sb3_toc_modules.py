@@ -279,12 +279,43 @@ def test_encoders_fit_the_space() -> None:
     assert isinstance(make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8), cnn_channels=(4, 8)), ConvEncoder)
 
 
-@pytest.mark.parametrize("method", ["toc", "rnd", "icm"])
-def test_channel_last_images_are_diagnosed_as_such(method: str) -> None:
-    image = spaces.Box(0, 255, (96, 96, 3), np.uint8)
-    observation = spaces.Dict({"image": image, "touch": spaces.Box(-1, 1, (11,))}) if method == "toc" else image
+def test_a_channel_last_image_for_an_encoder_is_diagnosed_as_such() -> None:
     with pytest.raises(ValueError, match=r"channel-last \(H, W, C\).*\(C, H, W\) = \(3, 96, 96\)"):
-        make_curiosity(method, observation, spaces.Box(-1, 1, (2,)), cnn_channels=(4, 8))
+        make_encoder(spaces.Box(0, 255, (96, 96, 3), np.uint8), cnn_channels=(4, 8))
+
+
+def channel_last(env: gym.Env) -> gym.Env:
+    """``env`` with its image key given channel-last, (H, W, C), as Gymnasium's image envs give images."""
+    image = env.observation_space["image"]
+    space = spaces.Dict({**env.observation_space.spaces, "image": spaces.Box(0, 255, (*image.shape[1:], 1), np.uint8)})
+    return gym.wrappers.TransformObservation(env, lambda obs: {**obs, "image": obs["image"].transpose(1, 2, 0)}, space)
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_channel_last_images_are_read_as_sb3_transposes_them(method: str) -> None:
+    first, last = TouchImageEnv(), channel_last(TouchImageEnv())
+    kwargs = {"features_dim": 16, "hidden_dims": (16,), "cnn_channels": (4, 8)}
+    th.manual_seed(0)
+    reference = make_curiosity(method, first.observation_space, first.action_space, **kwargs)
+    th.manual_seed(0)
+    module = make_curiosity(method, last.observation_space, last.action_space, **kwargs)
+    assert module.observation_space == last.observation_space  # what CuriosityWrapper checks the env against
+    assert module.model_observation_space == first.observation_space  # what the SB3 model sees (transposed)
+    for (name, value), other in zip(reference.state_dict().items(), module.state_dict().values()):
+        assert th.equal(value, other), name  # the same networks: built on the channel-first image
+    # SAC with the channel-last env: SB3 transposes it, the callback accepts the module, and the module rewards
+    # the model's (channel-first) observations exactly as the channel-first module does.
+    env = make_vec_env(lambda: channel_last(TouchImageEnv()), wrapper_class=CuriosityWrapper,
+                       wrapper_kwargs={"curiosity": module})  # fmt: skip
+    model = SAC("MultiInputPolicy", env, buffer_size=200, learning_starts=30, policy_kwargs={"net_arch": [8]}, seed=0)
+    assert model.observation_space == first.observation_space
+    callback = CuriosityCallback(module, learning_starts=30, batch_size=16)
+    model.learn(40, callback=callback)
+    assert callback.n_updates > 0
+    batch = model.replay_buffer.sample(8)
+    reference.load_state_dict(module.state_dict())
+    args = (batch.observations, batch.actions, batch.next_observations)
+    th.testing.assert_close(module.intrinsic_reward(*args), reference.intrinsic_reward(*args))
 
 
 # Feature standardisation (every method with latent features).

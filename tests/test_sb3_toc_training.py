@@ -662,3 +662,12 @@ def test_a_refused_resume_writes_nothing(tmp_path, monkeypatch) -> None:
     assert after.keys() == before.keys()
     changed = [str(path) for path in before if before[path] != after[path]]
     assert changed == [], changed
+
+
+def test_a_two_phase_run_on_channel_last_images(tmp_path) -> None:
+    from test_sb3_toc_modules import channel_last
+
+    run = touch_run(tmp_path / "run", env_fn=lambda: channel_last(TouchImageEnv()))
+    model = run.train()
+    assert model.observation_space["image"].shape == (1, 44, 44)  # SB3 transposed the (44, 44, 1) images
+    assert training.is_finished(run.run_dir) and len(metrics_rows(run.path("metrics.csv"))) > 0

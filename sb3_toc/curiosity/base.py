@@ -13,6 +13,8 @@ from typing import ClassVar, Union
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.vec_env import VecTransposeImage
 from torch import nn
 
 from sb3_toc.curiosity.normalizer import RunningMeanStd
@@ -27,6 +29,30 @@ REWARD_NORM_MIN_COUNT = 64
 
 def _observation_keys(observation_space: spaces.Space) -> list[str]:
     return list(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else []
+
+
+def _is_channel_last_image(space: spaces.Space) -> bool:
+    return is_image_space(space) and not is_image_space_channels_first(space)  # type: ignore[arg-type]
+
+
+def model_observation_space(observation_space: spaces.Space) -> spaces.Space:
+    """
+    :param observation_space: an env's observation space
+    :return: the space an SB3 model trained on that env sees: its channel-last ``uint8`` images (the whole space, or
+        keys of a ``Dict``) transposed to channel-first as ``VecTransposeImage`` does; else the space itself
+    """
+    if isinstance(observation_space, spaces.Dict):
+        if not any(_is_channel_last_image(space) for space in observation_space.spaces.values()):
+            return observation_space
+        return spaces.Dict(
+            {
+                key: VecTransposeImage.transpose_space(space, key) if _is_channel_last_image(space) else space
+                for key, space in observation_space.spaces.items()
+            }
+        )
+    if _is_channel_last_image(observation_space):
+        return VecTransposeImage.transpose_space(observation_space)  # type: ignore[arg-type]
+    return observation_space
 
 
 class CuriosityModule(nn.Module, ABC):
@@ -44,6 +70,11 @@ class CuriosityModule(nn.Module, ABC):
     ``Box`` ones; the touch input is ``obs[touch_key]``. Methods that need touch
     (``requires_touch``) reject observation spaces without it. The constructor parameters after the
     two spaces are keyword-only.
+
+    Channel-last ``uint8`` images (``(H, W, C)``, as Gymnasium's image envs and CarRacing give them) are accepted:
+    the module is built on the env's space (which :class:`~sb3_toc.CuriosityWrapper` checks) and reads the
+    observations as the SB3 model sees them, transposed to ``(C, H, W)`` by SB3's ``VecTransposeImage``
+    (:attr:`model_observation_space`, which :class:`~sb3_toc.CuriosityCallback` checks against the model's).
 
     :param observation_space: the env's observation space
     :param action_space: the env's action space (a ``Box``: SAC's continuous actions)
@@ -93,6 +124,13 @@ class CuriosityModule(nn.Module, ABC):
             self.vision_space = observation_space
         else:
             raise ValueError(f"{self.name} accepts Box or Dict observation spaces, got {observation_space}")
+        #: The space the SB3 model sees, whose observations the module reads: SB3 transposes channel-last images
+        #: (``VecTransposeImage``), so the module's encoders are built on the channel-first images too.
+        self.model_observation_space = model_observation_space(observation_space)
+        if self.vision_key is None:
+            self.vision_space = self.model_observation_space
+        else:
+            self.vision_space = self.model_observation_space.spaces[self.vision_key]
         self.touch_key: str | None = touch_key if touch_key in keys else None
         if self.requires_touch and self.touch_key is None:
             # Imported here: the registry's module imports this one.
