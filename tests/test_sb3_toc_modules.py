@@ -256,9 +256,65 @@ def test_touch_methods_need_a_touch_signal(method: str) -> None:
         make_curiosity(method, image_only, box.action_space)
 
 
-def test_discrete_actions_are_rejected() -> None:
-    with pytest.raises(ValueError, match="continuous Box action space"):
-        make_curiosity("icm", PointEnv().observation_space, spaces.Discrete(3))
+def test_action_spaces_other_than_box_and_discrete_are_rejected() -> None:
+    with pytest.raises(ValueError, match=r"accepts Box .*, Discrete and MultiDiscrete .* got MultiBinary"):
+        make_curiosity("icm", PointEnv().observation_space, spaces.MultiBinary(3))
+
+
+class DiscreteMoves(gym.ActionWrapper):
+    """TouchImageEnv with 5 discrete actions: stay, or one of four unit moves of its square (x, y)."""
+
+    MOVES = np.array([[0, 0, 0, 0], [1, 0, 0, 0], [-1, 0, 0, 0], [0, 1, 0, 0], [0, -1, 0, 0]], dtype=np.float32)
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.action_space = spaces.Discrete(len(self.MOVES))
+
+    def action(self, action: int) -> np.ndarray:
+        return self.MOVES[int(action)]
+
+
+def test_discrete_actions_are_one_hot_and_the_inverse_model_classifies() -> None:
+    env = DiscreteMoves(TouchImageEnv())
+    multi = spaces.MultiDiscrete([3, 2])
+    th.manual_seed(0)
+    icm = make_curiosity("icm", env.observation_space, env.action_space, features="idf", **TINY)
+    assert icm.action_dim == 5 and icm.action_groups == (5,)
+    np.testing.assert_array_equal(icm.encode_actions(th.tensor([[3], [0]])).numpy(), np.eye(5)[[3, 0]])
+    np.testing.assert_array_equal(icm.encode_actions(th.tensor([3, 0])).numpy(), np.eye(5)[[3, 0]])  # (B,) too
+    pair = make_curiosity("rnd", env.observation_space["image"], multi, **TINY)
+    np.testing.assert_array_equal(pair.encode_actions(th.tensor([[2, 1]])).numpy(), [[0, 0, 1, 0, 1]])
+    # The inverse model's loss is the cross-entropy of its logits against the action taken.
+    z, next_z = th.randn(4, icm.features.features_dim), th.randn(4, icm.features.features_dim)
+    actions = th.tensor([0, 4, 2, 2])
+    logits = icm.features.inverse_model(th.cat([z, next_z], dim=-1))
+    th.testing.assert_close(
+        icm.features.inverse_loss(z, next_z, icm.encode_actions(actions)),
+        th.nn.functional.cross_entropy(logits, actions),
+    )
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_trains_with_dqn_on_discrete_actions(method: str) -> None:
+    from stable_baselines3 import DQN
+
+    th.manual_seed(0)
+    probe = DiscreteMoves(TouchImageEnv())
+    curiosity = make_curiosity(method, probe.observation_space, probe.action_space, **TINY)
+    env = make_vec_env(lambda: DiscreteMoves(TouchImageEnv()), wrapper_class=CuriosityWrapper,
+                       wrapper_kwargs={"curiosity": curiosity})  # fmt: skip
+    model = DQN("MultiInputPolicy", env, buffer_size=200, learning_starts=30, policy_kwargs={"net_arch": [8]}, seed=0)
+    callback = CuriosityCallback(curiosity, learning_starts=30, batch_size=16)
+    before = [parameter.detach().clone() for parameter in curiosity.parameters() if parameter.requires_grad]
+    model.learn(60, callback=callback)
+    assert callback.n_updates == 30  # from the 31st step on: 30 transitions stored
+    after = [parameter for parameter in curiosity.parameters() if parameter.requires_grad]
+    assert any(not th.equal(old, new) for old, new in zip(before, after))
+    rewards = model.replay_buffer.rewards[:60, 0]
+    assert np.isfinite(rewards).all() and rewards.std() > 0  # the intrinsic rewards were stored
+    batch = model.replay_buffer.sample(8)
+    stored = curiosity.intrinsic_reward(batch.observations, batch.actions, batch.next_observations)
+    assert stored.shape == (8,) and th.isfinite(stored).all()
 
 
 def test_encoders_fit_the_space() -> None:

@@ -102,13 +102,23 @@ class CuriosityModule(nn.Module, ABC):
         reward_scale: float = 1.0,
     ) -> None:
         super().__init__()
-        if not isinstance(action_space, spaces.Box):
-            raise ValueError(f"{self.name} needs a continuous Box action space (as SAC does), got {action_space}")
+        if not isinstance(action_space, (spaces.Box, spaces.Discrete, spaces.MultiDiscrete)):
+            raise ValueError(
+                f"{self.name} accepts Box (continuous: SAC, TD3, PPO), Discrete and MultiDiscrete (DQN, PPO) action "
+                f"spaces, got {action_space}"
+            )
         if not np.isfinite(reward_scale):
             raise ValueError(f"reward_scale must be a finite number, got {reward_scale}")
         self.observation_space = observation_space
         self.action_space = action_space
-        self.action_dim = int(np.prod(action_space.shape))
+        #: The sizes of the one-hot groups discrete actions are encoded as (``None``: continuous actions).
+        self.action_groups: tuple[int, ...] | None = None
+        if isinstance(action_space, spaces.Discrete):
+            self.action_groups = (int(action_space.n),)
+        elif isinstance(action_space, spaces.MultiDiscrete):
+            self.action_groups = tuple(int(n) for n in np.asarray(action_space.nvec).flatten())
+        #: The size of an action as the networks read it (:meth:`encode_actions`).
+        self.action_dim = int(np.prod(action_space.shape)) if self.action_groups is None else sum(self.action_groups)
         self.normalize_reward = normalize_reward
         self.reward_scale = float(reward_scale)
         keys = _observation_keys(observation_space)
@@ -252,6 +262,22 @@ class CuriosityModule(nn.Module, ABC):
             for rms, batch in batches:
                 rms.update(batch)
 
+    def encode_actions(self, actions: th.Tensor) -> th.Tensor:
+        """
+        :param actions: a batch of actions as SB3 stores them: ``(B, *shape)`` for a ``Box`` (scaled to [-1, 1]),
+            ``(B,)`` or ``(B, 1)`` integers for a ``Discrete`` space, ``(B, k)`` for a ``MultiDiscrete`` one
+        :return: ``(B, action_dim)`` floats: ``Box`` actions flattened; discrete ones one-hot (one group per
+            dimension of a ``MultiDiscrete`` space, concatenated)
+        """
+        flat = actions.reshape(actions.shape[0], -1)
+        if self.action_groups is None:
+            return flat.float()
+        starts = np.asarray(getattr(self.action_space, "start", 0)).flatten()  # Gymnasium's offsets of the values
+        indices = flat.long() - th.as_tensor(starts, dtype=th.long, device=flat.device)
+        return th.cat(
+            [nn.functional.one_hot(indices[:, i], n) for i, n in enumerate(self.action_groups)], dim=-1
+        ).float()
+
     def compute_loss(
         self,
         observations: TensorObs,
@@ -261,7 +287,7 @@ class CuriosityModule(nn.Module, ABC):
     ) -> dict[str, th.Tensor]:
         """
         :param observations: batch of ``s_t``
-        :param actions: batch of ``a_t`` (buffer actions)
+        :param actions: batch of ``a_t`` (buffer actions; see :meth:`encode_actions`)
         :param next_observations: batch of ``s_{t+1}``
         :param update_stats: fold this training batch into the running statistics fitted to the
             training batches (the feature and touch statistics) first; pass ``False`` to evaluate the
@@ -270,7 +296,7 @@ class CuriosityModule(nn.Module, ABC):
             e.g. ``"touch_loss"`` and ``"forward_loss"``
         :raises FloatingPointError: if a loss is NaN or infinite
         """
-        actions = actions.flatten(1).float()
+        actions = self.encode_actions(actions)
         # The next images go through the encoder once: the feature statistics and the losses share its output.
         next_features = self._training_features(next_observations)
         if update_stats:
@@ -304,7 +330,7 @@ class CuriosityModule(nn.Module, ABC):
         :return: rewards ``(B,)`` on the module's device
         :raises FloatingPointError: if a reward is NaN or infinite
         """
-        actions = actions.flatten(1).float()
+        actions = self.encode_actions(actions)
         if update_stats:
             self.observe(observations, actions, next_observations)
         raw = self._surprise(observations, actions, next_observations)

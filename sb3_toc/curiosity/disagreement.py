@@ -74,6 +74,7 @@ class Disagreement(CuriosityModule):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            action_groups=self.action_groups,
         )
         self.forward_models = nn.ModuleList(
             ForwardModel(features_dim, self.action_dim, hidden_dims) for _ in range(ensemble_size)

@@ -81,6 +81,8 @@ class LatentFeatures(nn.Module):
     :param features_dim: size of ``z``
     :param hidden_dims: hidden widths of the inverse model and of a vector encoder
     :param cnn_channels: convolution widths of an image encoder
+    :param action_groups: for discrete actions, the sizes of their one-hot groups: the inverse model then
+        classifies each group (cross-entropy) instead of regressing a continuous action (squared error)
     """
 
     def __init__(
@@ -92,8 +94,10 @@ class LatentFeatures(nn.Module):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        action_groups: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
+        self.action_groups = None if action_groups is None else tuple(int(n) for n in action_groups)
         if features not in FEATURE_TYPES:
             raise ValueError(f"unknown feature type {features!r}: accepted are {FEATURE_TYPES}")
         self.features = features
@@ -158,13 +162,21 @@ class LatentFeatures(nn.Module):
         """
         :param z: features of ``x_t``
         :param next_z: features of ``x_{t+1}``
-        :param actions: flattened actions ``a_t`` (SB3 buffer actions, scaled to [-1, 1])
+        :param actions: actions ``a_t`` as the networks read them (:meth:`CuriosityModule.encode_actions`)
         :return: the inverse dynamics loss (scalar) that trains ``"idf"`` features
         """
         if self.inverse_model is None:
             raise RuntimeError(f"{self.features!r} features have no inverse model")
         predicted = self.inverse_model(th.cat([z, next_z], dim=-1))
-        return squared_error(predicted, actions).mean()
+        if self.action_groups is None:
+            return squared_error(predicted, actions).mean()
+        # Discrete actions (one-hot groups): the cross-entropy of each group's logits, summed over the groups.
+        losses, start = [], 0
+        for size in self.action_groups:
+            logits, target = predicted[:, start : start + size], actions[:, start : start + size].argmax(dim=-1)
+            losses.append(nn.functional.cross_entropy(logits, target))
+            start += size
+        return th.stack(losses).sum()
 
 
 def normalize_features(z: th.Tensor) -> th.Tensor:

@@ -68,6 +68,7 @@ class ICM(CuriosityModule):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            action_groups=self.action_groups,
         )
         self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)
 

@@ -167,6 +167,7 @@ class _TouchCuriosity(CuriosityModule):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            action_groups=self.action_groups,
         )
         self.forward_model = (
             ForwardModel(features_dim, self.action_dim, hidden_dims) if self.forward_weight > 0 else None
