@@ -40,6 +40,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
@@ -69,12 +70,36 @@ def load_reward_ledger(path: str) -> RewardLedger | None:
     return None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])
 
 
+def _copy_obs(observations: NumpyObs) -> NumpyObs:
+    if isinstance(observations, dict):
+        return {key: np.array(value) for key, value in observations.items()}
+    return np.array(observations)
+
+
+def _stack_obs(steps: list[Any]) -> Any:
+    """Concatenate per-step ``(n_envs, ...)`` arrays (or dicts of them) into ``(steps * n_envs, ...)``."""
+    if isinstance(steps[0], dict):
+        return {key: np.concatenate([step[key] for step in steps]) for key in steps[0]}
+    return np.concatenate(steps)
+
+
+def _index_obs(tensors: Any, rows: th.Tensor) -> Any:
+    return {key: value[rows] for key, value in tensors.items()} if isinstance(tensors, dict) else tensors[rows]
+
+
 class CuriosityCallback(BaseCallback):
     """
     Train a curiosity module on minibatches of the model's replay buffer (Adam) and make the
     rewards stored in it the module's intrinsic rewards (see the module docstring for the
-    mechanism and its staleness bound). Needs an off-policy model (SAC, TD3, ...) whose envs are
+    mechanism and its staleness bound), for an off-policy model (SAC, TD3, DQN, ...) whose envs are
     wrapped in :class:`~sb3_toc.CuriosityWrapper`.
+
+    **On-policy models** (PPO, A2C; any ``n_envs``): each step's reward is made ``extrinsic_coef * r_e +
+    intrinsic_coef * r_i`` before the rollout buffer stores it, so the returns and advantages SB3 computes at the
+    end of the rollout are those of the curiosity reward; at the end of each rollout the module trains on the
+    rollout's transitions (``gradient_steps`` passes in shuffled minibatches of ``batch_size``, once
+    ``learning_starts`` transitions have been collected). ``train_freq``, ``refresh_freq`` and the reward ledger
+    are off-policy only (a rollout's rewards are used once), and the intrinsic return is episodic.
 
     .. code-block:: python
 
@@ -99,7 +124,8 @@ class CuriosityCallback(BaseCallback):
         timesteps (``None``: never)
     :param refresh_batch_size: chunk size of that recomputation
     :param reward_log_window: number of recent intrinsic rewards the logged mean and std are over
-    :param episodic: ``False`` (default): the intrinsic return is non-episodic, as in RND: an episode that
+    :param episodic: ``None`` (default): ``False`` for off-policy models and ``True`` for on-policy ones.
+        ``False``: the intrinsic return is non-episodic, as in RND: an episode that
         terminates (a success, an object out of bounds) is stored as a time-out, so SAC bootstraps through it
         and ending an episode does not forfeit the curiosity to come; the true termination is kept in the
         ledger (:meth:`RewardLedger.relabel` restores it for the task reward). ``True``: terminations stay
@@ -118,12 +144,12 @@ class CuriosityCallback(BaseCallback):
         refresh_freq: int | None = 1_000,
         refresh_batch_size: int = 256,
         reward_log_window: int = 1_000,
-        episodic: bool = False,
+        episodic: bool | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if not isinstance(episodic, bool):
-            raise ValueError(f"episodic must be True or False, got {episodic!r}")
+        if episodic is not None and not isinstance(episodic, bool):
+            raise ValueError(f"episodic must be True, False or None (the model's default), got {episodic!r}")
         if curiosity is not None and not isinstance(curiosity, CuriosityModule):
             raise ValueError(
                 f"curiosity must be a CuriosityModule (see make_curiosity) or None (the module of the first env's "
@@ -153,8 +179,14 @@ class CuriosityCallback(BaseCallback):
         self.learning_starts = learning_starts
         self.refresh_freq = refresh_freq
         self.refresh_batch_size = refresh_batch_size
-        self.episodic = episodic
+        #: As given (``None``: non-episodic for off-policy models, episodic for on-policy ones; see the class).
+        self.episodic_setting = episodic
+        self.episodic = bool(episodic)
         self.optimizer: th.optim.Adam | None = None
+        # On-policy models (PPO, A2C): the transitions of the rollout under way, which the module trains on at its end.
+        self.on_policy = False
+        self._rollout: list[tuple[NumpyObs, np.ndarray, NumpyObs]] = []
+        self._collected = 0  # on-policy: the transitions collected so far (for learning_starts)
         #: Per-slot rewards of the replay buffer (extrinsic ones included); set when training starts.
         self.rewards: RewardLedger | None = None
         self.n_updates = 0
@@ -183,6 +215,10 @@ class CuriosityCallback(BaseCallback):
         wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
         if any(wrapped):  # the wrappers stop warning that nothing adds the curiosity reward
             self.training_env.env_method("attach_callback", indices=[i for i, flag in enumerate(wrapped) if flag])
+        if isinstance(self.model, OnPolicyAlgorithm):
+            self._init_on_policy()
+            return
+        self.episodic = bool(self.episodic_setting)
         buffer = getattr(self.model, "replay_buffer", None)
         if not isinstance(buffer, ReplayBuffer):
             raise ValueError(
@@ -195,25 +231,12 @@ class CuriosityCallback(BaseCallback):
                 "compute_reward, so its relabelled transitions would carry no intrinsic reward and the stored ones no "
                 "task reward (a silent mix); use a ReplayBuffer / DictReplayBuffer, or HER without curiosity"
             )
-        if self.model.get_vec_normalize_env() is not None:
-            raise ValueError(
-                "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
-                "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
-            )
-        if self.model.observation_space != self.curiosity.model_observation_space:
-            raise ValueError(
-                f"the model's observation space {self.model.observation_space} is not the one the curiosity module "
-                f"expects, {self.curiosity.model_observation_space} (the env's {self.curiosity.observation_space} "
-                f"with channel-last images transposed, as SB3 does): build the module on the training env's space"
-            )
+        self._check_model()
         if not self.episodic and not getattr(buffer, "handle_timeout_termination", False):
             raise ValueError(
                 "a non-episodic curiosity (episodic=False) stores terminations as time-outs, which needs a replay "
                 "buffer with handle_timeout_termination=True (SB3's default); or pass episodic=True"
             )
-        wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
-        if not all(wrapped):
-            raise ValueError(f"every training env must be wrapped in CuriosityWrapper, got env_is_wrapped={wrapped}")
         self.curiosity.to(self.model.device)
         if self.optimizer is None:
             trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
@@ -233,11 +256,58 @@ class CuriosityCallback(BaseCallback):
             self.rewards = RewardLedger(buffer.buffer_size, buffer.n_envs)
         self._buffer_id = id(buffer)
 
+    def _check_model(self) -> None:
+        """The checks every model gets: no VecNormalize, the module's spaces, every env wrapped."""
+        if self.model.get_vec_normalize_env() is not None:
+            raise ValueError(
+                "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
+                "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
+            )
+        if self.model.observation_space != self.curiosity.model_observation_space:
+            raise ValueError(
+                f"the model's observation space {self.model.observation_space} is not the one the curiosity module "
+                f"expects, {self.curiosity.model_observation_space} (the env's {self.curiosity.observation_space} "
+                f"with channel-last images transposed, as SB3 does): build the module on the training env's space"
+            )
+        wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
+        if not all(wrapped):
+            raise ValueError(f"every training env must be wrapped in CuriosityWrapper, got env_is_wrapped={wrapped}")
+
+    def _init_on_policy(self) -> None:
+        """PPO, A2C: each step's reward is labelled before the rollout buffer stores it; the module trains later."""
+        if self.episodic_setting is False:
+            raise ValueError(
+                f"episodic=False (a non-episodic intrinsic return) is for off-policy models; "
+                f"{type(self.model).__name__}'s returns and advantages are computed within episodes: pass "
+                f"episodic=True or leave it None"
+            )
+        self.on_policy, self.episodic = True, True
+        self._check_model()
+        self.curiosity.to(self.model.device)
+        if self.optimizer is None:
+            trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
+            self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate, **fused_adam_kwargs(th.optim.Adam))
+        if self._pending_optimizer_state is not None:
+            self.optimizer.load_state_dict(self._pending_optimizer_state)
+            self._pending_optimizer_state = None
+        self._rollout = []
+
     def _on_training_start(self) -> None:
         # learn(reset_num_timesteps=True) restarts the timestep count.
         self.last_refresh_timestep = min(self.last_refresh_timestep, self.num_timesteps)
 
+    def _on_rollout_start(self) -> None:
+        if self.on_policy:
+            self._rollout = []
+
+    def _on_rollout_end(self) -> None:
+        if self.on_policy:
+            self._train_on_rollout()
+
     def _on_step(self) -> bool:
+        if self.on_policy:
+            self._label_rollout_step()
+            return True
         if self.n_calls % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
             self.train()
         self._label_new_transitions()
@@ -246,8 +316,70 @@ class CuriosityCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        if self.refresh_freq is not None:
+        if self.refresh_freq is not None and not self.on_policy:
             self.refresh_rewards()
+
+    def _label_rollout_step(self) -> None:
+        """
+        On-policy: make the reward about to be stored in the rollout buffer ``extrinsic_coef * r_e + intrinsic_coef *
+        r_i`` (before SB3 adds the value bootstrap of a time-out and, at the rollout's end, computes returns and
+        advantages from it), and keep the transition for the module's training at the end of the rollout.
+        """
+        infos: list[dict[str, Any]] = self.locals["infos"]
+        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
+        if missing:
+            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
+        dones = self.locals["dones"]
+        next_observations = self._true_next_observations(self.locals["new_obs"], dones, infos)
+        observations = _copy_obs(self.model._last_obs)  # s_t: SB3 moves _last_obs on after storing the step
+        actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
+        intrinsic = self._reward(observations, actions, next_observations, new=True)
+        extrinsic, extrinsic_coef, intrinsic_coef = (
+            np.array([info[key] for info in infos], dtype=np.float32)
+            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
+        )
+        rewards: np.ndarray = self.locals["rewards"]
+        rewards[:] = extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
+        self._rollout.append((observations, actions, next_observations))
+        self._recent_rewards.extend(intrinsic.tolist())
+        self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
+        self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
+        self._log_returns(extrinsic, rewards, dones)
+
+    def _train_on_rollout(self) -> None:
+        """
+        On-policy: ``gradient_steps`` passes over the rollout's transitions in shuffled minibatches of ``batch_size``
+        (once ``learning_starts`` transitions have been collected in all), and log the losses.
+        """
+        if not self._rollout:
+            return
+        observations, actions, next_observations = (_stack_obs([step[i] for step in self._rollout]) for i in range(3))
+        self._rollout = []
+        count = len(actions)
+        self._collected += count
+        if self._collected < self.learning_starts or self.gradient_steps == 0:
+            return
+        assert self.optimizer is not None
+        device = self.curiosity.device
+        tensors = (obs_as_tensor(observations, device), th.as_tensor(actions, device=device),
+                   obs_as_tensor(next_observations, device))  # fmt: skip
+        history: dict[str, list[th.Tensor]] = {}
+        generator = th.Generator().manual_seed(int(self.n_updates))
+        for _ in range(self.gradient_steps):
+            order = th.randperm(count, generator=generator).to(device)
+            for start in range(0, count, self.batch_size):
+                rows = order[start : start + self.batch_size]
+                batch = [_index_obs(tensor, rows) for tensor in tensors]
+                losses = self.curiosity.compute_loss(*batch)
+                self.optimizer.zero_grad()
+                losses["loss"].backward()
+                self.optimizer.step()
+                self.n_updates += 1
+                for name, value in losses.items():
+                    history.setdefault(name, []).append(value.detach())
+        self.logger.record("curiosity/n_updates", self.n_updates)
+        for name, values in history.items():
+            self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())
 
     def _stored_transitions(self) -> int:
         return self.replay_buffer.size() * self.replay_buffer.n_envs
