@@ -293,12 +293,13 @@ def test_needs_wrapped_envs() -> None:
         model.learn(5, callback=CuriosityCallback(curiosity))
 
 
-def test_needs_an_off_policy_model() -> None:
+def test_on_policy_models_are_taken_too() -> None:
     probe = PointEnv()
     curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
     model = PPO("MlpPolicy", make_vec_env(lambda: CuriosityWrapper(PointEnv(), curiosity)), n_steps=8, batch_size=8)
-    with pytest.raises(ValueError, match=r"off-policy model with a ReplayBuffer \(SAC, TD3, ...\), got PPO"):
-        model.learn(8, callback=CuriosityCallback(curiosity))
+    callback = CuriosityCallback(curiosity, learning_starts=8, batch_size=8)
+    model.learn(16, callback=callback)  # tests/test_sb3_toc_on_policy.py has the rest
+    assert callback.on_policy and callback.n_updates == 2
 
 
 def test_rejects_vec_normalize() -> None:
@@ -366,7 +367,7 @@ def test_terminations_are_time_outs_during_a_non_episodic_exploration(episodic: 
 
 def test_episodic_must_be_a_bool() -> None:
     _, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)
-    with pytest.raises(ValueError, match="episodic must be True or False"):
+    with pytest.raises(ValueError, match=r"episodic must be True, False or None \(the model's default\)"):
         CuriosityCallback(curiosity, episodic="no")
 
 
