@@ -91,3 +91,17 @@ def test_on_policy_refuses_a_non_episodic_curiosity() -> None:
     model = PPO("MultiInputPolicy", env, **PPO_KWARGS)
     with pytest.raises(ValueError, match=r"episodic=False .* is for off-policy models; PPO's returns"):
         model.learn(16, callback=CuriosityCallback(module, episodic=False))
+
+
+def test_ppo_with_discrete_actions() -> None:
+    from test_sb3_toc_modules import DiscreteMoves
+
+    probe = DiscreteMoves(TouchImageEnv())
+    th.manual_seed(0)
+    module = make_curiosity("icm", probe.observation_space, probe.action_space, features="idf", **TINY)
+    env = make_vec_env(lambda: DiscreteMoves(TouchImageEnv()), n_envs=2, seed=0, wrapper_class=CuriosityWrapper,
+                       wrapper_kwargs={"curiosity": module})  # fmt: skip
+    model = PPO("MultiInputPolicy", env, **PPO_KWARGS)
+    callback = CuriosityCallback(module, batch_size=8, learning_starts=32)
+    model.learn(64, callback=callback)
+    assert callback.n_updates == 8 and model.rollout_buffer.rewards.std() > 0  # 2 rollouts of 32: 4 updates each
