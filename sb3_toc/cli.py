@@ -140,7 +140,9 @@ def _parser() -> argparse.ArgumentParser:
     plot = commands.add_parser("plot", help="mean and std across seeds per method over training steps")
     plot.add_argument("run_dirs", nargs="+")
     plot.add_argument("--out", required=True, help="PNG file to write")
-    plot.add_argument("--metrics", nargs="+", default=None, help="metrics to plot (default: all)")
+    plot.add_argument(
+        "--metrics", nargs="+", default=None, help="metrics to plot, or 'all' (default: the paper's four)"
+    )
     plot.add_argument("--bins", type=int, default=20, help="number of step bins")
 
     sweep = commands.add_parser("sweep", help="a grid of runs from a YAML file, on Ray (the sweep extra)")

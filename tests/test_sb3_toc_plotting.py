@@ -119,6 +119,11 @@ def test_plot_runs_writes_a_png(run_dirs: list[Path], tmp_path: Path) -> None:
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5_000
     width, height = struct.unpack(">II", data[16:24])
     assert (width, height) == (900, 640)  # 2 metrics x 4.5 in, 2 phases x 3.2 in, at 100 dpi
+    # By default the paper's four metrics (those the runs have), and every metric wraps onto rows of 4 panels.
+    default = plot_runs(run_dirs, tmp_path / "default.png", bins=4).read_bytes()
+    assert struct.unpack(">II", default[16:24]) == (900, 640)  # success and touch_interaction are the runs' only ones
+    every = plot_runs(run_dirs, tmp_path / "all.png", metrics=["all"], bins=4).read_bytes()
+    assert struct.unpack(">II", every[16:24]) == (1350, 640)  # success, steps_to_success, touch_interaction
 
 
 def test_plot_runs_without_matplotlib_says_how_to_install(

@@ -272,6 +272,12 @@ def learning_curves(
     return curves
 
 
+#: What :func:`plot_runs` draws by default: the paper's four metrics.
+PAPER_METRICS = ("success", "episode_steps", "touch_interaction", "object_movement")
+#: The most panels :func:`plot_runs` puts side by side.
+PANELS_PER_ROW = 4
+
+
 def plot_runs(
     run_dirs: Sequence[str | Path],
     out: str | Path,
@@ -286,8 +292,9 @@ def plot_runs(
 
     :param run_dirs: run folders (see the module docstring)
     :param out: the PNG file to write (its folder is created)
-    :param metrics: metrics to draw (names of :data:`~sb3_toc.metrics.METRIC_NAMES`); ``None``:
-        every metric some episode has
+    :param metrics: metrics to draw (names of :data:`~sb3_toc.metrics.METRIC_NAMES`, or ``["all"]``: every metric
+        some episode has); ``None``: the paper's four, :data:`PAPER_METRICS` (those some episode has). At most
+        :data:`PANELS_PER_ROW` panels a row: more metrics wrap onto further rows of the same phase.
     :param bins: number of timestep bins
     :param phase: the phase to draw; ``None``: every phase found
     :return: the path of the PNG
@@ -299,17 +306,32 @@ def plot_runs(
         raise ImportError(
             "plot_runs needs matplotlib: pip install 'sb3-toc[plots]' (or pip install matplotlib)"
         ) from error
-    curves = learning_curves(run_dirs, metrics, bins, phase)
+    if metrics is None:
+        every = learning_curves(run_dirs, None, bins, phase)
+        present = {curve.metric for curve in every}
+        chosen = [metric for metric in PAPER_METRICS if metric in present]
+        curves = [curve for curve in every if curve.metric in chosen] if chosen else every
+    else:
+        curves = learning_curves(run_dirs, None if list(metrics) == ["all"] else metrics, bins, phase)
     phases = list(dict.fromkeys(curve.phase for curve in curves))
     names = list(dict.fromkeys(curve.metric for curve in curves))
     several_envs = len({curve.env for curve in curves}) > 1
+    columns = min(PANELS_PER_ROW, len(names))
+    rows_per_phase = -(-len(names) // columns)
 
-    figure = Figure(figsize=(4.5 * len(names), 3.2 * len(phases)), layout="constrained")
+    figure = Figure(figsize=(4.5 * columns, 3.2 * rows_per_phase * len(phases)), layout="constrained")
     FigureCanvasAgg(figure)
-    axes = figure.subplots(len(phases), len(names), squeeze=False)
+    grid = figure.subplots(rows_per_phase * len(phases), columns, squeeze=False)
+
+    def panel(phase_name: str, metric: str) -> Any:
+        index = names.index(metric)
+        return grid[phases.index(phase_name) * rows_per_phase + index // columns][index % columns]
+
+    for unused in range(len(names), rows_per_phase * columns):  # the empty panels of a row not filled
+        for phase_index in range(len(phases)):
+            grid[phase_index * rows_per_phase + unused // columns][unused % columns].set_visible(False)
     for curve in curves:
-        row, column = phases.index(curve.phase), names.index(curve.metric)
-        ax = axes[row][column]
+        ax = panel(curve.phase, curve.metric)
         method = f"{curve.method} ({curve.env})" if several_envs else curve.method
         n_seeds = len(curve.seeds)
         label = f"{method}, {n_seeds} seed{'s' * (n_seeds > 1)}"
@@ -317,16 +339,16 @@ def plot_runs(
         ax.fill_between(
             curve.steps, curve.mean - curve.std, curve.mean + curve.std, color=line.get_color(), alpha=0.25, linewidth=0
         )
-    for row, phase_name in enumerate(phases):
-        for column, metric in enumerate(names):
-            ax = axes[row][column]
+    for phase_name in phases:
+        for metric in names:
+            ax = panel(phase_name, metric)
             ax.set_title(f"{phase_name}: {metric}")
             ax.set_xlabel("env steps")
             ax.grid(alpha=0.3)
             drawn = [curve for curve in curves if (curve.phase, curve.metric) == (phase_name, metric)]
             if not any(np.isfinite(curve.mean).any() for curve in drawn):
                 ax.text(0.5, 0.5, "no episode has this metric", ha="center", va="center", transform=ax.transAxes)
-        axes[row][0].legend(fontsize="small")
+        panel(phase_name, names[0]).legend(fontsize="small")
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, format="png", dpi=100)
