@@ -150,8 +150,9 @@ def write_picture(path: Path, trace: Trace, episodes: list[dict[str, float]], he
         extent = (saved["y_edges"][0], saved["y_edges"][-1], saved["x_edges"][0], saved["x_edges"][-1])
         for axis, name in zip(axes[1], ("hand_early", "hand_late", "object_early", "object_late")):
             share = saved[name] / max(saved[name].sum(), 1)
-            axis.imshow(np.ma.masked_equal(share, 0), origin="lower", extent=extent, norm=LogNorm(1e-4, 1))
+            image = axis.imshow(np.ma.masked_equal(share, 0), origin="lower", extent=extent, norm=LogNorm(1e-4, 1))
             axis.set(title=f"{name.replace('_', ', ')} quarter: share of steps", xlabel="y (m)", ylabel="x (m)")
+            figure.colorbar(image, ax=axis, label="share of steps", shrink=0.85)
     figure.tight_layout()
     figure.savefig(path, dpi=80)
     plt.close(figure)

@@ -109,9 +109,10 @@ def main() -> None:
         for column, panel in enumerate(panels):
             share = counts[method][panel] / max(counts[method][panel].sum(), 1)
             axis = axes[row, column]
-            axis.imshow(
+            image = axis.imshow(
                 np.ma.masked_equal(share, 0), origin="lower", extent=extent, norm=LogNorm(1e-4, 1), cmap="viridis"
             )
+            figure.colorbar(image, ax=axis, label="share of steps", shrink=0.85)
             axis.set_title(f"{method} ({seeds[method]} seeds): {panel.replace('_', ', ')}", fontsize=9)
             axis.set_xlabel("y (m)")
             axis.set_ylabel("x (m)")
