@@ -1,8 +1,13 @@
 """
-Curiosity beside the same algorithm without it, on a classic sparse-reward task (issue 33): PPO and PPO + RND on
-MountainCarContinuous-v0, seeds 0-2, each run's episodes to ``OUT/<run>/metrics.csv`` with its ``config.json``.
+Curiosity beside the same algorithm without it, on classic sparse-reward tasks (issue 33): PPO and PPO + RND on
+MountainCarContinuous-v0, and DQN and DQN + RND on MountainCar-v0 (discrete actions), seeds 0-2, each run's
+episodes to ``OUT/<run>/metrics.csv`` with its ``config.json``.
 
     python results/classic_control/run.py --out results/classic_control/mountaincar --steps 100000
+    python results/classic_control/run.py --variants dqn dqn_rnd --out results/classic_control/mountaincar_dqn
+
+MountainCar-v0 pays -1 per step and ends at the flag (or after 200 steps); DQN runs with SB3's defaults but a
+100k buffer and learning from step 1,000, DQN + RND on ``r_task + intrinsic_coef * r_rnd`` as PPO + RND does.
 
 MountainCarContinuous pays 100 for reaching the flag (position >= 0.45, the episode ends) and -0.1 a^2 per step;
 its 999-step episodes end by the time limit otherwise. PPO alone tends to learn to stand still (the action
@@ -24,7 +29,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import torch as th
-from stable_baselines3 import PPO
+from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import set_random_seed
@@ -32,9 +37,11 @@ from stable_baselines3.common.utils import set_random_seed
 from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
 from sb3_toc.metrics.report import wilson_interval
 
-ENV = "MountainCarContinuous-v0"
-VARIANTS = ("ppo", "ppo_rnd")
+ENVS = {"ppo": "MountainCarContinuous-v0", "ppo_rnd": "MountainCarContinuous-v0", "dqn": "MountainCar-v0",
+        "dqn_rnd": "MountainCar-v0"}  # fmt: skip
+VARIANTS = tuple(ENVS)
 PPO_KWARGS = {"n_steps": 1024, "batch_size": 64}
+DQN_KWARGS = {"buffer_size": 100_000, "learning_starts": 1_000}
 
 
 class Episodes(BaseCallback):
@@ -47,7 +54,7 @@ class Episodes(BaseCallback):
     def _on_step(self) -> bool:
         for info, done in zip(self.locals["infos"], self.locals["dones"]):
             if done and "episode" in info:
-                reached = not info.get("TimeLimit.truncated", False)  # the env ends an episode only at the flag
+                reached = not info.get("TimeLimit.truncated", False)  # both envs end an episode early only at the flag
                 self.rows.append({"timestep": self.num_timesteps, "episode": len(self.rows),
                                   "task_return": info["episode"]["r"], "length": info["episode"]["l"],
                                   "reached": int(reached)})  # fmt: skip
@@ -55,27 +62,32 @@ class Episodes(BaseCallback):
 
 
 def run(variant: str, seed: int, steps: int, out: Path, intrinsic_coef: float) -> None:
-    folder = out / f"{ENV}__{variant}__{seed}"
+    env_id = ENVS[variant]
+    folder = out / f"{env_id}__{variant}__{seed}"
     if (folder / "metrics.csv").exists():
         print(f"{folder.name}: done already")
         return
     th.set_num_threads(1)
     set_random_seed(seed)
     callbacks: list[BaseCallback] = [Episodes()]
-    if variant == "ppo_rnd":
-        probe = gym.make(ENV)
+    if variant.endswith("_rnd"):
+        probe = gym.make(env_id)
         curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, features_dim=64)
         probe.close()
         wrapper = {"curiosity": curiosity, "reward_mode": "mixed", "intrinsic_coef": intrinsic_coef}
-        env = make_vec_env(ENV, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs=wrapper)
+        env = make_vec_env(env_id, seed=seed, wrapper_class=CuriosityWrapper, wrapper_kwargs=wrapper)
         callbacks.append(CuriosityCallback(curiosity, batch_size=64, learning_starts=1024))
     else:
-        env = make_vec_env(ENV, seed=seed)
-    model = PPO("MlpPolicy", env, seed=seed, device="cpu", **PPO_KWARGS)
+        env = make_vec_env(env_id, seed=seed)
+    if variant.startswith("ppo"):
+        model = PPO("MlpPolicy", env, seed=seed, device="cpu", **PPO_KWARGS)
+    else:
+        model = DQN("MlpPolicy", env, seed=seed, device="cpu", **DQN_KWARGS)
     model.learn(steps, callback=CallbackList(callbacks))
     folder.mkdir(parents=True, exist_ok=True)
-    config = {"env": ENV, "variant": variant, "seed": seed, "steps": steps, "ppo": PPO_KWARGS,
-              "intrinsic_coef": intrinsic_coef if variant == "ppo_rnd" else None}  # fmt: skip
+    config = {"env": env_id, "variant": variant, "seed": seed, "steps": steps,
+              "algorithm": PPO_KWARGS if variant.startswith("ppo") else DQN_KWARGS,
+              "intrinsic_coef": intrinsic_coef if variant.endswith("_rnd") else None}  # fmt: skip
     (folder / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     rows = callbacks[0].rows
     with (folder / "metrics.csv").open("w", newline="") as file:
@@ -89,7 +101,7 @@ def table(out: Path) -> None:
     print("| variant | runs that reached the flag | episodes that reached it [95% Wilson] | first episode with it |")
     print("| --- | ---: | ---: | --- |")
     for variant in VARIANTS:
-        runs = sorted(out.glob(f"{ENV}__{variant}__*"))
+        runs = sorted(out.glob(f"{ENVS[variant]}__{variant}__*"))
         if not runs:
             continue
         per_run = []
@@ -110,7 +122,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("results/classic_control/mountaincar"))
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    parser.add_argument("--variants", nargs="+", default=["ppo", "ppo_rnd"], choices=VARIANTS)
     parser.add_argument("--intrinsic-coef", type=float, default=1.0)
     parser.add_argument("--table", action="store_true", help="print the table of the runs in --out, train nothing")
     args = parser.parse_args()
