@@ -237,13 +237,7 @@ class CuriosityCallback(BaseCallback):
                 "a non-episodic curiosity (episodic=False) stores terminations as time-outs, which needs a replay "
                 "buffer with handle_timeout_termination=True (SB3's default); or pass episodic=True"
             )
-        self.curiosity.to(self.model.device)
-        if self.optimizer is None:
-            trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
-            self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate, **fused_adam_kwargs(th.optim.Adam))
-        if self._pending_optimizer_state is not None:
-            self.optimizer.load_state_dict(self._pending_optimizer_state)
-            self._pending_optimizer_state = None
+        self._prepare_module()
         if self._pending_rewards is not None:
             self._pending_rewards.check_aligned(buffer)
             self.rewards, self._pending_rewards, self._pending_rewards_state = self._pending_rewards, None, None
@@ -283,6 +277,11 @@ class CuriosityCallback(BaseCallback):
             )
         self.on_policy, self.episodic = True, True
         self._check_model()
+        self._prepare_module()
+        self._rollout = []
+
+    def _prepare_module(self) -> None:
+        """Move the module to the model's device; make its Adam optimizer once, with a loaded state if any."""
         self.curiosity.to(self.model.device)
         if self.optimizer is None:
             trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
@@ -290,7 +289,6 @@ class CuriosityCallback(BaseCallback):
         if self._pending_optimizer_state is not None:
             self.optimizer.load_state_dict(self._pending_optimizer_state)
             self._pending_optimizer_state = None
-        self._rollout = []
 
     def _on_training_start(self) -> None:
         # learn(reset_num_timesteps=True) restarts the timestep count.
@@ -325,26 +323,16 @@ class CuriosityCallback(BaseCallback):
         r_i`` (before SB3 adds the value bootstrap of a time-out and, at the rollout's end, computes returns and
         advantages from it), and keep the transition for the module's training at the end of the rollout.
         """
-        infos: list[dict[str, Any]] = self.locals["infos"]
-        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
-        if missing:
-            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
+        infos, extrinsic, extrinsic_coef, intrinsic_coef = self._step_rewards()
         dones = self.locals["dones"]
         next_observations = self._true_next_observations(self.locals["new_obs"], dones, infos)
         observations = _copy_obs(self.model._last_obs)  # s_t: SB3 moves _last_obs on after storing the step
         actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
         intrinsic = self._reward(observations, actions, next_observations, new=True)
-        extrinsic, extrinsic_coef, intrinsic_coef = (
-            np.array([info[key] for info in infos], dtype=np.float32)
-            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
-        )
         rewards: np.ndarray = self.locals["rewards"]
         rewards[:] = extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
         self._rollout.append((observations, actions, next_observations))
-        self._recent_rewards.extend(intrinsic.tolist())
-        self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
-        self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
-        self._log_returns(extrinsic, rewards, dones)
+        self._log_step(intrinsic, extrinsic, rewards, dones)
 
     def _train_on_rollout(self) -> None:
         """
@@ -369,17 +357,9 @@ class CuriosityCallback(BaseCallback):
             order = th.randperm(count, generator=generator).to(device)
             for start in range(0, count, self.batch_size):
                 rows = order[start : start + self.batch_size]
-                batch = [_index_obs(tensor, rows) for tensor in tensors]
-                losses = self.curiosity.compute_loss(*batch)
-                self.optimizer.zero_grad()
-                losses["loss"].backward()
-                self.optimizer.step()
+                self._update(*(_index_obs(tensor, rows) for tensor in tensors), history)
                 self.n_updates += 1
-                for name, value in losses.items():
-                    history.setdefault(name, []).append(value.detach())
-        self.logger.record("curiosity/n_updates", self.n_updates)
-        for name, values in history.items():
-            self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())
+        self._log_losses(history)
 
     def _stored_transitions(self) -> int:
         return self.replay_buffer.size() * self.replay_buffer.n_envs
@@ -399,18 +379,11 @@ class CuriosityCallback(BaseCallback):
 
     def _label_new_transitions(self) -> None:
         """Make the reward about to be stored for each env's new transition include its intrinsic reward."""
-        infos: list[dict[str, Any]] = self.locals["infos"]
-        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
-        if missing:
-            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
+        infos, extrinsic, extrinsic_coef, intrinsic_coef = self._step_rewards()
         next_observations = self._true_next_observations(self.locals["new_obs"], self.locals["dones"], infos)
         # s_t: SB3 moves ``_last_obs`` on to ``new_obs`` only when it stores the transition, after this callback.
         observations = self.model._last_obs
         intrinsic = self._reward(observations, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
-        extrinsic, extrinsic_coef, intrinsic_coef = (
-            np.array([info[key] for info in infos], dtype=np.float32)
-            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
-        )
         # A true termination (not a time limit, which VecEnvs mark "TimeLimit.truncated").
         terminated = np.array(
             [
@@ -426,10 +399,26 @@ class CuriosityCallback(BaseCallback):
         rewards[:] = self.rewards.record(
             self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
         )
+        self._log_step(intrinsic, extrinsic, rewards, self.locals["dones"])
+
+    def _step_rewards(self) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, np.ndarray]:
+        """:return: the step's infos, and per env the env's reward and both weights (:class:`CuriosityWrapper`'s)"""
+        infos: list[dict[str, Any]] = self.locals["infos"]
+        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
+        if missing:
+            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
+        extrinsic, extrinsic_coef, intrinsic_coef = (
+            np.array([info[key] for info in infos], dtype=np.float32)
+            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
+        )
+        return infos, extrinsic, extrinsic_coef, intrinsic_coef
+
+    def _log_step(self, intrinsic: np.ndarray, extrinsic: np.ndarray, trained: np.ndarray, dones: np.ndarray) -> None:
+        """Log the recent intrinsic rewards and the episode returns (:meth:`_log_returns`) of one step."""
         self._recent_rewards.extend(intrinsic.tolist())
         self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
         self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
-        self._log_returns(extrinsic, rewards, self.locals["dones"])
+        self._log_returns(extrinsic, trained, dones)
 
     def _log_returns(self, extrinsic: np.ndarray, trained: np.ndarray, dones: np.ndarray) -> None:
         """Episode returns of the task reward and of the reward trained on, whatever Monitor records."""
@@ -471,13 +460,24 @@ class CuriosityCallback(BaseCallback):
         history: dict[str, list[th.Tensor]] = {}
         for _ in range(self.gradient_steps):
             batch = self.replay_buffer.sample(self.batch_size)
-            losses = self.curiosity.compute_loss(batch.observations, batch.actions, batch.next_observations)
-            self.optimizer.zero_grad()
-            losses["loss"].backward()
-            self.optimizer.step()
-            for name, value in losses.items():
-                history.setdefault(name, []).append(value.detach())
+            self._update(batch.observations, batch.actions, batch.next_observations, history)
         self.n_updates += self.gradient_steps
+        self._log_losses(history)
+
+    def _update(
+        self, observations: Any, actions: th.Tensor, next_observations: Any, history: dict[str, list[th.Tensor]]
+    ) -> None:
+        """One Adam update of the module on a minibatch; its losses are appended to ``history``."""
+        assert self.optimizer is not None
+        losses = self.curiosity.compute_loss(observations, actions, next_observations)
+        self.optimizer.zero_grad()
+        losses["loss"].backward()
+        self.optimizer.step()
+        for name, value in losses.items():
+            history.setdefault(name, []).append(value.detach())
+
+    def _log_losses(self, history: dict[str, list[th.Tensor]]) -> None:
+        """Log the update count and each loss's mean over the updates in ``history``."""
         self.logger.record("curiosity/n_updates", self.n_updates)
         for name, values in history.items():
             self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())

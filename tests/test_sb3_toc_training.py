@@ -434,6 +434,14 @@ def set_phase_adapt(path) -> None:
         (lambda run: (run / "config.json").write_text('{"env": '), r"config\.json is unreadable"),
         (lambda run: set_phase_adapt(run / "checkpoint" / "state.json"), "says phase 'adapt'"),
         (lambda run: (run / "metrics.csv").write_text("phase,timestep\n"), r"metrics\.csv holds 0 complete rows"),
+        # Damage the sizes do not show: garbled in place, an empty metrics.csv, NaN in the buffer, counters that
+        # differ from the files (recorded as they are now, so that only the later checks can see them).
+        (lambda run: (run / "metrics.csv").write_bytes(b""), r"metrics\.csv holds 0 complete rows but the checkpoint"),
+        (lambda run: garble_in_place(run / "checkpoint" / "replay_buffer.pkl"), r"replay_buffer\.pkl does not match"),
+        (lambda run: garble_in_place(run / "checkpoint" / "model.zip"), r"model\.zip does not match the SHA-256"),
+        (lambda run: nan_reward(run / "checkpoint"), r"holds NaN or inf in rewards"),
+        (lambda run: rewrite_state(run / "checkpoint", buffer_pos=49), r"buffer_pos 50 \(state: 49\)"),
+        (lambda run: rewrite_state(run / "checkpoint", n_updates=3), r"n_updates \d+ \(state: 3\)"),
     ],
 )
 def test_damaged_run_files_are_refused_with_their_name(tmp_path, monkeypatch, damage, match) -> None:
@@ -620,27 +628,6 @@ def nan_reward(checkpoint) -> None:
     with path.open("wb") as file:
         pickle.dump(buffer, file)
     rewrite_state(checkpoint)
-
-
-@pytest.mark.parametrize(
-    ("damage", "match"),
-    [
-        (lambda run: (run / "metrics.csv").write_bytes(b""), r"metrics\.csv holds 0 complete rows but the checkpoint"),
-        (lambda run: garble_in_place(run / "checkpoint" / "replay_buffer.pkl"), r"replay_buffer\.pkl does not match"),
-        (lambda run: garble_in_place(run / "checkpoint" / "model.zip"), r"model\.zip does not match the SHA-256"),
-        (lambda run: nan_reward(run / "checkpoint"), r"holds NaN or inf in rewards"),
-        (lambda run: rewrite_state(run / "checkpoint", buffer_pos=49), r"buffer_pos 50 \(state: 49\)"),
-        (lambda run: rewrite_state(run / "checkpoint", n_updates=3), r"n_updates \d+ \(state: 3\)"),
-    ],
-)
-def test_silently_damaged_run_files_are_refused(tmp_path, monkeypatch, damage, match) -> None:
-    with monkeypatch.context() as patch:
-        kill_after_checkpoint_at(patch, 50)
-        with pytest.raises(Killed):
-            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train()
-    damage(tmp_path / "run")
-    with pytest.raises(RunFolderError, match=match):
-        TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train(resume=True)
 
 
 def test_a_refused_resume_writes_nothing(tmp_path, monkeypatch) -> None:

@@ -128,19 +128,18 @@ class CuriosityModule(nn.Module, ABC):
                     f"{self.name}: vision_key {vision_key!r} is not in the observation, whose keys are {keys}"
                 )
             self.vision_key: str | None = vision_key
-            self.vision_space = observation_space.spaces[vision_key]
         elif isinstance(observation_space, spaces.Box):
             self.vision_key = None
-            self.vision_space = observation_space
         else:
             raise ValueError(f"{self.name} accepts Box or Dict observation spaces, got {observation_space}")
         #: The space the SB3 model sees, whose observations the module reads: SB3 transposes channel-last images
         #: (``VecTransposeImage``), so the module's encoders are built on the channel-first images too.
         self.model_observation_space = model_observation_space(observation_space)
-        if self.vision_key is None:
-            self.vision_space = self.model_observation_space
-        else:
-            self.vision_space = self.model_observation_space.spaces[self.vision_key]
+        self.vision_space = (
+            self.model_observation_space
+            if self.vision_key is None
+            else self.model_observation_space.spaces[self.vision_key]
+        )
         self.touch_key: str | None = touch_key if touch_key in keys else None
         if self.requires_touch and self.touch_key is None:
             # Imported here: the registry's module imports this one.
