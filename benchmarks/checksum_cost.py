@@ -4,7 +4,7 @@
 
 Writes a file of random bytes the size of the ``cpu`` preset's full replay buffer (0.7 GB: 100k frames of
 84 x 84) in the temp folder, then times, ``--repeats`` times each and interleaved: reading it, its SHA-256
-(:func:`sb3_toc.training.run_folder.file_sha256`, what every checkpoint write and every resume pays per file) and
+(:func:`sb3_toc.lab.run_folder.file_sha256`, what every checkpoint write and every resume pays per file) and
 CRC-32 (``zlib``, the cheaper check the issue asked to compare). Prints the median seconds and GiB/s, and the
 SHA-256 time as a multiple of the read.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.training.run_folder import file_sha256
+from sb3_toc.lab.run_folder import file_sha256
 
 CHUNK = 1 << 22
 

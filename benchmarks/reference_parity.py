@@ -283,7 +283,7 @@ def table(sides: dict[str, dict]) -> str:
     :return: the Markdown table of the random-action protocol, a row per figure and a column per task and side that
         played it, and a line per side and task of the scripted solvers' success.
     """
-    from sb3_toc.metrics.report import wilson_interval  # here, not at the top: the reference's side lacks sb3_toc
+    from sb3_toc.lab.report import wilson_interval  # here, not at the top: the reference's side lacks sb3_toc
 
     def rate(figures: dict) -> str:
         successes, episodes = figures["successes"], figures["episodes"]

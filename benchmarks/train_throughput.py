@@ -3,7 +3,7 @@
     python benchmarks/train_throughput.py [--env MiniTouch/Playing-v1] [--presets cpu paper]
         [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
 
-For each preset, both runs use :func:`sb3_toc.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
+For each preset, both runs use :func:`sb3_toc.lab.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
 first collects the preset's ``learning_starts`` steps and trains for 200 more (untimed warm-up), then times
 ``--steps`` env steps of ``learn()``: collection, SAC updates, curiosity updates and reward labelling.
@@ -47,14 +47,14 @@ from sb3_toc import (
     ImageTouchExtractor,
     make_curiosity,
 )
-from sb3_toc.networks import set_bf16
-from sb3_toc.presets import (
+from sb3_toc.lab.presets import (
     apply_torch_settings,
     curiosity_kwargs,
     make_curiosity_callback,
     make_sac,
     resolve_config,
 )
+from sb3_toc.networks import set_bf16
 
 WARMUP_TRAIN_STEPS = 200
 

@@ -5,7 +5,7 @@
 
 SAC learns from the intrinsic reward alone (the paper's exploration phase); the task reward is kept in
 ``info["extrinsic_reward"]`` and never used. Networks, batch sizes and update ratios are the ``cpu`` preset's
-(``sb3_toc.presets``), with SAC and the curiosity module learning from step 500 so that a short run trains,
+(``sb3_toc.lab.presets``), with SAC and the curiosity module learning from step 500 so that a short run trains,
 and the stored intrinsic rewards refreshed every 1,000 steps. Besides SB3's and the curiosity module's
 TensorBoard logs (``curiosity/touch_loss``, ``curiosity/forward_loss``, ``curiosity/intrinsic_reward_mean``, ...),
 the run logs the paper's metrics per episode (``explore/touch_interaction``, ``explore/touch_contacts``, ...),
@@ -35,8 +35,14 @@ from stable_baselines3.common.utils import set_random_seed
 
 import minitouch_envs
 from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
-from sb3_toc.metrics import MetricsCallback
-from sb3_toc.presets import apply_torch_settings, curiosity_kwargs, make_curiosity_callback, make_sac, resolve_config
+from sb3_toc.lab import MetricsCallback
+from sb3_toc.lab.presets import (
+    apply_torch_settings,
+    curiosity_kwargs,
+    make_curiosity_callback,
+    make_sac,
+    resolve_config,
+)
 
 #: The curiosity losses traced over the run (those the method logs).
 LOSSES = ("touch_loss", "forward_loss", "inverse_loss", "loss")

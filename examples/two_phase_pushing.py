@@ -4,7 +4,7 @@
     tensorboard --logdir runs/pushing_toc/tb
 
 The same as ``sb3-toc train --env MiniTouch/Pushing-v2 --method toc ...`` through the Python API
-(:func:`sb3_toc.explore_then_adapt`), with the ``cpu`` preset. At the switch the SAC model, its replay buffer
+(:func:`sb3_toc.lab.explore_then_adapt`), with the ``cpu`` preset. At the switch the SAC model, its replay buffer
 and the curiosity state are saved to ``<run-dir>/switch``; the downstream phase reloads them, relabels every
 stored transition with its task reward and trains on it. The defaults take about 3 minutes on 2 cores; the run
 is far too short to learn Pushing (the paper trains for 1M steps), it shows the mechanics and the logs. After
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import argparse
 
-from sb3_toc import METHODS, explore_then_adapt
-from sb3_toc.training import evaluate_run
+from sb3_toc import METHODS
+from sb3_toc.lab import evaluate_run, explore_then_adapt
 
 
 def main() -> None:

@@ -18,7 +18,15 @@ with the scene as numbers in place of the camera (:class:`MiniTouchEnv`'s ``obs_
 
 from gymnasium.envs.registration import register
 
-from minitouch_envs.env import MiniTouchEnv
+try:
+    from minitouch_envs.env import MiniTouchEnv
+except ModuleNotFoundError as error:
+    if (error.name or "").split(".")[0] not in ("pybullet", "pybullet_data", "pybullet_utils"):
+        raise
+    raise ImportError(
+        "MiniTouch runs on PyBullet, which is not installed: install it with pip install 'sb3-toc[minitouch]' "
+        "(or pip install pybullet); the sb3_toc plugin alone does not need it"
+    ) from error
 
 __version__ = "0.1.0"
 

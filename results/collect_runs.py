@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.cli import main as sb3_toc_main
-from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
-from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import EVALUATION_FILES, PHASES, heatmap_file, is_finished
+from sb3_toc.lab import EVALUATION_FILES, PHASES, heatmap_file, is_finished
+from sb3_toc.lab.cli import main as sb3_toc_main
+from sb3_toc.lab.heatmaps import HEATMAP_NAMES
+from sb3_toc.lab.report import find_runs
 
 #: The evaluation files: (name, extra ``sb3-toc evaluate`` arguments).
 EVALUATIONS = {EVALUATION_FILES[True]: (), EVALUATION_FILES[False]: ("--stochastic",)}

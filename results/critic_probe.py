@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
-from sb3_toc.metrics.report import estimates, find_runs
+from sb3_toc.lab.evaluation import find_model, load_run_spec
+from sb3_toc.lab.report import estimates, find_runs
+from sb3_toc.lab.spec import RunSpec
 from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.training.evaluation import find_model, load_run_spec
-from sb3_toc.training.spec import RunSpec
 
 DIRECTIONS = np.array([[np.cos(angle), np.sin(angle)] for angle in np.arange(8) * np.pi / 4])
 COLUMNS = (

@@ -7,9 +7,9 @@ Reads the committed per-run tables ``results/downstream/{pushing,opening,picking
 ``results/downstream_table.py``; one row per finished run) and the random-policy reference
 ``results/downstream/random_reference_v1.csv``. The three grids share one scale (30k exploration + 30k downstream
 steps, cpu preset, lr 3e-4, reward scale 1, ``adapt.ent_coef`` 0.01), so their rows compare. Per task and method it
-gives the mean over seeds with its 95% percentile-bootstrap interval (:func:`sb3_toc.metrics.report.estimates`),
+gives the mean over seeds with its 95% percentile-bootstrap interval (:func:`sb3_toc.lab.report.estimates`),
 the median, and P(a run of the method scores above a run of SAC)
-(:func:`sb3_toc.metrics.report.probability_of_improvement`); every run's own row is in its folder's ``summary.md``.
+(:func:`sb3_toc.lab.report.probability_of_improvement`); every run's own row is in its folder's ``summary.md``.
 Writes ``OUT.md`` and ``OUT.csv`` and prints the Markdown. A folder without ``runs.csv`` is left out with a note.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.metrics.report import estimates, probability_of_improvement
+from sb3_toc.lab.report import estimates, probability_of_improvement
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the results/ scripts are not a package
 from downstream_table import random_rates  # the random reference's rates and Wilson bounds

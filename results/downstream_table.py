@@ -31,7 +31,7 @@ computes:
   samples do).
 
 and per task and method the mean, median and IQM over seeds with 95% percentile-bootstrap intervals
-(:func:`sb3_toc.metrics.report.estimates`), beside the random policy's success rate with its Wilson interval.
+(:func:`sb3_toc.lab.report.estimates`), beside the random policy's success rate with its Wilson interval.
 Writes ``runs.csv`` (one row per run), ``summary.md``, ``success_windows.csv`` (each run's success rate per twelfth
 of its env steps) and ``success.png`` (those rates over env steps of both phases, the switch marked) to ``--out``
 and prints the Markdown.
@@ -49,9 +49,9 @@ import gymnasium
 import numpy as np
 
 import minitouch_envs  # noqa: F401  (registers the MiniTouch ids, whose time limits are read)
-from sb3_toc.metrics.plotting import Run, load_run
-from sb3_toc.metrics.report import estimates, find_runs, run_score, wilson_interval
-from sb3_toc.training import EVALUATION_FILES, is_finished
+from sb3_toc.lab import EVALUATION_FILES, is_finished
+from sb3_toc.lab.plotting import Run, load_run
+from sb3_toc.lab.report import estimates, find_runs, run_score, wilson_interval
 
 #: Per-run figures, in column order.
 FIGURES = (

@@ -33,7 +33,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sb3_toc.metrics.report import find_runs
+from sb3_toc.lab.report import find_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
@@ -41,7 +41,7 @@ DOWNSTREAM = RESULTS / "downstream"
 
 
 def run_folders(folder: Path) -> list[Path]:
-    """:return: the collected runs in ``folder`` (relative to ``ROOT``; ``sb3_toc.metrics.report.find_runs``)"""
+    """:return: the collected runs in ``folder`` (relative to ``ROOT``; ``sb3_toc.lab.report.find_runs``)"""
     return [run.relative_to(ROOT) for run in find_runs([ROOT / folder])]
 
 

@@ -41,8 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from minitouch_envs.tasks.base import SUCCESS_REWARD
-from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import is_finished, load_run_spec
+from sb3_toc.lab import is_finished, load_run_spec
+from sb3_toc.lab.report import find_runs
 
 WINDOW = 5_000
 COLUMNS = (

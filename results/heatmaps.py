@@ -3,7 +3,7 @@
     python results/heatmaps.py runs/results/Playing-v0__* --out results/playing_heatmaps.png
     python results/heatmaps.py results/downstream/opening --out heatmaps.png --table hand_range.csv
 
-Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.MetricsCallback``: counts of positions over the
+Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.lab.MetricsCallback``: counts of positions over the
 first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without
 their resume state) and ``config.json``. Each panel shows the share of steps per bin, on a log colour scale; a
 panel with no counts in any run (Opening records no object position) is left out. ``--table`` writes, per run and
@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.metrics.heatmaps import HEATMAP_NAMES
-from sb3_toc.metrics.report import find_runs
-from sb3_toc.training import heatmap_file
+from sb3_toc.lab import heatmap_file
+from sb3_toc.lab.heatmaps import HEATMAP_NAMES
+from sb3_toc.lab.report import find_runs
 
 
 def hand_range(counts: np.ndarray) -> tuple[float, int]:

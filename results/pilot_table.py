@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.metrics.plotting import load_run
+from sb3_toc.lab.plotting import load_run
 
 METRICS = ("object_touch_interaction", "touch_contacts", "object_displacement_mm", "table_contacts")
 

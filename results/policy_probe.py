@@ -33,8 +33,8 @@ import torch as th
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
-from sb3_toc.training import find_model, load_run_spec
-from sb3_toc.training.run_folder import MODEL_FILE, SWITCH
+from sb3_toc.lab import find_model, load_run_spec
+from sb3_toc.lab.run_folder import MODEL_FILE, SWITCH
 
 
 def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> dict[str, float]:

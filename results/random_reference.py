@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import minitouch_envs  # noqa: F401  (registers the envs)
-from sb3_toc.metrics.report import wilson_interval
+from sb3_toc.lab.report import wilson_interval
 
 TASKS = ("MiniTouch/Pushing-v1", "MiniTouch/Opening-v1", "MiniTouch/Picking-v1")
 

@@ -16,7 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from sb3_toc.metrics.plotting import Run, load_run
+from sb3_toc.lab.plotting import Run, load_run
 
 METRICS = (
     "touch_interaction",

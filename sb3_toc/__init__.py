@@ -14,21 +14,17 @@ Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
 """
 
 import sys
+import warnings
+from typing import Any
 
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
-from sb3_toc.metrics.callback import MetricsCallback
-from sb3_toc.presets import PRESETS
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
 from sb3_toc.replay.ledger import RewardLedger
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.sac.policies import ImageTouchExtractor, SharedEncoderSACPolicy
-from sb3_toc.training.evaluation import evaluate_run
-from sb3_toc.training.phases import explore_then_adapt
-from sb3_toc.training.sweep import sweep
+from sb3_toc.version import __version__
 from sb3_toc.wrapper import CuriosityWrapper
-
-__version__ = "0.1.0"
 
 # Run folders written before the package layout name two moved modules in their pickles (the policy and
 # buffer classes in model.zip, the buffer in replay_buffer.pkl): keep those names importable so that such
@@ -39,22 +35,35 @@ for _old, _new in (
 ):
     sys.modules.setdefault(_old, _new)
 
+#: Names this package exported before the experiment framework moved to :mod:`sb3_toc.lab` (0.2.0): still
+#: importable from here, with a DeprecationWarning, and imported only when asked for.
+MOVED_TO_LAB = ("MetricsCallback", "PRESETS", "evaluate_run", "explore_then_adapt", "sweep")
+
+
+def __getattr__(name: str) -> Any:
+    if name in MOVED_TO_LAB:
+        warnings.warn(
+            f"sb3_toc.{name} moved to sb3_toc.lab.{name} in sb3_toc 0.2.0; import it from sb3_toc.lab",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        import sb3_toc.lab
+
+        return getattr(sb3_toc.lab, name)
+    raise AttributeError(f"module 'sb3_toc' has no attribute {name!r}")
+
+
 __all__ = [
     "METHODS",
-    "PRESETS",
     "CuriosityCallback",
     "CuriosityModule",
     "CuriosityWrapper",
     "FrameOnceDictReplayBuffer",
     "ImageTouchExtractor",
-    "MetricsCallback",
     "RewardLedger",
     "SharedEncoderSAC",
     "SharedEncoderSACPolicy",
     "__version__",
-    "evaluate_run",
-    "explore_then_adapt",
     "load_reward_ledger",
     "make_curiosity",
-    "sweep",
 ]

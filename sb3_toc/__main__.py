@@ -1,7 +1,7 @@
-"""``python -m sb3_toc``: the ``sb3-toc`` command line (see :mod:`sb3_toc.cli`)."""
+"""``python -m sb3_toc``: the ``sb3-toc`` command line (see :mod:`sb3_toc.lab.cli`)."""
 
 import sys
 
-from sb3_toc.cli import main
+from sb3_toc.lab.cli import main
 
 sys.exit(main())

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_toc.metrics.plotting import load_run
+from sb3_toc.lab.plotting import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "results" / "downstream" / "opening_v1" / "Opening-v1__toc__0"
@@ -68,7 +68,7 @@ def test_exploration_out_of_bounds_counts_early_ends_without_success(tmp_path: P
     pytest.importorskip("minitouch_envs")
     import numpy as np
 
-    from sb3_toc.metrics.plotting import Run
+    from sb3_toc.lab.plotting import Run
 
     table = _script("downstream_table")
     # Four exploration episodes: a time-out, an early end without success (the cube left the bounds), a success
@@ -104,7 +104,7 @@ def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path)
     pytest.importorskip("minitouch_envs")
     from test_sb3_toc_cli import TRAIN
 
-    from sb3_toc.cli import main
+    from sb3_toc.lab.cli import main
 
     runs, out = tmp_path / "runs", tmp_path / "out"
     assert main([*TRAIN, "--logdir", str(runs)]) == 0

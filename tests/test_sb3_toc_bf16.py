@@ -15,8 +15,8 @@ from test_sb3_toc_sac import losses_of_one_update  # one update of two models on
 
 from sb3_toc import SharedEncoderSAC, make_curiosity
 from sb3_toc.envs import TouchImageEnv
+from sb3_toc.lab.presets import ADDED_KEYS, make_sac, resolve_config, with_added_keys
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS, ConvEncoder, set_bf16
-from sb3_toc.presets import ADDED_KEYS, make_sac, resolve_config, with_added_keys
 
 #: The tolerance the ConvEncoder docstring states: a SAC update's (and a curiosity update's) losses in bfloat16 are
 #: within 1% of float32's on the same weights and batch.
@@ -146,7 +146,7 @@ def run_spec(bf16: bool):
 
 def test_a_run_folder_from_before_bf16_resumes_and_one_with_bf16_on_does_not(tmp_path) -> None:
     pytest.importorskip("minitouch_envs")
-    from sb3_toc.training import TwoPhaseRun
+    from sb3_toc.lab import TwoPhaseRun
 
     TwoPhaseRun(run_spec(False), tmp_path / "run").train()
     config_file = tmp_path / "run" / "config.json"

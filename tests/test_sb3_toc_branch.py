@@ -10,9 +10,9 @@ import torch as th
 from test_sb3_toc_training import tiny_spec  # the training tests' runs of a few seconds
 
 from sb3_toc import SharedEncoderSAC
-from sb3_toc.cli import main
-from sb3_toc.training import TwoPhaseRun, branch_name, branch_run, branch_spec
-from sb3_toc.training.provenance import read_versions
+from sb3_toc.lab import TwoPhaseRun, branch_name, branch_run, branch_spec
+from sb3_toc.lab.cli import main
+from sb3_toc.lab.provenance import read_versions
 
 pytest.importorskip("minitouch_envs")
 

@@ -13,9 +13,10 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from test_sb3_toc_training import TINY_OVERRIDES
 
 import sb3_toc
-from sb3_toc.cli import default_env_module, main, parse_overrides, run_name
 from sb3_toc.envs import TouchImageEnv
-from sb3_toc.training.provenance import read_versions
+from sb3_toc.lab.cli import main, parse_overrides
+from sb3_toc.lab.provenance import read_versions
+from sb3_toc.lab.spec import default_env_module, run_name
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -221,7 +222,7 @@ def test_default_env_module() -> None:
 
 
 def test_touch_panel_draws_each_component() -> None:
-    from sb3_toc.training.video import touch_panel
+    from sb3_toc.lab.video import touch_panel
 
     panel = touch_panel([50.0, 0, 0, 0, -25.0, 0], height=100, scale=50.0)
     assert panel.shape == (100, 96, 3) and panel.dtype.name == "uint8"

@@ -17,7 +17,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from sb3_toc.metrics import (
+from sb3_toc.lab import (
     CSV_COLUMNS,
     HEATMAP_NAMES,
     METRIC_NAMES,
@@ -27,7 +27,7 @@ from sb3_toc.metrics import (
     PositionHeatmap,
     heatmap_image,
 )
-from sb3_toc.metrics.report import wilson_interval
+from sb3_toc.lab.report import wilson_interval
 
 EPISODE_LENGTHS = (4, 6)  # env 0 and env 1 of the VecEnv
 

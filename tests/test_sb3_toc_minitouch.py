@@ -70,7 +70,7 @@ def test_learn_on_minitouch(method: str) -> None:
 def test_scripted_pressing_episode_touches_the_cube_not_the_table() -> None:
     """The metrics of a scripted Playing episode that presses the cube: all touch is the cube's, none the table's."""
     from minitouch_envs.scripted import PlayingController
-    from sb3_toc.metrics import EpisodeMetrics
+    from sb3_toc.lab import EpisodeMetrics
 
     env = gym.make("MiniTouch/Playing-v1")
     env.reset(seed=0)

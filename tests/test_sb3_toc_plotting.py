@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_toc.metrics import CSV_COLUMNS
-from sb3_toc.metrics.plotting import learning_curves, load_run, plot_runs
+from sb3_toc.lab import CSV_COLUMNS
+from sb3_toc.lab.plotting import learning_curves, load_run, plot_runs
 
 ENV = "MiniTouch/Pushing-v1"
 NAN = math.nan

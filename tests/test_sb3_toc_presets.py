@@ -11,8 +11,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
-from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
-from sb3_toc.presets import (
+from sb3_toc.lab.presets import (
     CPU_PRESET,
     PAPER_PRESET,
     PRESETS,
@@ -24,6 +23,7 @@ from sb3_toc.presets import (
     preset_config,
     resolve_config,
 )
+from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.wrapper import CuriosityWrapper
 
 minitouch_envs = pytest.importorskip("minitouch_envs")

@@ -1,4 +1,4 @@
-"""versions.jsonl: which code trained a run (sb3_toc.training.provenance)."""
+"""versions.jsonl: which code trained a run (sb3_toc.lab.provenance)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 import torch as th
 
 import sb3_toc
-from sb3_toc.training.provenance import VERSIONS_FILE, code_version, git_commit, read_versions, record_version
+from sb3_toc.lab.provenance import VERSIONS_FILE, code_version, git_commit, read_versions, record_version
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 

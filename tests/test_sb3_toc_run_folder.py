@@ -10,8 +10,8 @@ import zipfile
 
 import pytest
 
-from sb3_toc.training import run_folder
-from sb3_toc.training.run_folder import (
+from sb3_toc.lab import run_folder
+from sb3_toc.lab.run_folder import (
     RunFolderError,
     RunLock,
     copy_checkpoint,
@@ -191,7 +191,7 @@ def test_read_json_and_load_file_name_the_file(tmp_path) -> None:
 
 def test_run_lock_excludes_another_process(tmp_path) -> None:
     holder = (
-        "import sys, time\nfrom sb3_toc.training.run_folder import RunLock\n"
+        "import sys, time\nfrom sb3_toc.lab.run_folder import RunLock\n"
         "with RunLock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(30)"
     )
     process = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)

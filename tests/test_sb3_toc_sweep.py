@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_toc.cli import main
-from sb3_toc.metrics.plotting import load_run
-from sb3_toc.metrics.report import (
+from sb3_toc.lab import TwoPhaseRun
+from sb3_toc.lab.cli import main
+from sb3_toc.lab.plotting import load_run
+from sb3_toc.lab.report import (
     estimates,
     find_runs,
     interquartile_mean,
@@ -25,8 +26,7 @@ from sb3_toc.metrics.report import (
     report,
     summarize,
 )
-from sb3_toc.training import TwoPhaseRun
-from sb3_toc.training.sweep import load_sweep, sweep
+from sb3_toc.lab.sweep import load_sweep, sweep
 
 yaml = pytest.importorskip("yaml")
 

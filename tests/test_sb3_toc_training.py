@@ -11,14 +11,13 @@ import pytest
 import torch as th
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-import sb3_toc.training as training
-import sb3_toc.training.phases as phases
+import sb3_toc.lab as training
+import sb3_toc.lab.phases as phases
 from sb3_toc import SharedEncoderSAC, load_reward_ledger
 from sb3_toc.envs import PointEnv, TouchImageEnv
-from sb3_toc.metrics import CSV_COLUMNS
-from sb3_toc.training import RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
-from sb3_toc.training.provenance import read_versions
-from sb3_toc.training.run_folder import RunFolderError, RunLock
+from sb3_toc.lab import CSV_COLUMNS, RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
+from sb3_toc.lab.provenance import read_versions
+from sb3_toc.lab.run_folder import RunFolderError, RunLock
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 
@@ -602,7 +601,7 @@ def test_a_cut_final_model_is_not_a_finished_run_and_resume_rebuilds_it(tmp_path
 
 def rewrite_state(checkpoint, **changes) -> None:
     """Edit a checkpoint's state.json, recording the files as they are now (as if they had been written so)."""
-    from sb3_toc.training.run_folder import file_sha256
+    from sb3_toc.lab.run_folder import file_sha256
 
     path = checkpoint / "state.json"
     state = json.loads(path.read_text())

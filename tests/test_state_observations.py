@@ -14,7 +14,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import minitouch_envs
 from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
-from sb3_toc.presets import (
+from sb3_toc.lab.presets import (
     PAPER_PRESET,
     STATE_PRESET,
     curiosity_kwargs,

@@ -35,7 +35,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
-from sb3_toc.metrics.report import wilson_interval
+from sb3_toc.lab.report import wilson_interval
 
 ENVS = {"ppo": "MountainCarContinuous-v0", "ppo_rnd": "MountainCarContinuous-v0", "dqn": "MountainCar-v0",
         "dqn_rnd": "MountainCar-v0"}  # fmt: skip

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import inspect
 from abc import ABC, abstractmethod
-from typing import ClassVar, Union
+from typing import Any, ClassVar, Union
 
 import numpy as np
 import torch as th
@@ -90,6 +90,14 @@ class CuriosityModule(nn.Module, ABC):
     requires_touch: ClassVar[bool] = False
     #: Feature types the method accepts (see :mod:`sb3_toc.curiosity.features`), the default first.
     feature_types: ClassVar[tuple[str, ...]] = ()
+    #: Every subclass that names itself (``name`` in its own body), by name, in the order defined: the built-in
+    #: methods and any a user adds. Read to word errors; :data:`sb3_toc.METHODS` is the built-in registry.
+    defined: ClassVar[dict[str, type[CuriosityModule]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "name" in cls.__dict__:
+            CuriosityModule.defined[cls.name] = cls
 
     def __init__(
         self,
@@ -142,10 +150,9 @@ class CuriosityModule(nn.Module, ABC):
         )
         self.touch_key: str | None = touch_key if touch_key in keys else None
         if self.requires_touch and self.touch_key is None:
-            # Imported here: the registry's module imports this one.
-            from sb3_toc.curiosity.factory import METHODS
-
-            vision_only = ", ".join(name for name, module in METHODS.items() if not module.requires_touch)
+            vision_only = ", ".join(
+                name for name, module in CuriosityModule.defined.items() if not module.requires_touch
+            )
             raise ValueError(
                 f"{self.name} needs a touch signal: the observation must be a Dict with the touch_key "
                 f"{touch_key!r}, but its keys are {keys} ({type(observation_space).__name__} space); "

@@ -12,7 +12,7 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
-name; see :mod:`sb3_toc.training` for its contents). Every value of the preset can be changed with
+name; see :mod:`sb3_toc.lab` for its contents). Every value of the preset can be changed with
 ``--set group.key=value`` (``--set sac.batch_size=128 --set adapt.ent_coef=auto``; values are read as
 JSON, else kept as strings); ``sb3-toc presets`` prints them.
 """
@@ -29,21 +29,13 @@ from pathlib import Path
 from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
-from sb3_toc.presets import PRESETS, resolve_config
-from sb3_toc.training.branch import branch_name, branch_run
-from sb3_toc.training.evaluation import evaluate_run, find_model, load_run_spec
-from sb3_toc.training.phases import TwoPhaseRun
-from sb3_toc.training.provenance import code_version
-from sb3_toc.training.run_folder import write_text_atomic
-from sb3_toc.training.spec import TRAIN_METHODS, RunSpec
-
-#: The module that registers the MiniTouch ids, imported by default for them (and only for them).
-MINITOUCH_MODULE = "minitouch_envs"
-
-
-def default_env_module(env: str) -> str | None:
-    """:return: the module to import before ``gym.make(env)`` when ``--env-module`` is not given"""
-    return MINITOUCH_MODULE if env.startswith("MiniTouch/") else None
+from sb3_toc.lab.branch import branch_name, branch_run
+from sb3_toc.lab.evaluation import evaluate_run, find_model, load_run_spec
+from sb3_toc.lab.phases import TwoPhaseRun
+from sb3_toc.lab.presets import PRESETS, resolve_config
+from sb3_toc.lab.provenance import code_version
+from sb3_toc.lab.run_folder import write_text_atomic
+from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, run_name
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -63,11 +55,6 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             overrides[key] = text
     return overrides
-
-
-def run_name(env: str, method: str, seed: int) -> str:
-    """:return: the default run folder name ``<env without namespace>__<method>__<seed>``"""
-    return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
 
 
 #: The help of ``--keep-checkpoint`` (train and branch; a grid file's ``keep_checkpoint``).
@@ -146,7 +133,7 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--bins", type=int, default=20, help="number of step bins")
 
     sweep = commands.add_parser("sweep", help="a grid of runs from a YAML file, on Ray (the sweep extra)")
-    sweep.add_argument("grid", help="the grid file (see sb3_toc.training.sweep)")
+    sweep.add_argument("grid", help="the grid file (see sb3_toc.lab.sweep)")
     sweep.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     sweep.add_argument("--max-concurrent", type=int, default=None, help="at most this many runs at a time")
     sweep.add_argument("--dry-run", action="store_true", help="list the runs and their env steps, train nothing")
@@ -239,7 +226,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         }
         write_text_atomic(args.out, json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:
-        from sb3_toc.training.video import record_video
+        from sb3_toc.lab.video import record_video
 
         frames = record_video(
             args.run_dir,
@@ -254,13 +241,13 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _plot(args: argparse.Namespace) -> None:
-    from sb3_toc.metrics.plotting import plot_runs
+    from sb3_toc.lab.plotting import plot_runs
 
     print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins)}")
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from sb3_toc.training.sweep import sweep
+    from sb3_toc.lab.sweep import sweep
 
     result = sweep(
         args.grid,
@@ -276,7 +263,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> None:
-    from sb3_toc.metrics.report import REPORT_METRICS, report
+    from sb3_toc.lab.report import REPORT_METRICS, report
 
     metrics = REPORT_METRICS if args.metrics is None else args.metrics
     for path in report(args.run_dirs, out_dir=args.out, metrics=metrics, reps=args.reps):

@@ -1,14 +1,14 @@
 """
-Learning curves of runs written with :class:`~sb3_toc.metrics.MetricsCallback`.
+Learning curves of runs written with :class:`~sb3_toc.lab.MetricsCallback`.
 
 A run folder holds ``config.json`` (a JSON object with at least ``"method"`` (str), ``"seed"``
 (int) and ``"env"`` (str)) and ``metrics.csv`` (one row per episode, columns
-:data:`~sb3_toc.metrics.CSV_COLUMNS`, rows of several phases allowed). Runs of the same env and
+:data:`~sb3_toc.lab.CSV_COLUMNS`, rows of several phases allowed). Runs of the same env and
 method are the seeds of one curve (tables with confidence intervals: `results/summarize.py`).
 
 .. code-block:: python
 
-    from sb3_toc.metrics.plotting import learning_curves, plot_runs
+    from sb3_toc.lab.plotting import learning_curves, plot_runs
 
     plot_runs(["runs/toc_0", "runs/toc_1", "runs/icm_0", "runs/icm_1"], "curves.png", metrics=["success"])
 
@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_toc.metrics.episode import METRIC_NAMES
-from sb3_toc.training.run_folder import CONFIG_FILE, METRICS_FILE
+from sb3_toc.lab.episode_metrics import METRIC_NAMES
+from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
 
 _CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
 
@@ -45,7 +45,7 @@ class Run:
     :param seed: ``config["seed"]``
     :param env: ``config["env"]``
     :param phases: per phase, in order of first appearance in the CSV: ``"timestep"`` and each
-        metric of :data:`~sb3_toc.metrics.METRIC_NAMES` as float arrays over the phase's episodes
+        metric of :data:`~sb3_toc.lab.METRIC_NAMES` as float arrays over the phase's episodes
         (NaN where the CSV has no value)
     :param config: the whole ``config.json`` (the run's other settings, e.g. for ablation labels)
     """
@@ -231,7 +231,7 @@ def learning_curves(
     bins over its own steps.
 
     :param run_dirs: run folders (see the module docstring)
-    :param metrics: names of :data:`~sb3_toc.metrics.METRIC_NAMES`; ``None``: every metric some
+    :param metrics: names of :data:`~sb3_toc.lab.METRIC_NAMES`; ``None``: every metric some
         episode of the reported phases has
     :param bins: number of timestep bins
     :param phase: the phase to report; ``None``: every phase found
@@ -292,7 +292,7 @@ def plot_runs(
 
     :param run_dirs: run folders (see the module docstring)
     :param out: the PNG file to write (its folder is created)
-    :param metrics: metrics to draw (names of :data:`~sb3_toc.metrics.METRIC_NAMES`, or ``["all"]``: every metric
+    :param metrics: metrics to draw (names of :data:`~sb3_toc.lab.METRIC_NAMES`, or ``["all"]``: every metric
         some episode has); ``None``: the paper's four, :data:`PAPER_METRICS` (those some episode has). At most
         :data:`PANELS_PER_ROW` panels a row: more metrics wrap onto further rows of the same phase.
     :param bins: number of timestep bins

@@ -15,7 +15,7 @@ import numpy as np
 import torch as th
 
 from sb3_toc.curiosity import METHODS, CuriosityModule
-from sb3_toc.presets import (
+from sb3_toc.lab.presets import (
     Config,
     curiosity_kwargs,
     resolve_config,
@@ -27,6 +27,20 @@ PHASES = ("explore", "adapt")
 #: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
 ADAPT_SEED_OFFSET = 10_000
 _MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
+
+
+#: The module that registers the MiniTouch ids, imported by default for them (and only for them).
+MINITOUCH_MODULE = "minitouch_envs"
+
+
+def default_env_module(env: str) -> str | None:
+    """:return: the module to import before ``gym.make(env)`` when ``--env-module`` is not given"""
+    return MINITOUCH_MODULE if env.startswith("MiniTouch/") else None
+
+
+def run_name(env: str, method: str, seed: int) -> str:
+    """:return: the default run folder name ``<env without namespace>__<method>__<seed>``"""
+    return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
 
 
 def check_device(device: str) -> None:
@@ -55,7 +69,7 @@ class RunSpec:
     :param explore_steps: env steps of the exploration phase
     :param total_steps: env steps of both phases together
     :param seed: the seed of the model and the envs
-    :param preset: ``"cpu"``, ``"paper"`` or ``"state"`` (:mod:`sb3_toc.presets`)
+    :param preset: ``"cpu"``, ``"paper"`` or ``"state"`` (:mod:`sb3_toc.lab.presets`)
     :param overrides: ``"group.key"`` -> value changes to the preset
     :param features: the curiosity features (``None``: the method's default)
     :param forward_weight: ToC's lambda (``None``: the method's default)

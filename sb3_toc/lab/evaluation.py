@@ -8,9 +8,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from sb3_toc.metrics.report import wilson_interval
-from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.training.run_folder import (
+from sb3_toc.lab.report import wilson_interval
+from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
     MODEL_FILE,
@@ -18,7 +17,8 @@ from sb3_toc.training.run_folder import (
     load_file,
     read_json,
 )
-from sb3_toc.training.spec import RunSpec, check_device
+from sb3_toc.lab.spec import RunSpec, check_device
+from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 #: The file a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
 #: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).

@@ -30,7 +30,7 @@ others go on. A sweep started again with the same file skips the finished runs (
 unfinished ones from their checkpoints (their ``metrics.csv`` and TensorBoard logs stay one timeline) and starts
 the rest. Everything (keys, values, every point's configuration, a changed file over existing run folders) is
 checked before the first run starts. At the end the sweep writes ``summary.csv`` / ``summary.md``
-(:mod:`sb3_toc.metrics.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
+(:mod:`sb3_toc.lab.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
 
 Needs the ``sweep`` extra (``pip install -e ".[sweep]"``: ray, pyyaml, rliable).
 """
@@ -46,9 +46,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sb3_toc.training.phases import TwoPhaseRun
-from sb3_toc.training.run_folder import CHECKPOINT, CONFIG_FILE, STATE_FILE, is_finished, read_json
-from sb3_toc.training.spec import RunSpec, option_suffix
+from sb3_toc.lab.phases import TwoPhaseRun
+from sb3_toc.lab.run_folder import CHECKPOINT, CONFIG_FILE, STATE_FILE, is_finished, read_json
+from sb3_toc.lab.spec import RunSpec, default_env_module, option_suffix, run_name
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
 RUN_OPTIONS = (
@@ -192,7 +192,6 @@ def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
     :return: the sweep
     :raises ValueError: naming the key, value or grid point at fault
     """
-    from sb3_toc.cli import default_env_module, run_name
 
     grid_file = dict(source) if isinstance(source, Mapping) else _read_grid_file(source)
     _check_keys("sweep", grid_file, SWEEP_OPTIONS + RUN_OPTIONS)
@@ -319,7 +318,7 @@ def sweep(
 
     .. code-block:: python
 
-        result = sb3_toc.sweep("results/playing.yaml", max_concurrent=2)
+        result = sb3_toc.lab.sweep("results/playing.yaml", max_concurrent=2)
         assert result.ok
 
     :param grid: the grid file (YAML) or its mapping
@@ -413,7 +412,7 @@ def _run_on_ray(
 
 def _write_report(plan: Sweep, print_fn: Callable[[str], None]) -> None:
     """The summary of the finished runs, and their learning curves when matplotlib is there."""
-    from sb3_toc.metrics.report import report
+    from sb3_toc.lab.report import report
 
     finished = [run.run_dir for run in plan.runs if run.finished()]
     if not finished:
@@ -421,7 +420,7 @@ def _write_report(plan: Sweep, print_fn: Callable[[str], None]) -> None:
     csv_path, md_path = report(finished, out_dir=plan.folder)
     print_fn(f"wrote {csv_path} and {md_path}")
     try:
-        from sb3_toc.metrics.plotting import plot_runs
+        from sb3_toc.lab.plotting import plot_runs
 
         print_fn(f"wrote {plot_runs(finished, plan.folder / 'learning_curves.png')}")
     except ImportError:

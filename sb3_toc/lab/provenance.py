@@ -53,7 +53,7 @@ def git_commit(checkout: Path | None = None) -> dict[str, Any] | None:
 
 def code_version() -> dict[str, Any]:
     """:return: sb3_toc's version, its git commit (:func:`git_commit`), Python's and :data:`PACKAGES`' versions"""
-    from sb3_toc import __version__
+    from sb3_toc.version import __version__
 
     packages = {}
     for name in PACKAGES:

@@ -15,8 +15,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
-from sb3_toc.metrics.episode import CSV_COLUMNS, METRIC_NAMES, EpisodeMetrics, InfoKeys
-from sb3_toc.metrics.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
+from sb3_toc.lab.episode_metrics import CSV_COLUMNS, METRIC_NAMES, EpisodeMetrics, InfoKeys
+from sb3_toc.lab.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
 
 _IMAGE_EXCLUDE = ("stdout", "log", "json", "csv")
 

@@ -24,11 +24,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.training.evaluation import load_run_spec
-from sb3_toc.training.phases import TwoPhaseRun
-from sb3_toc.training.provenance import VERSIONS_FILE
-from sb3_toc.training.run_folder import (
+from sb3_toc.lab.evaluation import load_run_spec
+from sb3_toc.lab.phases import TwoPhaseRun
+from sb3_toc.lab.provenance import VERSIONS_FILE
+from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
     FINAL,
@@ -39,7 +38,8 @@ from sb3_toc.training.run_folder import (
     rewind_metrics,
     verify_checkpoint,
 )
-from sb3_toc.training.spec import RunSpec, option_suffix
+from sb3_toc.lab.spec import RunSpec, option_suffix
+from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 #: The file of a branch that names its source run and the switch it started from.
 BRANCH_FILE = "branch.json"

@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_toc.metrics.episode import METRIC_NAMES
-from sb3_toc.metrics.plotting import Run, load_run
-from sb3_toc.training.run_folder import CONFIG_FILE, METRICS_FILE
+from sb3_toc.lab.episode_metrics import METRIC_NAMES
+from sb3_toc.lab.plotting import Run, load_run
+from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
 
 #: The metrics reported by default (those of the paper and the returns).
 REPORT_METRICS: tuple[str, ...] = (
@@ -193,7 +193,7 @@ def summarize(
 ) -> list[dict[str, Any]]:
     """
     :param runs: the runs
-    :param metrics: names of :data:`~sb3_toc.metrics.METRIC_NAMES`
+    :param metrics: names of :data:`~sb3_toc.lab.METRIC_NAMES`
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
     :return: one row per (phase, env, method, ablation) and metric: ``n``, ``seeds``, each statistic with its

@@ -17,9 +17,9 @@ The paper's two-phase training: :func:`explore_then_adapt`.
 The run folder::
 
     config.json          the resolved configuration (also in TensorBoard as text)
-    versions.jsonl       the code that trained it: a line per start and resume (sb3_toc.training.provenance)
+    versions.jsonl       the code that trained it: a line per start and resume (sb3_toc.lab.provenance)
     tb/                  TensorBoard logs (train/, curiosity/, explore/, adapt/ tags)
-    metrics.csv          one row per finished episode, both phases (see sb3_toc.metrics)
+    metrics.csv          one row per finished episode, both phases (see sb3_toc.lab)
     heatmaps_<phase>.npz object and hand x-y histograms, early and late in each phase
     checkpoint/          the latest checkpoint (model, replay buffer, curiosity state, heat maps, state.json)
     switch/              the checkpoint at the end of exploration (hard links)
@@ -31,7 +31,7 @@ the cpu preset), which nothing reads once ``final/model.zip`` exists (resuming a
 model; branches start from ``switch/``). ``keep_checkpoint=False`` removes it when the run finishes.
 
 Checkpoints are written every ``checkpoint_freq`` steps and at the end of each phase, atomically
-(:mod:`sb3_toc.training.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
+(:mod:`sb3_toc.lab.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
 are trained again, and the ``metrics.csv`` rows and TensorBoard events they had written are dropped,
 so that the metrics stay one timeline. A run killed after the exploration resumes in the downstream
 phase from the switch files, exactly as the uninterrupted run. Without ``resume`` a run folder that
@@ -65,9 +65,8 @@ from torch.utils.tensorboard import SummaryWriter
 
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
-from sb3_toc.metrics.callback import MetricsCallback
-from sb3_toc.networks import set_bf16
-from sb3_toc.presets import (
+from sb3_toc.lab.metrics_callback import MetricsCallback
+from sb3_toc.lab.presets import (
     Config,
     apply_torch_settings,
     make_curiosity_callback,
@@ -75,9 +74,8 @@ from sb3_toc.presets import (
     with_added_keys,
     wrapper_kwargs,
 )
-from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.training.provenance import record_version
-from sb3_toc.training.run_folder import (
+from sb3_toc.lab.provenance import record_version
+from sb3_toc.lab.run_folder import (
     BUFFER_FILE,
     CHECKPOINT,
     CONFIG_FILE,
@@ -106,7 +104,9 @@ from sb3_toc.training.run_folder import (
     write_checkpoint,
     write_text_atomic,
 )
-from sb3_toc.training.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
+from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
+from sb3_toc.networks import set_bf16
+from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.wrapper import CuriosityWrapper
 
 
@@ -204,7 +204,7 @@ class TwoPhaseRun:
     :param checkpoint_freq: env steps between checkpoints
     :param progress_bar: show SB3's progress bar (tqdm / rich)
     :param verbose: SB3 verbosity
-    :param metrics_kwargs: extra arguments of :class:`~sb3_toc.metrics.MetricsCallback` (e.g. the heat-map range)
+    :param metrics_kwargs: extra arguments of :class:`~sb3_toc.lab.MetricsCallback` (e.g. the heat-map range)
     :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (``False``: remove it when
         ``final/model.zip`` is written, and when a finished run is resumed; ``switch/`` stays)
     """
@@ -260,7 +260,7 @@ class TwoPhaseRun:
         return read_json(state) if state.exists() else None
 
     def save_checkpoint(self, phase: str) -> None:
-        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.training.run_folder`)."""
+        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`)."""
         model, metrics = self.model, self.metrics_callback
         assert model is not None
 
@@ -502,7 +502,7 @@ class TwoPhaseRun:
         :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
         :raises FileNotFoundError: if ``resume`` and the run folder holds no run
         :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
-            run's, or (:class:`~sb3_toc.training.run_folder.RunFolderError`) a damaged file in the run folder
+            run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
         """
         apply_torch_settings(self.resolved)
         self.validate()
@@ -708,7 +708,7 @@ def explore_then_adapt(
     :param total_steps: env steps of both phases
     :param seed: the seed
     :param preset: ``"cpu"``, ``"paper"`` or ``"state"``
-    :param overrides: ``"group.key"`` -> value changes to the preset (:func:`sb3_toc.presets.resolve_config`)
+    :param overrides: ``"group.key"`` -> value changes to the preset (:func:`sb3_toc.lab.presets.resolve_config`)
     :param features: ``"learned"``, ``"random"`` or ``"idf"`` (``None``: the method's default)
     :param forward_weight: ToC's lambda
     :param n_envs: envs stepped together
@@ -719,7 +719,7 @@ def explore_then_adapt(
     :param env_name: the name written to ``config.json`` for an env given as a function
     :param env_kwargs: keyword arguments of ``gym.make`` (env ids only)
     :param env_module: a module to import before ``gym.make`` (one that registers the env id)
-    :param metrics_kwargs: extra arguments of :class:`~sb3_toc.metrics.MetricsCallback`
+    :param metrics_kwargs: extra arguments of :class:`~sb3_toc.lab.MetricsCallback`
     :param verbose: SB3 verbosity
     :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (see :class:`TwoPhaseRun`)
     :return: the trained model

@@ -17,8 +17,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_toc.lab.run_folder import load_file
 from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.training.run_folder import load_file
 
 #: The info key of the touch reading drawn beside the frames (MiniTouch's force/torque).
 FORCE_KEY = "force_torque"
@@ -78,7 +78,7 @@ def record_video(
     :raises ValueError: for a bad argument, or an env that renders no ``rgb_array`` frame
     :raises ImportError: without imageio (``pip install -e ".[video]"``)
     """
-    from sb3_toc.training.evaluation import find_model
+    from sb3_toc.lab.evaluation import find_model
 
     if episodes < 1 or fps < 1 or not force_scale > 0:
         raise ValueError(f"need episodes >= 1, fps >= 1 and force_scale > 0, got {episodes}, {fps} and {force_scale}")

@@ -1,5 +1,5 @@
 """
-The files of a run folder (see :mod:`sb3_toc.training`) and what keeps them trustworthy.
+The files of a run folder (see :mod:`sb3_toc.lab`) and what keeps them trustworthy.
 
 - **Checkpoints** are written into ``<name>.partial/``, with ``state.json`` written last as the mark
   of a complete folder (the size and SHA-256 of every file in it, the phase, the step counter, the number of

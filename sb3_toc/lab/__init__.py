@@ -1,0 +1,66 @@
+"""
+The experiment framework above the plugin: everything that turns ``sb3_toc``'s curiosity into the paper's
+experiments. The plugin (``sb3_toc`` without ``lab``) never imports it.
+
+- what a run is (:mod:`~sb3_toc.lab.spec`) and its settings (:mod:`~sb3_toc.lab.presets`);
+- the two phases (:mod:`~sb3_toc.lab.phases`), the run folder's files and checkpoints
+  (:mod:`~sb3_toc.lab.run_folder`), branches of a run's downstream phase (:mod:`~sb3_toc.lab.branch`),
+  where a run came from (:mod:`~sb3_toc.lab.provenance`);
+- the paper's metrics per episode (:mod:`~sb3_toc.lab.episode_metrics`), heat maps
+  (:mod:`~sb3_toc.lab.heatmaps`) and the callback that logs both (:mod:`~sb3_toc.lab.metrics_callback`);
+- evaluating a run (:mod:`~sb3_toc.lab.evaluation`), grids of runs (:mod:`~sb3_toc.lab.sweep`), reports and
+  learning curves over run folders (:mod:`~sb3_toc.lab.report`, :mod:`~sb3_toc.lab.plotting`: matplotlib to
+  draw), videos (:mod:`~sb3_toc.lab.video`, imported on its own: it needs imageio), and the ``sb3-toc``
+  command line (:mod:`~sb3_toc.lab.cli`).
+"""
+
+from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
+from sb3_toc.lab.episode_metrics import CSV_COLUMNS, CSV_INDEX_COLUMNS, METRIC_NAMES, EpisodeMetrics, InfoKeys
+from sb3_toc.lab.evaluation import EVALUATION_FILES, evaluate_run, find_model, load_run_spec
+from sb3_toc.lab.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
+from sb3_toc.lab.metrics_callback import MetricsCallback
+from sb3_toc.lab.phases import (
+    PhaseCheckpointCallback,
+    TwoPhaseRun,
+    explore_then_adapt,
+    relabel_with_task_reward,
+    set_adapt_hyperparameters,
+)
+from sb3_toc.lab.presets import PRESETS
+from sb3_toc.lab.run_folder import heatmap_file, is_finished
+from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, PHASES, TRAIN_METHODS, RunSpec, check_device, run_config
+from sb3_toc.lab.sweep import sweep
+
+__all__ = [
+    "ADAPT_SEED_OFFSET",
+    "CSV_COLUMNS",
+    "CSV_INDEX_COLUMNS",
+    "EVALUATION_FILES",
+    "HEATMAP_NAMES",
+    "METRIC_NAMES",
+    "PHASES",
+    "PRESETS",
+    "TRAIN_METHODS",
+    "EpisodeMetrics",
+    "InfoKeys",
+    "MetricsCallback",
+    "PhaseCheckpointCallback",
+    "PositionHeatmap",
+    "RunSpec",
+    "TwoPhaseRun",
+    "branch_name",
+    "branch_run",
+    "branch_spec",
+    "check_device",
+    "evaluate_run",
+    "explore_then_adapt",
+    "find_model",
+    "heatmap_file",
+    "heatmap_image",
+    "is_finished",
+    "load_run_spec",
+    "relabel_with_task_reward",
+    "run_config",
+    "set_adapt_hyperparameters",
+    "sweep",
+]
