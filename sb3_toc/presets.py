@@ -10,12 +10,12 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
   through :func:`~sb3_toc.sac.policies.symlog` into the paper's two hidden layers of 128 with LeakyReLU, so no
   convolution anywhere) and the curiosity module's vision encoder an MLP on ``state``
   (:class:`~sb3_toc.networks.MlpEncoder`: the paper's 256 features and 128-wide hidden layers). One PyTorch thread
-  (a 128-wide MLP gains nothing from a second; two runs share a 2-core machine). Its ``adapt`` values are
-  ``"paper"``'s: the paper lowers the entropy coefficient and changes the learning rate for the downstream phase
-  without giving either; alpha is fixed at 0.01 for the downstream phase (instead of tuned towards a target entropy
-  that keeps the policy near uniform, ``results/downstream/entropy_balance.md``), so that the sparse task reward
-  is not outweighed by the entropy bonus, and the learning rate stays at the paper's 3e-5, since nothing
-  measured says which other one.
+  (a 128-wide MLP gains nothing from a second; two runs share a 2-core machine). Its downstream phase keeps the
+  automatic entropy coefficient (``adapt.ent_coef="auto"``, tuned on from its value at the switch towards SAC's
+  target entropy) and the paper's learning rate 3e-5. The pilot (``results/state/README.md``) chose this over
+  ``"paper"``'s fixed 0.01: at the paper's reward scale of 100 a fixed 0.01 made the downstream policy
+  near-deterministic (ToC's entropy -42 nats on average over the first 20k downstream steps, SAC's -9), while the
+  automatic coefficient held it near the target (-4.9 and +2.4 nats).
 * ``"cpu"``: sized for a 2-core machine. What differs from ``"paper"``, and why:
 
   - the encoders are the paper's first two convolutions at half width (16 and 32 channels) with 128
@@ -233,6 +233,7 @@ STATE_PRESET = replace(
     PAPER_PRESET,
     policy=replace(PAPER_PRESET.policy, input="state"),
     curiosity=replace(PAPER_PRESET.curiosity, vision_key="state"),
+    adapt=replace(PAPER_PRESET.adapt, ent_coef="auto"),
     torch=TorchSettings(num_threads=1),
 )
 

@@ -109,6 +109,8 @@ def test_state_preset_is_the_papers_sac_table_on_state() -> None:
     assert STATE_PRESET.sac == PAPER_PRESET.sac and STATE_PRESET.callback == PAPER_PRESET.callback
     assert (config["policy"]["input"], config["curiosity"]["vision_key"]) == ("state", "state")
     assert config["policy"]["net_arch"] == [128, 128] and config["torch"]["num_threads"] == 1
+    # The pilot's choice (results/state/README.md): alpha stays automatic downstream, the learning rate the paper's.
+    assert config["adapt"] == {"ent_coef": "auto", "learning_rate": 3e-5} and PAPER_PRESET.adapt.ent_coef == 0.01
 
 
 def test_sac_reads_the_state_only() -> None:
