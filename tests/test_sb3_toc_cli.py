@@ -106,7 +106,9 @@ def test_train_writes_a_complete_run_folder(tmp_path, capsys) -> None:
     assert main(["evaluate", str(run_dir), "--episodes", "1", "--video", str(video)]) == 0
     assert f"wrote {video} (21 frames)" in capsys.readouterr().out
     frames = imageio.mimread(video)
-    assert len(frames) == 21 and frames[0].shape[:2] == (256, 256 + 96)
+    from sb3_toc.lab.video import panel_width
+
+    assert len(frames) == 21 and frames[0].shape[:2] == (256, 256 + panel_width(6))
 
     assert main(["plot", str(run_dir), "--out", str(tmp_path / "plot.png")]) == 0
     assert (tmp_path / "plot.png").stat().st_size > 1_000
@@ -221,11 +223,27 @@ def test_default_env_module() -> None:
     assert default_env_module("Pendulum-v1") is None
 
 
-def test_touch_panel_draws_each_component() -> None:
-    from sb3_toc.lab.video import touch_panel
+def test_touch_panel_draws_each_component_with_its_scale_and_labels() -> None:
+    import numpy as np
 
-    panel = touch_panel([50.0, 0, 0, 0, -25.0, 0], height=100, scale=50.0)
-    assert panel.shape == (100, 96, 3) and panel.dtype.name == "uint8"
-    left_x, right_y = panel[:, 2 + 4], panel[:, 2 + 4 * 16 + 4]  # inside the first and the fifth bar
-    assert (left_x[2:50] != 24).all(axis=1).all()  # full height upwards
-    assert (right_y[51:75] != 24).any(axis=1).all() and (right_y[80:] == 24).all()  # half height downwards
+    from sb3_toc.lab.video import _BAR_COLOURS, _BAR_WIDTH, _FOOTER, _HEADER, _bar_left, panel_width, touch_panel
+
+    height = 100
+    panel = touch_panel([50.0, 0, 0, 0, -25.0, 80.0], height=height, scale=50.0)
+    assert panel.shape == (height, panel_width(6), 3) and panel.dtype.name == "uint8"
+    top, bottom = _HEADER + 4, height - _FOOTER
+    middle, half = (top + bottom) // 2, (bottom - top) // 2
+    left_x = panel[:, _bar_left(0) + _BAR_WIDTH // 2]
+    right_y = panel[:, _bar_left(4) + _BAR_WIDTH // 2]
+    right_z = panel[:, _bar_left(5) + _BAR_WIDTH // 2]
+    assert (left_x[middle - half + 1 : middle] == _BAR_COLOURS[0]).all()  # +50 N: full height upwards
+    assert (right_y[middle + 1 : middle + half // 2] == _BAR_COLOURS[1]).all()  # -25 N: half height downwards
+    assert not (right_y[middle + half // 2 + 2 : bottom] == _BAR_COLOURS[1]).all(axis=1).any()
+    assert (right_z[middle - half - 1] == 255).all()  # 80 N is beyond the scale: a white cap at its end
+    # The header (unit), the scale's numbers and the axis and finger names are drawn as text (light pixels).
+    assert (panel[:_HEADER, :] > 150).any() and (panel[bottom:, :] > 150).any()
+    assert (panel[:, : _bar_left(0) - 2] > 150).any()  # "+50", "0", "-50" left of the bars
+    empty = touch_panel(None, height=height, scale=50.0)
+    assert not (empty[top:bottom, _bar_left(0) :][..., None, :] == np.array(_BAR_COLOURS)).all(-1).any()
+    with pytest.raises(ValueError, match=r"need height >= 64 and scale > 0, got 32 and 50\.0"):
+        touch_panel([0.0] * 6, height=32, scale=50.0)

@@ -171,3 +171,39 @@ def test_bad_arguments_raise(run_dirs: list[Path], tmp_path: Path) -> None:
         (copy / name).write_bytes((run_dirs[0] / name).read_bytes())
     with pytest.raises(ValueError, match="are both env"):
         learning_curves([run_dirs[0], copy])
+
+
+def test_learning_curves_carry_the_bootstrap_interval_of_the_mean(run_dirs: list[Path]) -> None:
+    explore_toc = learning_curves(run_dirs, metrics=["success"], bins=2)[0]
+    # Bin 0: the seeds' means 0.5 and 0; the resampled means are 0, 0.25 or 0.5 (1/4, 1/2, 1/4): [0, 0.5].
+    np.testing.assert_allclose(explore_toc.low, [0.0, 1.0])
+    np.testing.assert_allclose(explore_toc.high, [0.5, 1.0])
+    assert (explore_toc.low <= explore_toc.mean).all() and (explore_toc.mean <= explore_toc.high).all()
+    one_seed = learning_curves(run_dirs[:1], metrics=["success"], bins=2)[0]
+    assert np.isnan(one_seed.low).all() and np.isnan(one_seed.high).all()  # no interval from one seed
+    again = learning_curves(run_dirs, metrics=["success"], bins=2)[0]
+    np.testing.assert_array_equal(again.low, explore_toc.low)  # a fixed seed: the same runs, the same bands
+
+
+def test_plot_runs_draws_either_band_and_refuses_others(run_dirs: list[Path], tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    std = plot_runs(run_dirs, tmp_path / "std.png", metrics=["touch_interaction"], bins=4).read_bytes()
+    boot = plot_runs(run_dirs, tmp_path / "b.png", metrics=["touch_interaction"], bins=4, band="bootstrap").read_bytes()
+    assert std != boot and boot[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match=r"unknown band 'iqr': accepted are \['std', 'bootstrap'\]"):
+        plot_runs(run_dirs, tmp_path / "x.png", band="iqr")
+
+
+def test_report_draws_its_learning_curves_unless_told_not_to(run_dirs: list[Path], tmp_path: Path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    from sb3_toc.lab.cli import main
+
+    folder = run_dirs[0].parent
+    assert main(["report", str(folder), "--out", str(tmp_path / "report")]) == 0
+    figure = tmp_path / "report" / "learning_curves.png"
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", figure.read_bytes()[16:24])
+    assert (width, height) == (1350, 640)  # the reported metrics the runs have: 3 panels, 2 phases
+    assert f"wrote {figure}" in capsys.readouterr().out
+    assert main(["report", str(folder), "--out", str(tmp_path / "tables"), "--no-figure"]) == 0
+    assert (tmp_path / "tables" / "summary.md").exists() and not (tmp_path / "tables" / "learning_curves.png").exists()

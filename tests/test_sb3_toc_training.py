@@ -13,6 +13,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 import sb3_toc.lab as training
 import sb3_toc.lab.phases as phases
+import sb3_toc.lab.run_folder as run_folder
 from sb3_toc import SharedEncoderSAC, load_reward_ledger
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.lab import CSV_COLUMNS, RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
@@ -565,7 +566,7 @@ def test_kills_at_the_phase_ends_resume_to_the_uninterrupted_run(tmp_path, monke
                 (destination.with_name(destination.name + ".partial")).mkdir()
                 raise Killed("killed while the switch files were copied")
 
-            patch.setattr(phases, "copy_checkpoint", killed_copy)
+            patch.setattr(run_folder, "copy_checkpoint", killed_copy)  # RunFolder.save_switch copies with it
         else:
 
             def killed_save(model, path):

@@ -27,8 +27,8 @@ from sb3_toc.lab.phases import (
     set_adapt_hyperparameters,
 )
 from sb3_toc.lab.presets import PRESETS
-from sb3_toc.lab.run_folder import heatmap_file, is_finished
-from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, PHASES, TRAIN_METHODS, RunSpec, check_device, run_config
+from sb3_toc.lab.run_folder import PHASES, RunFolder, heatmap_file, is_finished
+from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, TRAIN_METHODS, RunSpec, check_device, run_config
 from sb3_toc.lab.sweep import sweep
 
 __all__ = [
@@ -46,6 +46,7 @@ __all__ = [
     "MetricsCallback",
     "PhaseCheckpointCallback",
     "PositionHeatmap",
+    "RunFolder",
     "RunSpec",
     "TwoPhaseRun",
     "branch_name",

@@ -124,13 +124,19 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--video-episodes", type=int, default=1, help="episodes in the video")
     evaluate.add_argument("--out", default=None, help="also write the figures to this JSON file")
 
-    plot = commands.add_parser("plot", help="mean and std across seeds per method over training steps")
+    plot = commands.add_parser("plot", help="mean and a band across seeds per method over training steps")
     plot.add_argument("run_dirs", nargs="+")
     plot.add_argument("--out", required=True, help="PNG file to write")
     plot.add_argument(
         "--metrics", nargs="+", default=None, help="metrics to plot, or 'all' (default: the paper's four)"
     )
     plot.add_argument("--bins", type=int, default=20, help="number of step bins")
+    plot.add_argument(
+        "--band",
+        choices=["std", "bootstrap"],
+        default="std",
+        help="the band around each mean: one std across seeds, or the 95%% bootstrap interval of the mean",
+    )
 
     sweep = commands.add_parser("sweep", help="a grid of runs from a YAML file, on Ray (the sweep extra)")
     sweep.add_argument("grid", help="the grid file (see sb3_toc.lab.sweep)")
@@ -144,6 +150,12 @@ def _parser() -> argparse.ArgumentParser:
     report.add_argument("--out", default=None, help="folder for summary.csv / summary.md (default: the first)")
     report.add_argument("--metrics", nargs="+", default=None, help="metrics to report (default: the paper's)")
     report.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    report.add_argument(
+        "--figure",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also draw learning_curves.png: each metric per method with its 95%% bootstrap band (needs matplotlib)",
+    )
 
     presets = commands.add_parser("presets", help="print the presets' values")
     presets.add_argument("name", nargs="?", choices=list(PRESETS))
@@ -243,7 +255,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     from sb3_toc.lab.plotting import plot_runs
 
-    print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins)}")
+    print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins, band=args.band)}")
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -263,11 +275,16 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> None:
-    from sb3_toc.lab.report import REPORT_METRICS, report
+    from sb3_toc.lab.report import REPORT_METRICS, report, report_figure
 
     metrics = REPORT_METRICS if args.metrics is None else args.metrics
     for path in report(args.run_dirs, out_dir=args.out, metrics=metrics, reps=args.reps):
         print(f"wrote {path}")
+    if args.figure:
+        try:
+            print(f"wrote {report_figure(args.run_dirs, out_dir=args.out, metrics=metrics)}")
+        except ImportError:
+            print('no learning curves: matplotlib is not installed (pip install -e ".[plots]")')
 
 
 def _presets(args: argparse.Namespace) -> None:

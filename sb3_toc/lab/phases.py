@@ -45,25 +45,18 @@ in the middle of a phase with a seed derived from those and the checkpoint's ste
 from __future__ import annotations
 
 import json
-import shutil
-import sys
-import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch as th
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import HumanOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
-from torch.utils.tensorboard import SummaryWriter
 
-from sb3_toc.callback import CuriosityCallback, load_reward_ledger
+from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.presets import (
@@ -77,63 +70,35 @@ from sb3_toc.lab.presets import (
 from sb3_toc.lab.provenance import record_version
 from sb3_toc.lab.run_folder import (
     BUFFER_FILE,
-    CHECKPOINT,
     CONFIG_FILE,
     CURIOSITY_FILE,
     METRICS_FILE,
     MODEL_FILE,
-    OLD_SUFFIX,
-    PARTIAL_SUFFIX,
-    RUN_FILES,
     STATE_FILE,
     SWITCH,
+    RunFolder,
     RunFolderError,
-    RunLock,
-    copy_checkpoint,
-    count_rows,
     final_model,
-    find_checkpoint,
     heatmap_file,
-    is_complete,
-    is_finished,
     load_file,
     read_json,
-    rewind_metrics,
     save_model_atomic,
     verify_checkpoint,
-    write_checkpoint,
-    write_text_atomic,
 )
-from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, PHASES, RunSpec, check_device, curiosity_arguments, run_config
+from sb3_toc.lab.spec import RunSpec, check_device, curiosity_arguments, run_config, segment_seed
+from sb3_toc.lab.switch import non_finite_arrays, relabel_with_task_reward, set_adapt_hyperparameters
+from sb3_toc.lab.tensorboard import tensorboard_logger
 from sb3_toc.networks import set_bf16
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.wrapper import CuriosityWrapper
 
-
-def non_finite_arrays(buffer: ReplayBuffer) -> list[str]:
-    """:return: the names of a replay buffer's float arrays that hold NaN or inf in its filled slots"""
-    filled = buffer.buffer_size if buffer.full else buffer.pos
-    bad = []
-    for name in ("observations", "next_observations", "actions", "rewards"):
-        arrays = getattr(buffer, name, None)
-        items = arrays.items() if isinstance(arrays, dict) else [("", arrays)]
-        for key, array in items:
-            if isinstance(array, np.ndarray) and np.issubdtype(array.dtype, np.floating):
-                if not np.isfinite(array[:filled]).all():
-                    bad.append(f"{name}[{key!r}]" if key else name)
-    return bad
-
-
-def _segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
-    """
-    The seed of a training segment: ``seed`` for the exploration, ``seed + 10,000`` for the downstream
-    phase, and for a segment resumed from a checkpoint one derived from both and the checkpoint's step,
-    so that a resumed run is reproducible too (though not the same as the uninterrupted run).
-    """
-    base = seed if phase == "explore" else seed + ADAPT_SEED_OFFSET
-    if num_timesteps is None:
-        return base
-    return int(np.random.SeedSequence([base, num_timesteps]).generate_state(1)[0])
+__all__ = [
+    "PhaseCheckpointCallback",
+    "TwoPhaseRun",
+    "explore_then_adapt",
+    "relabel_with_task_reward",
+    "set_adapt_hyperparameters",
+]
 
 
 class PhaseCheckpointCallback(BaseCallback):
@@ -166,26 +131,6 @@ class PhaseCheckpointCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
-
-
-class _PurgingTensorBoard(TensorBoardOutputFormat):
-    """
-    SB3's TensorBoard output, with a writer that tells TensorBoard to drop the events logged earlier at
-    ``purge_step`` and later (those of steps a resumed run trains again). Made without SB3's own writer,
-    which would only be closed again (leaving an empty event file).
-    """
-
-    def __init__(self, folder: str, purge_step: int) -> None:
-        self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
-        self._is_closed = False
-
-
-def _tensorboard_logger(folder: str, purge_step: int, verbose: int) -> Logger:
-    """:return: a logger writing to TensorBoard (and stdout with ``verbose``), purging from ``purge_step`` on"""
-    formats: list[KVWriter] = [_PurgingTensorBoard(folder, purge_step)]
-    if verbose:
-        formats.append(HumanOutputFormat(sys.stdout))
-    return Logger(folder, formats)
 
 
 class TwoPhaseRun:
@@ -230,6 +175,7 @@ class TwoPhaseRun:
         self.config = run_config(spec)
         self.resolved: Config = self.config["resolved"]
         self.run_dir = Path(run_dir)
+        self.folder = RunFolder(self.run_dir)
         self.env_fn = env_fn or spec.make_env
         self.device = device
         self.checkpoint_freq = checkpoint_freq
@@ -247,7 +193,7 @@ class TwoPhaseRun:
 
     def path(self, *parts: str) -> Path:
         """:return: a path inside the run folder"""
-        return self.run_dir.joinpath(*parts)
+        return self.folder.path(*parts)
 
     @property
     def uses_curiosity(self) -> bool:
@@ -256,8 +202,7 @@ class TwoPhaseRun:
 
     def checkpoint_state(self) -> dict[str, Any] | None:
         """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
-        state = self.path(CHECKPOINT, STATE_FILE)
-        return read_json(state) if state.exists() else None
+        return self.folder.checkpoint_state()
 
     def save_checkpoint(self, phase: str) -> None:
         """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`)."""
@@ -277,19 +222,17 @@ class TwoPhaseRun:
         state = {
             "phase": phase,
             "num_timesteps": model.num_timesteps,
-            "metrics_rows": count_rows(self.path(METRICS_FILE)),
+            "metrics_rows": self.folder.metrics_rows(),
             "buffer_pos": int(buffer.pos),
             "buffer_full": bool(buffer.full),
             "n_updates": int(model._n_updates),
         }
-        write_checkpoint(self.path(CHECKPOINT), write_files, state)
+        self.folder.write_checkpoint(write_files, state)
 
     def drop_checkpoint(self) -> None:
         """Remove a finished run's ``checkpoint/`` (and what a kill between its renames left) unless it is kept."""
-        if self.keep_checkpoint or not is_finished(self.run_dir):
-            return
-        for name in (CHECKPOINT, CHECKPOINT + PARTIAL_SUFFIX, CHECKPOINT + OLD_SUFFIX):
-            shutil.rmtree(self.path(name), ignore_errors=True)
+        if not self.keep_checkpoint:
+            self.folder.drop_checkpoint()
 
     # -- building ----------------------------------------------------------------------------------
 
@@ -348,7 +291,7 @@ class TwoPhaseRun:
 
     def _attach_logger(self, purge_step: int) -> None:
         assert self.model is not None
-        self.model.set_logger(_tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
+        self.model.set_logger(tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
 
     def _load_model(self, source: Path, state: Mapping[str, Any]) -> SharedEncoderSAC:
         """Load the model and replay buffer of a checkpoint (or the switch) into the current envs."""
@@ -430,7 +373,7 @@ class TwoPhaseRun:
             written (the resume's rewind of the metrics)
         """
         at = None if resume_from is None else int(state["num_timesteps"])  # type: ignore[index]
-        seed = _segment_seed(self.spec.seed, "explore", at)
+        seed = segment_seed(self.spec.seed, "explore", at)
         set_random_seed(seed)  # the curiosity module's initial weights come from the run's seed
         curiosity = self._make_curiosity() if self.uses_curiosity else None
         self.env = self._make_env("explore", curiosity, seed)
@@ -452,7 +395,7 @@ class TwoPhaseRun:
         if resume_from is None:
             self._log_config()
         self._learn("explore", self.spec.explore_steps, callbacks)
-        copy_checkpoint(self.path(CHECKPOINT), self.path(SWITCH))
+        self.folder.save_switch()
         self.env.close()
 
     def adapt(
@@ -474,7 +417,7 @@ class TwoPhaseRun:
         if state is None:
             state = verify_checkpoint(source, self.uses_curiosity)
         at = None if resume_from is None else int(state["num_timesteps"])
-        seed = _segment_seed(self.spec.seed, "adapt", at)
+        seed = segment_seed(self.spec.seed, "adapt", at)
         self.env = self._make_env("adapt", None, seed)
         self.model = self._load_model(source, state)
         self.model.set_random_seed(seed)
@@ -506,33 +449,18 @@ class TwoPhaseRun:
         """
         apply_torch_settings(self.resolved)
         self.validate()
-        config_file = self.path(CONFIG_FILE)
-        if resume and not config_file.exists():
-            raise FileNotFoundError(f"nothing to resume: {config_file} does not exist")
-        self._refuse_fresh_start(resume)
-        with RunLock(self.run_dir):
+        if resume and not self.folder.holds_run():
+            raise FileNotFoundError(f"nothing to resume: {self.path(CONFIG_FILE)} does not exist")
+        if not resume:
+            self.folder.refuse_fresh_start()
+        with self.folder.lock():
             if resume:
                 return self._resume()
-            self._refuse_fresh_start(resume)
-            write_text_atomic(config_file, json.dumps(self.config, indent=2, sort_keys=True))
+            self.folder.refuse_fresh_start()  # again, now that no other process can write the folder
+            self.folder.write_config(self.config)
             record_version(self.run_dir, "start", 0)
             self.explore()
             return self.adapt()
-
-    def _refuse_fresh_start(self, resume: bool) -> None:
-        if resume:
-            return
-        if self.path(CONFIG_FILE).exists():
-            raise FileExistsError(
-                f"{self.run_dir} already holds a run: pass resume=True (--resume) to continue it, or choose "
-                f"another run folder"
-            )
-        leftovers = [name for name in RUN_FILES if self.path(name).exists()]
-        if leftovers:
-            raise FileExistsError(
-                f"{self.run_dir} holds the files of a run ({leftovers}) but no {CONFIG_FILE}: choose another run "
-                f"folder or empty this one"
-            )
 
     def config_differences(self) -> list[str]:
         """
@@ -555,119 +483,33 @@ class TwoPhaseRun:
                 f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
                 f"the arguments in {self.path(CONFIG_FILE)}"
             )
-        final = final_model(self.run_dir)
-        if is_finished(self.run_dir):
+        point = self.folder.resume_point(self.uses_curiosity, self.spec.explore_steps)
+        if point.stage == "finished":
             self.model = load_file(
-                final, lambda path: SharedEncoderSAC.load(path, device=self.device), "the run's final model is damaged"
+                final_model(self.run_dir),
+                lambda path: SharedEncoderSAC.load(path, device=self.device),
+                "the run's final model is damaged",
             )
             self.drop_checkpoint()  # a run killed between its final model and the removal
             return self.model
-        if final.exists():
-            warnings.warn(
-                f"{final} is not a whole model (cut short or garbled): it is removed and rebuilt from the latest "
-                f"checkpoint",
-                stacklevel=3,
-            )
-            final.unlink()
-        checkpoint = find_checkpoint(self.run_dir)
-        if checkpoint is None and is_complete(self.path(SWITCH)):
-            checkpoint = self.path(SWITCH)
-            warnings.warn(
-                f"{self.run_dir} has no checkpoint: resuming the downstream phase from {SWITCH}/", stacklevel=3
-            )
-        if checkpoint is None:
-            self._rewind(None)
+        if point.stage == "start":
+            self.folder.rewind(None)
             record_version(self.run_dir, "resume", 0)
             self.explore()
             return self.adapt()
-        state = verify_checkpoint(checkpoint, self.uses_curiosity)
+        checkpoint, state = point.checkpoint, point.state
+        assert checkpoint is not None and state is not None
 
         def prepare() -> None:  # once everything the resume reads has been loaded and checked
-            self._rewind(checkpoint, state)
+            self.folder.rewind(checkpoint, state)
             record_version(self.run_dir, "resume", int(state["num_timesteps"]))
 
-        if state["phase"] == "adapt":
+        if point.stage == "adapt":
             return self.adapt(resume_from=checkpoint, state=state, prepare=prepare)
-        if state["num_timesteps"] < self.spec.explore_steps:
+        if point.stage == "explore":
             self.explore(resume_from=checkpoint, state=state, prepare=prepare)
             return self.adapt()
-        if checkpoint != self.path(SWITCH):
-            self._ensure_switch(checkpoint, state)  # a copy of the checkpoint just verified
-        return self.adapt(prepare=prepare)
-
-    def _ensure_switch(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
-        """The exploration ended at ``checkpoint``: make ``switch/`` its copy unless it already is."""
-        switch = self.path(SWITCH)
-        if is_complete(switch):
-            saved = read_json(switch / STATE_FILE)
-            if saved == dict(state):
-                return
-        copy_checkpoint(checkpoint, switch)
-
-    def _rewind(self, checkpoint: Path | None, state: Mapping[str, Any] | None = None) -> None:
-        """Cut the metrics back to ``checkpoint`` (``None``: to the start) and restore its heat maps."""
-        rows = 0 if state is None else int(state["metrics_rows"])
-        dropped = rewind_metrics(self.path(METRICS_FILE), rows)
-        where = "the start" if checkpoint is None else f"step {state['num_timesteps']}"  # type: ignore[index]
-        if dropped:
-            warnings.warn(
-                f"resuming {self.run_dir} from {where}: dropped {dropped} rows of {METRICS_FILE} written after it",
-                stacklevel=3,
-            )
-        later = PHASES if state is None else PHASES[PHASES.index(state["phase"]) :]
-        for phase in later:
-            heatmaps = self.path(heatmap_file(phase))
-            saved = None if checkpoint is None else checkpoint / heatmap_file(phase)
-            if saved is not None and saved.exists():
-                shutil.copyfile(saved, heatmaps)
-            elif heatmaps.exists():
-                heatmaps.unlink()
-
-
-def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> None:
-    """
-    Give every stored transition its extrinsic (task) reward, from the reward ledger saved with the
-    curiosity state (nothing to do after a ``"sac"`` exploration, whose rewards are the task's).
-
-    :param model: the reloaded model with its reloaded replay buffer
-    :param curiosity_file: the curiosity state saved at the switch
-    """
-    if not curiosity_file.exists():
-        return
-    ledger = load_file(
-        curiosity_file, lambda path: load_reward_ledger(str(path)), "the switch files are damaged: start the run again"
-    )
-    if ledger is None:
-        stored = model.replay_buffer.size() * model.replay_buffer.n_envs  # type: ignore[union-attr]
-        if stored:
-            raise RunFolderError(
-                f"{curiosity_file} holds no reward ledger, but the replay buffer holds {stored} transitions whose "
-                f"task rewards it should give: the switch files are inconsistent; start the run again"
-            )
-        return
-    ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]
-
-
-def set_adapt_hyperparameters(model: SharedEncoderSAC, ent_coef: float | str, learning_rate: float) -> None:
-    """
-    Set the downstream phase's entropy coefficient and learning rate.
-
-    :param model: the model
-    :param ent_coef: a fixed coefficient (float), or ``"auto"`` to keep tuning it from its current value
-    :param learning_rate: the new (constant) learning rate of the actor, critics and entropy coefficient
-    :raises ValueError: for a non-positive value or another string than ``"auto"``
-    """
-    if ent_coef != "auto" and (isinstance(ent_coef, str) or not float(ent_coef) > 0):
-        raise ValueError(f"adapt ent_coef must be a positive number or 'auto', got {ent_coef!r}")
-    if not float(learning_rate) > 0:
-        raise ValueError(f"adapt learning_rate must be positive, got {learning_rate!r}")
-    if ent_coef != "auto":
-        model.ent_coef = float(ent_coef)
-        model.ent_coef_optimizer = None
-        model.log_ent_coef = None
-        model.ent_coef_tensor = th.tensor(float(ent_coef), device=model.device)
-    model.learning_rate = float(learning_rate)
-    model._setup_lr_schedule()
+        return self.adapt(prepare=prepare)  # "switch": the exploration has ended
 
 
 def explore_then_adapt(

@@ -207,6 +207,9 @@ class Curve:
     :param mean: per bin, the mean across seeds of each run's mean over its episodes in the bin
         (NaN where no run has an episode with the metric)
     :param std: per bin, the std across seeds of those run means
+    :param low: per bin, the 2.5th percentile of the bootstrap distribution of ``mean`` over the seeds (the run means
+        resampled with replacement; NaN where fewer than two seeds have a value)
+    :param high: the 97.5th percentile of that distribution
     """
 
     phase: str
@@ -217,6 +220,29 @@ class Curve:
     steps: np.ndarray
     mean: np.ndarray
     std: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+#: Bootstrap resamples of each bin's interval, and their seed (fixed, so that the same runs draw the same bands).
+BAND_RESAMPLES = 1000
+BAND_SEED = 0
+
+
+def _bootstrap_band(per_run: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """
+    :param per_run: ``(runs, bins)`` run means (NaN: no episode of that run in the bin)
+    :return: per bin, the 95% percentile-bootstrap interval of the mean over the runs with a value (NaN below two)
+    """
+    low = np.full(per_run.shape[1], math.nan)
+    high = np.full(per_run.shape[1], math.nan)
+    for column in range(per_run.shape[1]):
+        values = per_run[:, column][np.isfinite(per_run[:, column])]
+        if len(values) < 2:
+            continue
+        means = values[rng.integers(0, len(values), size=(BAND_RESAMPLES, len(values)))].mean(axis=1)
+        low[column], high[column] = np.percentile(means, [2.5, 97.5])
+    return low, high
 
 
 def learning_curves(
@@ -256,6 +282,7 @@ def learning_curves(
                 f"no episode of the phases {phases} has a value for any of the metrics {list(METRIC_NAMES)}"
             )
     curves = []
+    rng = np.random.default_rng(BAND_SEED)
     for name in phases:
         groups = _groups(runs, name)
         timesteps = np.concatenate([run.phases[name]["timestep"] for group in groups.values() for run in group])
@@ -267,13 +294,17 @@ def learning_curves(
                     [_binned_means(run.phases[name]["timestep"], run.phases[name][metric], edges) for run in group]
                 )
                 mean, std = _nan_mean_std(per_run)
+                low, high = _bootstrap_band(per_run, rng)
                 seeds = sorted(run.seed for run in group)
-                curves.append(Curve(name, env, method, metric, seeds, (edges[:-1] + edges[1:]) / 2, mean, std))
+                steps = (edges[:-1] + edges[1:]) / 2
+                curves.append(Curve(name, env, method, metric, seeds, steps, mean, std, low, high))
     return curves
 
 
 #: What :func:`plot_runs` draws by default: the paper's four metrics.
 PAPER_METRICS = ("success", "episode_steps", "touch_interaction", "object_movement")
+#: The bands :func:`plot_runs` draws around a mean: ± one std across seeds, or the bootstrap interval of the mean.
+BANDS = ("std", "bootstrap")
 #: The most panels :func:`plot_runs` puts side by side.
 PANELS_PER_ROW = 4
 
@@ -284,11 +315,12 @@ def plot_runs(
     metrics: Sequence[str] | None = None,
     bins: int = 20,
     phase: str | None = None,
+    band: str = "std",
 ) -> Path:
     """
     Draw learning curves like the paper's figures (the :func:`learning_curves`): one subplot per
     metric, one row of subplots per phase, one line per (env, method) with the mean across seeds
-    and a band of ± one std; x is env steps. Needs matplotlib (``pip install sb3-toc[plots]``).
+    and a band (``band``); x is env steps. Needs matplotlib (``pip install sb3-toc[plots]``).
 
     :param run_dirs: run folders (see the module docstring)
     :param out: the PNG file to write (its folder is created)
@@ -297,8 +329,13 @@ def plot_runs(
         :data:`PANELS_PER_ROW` panels a row: more metrics wrap onto further rows of the same phase.
     :param bins: number of timestep bins
     :param phase: the phase to draw; ``None``: every phase found
+    :param band: ``"std"``: ± one std across seeds; ``"bootstrap"``: the 95% percentile-bootstrap interval of the
+        mean across seeds (none for a single seed)
     :return: the path of the PNG
+    :raises ValueError: for an unknown ``band``
     """
+    if band not in BANDS:
+        raise ValueError(f"unknown band {band!r}: accepted are {list(BANDS)}")
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -336,9 +373,8 @@ def plot_runs(
         n_seeds = len(curve.seeds)
         label = f"{method}, {n_seeds} seed{'s' * (n_seeds > 1)}"
         (line,) = ax.plot(curve.steps, curve.mean, marker="o", markersize=3, label=label)
-        ax.fill_between(
-            curve.steps, curve.mean - curve.std, curve.mean + curve.std, color=line.get_color(), alpha=0.25, linewidth=0
-        )
+        low, high = (curve.mean - curve.std, curve.mean + curve.std) if band == "std" else (curve.low, curve.high)
+        ax.fill_between(curve.steps, low, high, color=line.get_color(), alpha=0.25, linewidth=0)
     for phase_name in phases:
         for metric in names:
             ax = panel(phase_name, metric)
@@ -349,6 +385,8 @@ def plot_runs(
             if not any(np.isfinite(curve.mean).any() for curve in drawn):
                 ax.text(0.5, 0.5, "no episode has this metric", ha="center", va="center", transform=ax.transAxes)
         panel(phase_name, names[0]).legend(fontsize="small")
+    what = "± one std across seeds" if band == "std" else "band: the 95% bootstrap interval of the mean over seeds"
+    figure.suptitle(f"mean over seeds of each run's mean per step bin; {what}", fontsize="medium")
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, format="png", dpi=100)

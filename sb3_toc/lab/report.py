@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from sb3_toc.lab.episode_metrics import METRIC_NAMES
-from sb3_toc.lab.plotting import Run, load_run
+from sb3_toc.lab.plotting import Run, learning_curves, load_run, plot_runs
 from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
 
 #: The metrics reported by default (those of the paper and the returns).
@@ -344,3 +344,27 @@ def report(
             stacklevel=2,
         )
     return write_summary(table, out_dir if out_dir is not None else paths[0])
+
+
+#: The figure :func:`report_figure` writes beside ``summary.md``.
+FIGURE_FILE = "learning_curves.png"
+
+
+def report_figure(
+    paths: Sequence[str | Path], out_dir: str | Path | None = None, metrics: Sequence[str] = REPORT_METRICS
+) -> Path:
+    """
+    Draw the learning curves of the reported metrics (those some episode has), one line per method with the 95%
+    percentile-bootstrap interval of the mean across seeds as its band (:func:`~sb3_toc.lab.plotting.plot_runs`),
+    into ``learning_curves.png``. A method with one seed gets no band, and the label says how many seeds each has.
+
+    :param paths: run folders or folders of run folders
+    :param out_dir: where to write (default: the first path)
+    :param metrics: the metrics to draw
+    :return: the PNG
+    :raises ImportError: without matplotlib
+    """
+    runs = [path for path in find_runs(paths) if (path / METRICS_FILE).is_file()]
+    present = {curve.metric for curve in learning_curves(runs)}
+    chosen = [metric for metric in metrics if metric in present] or ["all"]
+    return plot_runs(runs, Path(out_dir if out_dir is not None else paths[0]) / FIGURE_FILE, chosen, band="bootstrap")

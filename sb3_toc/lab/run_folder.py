@@ -14,6 +14,8 @@ The files of a run folder (see :mod:`sb3_toc.lab`) and what keeps them trustwort
   so that the steps after it, which the resumed run trains again, are not counted twice (and a row
   cut short by a kill is dropped).
 - :class:`RunLock` holds an exclusive lock on ``<run_dir>/.lock`` while a process trains the run.
+- :class:`RunFolder` puts these together for one run folder: its paths, checkpoints, lock, where a resume goes on
+  (:meth:`RunFolder.resume_point`) and the rewind it needs.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ import hashlib
 import json
 import os
 import shutil
+import warnings
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -371,3 +375,157 @@ def _link_or_copy(source: Path, destination: Path) -> None:
         os.link(source, destination)
     except OSError:
         shutil.copy2(source, destination)
+
+
+#: The two phases of a run, in order (checkpoints and heat maps are per phase).
+PHASES = ("explore", "adapt")
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """
+    Where a resumed run goes on (:meth:`RunFolder.resume_point`).
+
+    :param stage: ``"finished"`` (nothing to train), ``"start"`` (no checkpoint: from the start), ``"explore"``
+        (from an exploration checkpoint), ``"switch"`` (the exploration has ended: the downstream phase from the
+        switch files) or ``"adapt"`` (from a downstream checkpoint)
+    :param checkpoint: the checkpoint folder it goes on from (``None`` for ``"finished"`` and ``"start"``)
+    :param state: that checkpoint's verified ``state.json``
+    """
+
+    stage: str
+    checkpoint: Path | None = None
+    state: dict[str, Any] | None = None
+
+
+class RunFolder:
+    """
+    A run folder: its paths, its checkpoints (written, found, verified, copied to ``switch/``, dropped), where a
+    resume goes on and the rewind of the metrics it needs, and its lock. Knows files, not models: what goes into a
+    checkpoint is the caller's ``write_files``.
+
+    :param run_dir: the folder
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.run_dir = Path(run_dir)
+
+    def path(self, *parts: str) -> Path:
+        """:return: a path inside the run folder"""
+        return self.run_dir.joinpath(*parts)
+
+    def lock(self) -> RunLock:
+        """:return: the folder's lock (a context manager: one process trains a run)"""
+        return RunLock(self.run_dir)
+
+    def holds_run(self) -> bool:
+        """:return: whether the folder holds a run (its ``config.json``)"""
+        return self.path(CONFIG_FILE).exists()
+
+    def refuse_fresh_start(self) -> None:
+        """:raises FileExistsError: if the folder already holds a run, or the files of one without ``config.json``"""
+        if self.holds_run():
+            raise FileExistsError(
+                f"{self.run_dir} already holds a run: pass resume=True (--resume) to continue it, or choose "
+                f"another run folder"
+            )
+        leftovers = [name for name in RUN_FILES if self.path(name).exists()]
+        if leftovers:
+            raise FileExistsError(
+                f"{self.run_dir} holds the files of a run ({leftovers}) but no {CONFIG_FILE}: choose another run "
+                f"folder or empty this one"
+            )
+
+    def write_config(self, config: dict[str, Any]) -> None:
+        """Write ``config.json`` (atomically)."""
+        write_text_atomic(self.path(CONFIG_FILE), json.dumps(config, indent=2, sort_keys=True))
+
+    def metrics_rows(self) -> int:
+        """:return: the number of rows of ``metrics.csv`` (0 if there is none)"""
+        return count_rows(self.path(METRICS_FILE))
+
+    def checkpoint_state(self) -> dict[str, Any] | None:
+        """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
+        state = self.path(CHECKPOINT, STATE_FILE)
+        return read_json(state) if state.exists() else None
+
+    def write_checkpoint(self, write_files: Callable[[Path], None], state: dict[str, Any]) -> None:
+        """Write the latest checkpoint atomically (:func:`write_checkpoint`)."""
+        write_checkpoint(self.path(CHECKPOINT), write_files, state)
+
+    def save_switch(self) -> None:
+        """Make ``switch/`` a copy (hard links) of the latest checkpoint: the exploration has ended."""
+        copy_checkpoint(self.path(CHECKPOINT), self.path(SWITCH))
+
+    def drop_checkpoint(self) -> None:
+        """Remove a finished run's ``checkpoint/`` (and what a kill between its renames left)."""
+        if not is_finished(self.run_dir):
+            return
+        for name in (CHECKPOINT, CHECKPOINT + PARTIAL_SUFFIX, CHECKPOINT + OLD_SUFFIX):
+            shutil.rmtree(self.path(name), ignore_errors=True)
+
+    def resume_point(self, uses_curiosity: bool, explore_steps: int) -> ResumePoint:
+        """
+        Find where a resumed run goes on, checking the checkpoint it would read: a final model that is not whole is
+        removed (with a warning), a checkpoint that a kill left between its renames is taken, ``switch/`` stands in
+        for a missing checkpoint, and an exploration that ended at its last checkpoint gets its ``switch/``.
+
+        :param uses_curiosity: whether the run explores with curiosity (see :func:`verify_checkpoint`)
+        :param explore_steps: the run's exploration length
+        :raises RunFolderError: for a damaged checkpoint
+        """
+        final = final_model(self.run_dir)
+        if is_finished(self.run_dir):
+            return ResumePoint("finished")
+        if final.exists():
+            warnings.warn(
+                f"{final} is not a whole model (cut short or garbled): it is removed and rebuilt from the latest "
+                f"checkpoint",
+                stacklevel=4,
+            )
+            final.unlink()
+        checkpoint = find_checkpoint(self.run_dir)
+        if checkpoint is None and is_complete(self.path(SWITCH)):
+            checkpoint = self.path(SWITCH)
+            warnings.warn(
+                f"{self.run_dir} has no checkpoint: resuming the downstream phase from {SWITCH}/", stacklevel=4
+            )
+        if checkpoint is None:
+            return ResumePoint("start")
+        state = verify_checkpoint(checkpoint, uses_curiosity)
+        if state["phase"] == "adapt":
+            return ResumePoint("adapt", checkpoint, state)
+        if state["num_timesteps"] < explore_steps:
+            return ResumePoint("explore", checkpoint, state)
+        if checkpoint != self.path(SWITCH):
+            self._ensure_switch(checkpoint, state)  # a copy of the checkpoint just verified
+        return ResumePoint("switch", checkpoint, state)
+
+    def _ensure_switch(self, checkpoint: Path, state: dict[str, Any]) -> None:
+        """The exploration ended at ``checkpoint``: make ``switch/`` its copy unless it already is."""
+        switch = self.path(SWITCH)
+        if is_complete(switch) and read_json(switch / STATE_FILE) == dict(state):
+            return
+        copy_checkpoint(checkpoint, switch)
+
+    def rewind(self, checkpoint: Path | None, state: dict[str, Any] | None = None) -> None:
+        """
+        Cut ``metrics.csv`` back to ``checkpoint`` (``None``: to the start) and restore its heat maps, so that the
+        steps a resumed run trains again are not counted twice.
+        """
+        rows = 0 if state is None else int(state["metrics_rows"])
+        dropped = rewind_metrics(self.path(METRICS_FILE), rows)
+        where = "the start" if state is None else f"step {state['num_timesteps']}"
+        if dropped:
+            warnings.warn(
+                f"resuming {self.run_dir} from {where}: dropped {dropped} rows of {METRICS_FILE} written after it",
+                stacklevel=4,
+            )
+        later = PHASES if state is None else PHASES[PHASES.index(state["phase"]) :]
+        for phase in later:
+            heatmaps = self.path(heatmap_file(phase))
+            saved = None if checkpoint is None else checkpoint / heatmap_file(phase)
+            if saved is not None and saved.exists():
+                shutil.copyfile(saved, heatmaps)
+            elif heatmaps.exists():
+                heatmaps.unlink()

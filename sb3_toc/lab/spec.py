@@ -23,7 +23,6 @@ from sb3_toc.lab.presets import (
 
 #: ``method`` values: plain SAC or one of the curiosity methods.
 TRAIN_METHODS = ("sac", *METHODS)
-PHASES = ("explore", "adapt")
 #: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
 ADAPT_SEED_OFFSET = 10_000
 _MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
@@ -41,6 +40,18 @@ def default_env_module(env: str) -> str | None:
 def run_name(env: str, method: str, seed: int) -> str:
     """:return: the default run folder name ``<env without namespace>__<method>__<seed>``"""
     return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
+
+
+def segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
+    """
+    The seed of a training segment: ``seed`` for the exploration, ``seed + 10,000`` for the downstream
+    phase, and for a segment resumed from a checkpoint one derived from both and the checkpoint's step,
+    so that a resumed run is reproducible too (though not the same as the uninterrupted run).
+    """
+    base = seed if phase == "explore" else seed + ADAPT_SEED_OFFSET
+    if num_timesteps is None:
+        return base
+    return int(np.random.SeedSequence([base, num_timesteps]).generate_state(1)[0])
 
 
 def check_device(device: str) -> None:

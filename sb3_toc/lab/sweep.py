@@ -420,8 +420,8 @@ def _write_report(plan: Sweep, print_fn: Callable[[str], None]) -> None:
     csv_path, md_path = report(finished, out_dir=plan.folder)
     print_fn(f"wrote {csv_path} and {md_path}")
     try:
-        from sb3_toc.lab.plotting import plot_runs
+        from sb3_toc.lab.report import report_figure
 
-        print_fn(f"wrote {plot_runs(finished, plan.folder / 'learning_curves.png')}")
+        print_fn(f"wrote {report_figure(finished, out_dir=plan.folder)}")
     except ImportError:
         print_fn('no learning curves: matplotlib is not installed (pip install -e ".[plots]")')

@@ -22,33 +22,70 @@ from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 #: The info key of the touch reading drawn beside the frames (MiniTouch's force/torque).
 FORCE_KEY = "force_torque"
-_PANEL_WIDTH = 96
 _BAR_COLOURS = ((230, 80, 60), (80, 180, 80), (70, 120, 230))  # x, y, z of each finger
+_BACKGROUND, _AXIS_GREY, _TEXT = (24, 24, 24), (128, 128, 128), (220, 220, 220)
+#: The panel's layout in pixels: the scale's column, each bar and the gaps, the header and the labels' rows.
+_SCALE_WIDTH, _BAR_WIDTH, _BAR_GAP, _FINGER_GAP, _HEADER, _FOOTER = 34, 12, 4, 10, 14, 26
 
 
-def touch_panel(values: Sequence[float] | None, height: int, scale: float) -> np.ndarray:
+def _bar_left(index: int) -> int:
+    """:return: the left pixel column of component ``index``'s bar (the second finger's three after a gap)"""
+    return _SCALE_WIDTH + index * (_BAR_WIDTH + _BAR_GAP) + (index // 3) * _FINGER_GAP
+
+
+def panel_width(components: int = 6) -> int:
+    """:return: the width of :func:`touch_panel`'s picture for a reading of ``components`` values"""
+    return _bar_left(components - 1) + _BAR_WIDTH + 4
+
+
+def touch_panel(values: Sequence[float] | None, height: int, scale: float, unit: str = "N") -> np.ndarray:
     """
-    A picture of a touch reading: one vertical bar per component (positive up, negative down from the middle),
-    coloured by axis, the left finger's three then the right finger's.
+    A picture of a touch reading: one vertical bar per component (positive up, negative down from the zero line),
+    coloured by axis, the left finger's x, y, z then the right finger's, with the scale (``+scale``, ``0``,
+    ``-scale`` in ``unit``) on the left and each bar's axis and finger below. A reading beyond the scale is drawn
+    at full height with a white cap.
 
-    :param values: the reading (``None``: an empty panel)
-    :param height: the panel's height in pixels (the frame's)
+    :param values: the reading (``None``: an empty panel; 6 values are labelled as MiniTouch's two fingers' x, y, z,
+        another count by index)
+    :param height: the panel's height in pixels (the frame's; at least 64)
     :param scale: the value drawn at full half-height (e.g. the force bound)
-    :return: an ``(height, 96, 3)`` ``uint8`` image
+    :param unit: the values' unit, in the header
+    :return: an ``(height, panel_width(len(values)), 3)`` ``uint8`` image (6 components when ``values`` is ``None``)
+    :raises ValueError: for a height under 64 or a scale that is not positive
     """
-    panel = np.full((height, _PANEL_WIDTH, 3), 24, dtype=np.uint8)
-    middle = height // 2
-    panel[middle, :] = 128
-    if values is None:
-        return panel
-    readings = np.clip(np.asarray(values, dtype=np.float64).reshape(-1) / scale, -1.0, 1.0)
-    width = max(_PANEL_WIDTH // max(len(readings), 1) - 4, 2)
-    for index, value in enumerate(readings):
-        left = 2 + index * (width + 4)
-        extent = round(abs(value) * (middle - 2))
-        top, bottom = (middle - extent, middle) if value >= 0 else (middle, middle + extent)
-        panel[top : bottom + 1, left : left + width] = _BAR_COLOURS[index % 3]
-    return panel
+    from PIL import Image, ImageDraw  # imageio's dependency: videos have it
+
+    if height < 64 or not scale > 0:
+        raise ValueError(f"need height >= 64 and scale > 0, got {height} and {scale}")
+    readings = None if values is None else np.asarray(values, dtype=np.float64).reshape(-1)
+    count = 6 if readings is None else max(len(readings), 1)
+    image = Image.new("RGB", (panel_width(count), height), _BACKGROUND)
+    draw = ImageDraw.Draw(image)
+    top, bottom = _HEADER + 4, height - _FOOTER
+    middle = (top + bottom) // 2
+    half = (bottom - top) // 2
+    draw.text((2, 1), f"touch ({unit})", fill=_TEXT)
+    for y, value in ((middle - half, scale), (middle, 0.0), (middle + half, -scale)):
+        label = f"{value:+g}" if value else "0"
+        draw.line([(_SCALE_WIDTH - 4, y), (image.width - 2, y)], fill=_AXIS_GREY if value == 0 else (60, 60, 60))
+        draw.text((_SCALE_WIDTH - 6 - draw.textlength(label), y - 5), label, fill=_TEXT)
+    for index in range(count):
+        left = _bar_left(index)
+        name = "xyz"[index % 3] if count == 6 else str(index)
+        draw.text((left + (_BAR_WIDTH - draw.textlength(name)) / 2, bottom + 2), name, fill=_TEXT)
+        if readings is not None and index < len(readings):
+            value = float(readings[index]) / scale
+            extent = round(min(abs(value), 1.0) * half)
+            y0, y1 = (middle - extent, middle) if value >= 0 else (middle, middle + extent)
+            draw.rectangle([(left, y0), (left + _BAR_WIDTH - 1, y1)], fill=_BAR_COLOURS[index % 3])
+            if abs(value) > 1.0:  # beyond the scale: a cap at the end of the bar
+                cap = y0 if value > 0 else y1
+                draw.rectangle([(left, cap - 1), (left + _BAR_WIDTH - 1, cap + 1)], fill=(255, 255, 255))
+    if count == 6:
+        for finger, name in enumerate(("left", "right")):
+            centre = (_bar_left(3 * finger) + _bar_left(3 * finger + 2) + _BAR_WIDTH) / 2
+            draw.text((centre - draw.textlength(name) / 2, bottom + 13), name, fill=_TEXT)
+    return np.asarray(image, dtype=np.uint8)
 
 
 def record_video(
@@ -73,7 +110,7 @@ def record_video(
     :param deterministic: the policy's mean action
     :param device: where the policy runs
     :param fps: frames per second
-    :param force_scale: the touch value drawn at full bar height (N)
+    :param force_scale: the touch value drawn at full bar height (N): the panel's scale
     :return: the number of frames written (the first frame of each episode plus one per step)
     :raises ValueError: for a bad argument, or an env that renders no ``rgb_array`` frame
     :raises ImportError: without imageio (``pip install -e ".[video]"``)
