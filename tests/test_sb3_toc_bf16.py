@@ -130,9 +130,9 @@ def test_curiosity_losses_and_rewards_in_bf16_are_within_the_stated_tolerance(me
 def test_config_files_written_before_bf16_existed_read_as_bf16_off(tmp_path) -> None:
     resolved = resolve_config("cpu")
     old = {group: dict(values) for group, values in resolved.items()}
-    del old["torch"]["bf16"]
+    del old["torch"]["bf16"], old["curiosity"]["normalize_reward"]
     assert with_added_keys(old) == resolved
-    assert dict(ADDED_KEYS) == {"torch.bf16": False}
+    assert dict(ADDED_KEYS) == {"torch.bf16": False, "curiosity.normalize_reward": True}
     # What is not a resolved configuration is left as it is (config_differences then reports it).
     assert with_added_keys(["not", "a", "config"]) == ["not", "a", "config"]
 

@@ -677,3 +677,31 @@ def test_channels_last_encoder_computes_the_channel_first_encoder(channels, atol
     theirs.square().sum().backward()
     for mine, other in zip(encoder.parameters(), reference.parameters()):
         assert mine.grad is not None and th.allclose(mine.grad, other.grad, rtol=1e-5, atol=atol)
+
+
+def test_running_rms_is_the_root_mean_square_once_enough_samples_are_seen() -> None:
+    rms = RunningMeanStd((), min_count=4)
+    rms.update(th.tensor([5.0, 5.02]))
+    assert rms.rms.item() == 1.0 and rms.std.item() == 1.0  # fewer than min_count samples: no scaling yet
+    values = th.tensor([5.0, 5.02, 4.98, 5.01, 4.99, 5.0], dtype=th.float64)
+    rms.update(values[2:])
+    np.testing.assert_allclose(rms.rms.item(), values.square().mean().sqrt().item(), rtol=1e-7)
+    np.testing.assert_allclose(rms.std.item(), values.std(unbiased=False).item(), rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "normalize, low, high", [(True, 300.0, 2000.0), ("std", 300.0, 2000.0), ("rms", 0.99, 1.01), (False, 4.99, 5.01)]
+)
+def test_near_constant_errors_are_large_rewards_by_std_and_unit_by_rms(normalize, low, high, monkeypatch) -> None:
+    """The std normaliser is not centred: raw errors 5 +- 0.01 become rewards of ~500; by the rms they stay ~1."""
+    module = build("rnd", PointEnv(), normalize_reward=normalize)
+    raw = th.full((256,), 5.0) + 0.01 * th.randn(256, generator=th.Generator().manual_seed(0))
+    monkeypatch.setattr(module, "_surprise", lambda *args: raw)
+    obs = th.zeros((256, *module.observation_space.shape))
+    rewards = module.intrinsic_reward(obs, th.zeros((256, 1)), obs, update_stats=True)
+    assert low < rewards.mean().item() < high
+
+
+def test_unknown_reward_normaliser_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"normalize_reward must be one of \[True, 'std', 'rms', False\].*'median'"):
+        build("rnd", PointEnv(), normalize_reward="median")

@@ -11,6 +11,7 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
+from sb3_toc.envs import PointEnv
 from sb3_toc.lab.presets import (
     CPU_PRESET,
     PAPER_PRESET,
@@ -214,3 +215,14 @@ def test_policy_input_image_needs_an_image() -> None:
         make_sac(dict_env, config, device="cpu")
     with pytest.raises(ValueError, match=r"policy\.input='touch'"):
         resolve_config("cpu", {"policy.input": "touch"})
+
+
+def test_the_reward_normaliser_is_a_curiosity_setting() -> None:
+    assert resolve_config("cpu")["curiosity"]["normalize_reward"] is True  # what every earlier run had
+    config = resolve_config("state", {"curiosity.normalize_reward": "rms"})
+    assert curiosity_kwargs(config)["normalize_reward"] == "rms"
+    env = PointEnv()
+    module = make_curiosity("rnd", env.observation_space, env.action_space, **curiosity_kwargs(config))
+    assert module.normalize_reward == "rms"
+    with pytest.raises(ValueError, match=r"curiosity\.normalize_reward='mad': accepted is true \(as 'std'\)"):
+        resolve_config("cpu", {"curiosity.normalize_reward": "mad"})

@@ -25,6 +25,8 @@ _SPACES = ("observation_space", "action_space")
 
 #: Samples seen before the running reward std is used (the reward is not scaled before that).
 REWARD_NORM_MIN_COUNT = 64
+#: ``normalize_reward``'s values: by the running std (``True`` is ``"std"``), by the running root mean square, or none.
+REWARD_NORMALIZERS = (True, "std", "rms", False)
 
 
 def _observation_keys(observation_space: spaces.Space) -> list[str]:
@@ -80,7 +82,11 @@ class CuriosityModule(nn.Module, ABC):
     :param action_space: the env's action space (a ``Box``: SAC's continuous actions)
     :param vision_key: key of the visual (or state vector) input in a ``Dict`` observation
     :param touch_key: key of the touch vector in a ``Dict`` observation
-    :param normalize_reward: divide the reward by the running std of the raw rewards
+    :param normalize_reward: ``True`` or ``"std"``: divide the reward by the running std of the raw rewards (RND's
+        and the large-scale curiosity study's normaliser; not centred, so while the raw error is large against its
+        spread, as an untrained module's on slowly changing observations is, the normalised reward is large too:
+        hundreds per step); ``"rms"``: divide it by the running root mean square of the raw rewards instead, which
+        keeps the rewards' mean square at 1 whatever their spread; ``False``: the raw reward
     :param reward_scale: factor applied to the (normalised) reward
     """
 
@@ -106,7 +112,7 @@ class CuriosityModule(nn.Module, ABC):
         *,
         vision_key: str = "image",
         touch_key: str = "touch",
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         reward_scale: float = 1.0,
     ) -> None:
         super().__init__()
@@ -127,6 +133,11 @@ class CuriosityModule(nn.Module, ABC):
             self.action_groups = tuple(int(n) for n in np.asarray(action_space.nvec).flatten())
         #: The size of an action as the networks read it (:meth:`encode_actions`).
         self.action_dim = int(np.prod(action_space.shape)) if self.action_groups is None else sum(self.action_groups)
+        if normalize_reward not in REWARD_NORMALIZERS:
+            raise ValueError(
+                f"normalize_reward must be one of {list(REWARD_NORMALIZERS)} (True means 'std'), "
+                f"got {normalize_reward!r}"
+            )
         self.normalize_reward = normalize_reward
         self.reward_scale = float(reward_scale)
         keys = _observation_keys(observation_space)
@@ -326,7 +337,7 @@ class CuriosityModule(nn.Module, ABC):
     ) -> th.Tensor:
         """
         The intrinsic reward of each transition: the raw surprise, divided by the running reward
-        std when ``normalize_reward``, times ``reward_scale``.
+        std (or root mean square: ``normalize_reward``), times ``reward_scale``.
 
         :param observations: batch of ``s_t``
         :param actions: batch of ``a_t`` (buffer actions)
@@ -347,7 +358,9 @@ class CuriosityModule(nn.Module, ABC):
             )
         if update_stats:
             self.reward_rms.update(raw)
-        if self.normalize_reward:
+        if self.normalize_reward == "rms":
+            raw = raw / self.reward_rms.rms.to(raw.dtype)
+        elif self.normalize_reward:
             raw = raw / self.reward_rms.std.to(raw.dtype)
         return raw * self.reward_scale
 

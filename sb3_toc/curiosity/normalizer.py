@@ -63,3 +63,10 @@ class RunningMeanStd(nn.Module):
         if self.count < self.min_count:
             return th.ones_like(self.var)
         return th.sqrt(self.var + self.epsilon)
+
+    @property
+    def rms(self) -> th.Tensor:
+        """:return: the running root mean square, ``sqrt(var + mean^2)``: 1 until ``min_count`` samples are seen"""
+        if self.count < self.min_count:
+            return th.ones_like(self.var)
+        return th.sqrt(self.var + self.mean.square() + self.epsilon)

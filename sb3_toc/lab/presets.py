@@ -58,7 +58,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
 from sb3_toc.callback import CuriosityCallback
-from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.curiosity.base import REWARD_NORMALIZERS, CuriosityModule
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
 from sb3_toc.sac.algorithm import SharedEncoderSAC
@@ -111,6 +111,7 @@ class CuriositySettings:
     reward_mode: str
     extrinsic_coef: float
     intrinsic_coef: float
+    normalize_reward: bool | str = True
 
 
 @dataclass(frozen=True)
@@ -296,6 +297,11 @@ _CNN = _sizes(1, 4)
 _FINITE = _number(-math.inf, math.inf)
 
 
+def _normalizer(value: Any) -> str:
+    good = isinstance(value, bool) or (isinstance(value, str) and value in REWARD_NORMALIZERS)
+    return "" if good else "true (as 'std'), 'std', 'rms' or false"
+
+
 def _KEY(value: Any) -> str:
     return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
 
@@ -325,6 +331,7 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
         "curiosity.reward_mode": lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}",
         "curiosity.extrinsic_coef": _FINITE,
         "curiosity.intrinsic_coef": _FINITE,
+        "curiosity.normalize_reward": _normalizer,
         "callback.learning_rate": _POSITIVE,
         "callback.batch_size": _POSITIVE_INT,
         "callback.train_freq": _POSITIVE_INT,
@@ -342,7 +349,7 @@ _VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
 
 #: Keys added after run folders were made, with the value those runs had: a ``config.json`` written before a key
 #: existed is read as having it (:func:`with_added_keys`), so the folder still resumes.
-ADDED_KEYS: Mapping[str, Any] = MappingProxyType({"torch.bf16": False})
+ADDED_KEYS: Mapping[str, Any] = MappingProxyType({"torch.bf16": False, "curiosity.normalize_reward": True})
 
 
 def with_added_keys(resolved: Any) -> Any:
@@ -496,6 +503,7 @@ def curiosity_kwargs(config: Config) -> dict[str, Any]:
         "cnn_channels": tuple(values["cnn_channels"]),
         "vision_key": values["vision_key"],
         "touch_key": values["touch_key"],
+        "normalize_reward": values["normalize_reward"],
     }
 
 
