@@ -317,6 +317,30 @@ def test_every_method_trains_with_dqn_on_discrete_actions(method: str) -> None:
     assert stored.shape == (8,) and th.isfinite(stored).all()
 
 
+def test_qrdqn_from_sb3_contrib_trains_with_rnd_and_icm() -> None:
+    """QR-DQN (sb3-contrib) keeps SB3's ReplayBuffer: the callback labels and trains as for DQN."""
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+
+    for method in ("rnd", "icm"):
+        th.manual_seed(0)
+        probe = DiscreteMoves(TouchImageEnv())
+        curiosity = make_curiosity(method, probe.observation_space, probe.action_space, **TINY)
+        env = make_vec_env(lambda: DiscreteMoves(TouchImageEnv()), wrapper_class=CuriosityWrapper,
+                           wrapper_kwargs={"curiosity": curiosity})  # fmt: skip
+        model = sb3_contrib.QRDQN(
+            "MultiInputPolicy", env, buffer_size=200, learning_starts=30, seed=0,
+            policy_kwargs={"net_arch": [8], "n_quantiles": 5},
+        )  # fmt: skip
+        callback = CuriosityCallback(curiosity, learning_starts=30, batch_size=16)
+        model.learn(60, callback=callback)
+        assert callback.n_updates == 30, method
+        rewards = model.replay_buffer.rewards[:60, 0]
+        ledger = callback.rewards
+        assert np.isfinite(rewards).all() and rewards.std() > 0, method
+        np.testing.assert_allclose(rewards, ledger.intrinsic[:60, 0], rtol=1e-6)  # intrinsic mode: what is stored
+        assert (ledger.extrinsic[:60, 0] != rewards).any(), method  # ... is not the env's reward
+
+
 def test_encoders_fit_the_space() -> None:
     image = spaces.Box(0, 255, (1, 84, 84), np.uint8)
     encoder = make_encoder(image)
