@@ -128,8 +128,10 @@ class CuriosityCallback(BaseCallback):
         ``False``: the intrinsic return is non-episodic, as in RND: an episode that
         terminates (a success, an object out of bounds) is stored as a time-out, so SAC bootstraps through it
         and ending an episode does not forfeit the curiosity to come; the true termination is kept in the
-        ledger (:meth:`RewardLedger.relabel` restores it for the task reward). ``True``: terminations stay
-        terminations. Time limits are time-outs either way.
+        ledger (:meth:`RewardLedger.relabel` restores it for the task reward). This holds while the trained reward
+        has no task part: a step whose extrinsic weight is not 0 (``"extrinsic"`` or ``"mixed"`` mode) keeps its
+        termination, and :meth:`set_reward_mode` restores the stored ones when it switches to such a mode.
+        ``True``: terminations stay terminations. Time limits are time-outs either way.
     :param verbose: verbosity level
     """
 
@@ -392,8 +394,10 @@ class CuriosityCallback(BaseCallback):
             ]
         )
         if not self.episodic:
-            for index in np.flatnonzero(terminated):
-                infos[index]["TimeLimit.truncated"] = True  # stored as a time-out: SAC bootstraps through it
+            # The one termination rule: a reward with no task part (extrinsic weight 0) is non-episodic, so its
+            # terminations are stored as time-outs and SAC bootstraps through them; a task reward ends there.
+            for index in np.flatnonzero(terminated & (extrinsic_coef == 0)):
+                infos[index]["TimeLimit.truncated"] = True
         assert self.rewards is not None
         rewards: np.ndarray = self.locals["rewards"]
         rewards[:] = self.rewards.record(
@@ -486,8 +490,11 @@ class CuriosityCallback(BaseCallback):
         """
         Switch what SAC trains on, for the transitions to come and the stored ones: every env's
         :meth:`CuriosityWrapper.set_reward_mode <sb3_toc.CuriosityWrapper.set_reward_mode>`, then
-        :meth:`RewardLedger.relabel <sb3_toc.RewardLedger.relabel>` of the replay buffer with the mode's weights
-        (terminations are left as stored). E.g. the downstream phase in one's own loop:
+        :meth:`RewardLedger.relabel <sb3_toc.RewardLedger.relabel>` of the replay buffer with the mode's weights.
+        Terminations follow the one rule of a non-episodic callback (``episodic=False``): a reward with a task part
+        (``"extrinsic"``, or ``"mixed"`` with ``extrinsic_coef`` other than 0) keeps the true terminations, restored in
+        the stored transitions, while an intrinsic-only one stores them as time-outs (the two-phase run's switch,
+        ``sb3_toc.lab``, relabels the same way). E.g. the downstream phase in one's own loop:
 
         .. code-block:: python
 
@@ -502,7 +509,10 @@ class CuriosityCallback(BaseCallback):
         assert self.rewards is not None, "the callback is not initialised: pass it to model.learn() first"
         weights = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
         self.training_env.env_method("set_reward_mode", reward_mode, extrinsic_coef, intrinsic_coef)
-        self.rewards.relabel(self.replay_buffer, *weights, restore_terminations=False)
+        task_part = weights[0] != 0
+        self.rewards.relabel(self.replay_buffer, *weights, restore_terminations=task_part)
+        if not task_part and not self.episodic:
+            self.rewards.store_terminations_as_timeouts(self.replay_buffer)
 
     def refresh_rewards(self) -> None:
         """Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer."""

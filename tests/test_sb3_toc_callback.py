@@ -365,6 +365,26 @@ def test_terminations_are_time_outs_during_a_non_episodic_exploration(episodic: 
     assert ended.any() and th.all(samples.dones.flatten()[ended] == 1.0)
 
 
+def test_switching_to_the_task_reward_in_ones_own_loop_ends_episodes_at_terminations() -> None:
+    """The one termination rule: non-episodic for an intrinsic-only reward, true terminations with a task reward."""
+    model, curiosity, _ = build_sac("toc", "random", env_class=TerminatesAtStep3)
+    callback = CuriosityCallback(curiosity, **CALLBACK_TINY)  # off-policy: non-episodic by default
+    model.learn(30, callback=callback)
+    buffer = model.replay_buffer
+    assert np.all(buffer.timeouts[np.arange(2, 30, 3), 0] == 1.0)  # the exploration's terminations: time-outs
+    callback.set_reward_mode("extrinsic")
+    assert np.all(buffer.timeouts[np.arange(2, 30, 3), 0] == 0.0)  # restored, as the two-phase run's switch does
+    model.learn(30, callback=callback, reset_num_timesteps=False)
+    ends = np.flatnonzero(buffer.dones[:60, 0])
+    np.testing.assert_array_equal(ends, np.arange(2, 60, 3))
+    assert np.all(buffer.timeouts[ends, 0] == 0.0)  # the new ones are stored as terminations too
+    assert np.all(buffer.rewards[ends, 0] == 25.0)
+    callback.set_reward_mode("intrinsic")  # back to curiosity alone: non-episodic again
+    assert np.all(buffer.timeouts[ends, 0] == 1.0)
+    callback.set_reward_mode("mixed", extrinsic_coef=0.5, intrinsic_coef=1.0)  # a task part: terminations again
+    assert np.all(buffer.timeouts[ends, 0] == 0.0)
+
+
 def test_episodic_must_be_a_bool() -> None:
     _, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)
     with pytest.raises(ValueError, match=r"episodic must be True, False or None \(the model's default\)"):

@@ -189,6 +189,18 @@ class RewardLedger:
             ended = self.terminated[batch_inds, env_inds]
             buffer.timeouts[batch_inds[ended], env_inds[ended]] = 0.0
 
+    def store_terminations_as_timeouts(self, buffer: ReplayBuffer) -> None:
+        """
+        Mark every stored true termination as a time-out in ``buffer.timeouts`` (SAC then bootstraps through it):
+        what a non-episodic exploration stores, for a switch back to an intrinsic-only reward.
+
+        :param buffer: the replay buffer this ledger describes
+        """
+        self.check_shape(buffer)
+        batch_inds, env_inds = stored_slots(buffer)
+        ended = self.terminated[batch_inds, env_inds]
+        buffer.timeouts[batch_inds[ended], env_inds[ended]] = 1.0
+
     def state_dict(self, buffer: ReplayBuffer) -> dict[str, Any]:
         """
         :param buffer: the replay buffer this ledger describes, whose fill state is saved with it
