@@ -1,6 +1,9 @@
 """Control envs for the Playing puzzle of results/README.md: MiniTouch Playing with a reward that knows nothing.
 
-    PYTHONPATH=results sb3-toc train --env Control/PlayingSpikes-v0 --env-module control_envs --method sac ...
+    sb3-toc train --env Control/PlayingSpikes-v0 --env-module results/control_envs.py --method sac ...
+
+(``--env-module`` takes the file's path; the runs in ``results/playing_pilot`` were made before it did, with
+``PYTHONPATH=results ... --env-module control_envs``, which ``run_playing_controls.sh`` keeps so that they resume.)
 
 ``Control/PlayingSpikes-v0`` is MiniTouch Playing whose reward is drawn independently of the state and the
 action, with the statistics of ToC-Pure's stored intrinsic reward at the end of exploration (results/README.md:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 
 import gymnasium as gym
 import numpy as np
@@ -658,3 +659,26 @@ def test_a_two_phase_run_on_channel_last_images(tmp_path) -> None:
     model = run.train()
     assert model.observation_space["image"].shape == (1, 44, 44)  # SB3 transposed the (44, 44, 1) images
     assert training.is_finished(run.run_dir) and len(metrics_rows(run.path("metrics.csv"))) > 0
+
+
+def test_env_module_may_be_a_python_file(tmp_path, monkeypatch) -> None:
+    from sb3_toc.lab.spec import env_module_option
+
+    module = tmp_path / "my_envs_for_test.py"
+    module.write_text(
+        "import os\n"
+        "import gymnasium as gym\n"
+        "os.environ['SB3_TOC_TEST_IMPORTS'] = str(int(os.environ['SB3_TOC_TEST_IMPORTS']) + 1)\n"
+        "gym.register('TestFile/Point-v0', entry_point='sb3_toc.envs:PointEnv')\n"
+    )
+    monkeypatch.setenv("SB3_TOC_TEST_IMPORTS", "0")
+    monkeypatch.chdir(tmp_path)
+    assert env_module_option("my_envs_for_test.py") == str(module)  # recorded absolute: workers start elsewhere
+    assert env_module_option("minitouch_envs") == "minitouch_envs" and env_module_option("") is None
+    env = RunSpec(env="TestFile/Point-v0", method="rnd", env_module=str(module)).make_env()
+    assert isinstance(env.unwrapped, PointEnv)
+    env.close()
+    RunSpec(env="TestFile/Point-v0", env_module=str(module)).make_env().close()
+    assert os.environ["SB3_TOC_TEST_IMPORTS"] == "1"  # the file is imported once per process, as a module name is
+    with pytest.raises(ValueError, match=r"env_module '.*missing\.py' cannot be imported \(no file .*missing\.py\)"):
+        RunSpec(env="TestFile/Point-v0", env_module=str(tmp_path / "missing.py")).make_env()

@@ -35,7 +35,7 @@ from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.lab.presets import PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
 from sb3_toc.lab.run_folder import write_text_atomic
-from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, run_name
+from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, env_module_option, run_name
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -94,7 +94,8 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--env-module",
         default=None,
-        help="module imported first to register the env (default: minitouch_envs for MiniTouch/ ids, else none)",
+        help="module (a name, or a .py file) imported first to register the env (default: minitouch_envs for "
+        "MiniTouch/ ids, else none)",
     )
     train.add_argument("--no-progress-bar", action="store_true")
     train.add_argument("-v", "--verbose", type=int, default=0)
@@ -175,7 +176,7 @@ def _train(args: argparse.Namespace) -> None:
         forward_weight=args.forward_weight,
         n_envs=args.n_envs,
         env_kwargs=args.env_kwargs,
-        env_module=(default_env_module(args.env) if args.env_module is None else args.env_module) or None,
+        env_module=env_module_option(default_env_module(args.env) if args.env_module is None else args.env_module),
     )
     name = run_name(args.env, args.method, args.seed) if args.run_name is None else args.run_name
     _check_folder_name(name)

@@ -6,8 +6,11 @@ anything is written.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
+import sys
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -52,6 +55,43 @@ def segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
     if num_timesteps is None:
         return base
     return int(np.random.SeedSequence([base, num_timesteps]).generate_state(1)[0])
+
+
+def env_module_option(env_module: str | None) -> str | None:
+    """:return: ``env_module`` as a run records it: a ``.py`` file's absolute path (workers may start elsewhere)"""
+    if env_module and env_module.endswith(".py"):
+        return str(Path(env_module).resolve())
+    return env_module or None
+
+
+def import_env_module(env_module: str) -> None:
+    """
+    Import the module that registers an env id: a module name (``minitouch_envs``), or the path of a ``.py`` file
+    (``results/control_envs.py``, imported under its file name, as once per process), so that a script beside one's
+    results needs no ``PYTHONPATH``.
+
+    :param env_module: the module's name or file
+    :raises ImportError: if it cannot be found or its import fails
+    """
+    if not env_module.endswith(".py"):
+        importlib.import_module(env_module)
+        return
+    path = Path(env_module)
+    name = path.stem
+    if name in sys.modules and getattr(sys.modules[name], "__file__", None) == str(path.resolve()):
+        return
+    if not path.is_file():
+        raise ImportError(f"no file {path}")
+    module_spec = importlib.util.spec_from_file_location(name, path.resolve())
+    if module_spec is None or module_spec.loader is None:
+        raise ImportError(f"{path} cannot be loaded as a Python module")
+    module = importlib.util.module_from_spec(module_spec)
+    sys.modules[name] = module
+    try:
+        module_spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
 
 
 def check_device(device: str) -> None:
@@ -110,11 +150,11 @@ class RunSpec:
         """
         if self.env_module:
             try:
-                importlib.import_module(self.env_module)
+                import_env_module(self.env_module)
             except ImportError as error:
                 raise ValueError(
                     f"env_module {self.env_module!r} cannot be imported ({error}): install it, or give the module "
-                    f"that registers {self.env!r} ('' for none)"
+                    f"(a name, or the path of a .py file) that registers {self.env!r} ('' for none)"
                 ) from error
         try:
             return gym.make(self.env, **{**self.env_kwargs, **kwargs})

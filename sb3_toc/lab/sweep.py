@@ -48,7 +48,7 @@ from typing import Any
 
 from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.lab.run_folder import CHECKPOINT, CONFIG_FILE, STATE_FILE, is_finished, read_json
-from sb3_toc.lab.spec import RunSpec, default_env_module, option_suffix, run_name
+from sb3_toc.lab.spec import RunSpec, default_env_module, env_module_option, option_suffix, run_name
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
 RUN_OPTIONS = (
@@ -234,7 +234,9 @@ def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
             raise ValueError(f"grid point ({label}): {missing} must be given (at the top or under grid)")
         env = options["env"]
         method, seed = options.get("method", "toc"), options.get("seed", 0)
-        env_module = options.get("env_module", default_env_module(env) if isinstance(env, str) else None)
+        env_module = env_module_option(
+            options.get("env_module", default_env_module(env) if isinstance(env, str) else None)
+        )
         try:
             spec = RunSpec(
                 env=env,
