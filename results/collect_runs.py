@@ -12,7 +12,7 @@ seeded from 1,000,000), the one every table in ``results/downstream/`` reads. Wi
 ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run has them, ``evaluation_stochastic.json``,
 ``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
 (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB instead
-of 214 kB), which ``results/heatmaps.py`` reads.
+of 214 kB), which ``results/heatmap_figures.py`` reads.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@
 #
 #   sb3-toc sweep results/downstream_picking_v1.yaml --max-concurrent 2
 #   python results/collect_runs.py runs/downstream/picking_v1 results/downstream/picking_v1 --episodes 50 --sampled
-#   python results/downstream_tables.py picking_v1
+#   python results/regenerate_downstream.py picking_v1
 name: picking_v1
 logdir: runs/downstream
 grid:

@@ -181,8 +181,8 @@ def test_overview_names_a_missing_folder_and_reads_the_random_reference(tmp_path
     assert "MiniTouch/Opening-v1" not in overview.random_rates(reference)
 
 
-def test_downstream_tables_all_outputs_for_a_new_folder(tmp_path: Path, monkeypatch):
-    tables = _script("downstream_tables")
+def test_regenerate_downstream_all_outputs_for_a_new_folder(tmp_path: Path, monkeypatch):
+    tables = _script("regenerate_downstream")
     folder = tables.DOWNSTREAM / "new_grid"
     shutil.copytree(RUN, tmp_path / folder / RUN.name, ignore=shutil.ignore_patterns("*.npz"))
     shutil.copy(ROOT / tables.DOWNSTREAM / "random_reference_v1.csv", tmp_path / tables.DOWNSTREAM)
@@ -193,7 +193,7 @@ def test_downstream_tables_all_outputs_for_a_new_folder(tmp_path: Path, monkeypa
     table_again, report, heatmaps, heatmaps_adapt = tables.commands(folder, all_outputs=True)
     assert table_again == table
     assert report[1:] == ["-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")]
-    assert Path(heatmaps[1]).name == "heatmaps.py" and "--phase" not in heatmaps
+    assert Path(heatmaps[1]).name == "heatmap_figures.py" and "--phase" not in heatmaps
     assert heatmaps[heatmaps.index("--out") + 1] == str(folder / "heatmaps.png")
     assert heatmaps_adapt[3:5] == ["--phase", "adapt"]
     assert heatmaps_adapt[heatmaps_adapt.index("--table") + 1] == str(folder / "hand_range_adapt.csv")

@@ -1,9 +1,9 @@
 """
 Regenerate every table and figure of ``results/downstream/`` from the committed run files, in one command (issue 15).
 
-    python results/downstream_tables.py              # every folder of results/downstream/ that holds runs
-    python results/downstream_tables.py pushing_v1   # some of them
-    python results/downstream_tables.py picking_v1 --all-outputs   # a new folder: its report/ and heat maps too
+    python results/regenerate_downstream.py              # every folder of results/downstream/ that holds runs
+    python results/regenerate_downstream.py pushing_v1   # some of them
+    python results/regenerate_downstream.py picking_v1 --all-outputs   # a new folder: its report/ and heat maps too
 
 For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv``, ``evaluation.json``, from
 ``results/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
@@ -13,7 +13,7 @@ For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv`
   ``success.png``, ``success_windows.csv``), against the random-policy reference of the runs' MiniTouch version
   (``random_reference.csv`` for ``-v0`` ids, ``random_reference_<version>.csv`` for later ones);
 - ``sb3-toc report FOLDER --out FOLDER/report`` where the folder has a ``report/``;
-- ``results/heatmaps.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
+- ``results/heatmap_figures.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
   ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``);
 
 with ``--all-outputs``, the report and both heat maps whether or not the folder has them yet (for a folder just
@@ -80,7 +80,7 @@ def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
             found.append(
                 [
                     sys.executable,
-                    str(RESULTS / "heatmaps.py"),
+                    str(RESULTS / "heatmap_figures.py"),
                     str(folder),
                     *phase,
                     "--out",
