@@ -162,7 +162,7 @@ class CuriosityModule(nn.Module, ABC):
         self.touch_key: str | None = touch_key if touch_key in keys else None
         if self.requires_touch and self.touch_key is None:
             vision_only = ", ".join(
-                name for name, module in CuriosityModule.defined.items() if not module.requires_touch
+                sorted(name for name, module in CuriosityModule.defined.items() if not module.requires_touch)
             )
             raise ValueError(
                 f"{self.name} needs a touch signal: the observation must be a Dict with the touch_key "
