@@ -87,6 +87,16 @@ def _index_obs(tensors: Any, rows: th.Tensor) -> Any:
     return {key: value[rows] for key, value in tensors.items()} if isinstance(tensors, dict) else tensors[rows]
 
 
+#: The info key under which :class:`CuriosityCallback` leaves each step's reward as it is stored for training (the mix
+#: of the env's and the intrinsic reward), for the callbacks after it (``sb3_toc.lab.MetricsCallback`` reads it).
+TRAINED_REWARD_KEY = "trained_reward"
+
+
+def _mark_trained_rewards(infos: list[dict[str, Any]], rewards: np.ndarray) -> None:
+    for info, reward in zip(infos, rewards):
+        info[TRAINED_REWARD_KEY] = float(reward)
+
+
 class CuriosityCallback(BaseCallback):
     """
     Train a curiosity module on minibatches of the model's replay buffer (Adam) and make the
@@ -334,6 +344,7 @@ class CuriosityCallback(BaseCallback):
         rewards: np.ndarray = self.locals["rewards"]
         rewards[:] = extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
         self._rollout.append((observations, actions, next_observations))
+        _mark_trained_rewards(infos, rewards)
         self._log_step(intrinsic, extrinsic, rewards, dones)
 
     def _train_on_rollout(self) -> None:
@@ -403,6 +414,7 @@ class CuriosityCallback(BaseCallback):
         rewards[:] = self.rewards.record(
             self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
         )
+        _mark_trained_rewards(infos, rewards)
         self._log_step(intrinsic, extrinsic, rewards, self.locals["dones"])
 
     def _step_rewards(self) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, np.ndarray]:

@@ -384,3 +384,31 @@ def test_wilson_interval() -> None:
             wilson_interval(*bad)
     with pytest.raises(ValueError, match="confidence"):
         wilson_interval(1, 2, confidence=1.0)
+
+
+def test_metrics_after_the_curiosity_callback_read_the_stored_rewards_and_before_it_refuse(tmp_path: Path) -> None:
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
+    from sb3_toc.envs import PointEnv
+
+    def setup() -> tuple[SAC, CuriosityCallback]:
+        probe = PointEnv(max_steps=10)
+        curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, features_dim=8)
+        env = make_vec_env(lambda: PointEnv(max_steps=10), wrapper_class=CuriosityWrapper,
+                           wrapper_kwargs={"curiosity": curiosity})  # fmt: skip
+        model = SAC("MlpPolicy", env, learning_starts=1_000, buffer_size=100, policy_kwargs={"net_arch": [8]}, seed=0)
+        return model, CuriosityCallback(curiosity, learning_starts=1_000, refresh_freq=None)
+
+    model, curiosity_callback = setup()
+    metrics = MetricsCallback("explore", csv_path=str(tmp_path / "metrics.csv"), heatmap_steps=None)
+    model.learn(30, callback=CallbackList([curiosity_callback, metrics]))
+    _, rows = read_csv(tmp_path / "metrics.csv")
+    stored = model.replay_buffer.rewards[:30, 0]
+    np.testing.assert_allclose(
+        [float(row["trained_return"]) for row in rows], stored.reshape(3, 10).sum(axis=1), rtol=1e-5
+    )
+    model, curiosity_callback = setup()
+    with pytest.raises(ValueError, match="MetricsCallback runs before the CuriosityCallback that labels the rewards"):
+        model.learn(30, callback=CallbackList([MetricsCallback("explore", heatmap_steps=None), curiosity_callback]))

@@ -15,8 +15,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_toc.callback import TRAINED_REWARD_KEY
 from sb3_toc.lab.episode_metrics import CSV_COLUMNS, METRIC_NAMES, EpisodeMetrics, InfoKeys
 from sb3_toc.lab.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
+from sb3_toc.wrapper import INTRINSIC_COEF_KEY
 
 _IMAGE_EXCLUDE = ("stdout", "log", "json", "csv")
 
@@ -188,12 +190,19 @@ class MetricsCallback(BaseCallback):
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals["infos"]
         dones: np.ndarray = self.locals["dones"]
-        # The rewards about to be stored (a curiosity callback before this one has labelled them).
+        # The rewards about to be stored: a CuriosityCallback labels them and says so in the infos. Under a
+        # CuriosityWrapper without that mark, this callback ran first and would read rewards not yet labelled.
         rewards = self.locals.get("rewards")
+        if infos and INTRINSIC_COEF_KEY in infos[0] and TRAINED_REWARD_KEY not in infos[0]:
+            raise ValueError(
+                "MetricsCallback runs before the CuriosityCallback that labels the rewards (or without one): put "
+                "the CuriosityCallback first in the callback list, e.g. CallbackList([curiosity_callback, metrics])"
+            )
         rows = []
         for index, (info, done) in enumerate(zip(infos, dones)):
             episode = self._episodes[index]
-            episode.add(info, None if rewards is None else float(rewards[index]))
+            reward = info.get(TRAINED_REWARD_KEY, None if rewards is None else rewards[index])
+            episode.add(info, None if reward is None else float(reward))
             if self.heatmaps is not None:
                 self.heatmaps["object"].add(info.get(self.info_keys.object_position))
                 self.heatmaps["hand"].add(info.get(self.info_keys.hand_position))
