@@ -189,6 +189,161 @@ class TwoPhaseRun:
         self.env: VecEnv | None = None
         self._spaces: tuple[gym.Space, gym.Space] | None = None
 
+    # -- the run: train (or resume), then explore, switch, adapt -----------------------------------
+
+    def train(self, resume: bool = False) -> SharedEncoderSAC:
+        """
+        Run both phases, or with ``resume`` go on from the latest checkpoint. Everything is validated
+        before anything is written; the run folder is locked while training (one process per run).
+
+        Resuming loses the steps since the latest checkpoint: they are trained again, and the rows they
+        had written to ``metrics.csv`` (and their TensorBoard events) are dropped, so that the metrics stay
+        one timeline.
+
+        :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
+        :raises FileNotFoundError: if ``resume`` and the run folder holds no run
+        :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
+            run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
+        """
+        apply_torch_settings(self.resolved)
+        self.validate()
+        if resume and not self.folder.holds_run():
+            raise FileNotFoundError(f"nothing to resume: {self.path(CONFIG_FILE)} does not exist")
+        if not resume:
+            self.folder.refuse_fresh_start()
+        with self.folder.lock():
+            if resume:
+                return self._resume()
+            self.folder.refuse_fresh_start()  # again, now that no other process can write the folder
+            self.folder.write_config(self.config)
+            record_version(self.run_dir, "start", 0)
+            self.explore()
+            return self.adapt()
+
+    def _resume(self) -> SharedEncoderSAC:
+        differing = self.config_differences()
+        if differing:
+            raise ValueError(
+                f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
+                f"the arguments in {self.path(CONFIG_FILE)}"
+            )
+        point = self.folder.resume_point(self.uses_curiosity, self.spec.explore_steps)
+        if point.stage == "finished":
+            self.model = load_file(
+                final_model(self.run_dir),
+                lambda path: SharedEncoderSAC.load(path, device=self.device),
+                "the run's final model is damaged",
+            )
+            self.drop_checkpoint()  # a run killed between its final model and the removal
+            return self.model
+        if point.stage == "start":
+            self.folder.rewind(None)
+            record_version(self.run_dir, "resume", 0)
+            self.explore()
+            return self.adapt()
+        checkpoint, state = point.checkpoint, point.state
+        assert checkpoint is not None and state is not None
+
+        def prepare() -> None:  # once everything the resume reads has been loaded and checked
+            self.folder.rewind(checkpoint, state)
+            record_version(self.run_dir, "resume", int(state["num_timesteps"]))
+
+        if point.stage == "adapt":
+            return self.adapt(resume_from=checkpoint, state=state, prepare=prepare)
+        if point.stage == "explore":
+            self.explore(resume_from=checkpoint, state=state, prepare=prepare)
+            return self.adapt()
+        return self.adapt(prepare=prepare)  # "switch": the exploration has ended
+
+    def config_differences(self) -> list[str]:
+        """
+        :return: the keys in which the run folder's ``config.json`` differs from this run's configuration (``[]``
+            when it is the same run)
+        :raises RunFolderError: if ``config.json`` cannot be read
+        """
+        saved = read_json(self.path(CONFIG_FILE))
+        if isinstance(saved, dict) and "resolved" in saved:
+            saved = {**saved, "resolved": with_added_keys(saved["resolved"])}
+        if saved == json.loads(json.dumps(self.config)):
+            return []
+        saved = saved if isinstance(saved, dict) else {}
+        return sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
+
+    def explore(
+        self,
+        resume_from: Path | None = None,
+        state: Mapping[str, Any] | None = None,
+        prepare: Callable[[], None] | None = None,
+    ) -> None:
+        """
+        Train the exploration phase up to ``explore_steps`` and save the switch files.
+
+        :param resume_from: a checkpoint of this phase to go on from (``None``: start)
+        :param state: its verified ``state.json``
+        :param prepare: called once everything of ``resume_from`` is loaded and checked, before anything is
+            written (the resume's rewind of the metrics)
+        """
+        at = None if resume_from is None else int(state["num_timesteps"])  # type: ignore[index]
+        seed = segment_seed(self.spec.seed, "explore", at)
+        set_random_seed(seed)  # the curiosity module's initial weights come from the run's seed
+        curiosity = self._make_curiosity() if self.uses_curiosity else None
+        self.env = self._make_env("explore", curiosity, seed)
+        if resume_from is None:
+            self.model = make_sac(self.env, self.resolved, seed=seed, device=self.device)
+        else:
+            self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
+            self.model.set_random_seed(seed)
+        callbacks: list[BaseCallback] = []
+        if curiosity is not None:
+            self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
+            if resume_from is not None:
+                remedy = f"the checkpoint {resume_from} is damaged; remove it to resume from the start"
+                load_file(resume_from / CURIOSITY_FILE, lambda path: self.curiosity_callback.load(str(path)), remedy)
+            callbacks.append(self.curiosity_callback)
+        if prepare is not None:
+            prepare()
+        self._attach_logger(purge_step=0 if at is None else at + 1)
+        if resume_from is None:
+            self._log_config()
+        self._learn("explore", self.spec.explore_steps, callbacks)
+        self.folder.save_switch()
+        self.env.close()
+
+    def adapt(
+        self,
+        resume_from: Path | None = None,
+        state: Mapping[str, Any] | None = None,
+        prepare: Callable[[], None] | None = None,
+    ) -> SharedEncoderSAC:
+        """
+        Reload the switch files (or, resuming, the latest downstream checkpoint), relabel the buffer
+        with the task reward, switch the entropy coefficient and learning rate, train to ``total_steps``.
+
+        :param resume_from: a downstream checkpoint to go on from (``None``: start from the switch files)
+        :param state: its verified ``state.json``
+        :param prepare: called once the model, the buffer (and the switch's reward ledger) are loaded and checked,
+            before anything is written (the resume's rewind of the metrics)
+        """
+        source = resume_from or self.path(SWITCH)
+        if state is None:
+            state = verify_checkpoint(source, self.uses_curiosity)
+        at = None if resume_from is None else int(state["num_timesteps"])
+        seed = segment_seed(self.spec.seed, "adapt", at)
+        self.env = self._make_env("adapt", None, seed)
+        self.model = self._load_model(source, state)
+        self.model.set_random_seed(seed)
+        if resume_from is None:
+            relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
+            set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
+        if prepare is not None:
+            prepare()
+        self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
+        self._learn("adapt", self.spec.total_steps, [])
+        save_model_atomic(self.model, final_model(self.run_dir))
+        self.env.close()
+        self.drop_checkpoint()
+        return self.model
+
     # -- files -------------------------------------------------------------------------------------
 
     def path(self, *parts: str) -> Path:
@@ -355,161 +510,6 @@ class TwoPhaseRun:
             saved = self.checkpoint_state()
             if saved is None or (saved["phase"], saved["num_timesteps"]) != (phase, self.model.num_timesteps):
                 self.save_checkpoint(phase)
-
-    # -- phases ------------------------------------------------------------------------------------
-
-    def explore(
-        self,
-        resume_from: Path | None = None,
-        state: Mapping[str, Any] | None = None,
-        prepare: Callable[[], None] | None = None,
-    ) -> None:
-        """
-        Train the exploration phase up to ``explore_steps`` and save the switch files.
-
-        :param resume_from: a checkpoint of this phase to go on from (``None``: start)
-        :param state: its verified ``state.json``
-        :param prepare: called once everything of ``resume_from`` is loaded and checked, before anything is
-            written (the resume's rewind of the metrics)
-        """
-        at = None if resume_from is None else int(state["num_timesteps"])  # type: ignore[index]
-        seed = segment_seed(self.spec.seed, "explore", at)
-        set_random_seed(seed)  # the curiosity module's initial weights come from the run's seed
-        curiosity = self._make_curiosity() if self.uses_curiosity else None
-        self.env = self._make_env("explore", curiosity, seed)
-        if resume_from is None:
-            self.model = make_sac(self.env, self.resolved, seed=seed, device=self.device)
-        else:
-            self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
-            self.model.set_random_seed(seed)
-        callbacks: list[BaseCallback] = []
-        if curiosity is not None:
-            self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
-            if resume_from is not None:
-                remedy = f"the checkpoint {resume_from} is damaged; remove it to resume from the start"
-                load_file(resume_from / CURIOSITY_FILE, lambda path: self.curiosity_callback.load(str(path)), remedy)
-            callbacks.append(self.curiosity_callback)
-        if prepare is not None:
-            prepare()
-        self._attach_logger(purge_step=0 if at is None else at + 1)
-        if resume_from is None:
-            self._log_config()
-        self._learn("explore", self.spec.explore_steps, callbacks)
-        self.folder.save_switch()
-        self.env.close()
-
-    def adapt(
-        self,
-        resume_from: Path | None = None,
-        state: Mapping[str, Any] | None = None,
-        prepare: Callable[[], None] | None = None,
-    ) -> SharedEncoderSAC:
-        """
-        Reload the switch files (or, resuming, the latest downstream checkpoint), relabel the buffer
-        with the task reward, switch the entropy coefficient and learning rate, train to ``total_steps``.
-
-        :param resume_from: a downstream checkpoint to go on from (``None``: start from the switch files)
-        :param state: its verified ``state.json``
-        :param prepare: called once the model, the buffer (and the switch's reward ledger) are loaded and checked,
-            before anything is written (the resume's rewind of the metrics)
-        """
-        source = resume_from or self.path(SWITCH)
-        if state is None:
-            state = verify_checkpoint(source, self.uses_curiosity)
-        at = None if resume_from is None else int(state["num_timesteps"])
-        seed = segment_seed(self.spec.seed, "adapt", at)
-        self.env = self._make_env("adapt", None, seed)
-        self.model = self._load_model(source, state)
-        self.model.set_random_seed(seed)
-        if resume_from is None:
-            relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
-            set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
-        if prepare is not None:
-            prepare()
-        self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
-        self._learn("adapt", self.spec.total_steps, [])
-        save_model_atomic(self.model, final_model(self.run_dir))
-        self.env.close()
-        self.drop_checkpoint()
-        return self.model
-
-    def train(self, resume: bool = False) -> SharedEncoderSAC:
-        """
-        Run both phases, or with ``resume`` go on from the latest checkpoint. Everything is validated
-        before anything is written; the run folder is locked while training (one process per run).
-
-        Resuming loses the steps since the latest checkpoint: they are trained again, and the rows they
-        had written to ``metrics.csv`` (and their TensorBoard events) are dropped, so that the metrics stay
-        one timeline.
-
-        :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
-        :raises FileNotFoundError: if ``resume`` and the run folder holds no run
-        :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
-            run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
-        """
-        apply_torch_settings(self.resolved)
-        self.validate()
-        if resume and not self.folder.holds_run():
-            raise FileNotFoundError(f"nothing to resume: {self.path(CONFIG_FILE)} does not exist")
-        if not resume:
-            self.folder.refuse_fresh_start()
-        with self.folder.lock():
-            if resume:
-                return self._resume()
-            self.folder.refuse_fresh_start()  # again, now that no other process can write the folder
-            self.folder.write_config(self.config)
-            record_version(self.run_dir, "start", 0)
-            self.explore()
-            return self.adapt()
-
-    def config_differences(self) -> list[str]:
-        """
-        :return: the keys in which the run folder's ``config.json`` differs from this run's configuration (``[]``
-            when it is the same run)
-        :raises RunFolderError: if ``config.json`` cannot be read
-        """
-        saved = read_json(self.path(CONFIG_FILE))
-        if isinstance(saved, dict) and "resolved" in saved:
-            saved = {**saved, "resolved": with_added_keys(saved["resolved"])}
-        if saved == json.loads(json.dumps(self.config)):
-            return []
-        saved = saved if isinstance(saved, dict) else {}
-        return sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
-
-    def _resume(self) -> SharedEncoderSAC:
-        differing = self.config_differences()
-        if differing:
-            raise ValueError(
-                f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
-                f"the arguments in {self.path(CONFIG_FILE)}"
-            )
-        point = self.folder.resume_point(self.uses_curiosity, self.spec.explore_steps)
-        if point.stage == "finished":
-            self.model = load_file(
-                final_model(self.run_dir),
-                lambda path: SharedEncoderSAC.load(path, device=self.device),
-                "the run's final model is damaged",
-            )
-            self.drop_checkpoint()  # a run killed between its final model and the removal
-            return self.model
-        if point.stage == "start":
-            self.folder.rewind(None)
-            record_version(self.run_dir, "resume", 0)
-            self.explore()
-            return self.adapt()
-        checkpoint, state = point.checkpoint, point.state
-        assert checkpoint is not None and state is not None
-
-        def prepare() -> None:  # once everything the resume reads has been loaded and checked
-            self.folder.rewind(checkpoint, state)
-            record_version(self.run_dir, "resume", int(state["num_timesteps"]))
-
-        if point.stage == "adapt":
-            return self.adapt(resume_from=checkpoint, state=state, prepare=prepare)
-        if point.stage == "explore":
-            self.explore(resume_from=checkpoint, state=state, prepare=prepare)
-            return self.adapt()
-        return self.adapt(prepare=prepare)  # "switch": the exploration has ended
 
 
 def explore_then_adapt(
