@@ -226,3 +226,16 @@ def test_the_reward_normaliser_is_a_curiosity_setting() -> None:
     assert module.normalize_reward == "rms"
     with pytest.raises(ValueError, match=r"curiosity\.normalize_reward='mad': accepted is true \(as 'std'\)"):
         resolve_config("cpu", {"curiosity.normalize_reward": "mad"})
+
+
+def test_the_settings_groups_check_their_own_values() -> None:
+    with pytest.raises(ValueError, match=r"bad configuration value sac\.batch_size=0: accepted is an integer in \[1"):
+        dataclasses.replace(CPU_PRESET.sac, batch_size=0)
+    with pytest.raises(ValueError, match=r"bad configuration value adapt\.ent_coef='x': accepted is a positive number"):
+        dataclasses.replace(PAPER_PRESET.adapt, ent_coef="x")
+    config = preset_config("cpu")
+    config["sac"]["nonsense"] = 1
+    with pytest.raises(ValueError, match=r"unknown configuration keys \['sac\.nonsense'\]"):
+        check_config(config)
+    with pytest.raises(ValueError, match=r"unknown configuration group 'optimizer'"):
+        check_config({"optimizer": {}})

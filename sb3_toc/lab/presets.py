@@ -47,9 +47,9 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from types import MappingProxyType
-from typing import Any
+from typing import Any, ClassVar
 
 import torch as th
 from gymnasium import spaces
@@ -73,78 +73,174 @@ Config = dict[str, dict[str, Any]]
 POLICY_INPUTS = ("image", "state", "image+touch")
 
 
+def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:
+    kind = "an integer" if integer else "a number"
+    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high == math.inf else ']'}"
+
+    def check(value: Any) -> str:
+        numeric = isinstance(value, int) if integer else isinstance(value, (int, float))
+        if isinstance(value, bool) or not numeric:
+            return f"{kind} in {interval}"
+        inside = (value > low if low_open else value >= low) and value <= high
+        return "" if inside and math.isfinite(value) else f"{kind} in {interval}"
+
+    return check
+
+
+def _sizes(low: int = 1, high: int = 1_000) -> Callable[[Any], str]:
+    def check(value: Any) -> str:
+        accepted = f"a list of {low} to {high} positive integers"
+        if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
+            return accepted
+        ok = all(isinstance(size, int) and not isinstance(size, bool) and size >= 1 for size in value)
+        return "" if ok else accepted
+
+    return check
+
+
+def _ent_coef(value: Any) -> str:
+    accepted = "a positive number, 'auto' or 'auto_<positive number>'"
+    if isinstance(value, str):
+        if value == "auto":
+            return ""
+        head, _, initial = value.partition("_")
+        try:
+            return "" if head == "auto" and 0 < float(initial) < math.inf else accepted
+        except ValueError:
+            return accepted
+    return "" if not _number(0.0)(value) else accepted
+
+
+def _or_none(check: Callable[[Any], str]) -> Callable[[Any], str]:
+    return lambda value: "" if value is None else (check(value) and f"{check(value)} or null")
+
+
+_POSITIVE = _number(0.0)
+_POSITIVE_INT = _number(1, low_open=False, integer=True)
+_COUNT = _number(0, low_open=False, integer=True)
+_UNIT = _number(0.0, 1.0)
+_CNN = _sizes(1, 4)
+_FINITE = _number(-math.inf, math.inf)
+
+
+def _normalizer(value: Any) -> str:
+    good = isinstance(value, bool) or (isinstance(value, str) and value in REWARD_NORMALIZERS)
+    return "" if good else "true (as 'std'), 'std', 'rms' or false"
+
+
+def _KEY(value: Any) -> str:
+    return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
+
+
+def _adapt_ent_coef(value: Any) -> str:
+    return "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'"
+
+
+def _accepts(check: Callable[[Any], str], **kwargs: Any) -> Any:
+    """:return: a dataclass field whose values ``check`` judges (``""``: good, else what is accepted)"""
+    return field(metadata={"check": check}, **kwargs)
+
+
+class _Group:
+    """
+    A group of settings that checks its own values when it is made: each field's ``check`` (its metadata) returns
+    ``""`` for a good value, else what the field accepts.
+    """
+
+    group: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        for item in fields(self):  # type: ignore[arg-type]
+            value = getattr(self, item.name)
+            problem = item.metadata["check"](value)
+            if problem:
+                raise ValueError(f"bad configuration value {self.group}.{item.name}={value!r}: accepted is {problem}")
+
+
 @dataclass(frozen=True)
-class SACSettings:
+class SACSettings(_Group):
     """The ``sac`` group: SB3 ``SAC``'s arguments and :class:`~sb3_toc.SharedEncoderSAC`'s ``reward_scale``."""
 
-    learning_rate: float
-    buffer_size: int
-    batch_size: int
-    learning_starts: int
-    train_freq: int
-    gradient_steps: int
-    gamma: float
-    tau: float
-    ent_coef: float | str
-    reward_scale: float
+    group: ClassVar[str] = "sac"
+
+    learning_rate: float = _accepts(_POSITIVE)
+    buffer_size: int = _accepts(_POSITIVE_INT)
+    batch_size: int = _accepts(_POSITIVE_INT)
+    learning_starts: int = _accepts(_COUNT)
+    train_freq: int = _accepts(_POSITIVE_INT)
+    gradient_steps: int = _accepts(_POSITIVE_INT)
+    gamma: float = _accepts(_number(0.0, 1.0, low_open=False))
+    tau: float = _accepts(_UNIT)
+    ent_coef: float | str = _accepts(_ent_coef)
+    reward_scale: float = _accepts(_POSITIVE)
 
 
 @dataclass(frozen=True)
-class PolicySettings:
+class PolicySettings(_Group):
     """The ``policy`` group: the SAC networks and what they read (:data:`POLICY_INPUTS`)."""
 
-    net_arch: tuple[int, ...]
-    cnn_channels: tuple[int, ...]
-    cnn_output_dim: int
-    input: str
+    group: ClassVar[str] = "policy"
+
+    net_arch: tuple[int, ...] = _accepts(_sizes())
+    cnn_channels: tuple[int, ...] = _accepts(_CNN)
+    cnn_output_dim: int = _accepts(_POSITIVE_INT)
+    input: str = _accepts(lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}")
 
 
 @dataclass(frozen=True)
-class CuriositySettings:
+class CuriositySettings(_Group):
     """The ``curiosity`` group: the module's networks and keys, and the exploration's reward mode and weights."""
 
-    features_dim: int
-    hidden_dims: tuple[int, ...]
-    cnn_channels: tuple[int, ...]
-    vision_key: str
-    touch_key: str
-    reward_mode: str
-    extrinsic_coef: float
-    intrinsic_coef: float
-    normalize_reward: bool | str = True
+    group: ClassVar[str] = "curiosity"
+
+    features_dim: int = _accepts(_POSITIVE_INT)
+    hidden_dims: tuple[int, ...] = _accepts(_sizes())
+    cnn_channels: tuple[int, ...] = _accepts(_CNN)
+    vision_key: str = _accepts(_KEY)
+    touch_key: str = _accepts(_KEY)
+    reward_mode: str = _accepts(lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}")
+    extrinsic_coef: float = _accepts(_FINITE)
+    intrinsic_coef: float = _accepts(_FINITE)
+    normalize_reward: bool | str = _accepts(_normalizer, default=True)
 
 
 @dataclass(frozen=True)
-class CallbackSettings:
+class CallbackSettings(_Group):
     """The ``callback`` group: :class:`~sb3_toc.CuriosityCallback`'s arguments."""
 
-    learning_rate: float
-    batch_size: int
-    train_freq: int
-    gradient_steps: int
-    learning_starts: int
-    refresh_freq: int | None
-    refresh_batch_size: int
-    episodic: bool
+    group: ClassVar[str] = "callback"
+
+    learning_rate: float = _accepts(_POSITIVE)
+    batch_size: int = _accepts(_POSITIVE_INT)
+    train_freq: int = _accepts(_POSITIVE_INT)
+    gradient_steps: int = _accepts(_COUNT)
+    learning_starts: int = _accepts(_COUNT)
+    refresh_freq: int | None = _accepts(_or_none(_POSITIVE_INT))
+    refresh_batch_size: int = _accepts(_POSITIVE_INT)
+    episodic: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false")
 
 
 @dataclass(frozen=True)
-class AdaptSettings:
+class AdaptSettings(_Group):
     """The ``adapt`` group: the two values the downstream phase changes."""
 
-    ent_coef: float | str
-    learning_rate: float
+    group: ClassVar[str] = "adapt"
+
+    ent_coef: float | str = _accepts(_adapt_ent_coef)
+    learning_rate: float = _accepts(_POSITIVE)
 
 
 @dataclass(frozen=True)
-class TorchSettings:
+class TorchSettings(_Group):
     """
     The ``torch`` group: ``num_threads`` (``None``: PyTorch's default) and ``bf16`` (the image encoders of SAC and
     of the curiosity module under bfloat16 autocast: :class:`~sb3_toc.networks.ConvEncoder`; off in both presets).
     """
 
-    num_threads: int | None
-    bf16: bool = False
+    group: ClassVar[str] = "torch"
+
+    num_threads: int | None = _accepts(_or_none(_POSITIVE_INT))
+    bf16: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false", default=False)
 
 
 @dataclass(frozen=True)
@@ -171,6 +267,18 @@ class Preset:
             for group in fields(self)
         }
 
+
+#: The settings class of each group, by the group's name in a configuration.
+GROUPS: Mapping[str, type[_Group]] = MappingProxyType(
+    {
+        "sac": SACSettings,
+        "policy": PolicySettings,
+        "curiosity": CuriositySettings,
+        "callback": CallbackSettings,
+        "adapt": AdaptSettings,
+        "torch": TorchSettings,
+    }
+)
 
 #: The paper's preset.
 PAPER_PRESET = Preset(
@@ -247,106 +355,6 @@ PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
 )
 
 
-def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:
-    kind = "an integer" if integer else "a number"
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high == math.inf else ']'}"
-
-    def check(value: Any) -> str:
-        numeric = isinstance(value, int) if integer else isinstance(value, (int, float))
-        if isinstance(value, bool) or not numeric:
-            return f"{kind} in {interval}"
-        inside = (value > low if low_open else value >= low) and value <= high
-        return "" if inside and math.isfinite(value) else f"{kind} in {interval}"
-
-    return check
-
-
-def _sizes(low: int = 1, high: int = 1_000) -> Callable[[Any], str]:
-    def check(value: Any) -> str:
-        accepted = f"a list of {low} to {high} positive integers"
-        if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
-            return accepted
-        ok = all(isinstance(size, int) and not isinstance(size, bool) and size >= 1 for size in value)
-        return "" if ok else accepted
-
-    return check
-
-
-def _ent_coef(value: Any) -> str:
-    accepted = "a positive number, 'auto' or 'auto_<positive number>'"
-    if isinstance(value, str):
-        if value == "auto":
-            return ""
-        head, _, initial = value.partition("_")
-        try:
-            return "" if head == "auto" and 0 < float(initial) < math.inf else accepted
-        except ValueError:
-            return accepted
-    return "" if not _number(0.0)(value) else accepted
-
-
-def _or_none(check: Callable[[Any], str]) -> Callable[[Any], str]:
-    return lambda value: "" if value is None else (check(value) and f"{check(value)} or null")
-
-
-_POSITIVE = _number(0.0)
-_POSITIVE_INT = _number(1, low_open=False, integer=True)
-_COUNT = _number(0, low_open=False, integer=True)
-_UNIT = _number(0.0, 1.0)
-_CNN = _sizes(1, 4)
-_FINITE = _number(-math.inf, math.inf)
-
-
-def _normalizer(value: Any) -> str:
-    good = isinstance(value, bool) or (isinstance(value, str) and value in REWARD_NORMALIZERS)
-    return "" if good else "true (as 'std'), 'std', 'rms' or false"
-
-
-def _KEY(value: Any) -> str:
-    return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
-
-
-#: What each configuration value accepts: a function returning ``""`` for a good value, else what is accepted.
-_VALID: Mapping[str, Callable[[Any], str]] = MappingProxyType(
-    {
-        "sac.learning_rate": _POSITIVE,
-        "sac.buffer_size": _POSITIVE_INT,
-        "sac.batch_size": _POSITIVE_INT,
-        "sac.learning_starts": _COUNT,
-        "sac.train_freq": _POSITIVE_INT,
-        "sac.gradient_steps": _POSITIVE_INT,
-        "sac.gamma": _number(0.0, 1.0, low_open=False),
-        "sac.tau": _UNIT,
-        "sac.ent_coef": _ent_coef,
-        "sac.reward_scale": _POSITIVE,
-        "policy.net_arch": _sizes(),
-        "policy.cnn_channels": _CNN,
-        "policy.cnn_output_dim": _POSITIVE_INT,
-        "policy.input": lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}",
-        "curiosity.features_dim": _POSITIVE_INT,
-        "curiosity.hidden_dims": _sizes(),
-        "curiosity.cnn_channels": _CNN,
-        "curiosity.vision_key": _KEY,
-        "curiosity.touch_key": _KEY,
-        "curiosity.reward_mode": lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}",
-        "curiosity.extrinsic_coef": _FINITE,
-        "curiosity.intrinsic_coef": _FINITE,
-        "curiosity.normalize_reward": _normalizer,
-        "callback.learning_rate": _POSITIVE,
-        "callback.batch_size": _POSITIVE_INT,
-        "callback.train_freq": _POSITIVE_INT,
-        "callback.gradient_steps": _COUNT,
-        "callback.learning_starts": _COUNT,
-        "callback.refresh_freq": _or_none(_POSITIVE_INT),
-        "callback.refresh_batch_size": _POSITIVE_INT,
-        "callback.episodic": lambda value: "" if isinstance(value, bool) else "true or false",
-        "adapt.ent_coef": lambda value: "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'",
-        "adapt.learning_rate": _POSITIVE,
-        "torch.num_threads": _or_none(_POSITIVE_INT),
-        "torch.bf16": lambda value: "" if isinstance(value, bool) else "true or false",
-    }
-)
-
 #: Keys added after run folders were made, with the value those runs had: a ``config.json`` written before a key
 #: existed is read as having it (:func:`with_added_keys`), so the folder still resumes.
 ADDED_KEYS: Mapping[str, Any] = MappingProxyType({"torch.bf16": False, "curiosity.normalize_reward": True})
@@ -370,16 +378,19 @@ def with_added_keys(resolved: Any) -> Any:
 
 def check_config(config: Config) -> None:
     """
-    Check the type and range of every value of a configuration.
+    Check the type and range of every value of a configuration: each group is made from it, and checks itself.
 
     :param config: a configuration (:func:`resolve_config` checks the ones it returns)
-    :raises ValueError: naming the first bad value and what it accepts
+    :raises ValueError: naming the first bad value and what it accepts, or a group or key that does not exist
     """
     for group, values in config.items():
-        for key, value in values.items():
-            problem = _VALID[f"{group}.{key}"](value)
-            if problem:
-                raise ValueError(f"bad configuration value {group}.{key}={value!r}: accepted is {problem}")
+        if group not in GROUPS:
+            raise ValueError(f"unknown configuration group {group!r}: accepted are {list(GROUPS)}")
+        names = [item.name for item in fields(GROUPS[group])]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ValueError(f"unknown configuration keys {[f'{group}.{key}' for key in unknown]}")
+        GROUPS[group](**values)
 
 
 def preset_config(name: str) -> Config:
