@@ -29,15 +29,17 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
   - the stored intrinsic rewards are refreshed every 10k steps (the staleness bound of
     :class:`~sb3_toc.CuriosityCallback`).
 
-The presets are typed (:class:`Preset`, :data:`PAPER_PRESET`, :data:`CPU_PRESET`: frozen dataclasses, one per
-group); a run's configuration is their nested-dict form. Both presets use :class:`~sb3_toc.SharedEncoderSAC`
+The presets are typed (:class:`Preset`, :data:`PAPER_PRESET`, :data:`CPU_PRESET`, :data:`STATE_PRESET`: frozen
+dataclasses, one per group, each checking its own values when it is made); a run's configuration is their
+nested-dict form, checked by making the groups from it (:func:`check_config`). Both presets use :class:`~sb3_toc.SharedEncoderSAC`
 (one critic-trained encoder, read detached by the actor). A configuration is a nested dict ``{"sac": ...,
 "policy": ..., "curiosity": ..., "callback": ..., "adapt": ...}``; :func:`resolve_config` applies overrides to
 a preset and checks their names, :func:`make_sac` and :func:`make_curiosity_callback` build the pieces from it.
 "adapt" holds the two values the paper changes for the downstream phase: the entropy coefficient
 and the learning rate. The paper gives neither value; in both presets ``adapt.learning_rate`` equals
 the SAC learning rate, so only the entropy coefficient changes at the switch (nothing measured here
-yet says which other learning rate to use). ``callback.episodic=False`` makes the exploration's
+yet says which other learning rate to use); the state preset keeps it automatic (its pilot: the module docstring's
+``"state"`` item). ``callback.episodic=False`` makes the exploration's
 intrinsic return non-episodic (see :class:`~sb3_toc.CuriosityCallback`); ``policy.input`` chooses
 what SAC reads (:data:`POLICY_INPUTS`).
 """
