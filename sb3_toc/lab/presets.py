@@ -31,10 +31,11 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
 
 The presets are typed (:class:`Preset`, :data:`PAPER_PRESET`, :data:`CPU_PRESET`, :data:`STATE_PRESET`: frozen
 dataclasses, one per group, each checking its own values when it is made); a run's configuration is their
-nested-dict form, checked by making the groups from it (:func:`check_config`). Both presets use :class:`~sb3_toc.SharedEncoderSAC`
-(one critic-trained encoder, read detached by the actor). A configuration is a nested dict ``{"sac": ...,
-"policy": ..., "curiosity": ..., "callback": ..., "adapt": ...}``; :func:`resolve_config` applies overrides to
-a preset and checks their names, :func:`make_sac` and :func:`make_curiosity_callback` build the pieces from it.
+nested-dict form, checked by making the groups from it (:func:`check_config`). The presets use
+:class:`~sb3_toc.SharedEncoderSAC` (one critic-trained encoder, read detached by the actor). A configuration is a
+nested dict ``{"sac": ..., "policy": ..., "curiosity": ..., "callback": ..., "adapt": ...}``;
+:func:`resolve_config` applies overrides to a preset and checks their names, :func:`make_sac` and
+:func:`make_curiosity_callback` build the pieces from it.
 "adapt" holds the two values the paper changes for the downstream phase: the entropy coefficient
 and the learning rate. The paper gives neither value; in both presets ``adapt.learning_rate`` equals
 the SAC learning rate, so only the entropy coefficient changes at the switch (nothing measured here
