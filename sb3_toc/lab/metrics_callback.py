@@ -190,7 +190,7 @@ class MetricsCallback(BaseCallback):
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals["infos"]
         dones: np.ndarray = self.locals["dones"]
-        # The rewards about to be stored: a CuriosityCallback labels them and says so in the infos. Under a
+        # The rewards about to be stored, which a CuriosityCallback labels in place and marks in the infos. Under a
         # CuriosityWrapper without that mark, this callback ran first and would read rewards not yet labelled.
         rewards = self.locals.get("rewards")
         if infos and INTRINSIC_COEF_KEY in infos[0] and TRAINED_REWARD_KEY not in infos[0]:
@@ -201,8 +201,7 @@ class MetricsCallback(BaseCallback):
         rows = []
         for index, (info, done) in enumerate(zip(infos, dones)):
             episode = self._episodes[index]
-            reward = info.get(TRAINED_REWARD_KEY, None if rewards is None else rewards[index])
-            episode.add(info, None if reward is None else float(reward))
+            episode.add(info, None if rewards is None else float(rewards[index]))
             if self.heatmaps is not None:
                 self.heatmaps["object"].add(info.get(self.info_keys.object_position))
                 self.heatmaps["hand"].add(info.get(self.info_keys.hand_position))

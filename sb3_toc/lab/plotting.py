@@ -264,25 +264,43 @@ def learning_curves(
     :return: the curves, by phase, then metric (in the order given), then (env, method) in order
         of first appearance
     """
+    _check_curve_arguments(metrics, bins)
+    runs, phases = _load_runs(run_dirs, phase)
+    return _curves(runs, phases, metrics, bins)
+
+
+def _check_curve_arguments(metrics: Sequence[str] | None, bins: int) -> None:
     if bins < 1:
         raise ValueError(f"bins must be a positive integer, got {bins}")
     if metrics is not None:
         unknown = [metric for metric in metrics if metric not in METRIC_NAMES]
         if unknown or len(metrics) == 0:
             raise ValueError(f"unknown metrics {unknown or list(metrics)}; accepted: {list(METRIC_NAMES)}")
-    runs, phases = _load_runs(run_dirs, phase)
+
+
+def _present_metrics(runs: list[Run], phases: list[str]) -> list[str]:
+    """:return: the metrics some episode of ``phases`` has a value for, in :data:`METRIC_NAMES` order"""
+    return [
+        metric
+        for metric in METRIC_NAMES
+        if any(np.isfinite(run.phases[name][metric]).any() for run in runs for name in phases if name in run.phases)
+    ]
+
+
+def present_metrics(run_dirs: Sequence[str | Path], phase: str | None = None) -> list[str]:
+    """:return: the metrics some episode of the runs (of ``phase``; ``None``: any phase) has a value for"""
+    return _present_metrics(*_load_runs(run_dirs, phase))
+
+
+def _curves(runs: list[Run], phases: list[str], metrics: Sequence[str] | None, bins: int) -> list[Curve]:
+    """:func:`learning_curves` of loaded runs (``metrics`` checked, ``None``: those present)"""
     if metrics is None:
-        metrics = [
-            metric
-            for metric in METRIC_NAMES
-            if any(np.isfinite(run.phases[name][metric]).any() for run in runs for name in phases if name in run.phases)
-        ]
+        metrics = _present_metrics(runs, phases)
         if not metrics:
             raise ValueError(
                 f"no episode of the phases {phases} has a value for any of the metrics {list(METRIC_NAMES)}"
             )
     curves = []
-    rng = np.random.default_rng(BAND_SEED)
     for name in phases:
         groups = _groups(runs, name)
         timesteps = np.concatenate([run.phases[name]["timestep"] for group in groups.values() for run in group])
@@ -294,7 +312,8 @@ def learning_curves(
                     [_binned_means(run.phases[name]["timestep"], run.phases[name][metric], edges) for run in group]
                 )
                 mean, std = _nan_mean_std(per_run)
-                low, high = _bootstrap_band(per_run, rng)
+                # A generator of its own per curve: a curve's band does not depend on which others are drawn.
+                low, high = _bootstrap_band(per_run, np.random.default_rng(BAND_SEED))
                 seeds = sorted(run.seed for run in group)
                 steps = (edges[:-1] + edges[1:]) / 2
                 curves.append(Curve(name, env, method, metric, seeds, steps, mean, std, low, high))
@@ -343,13 +362,13 @@ def plot_runs(
         raise ImportError(
             "plot_runs needs matplotlib: pip install 'sb3-toc[plots]' (or pip install matplotlib)"
         ) from error
-    if metrics is None:
-        every = learning_curves(run_dirs, None, bins, phase)
-        present = {curve.metric for curve in every}
-        chosen = [metric for metric in PAPER_METRICS if metric in present]
-        curves = [curve for curve in every if curve.metric in chosen] if chosen else every
-    else:
-        curves = learning_curves(run_dirs, None if list(metrics) == ["all"] else metrics, bins, phase)
+    wanted = None if metrics is None or list(metrics) == ["all"] else metrics
+    _check_curve_arguments(wanted, bins)
+    runs, phases_found = _load_runs(run_dirs, phase)
+    if metrics is None:  # the paper's four that the runs have, else every metric they have
+        present = _present_metrics(runs, phases_found)
+        wanted = [metric for metric in PAPER_METRICS if metric in present] or None
+    curves = _curves(runs, phases_found, wanted, bins)
     phases = list(dict.fromkeys(curve.phase for curve in curves))
     names = list(dict.fromkeys(curve.metric for curve in curves))
     several_envs = len({curve.env for curve in curves}) > 1

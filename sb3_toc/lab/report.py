@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from sb3_toc.lab.episode_metrics import METRIC_NAMES
-from sb3_toc.lab.plotting import Run, learning_curves, load_run, plot_runs
+from sb3_toc.lab.plotting import Run, load_run, plot_runs, present_metrics
 from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
 
 #: The metrics reported by default (those of the paper and the returns).
@@ -365,6 +365,6 @@ def report_figure(
     :raises ImportError: without matplotlib
     """
     runs = [path for path in find_runs(paths) if (path / METRICS_FILE).is_file()]
-    present = {curve.metric for curve in learning_curves(runs)}
+    present = present_metrics(runs)
     chosen = [metric for metric in metrics if metric in present] or ["all"]
     return plot_runs(runs, Path(out_dir if out_dir is not None else paths[0]) / FIGURE_FILE, chosen, band="bootstrap")
