@@ -46,28 +46,33 @@ from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import fused_adam_kwargs
-from sb3_toc.replay.ledger import NumpyObs, RewardLedger, read_transitions, stored_slots
-from sb3_toc.wrapper import (
+from sb3_toc.replay.ledger import (
+    EPISODE_TASK_RETURN_KEY,
+    EPISODE_TRAINED_RETURN_KEY,
     EXTRINSIC_COEF_KEY,
     EXTRINSIC_REWARD_KEY,
     INTRINSIC_COEF_KEY,
-    CuriosityWrapper,
+    TRAINED_REWARD_KEY,
+    NumpyObs,
+    RewardLedger,
+    mix_rewards,
+    read_transitions,
     reward_coefficients,
+    stored_slots,
 )
+from sb3_toc.wrapper import CuriosityWrapper
+
+__all__ = ["TRAINED_REWARD_KEY", "CuriosityCallback", "load_reward_ledger"]
 
 CHECKPOINT_FORMAT_VERSION = 1
 
 
 def load_reward_ledger(path: str) -> RewardLedger | None:
     """
-    Read the reward ledger from a file written by :meth:`CuriosityCallback.save`, without the
-    module (e.g. to relabel a reloaded replay buffer with the task reward).
-
-    :param path: the companion file
-    :return: the ledger, or ``None`` if the callback had not been trained when saved
+    :param path: a file :meth:`CuriosityCallback.save` wrote
+    :return: its reward ledger (:meth:`RewardLedger.from_file <sb3_toc.RewardLedger.from_file>`)
     """
-    checkpoint = th.load(path, map_location="cpu", weights_only=True)
-    return None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])
+    return RewardLedger.from_file(path)
 
 
 def _copy_obs(observations: NumpyObs) -> NumpyObs:
@@ -85,11 +90,6 @@ def _stack_obs(steps: list[Any]) -> Any:
 
 def _index_obs(tensors: Any, rows: th.Tensor) -> Any:
     return {key: value[rows] for key, value in tensors.items()} if isinstance(tensors, dict) else tensors[rows]
-
-
-#: The info key under which :class:`CuriosityCallback` leaves each step's reward as it is stored for training (the mix
-#: of the env's and the intrinsic reward), for the callbacks after it (``sb3_toc.lab.MetricsCallback`` reads it).
-TRAINED_REWARD_KEY = "trained_reward"
 
 
 def _mark_trained_rewards(infos: list[dict[str, Any]], rewards: np.ndarray) -> None:
@@ -212,6 +212,7 @@ class CuriosityCallback(BaseCallback):
         # Per env, the returns of the episode under way (task, trained); per kind, those of the last 100 episodes.
         self._episode_returns: np.ndarray | None = None
         self._recent_returns: dict[str, deque[float]] = {"task": deque(maxlen=100), "trained": deque(maxlen=100)}
+        self._last_timestep: int | None = None
 
     @property
     def replay_buffer(self) -> ReplayBuffer:
@@ -260,6 +261,7 @@ class CuriosityCallback(BaseCallback):
                     f"this callback did not label: load the curiosity state saved with it (callback.load)"
                 )
             self.rewards = RewardLedger(buffer.buffer_size, buffer.n_envs)
+        self.rewards.episodic = self.episodic  # the callback's setting decides the rule, whatever a loaded file said
         self._buffer_id = id(buffer)
 
     def _check_model(self) -> None:
@@ -303,8 +305,11 @@ class CuriosityCallback(BaseCallback):
             self._pending_optimizer_state = None
 
     def _on_training_start(self) -> None:
-        # learn(reset_num_timesteps=True) restarts the timestep count.
+        # learn(reset_num_timesteps=True) restarts the timestep count, and resets the envs: their episodes restart.
         self.last_refresh_timestep = min(self.last_refresh_timestep, self.num_timesteps)
+        if self.num_timesteps != self._last_timestep:
+            self._episode_returns = None
+        self._last_timestep = self.num_timesteps
 
     def _on_rollout_start(self) -> None:
         if self.on_policy:
@@ -342,10 +347,10 @@ class CuriosityCallback(BaseCallback):
         actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
         intrinsic = self._reward(observations, actions, next_observations, new=True)
         rewards: np.ndarray = self.locals["rewards"]
-        rewards[:] = extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
+        rewards[:] = mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
         self._rollout.append((observations, actions, next_observations))
         _mark_trained_rewards(infos, rewards)
-        self._log_step(intrinsic, extrinsic, rewards, dones)
+        self._log_step(intrinsic, infos, rewards, dones)
 
     def _train_on_rollout(self) -> None:
         """
@@ -404,18 +409,16 @@ class CuriosityCallback(BaseCallback):
                 for done, info in zip(self.locals["dones"], infos)
             ]
         )
-        if not self.episodic:
-            # The one termination rule: a reward with no task part (extrinsic weight 0) is non-episodic, so its
-            # terminations are stored as time-outs and SAC bootstraps through them; a task reward ends there.
-            for index in np.flatnonzero(terminated & (extrinsic_coef == 0)):
-                infos[index]["TimeLimit.truncated"] = True
         assert self.rewards is not None
+        # The ledger's one termination rule: SB3 stores a step marked "TimeLimit.truncated" as a time-out.
+        for index in np.flatnonzero(self.rewards.stores_as_timeout(terminated, extrinsic_coef)):
+            infos[index]["TimeLimit.truncated"] = True
         rewards: np.ndarray = self.locals["rewards"]
         rewards[:] = self.rewards.record(
             self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
         )
         _mark_trained_rewards(infos, rewards)
-        self._log_step(intrinsic, extrinsic, rewards, self.locals["dones"])
+        self._log_step(intrinsic, infos, rewards, self.locals["dones"])
 
     def _step_rewards(self) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, np.ndarray]:
         """:return: the step's infos, and per env the env's reward and both weights (:class:`CuriosityWrapper`'s)"""
@@ -429,24 +432,35 @@ class CuriosityCallback(BaseCallback):
         )
         return infos, extrinsic, extrinsic_coef, intrinsic_coef
 
-    def _log_step(self, intrinsic: np.ndarray, extrinsic: np.ndarray, trained: np.ndarray, dones: np.ndarray) -> None:
-        """Log the recent intrinsic rewards and the episode returns (:meth:`_log_returns`) of one step."""
+    def _log_step(
+        self, intrinsic: np.ndarray, infos: list[dict[str, Any]], trained: np.ndarray, dones: np.ndarray
+    ) -> None:
+        """Log the recent intrinsic rewards and the episode returns (:meth:`_add_returns`) of one step."""
         self._recent_rewards.extend(intrinsic.tolist())
         self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
         self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
-        self._log_returns(extrinsic, trained, dones)
+        self._add_returns(infos, trained, dones)
 
-    def _log_returns(self, extrinsic: np.ndarray, trained: np.ndarray, dones: np.ndarray) -> None:
-        """Episode returns of the task reward and of the reward trained on, whatever Monitor records."""
+    def _add_returns(self, infos: list[dict[str, Any]], trained: np.ndarray, dones: np.ndarray) -> None:
+        """
+        Sum the episode returns of the task reward (the env's, as the wrapper recorded it) and of the reward trained
+        on, whatever Monitor records; at an episode's end leave them in its last info (:data:`EPISODE_TASK_RETURN_KEY`,
+        :data:`EPISODE_TRAINED_RETURN_KEY`, which ``sb3_toc.lab``'s metrics read) and log their recent means.
+        """
         if self._episode_returns is None or len(self._episode_returns) != len(dones):
             self._episode_returns = np.zeros((len(dones), 2))
-        self._episode_returns += np.stack([extrinsic, trained], axis=1)
+        extrinsic = np.array([info[EXTRINSIC_REWARD_KEY] for info in infos], dtype=np.float64)
+        self._episode_returns += np.stack([extrinsic, trained.astype(np.float64)], axis=1)
+        self._last_timestep = self.num_timesteps
         ended = np.flatnonzero(dones)
         if len(ended) == 0:
             return
         for index in ended:
-            self._recent_returns["task"].append(float(self._episode_returns[index, 0]))
-            self._recent_returns["trained"].append(float(self._episode_returns[index, 1]))
+            task, trained_return = (float(value) for value in self._episode_returns[index])
+            infos[index][EPISODE_TASK_RETURN_KEY] = task
+            infos[index][EPISODE_TRAINED_RETURN_KEY] = trained_return
+            self._recent_returns["task"].append(task)
+            self._recent_returns["trained"].append(trained_return)
             self._episode_returns[index] = 0.0
         # Recorded when an episode ends: SB3 dumps its logs at episode ends.
         for kind, values in self._recent_returns.items():
@@ -521,10 +535,7 @@ class CuriosityCallback(BaseCallback):
         assert self.rewards is not None, "the callback is not initialised: pass it to model.learn() first"
         weights = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
         self.training_env.env_method("set_reward_mode", reward_mode, extrinsic_coef, intrinsic_coef)
-        task_part = weights[0] != 0
-        self.rewards.relabel(self.replay_buffer, *weights, restore_terminations=task_part)
-        if not task_part and not self.episodic:
-            self.rewards.store_terminations_as_timeouts(self.replay_buffer)
+        self.rewards.relabel(self.replay_buffer, *weights)
 
     def refresh_rewards(self) -> None:
         """Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from collections.abc import Mapping
 from typing import Any, SupportsFloat
@@ -12,37 +11,23 @@ import gymnasium as gym
 
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.curiosity.factory import make_curiosity
+from sb3_toc.replay.ledger import (
+    EXTRINSIC_COEF_KEY,
+    EXTRINSIC_REWARD_KEY,
+    INTRINSIC_COEF_KEY,
+    REWARD_MODES,
+    mix_rewards,
+    reward_coefficients,
+)
 
-#: ``info`` key of the env's own (task) reward.
-EXTRINSIC_REWARD_KEY = "extrinsic_reward"
-#: ``info`` keys of the weights of the extrinsic and intrinsic rewards for this step.
-EXTRINSIC_COEF_KEY = "extrinsic_coef"
-INTRINSIC_COEF_KEY = "intrinsic_coef"
-
-REWARD_MODES = ("intrinsic", "extrinsic", "mixed")
-
-
-def reward_coefficients(
-    reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0
-) -> tuple[float, float]:
-    """
-    :param reward_mode: ``"intrinsic"`` (weights 0 and 1), ``"extrinsic"`` (weights 1 and 0) or ``"mixed"``
-        (the weights given)
-    :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
-    :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
-    :return: the mode's ``(extrinsic_coef, intrinsic_coef)``
-    :raises ValueError: for an unknown mode or a weight that is not a finite number
-    """
-    for name, value in (("extrinsic_coef", extrinsic_coef), ("intrinsic_coef", intrinsic_coef)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-            raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if reward_mode == "intrinsic":
-        return 0.0, 1.0
-    if reward_mode == "extrinsic":
-        return 1.0, 0.0
-    if reward_mode != "mixed":
-        raise ValueError(f"unknown reward_mode {reward_mode!r}: accepted are {REWARD_MODES}")
-    return float(extrinsic_coef), float(intrinsic_coef)
+__all__ = [
+    "EXTRINSIC_COEF_KEY",
+    "EXTRINSIC_REWARD_KEY",
+    "INTRINSIC_COEF_KEY",
+    "REWARD_MODES",
+    "CuriosityWrapper",
+    "reward_coefficients",
+]
 
 
 class CuriosityWrapper(gym.Wrapper):
@@ -199,4 +184,5 @@ class CuriosityWrapper(gym.Wrapper):
                 RuntimeWarning,
                 stacklevel=2,
             )
-        return observation, self._extrinsic_coef * float(reward), terminated, truncated, info
+        # The task part of the mix; the callback adds the intrinsic part before the transition is stored.
+        return observation, mix_rewards(float(reward), 0.0, self._extrinsic_coef, 0.0), terminated, truncated, info

@@ -131,8 +131,17 @@ def test_config_files_written_before_bf16_existed_read_as_bf16_off(tmp_path) -> 
     resolved = resolve_config("cpu")
     old = {group: dict(values) for group, values in resolved.items()}
     del old["torch"]["bf16"], old["curiosity"]["normalize_reward"]
+    del old["curiosity"]["features"], old["curiosity"]["forward_weight"]
     assert with_added_keys(old) == resolved
-    assert dict(ADDED_KEYS) == {"torch.bf16": False, "curiosity.normalize_reward": True}
+    assert dict(ADDED_KEYS) == {
+        "torch.bf16": False,
+        "curiosity.normalize_reward": True,
+        "curiosity.features": None,
+        "curiosity.forward_weight": None,
+    }
+    # The two that moved into the preset are read from the run's definition, where older files kept them.
+    migrated = with_added_keys(old, {"features": "random", "forward_weight": 0.25})
+    assert migrated["curiosity"]["features"] == "random" and migrated["curiosity"]["forward_weight"] == 0.25
     # What is not a resolved configuration is left as it is (config_differences then reports it).
     assert with_added_keys(["not", "a", "config"]) == ["not", "a", "config"]
 

@@ -385,6 +385,60 @@ def test_switching_to_the_task_reward_in_ones_own_loop_ends_episodes_at_terminat
     assert np.all(buffer.timeouts[ends, 0] == 0.0)
 
 
+def test_the_two_phase_runs_switch_and_set_reward_mode_relabel_alike(tmp_path) -> None:
+    """Both switches to the task reward are RewardLedger.relabel: the same rewards and the same time-outs."""
+    import copy
+
+    from sb3_toc import RewardLedger
+
+    model, curiosity, _ = build_sac("toc", "random", env_class=TerminatesAtStep3)
+    callback = CuriosityCallback(curiosity, **CALLBACK_TINY)
+    model.learn(30, callback=callback)
+    callback.save(str(tmp_path / "curiosity.pt"))
+    reloaded = copy.deepcopy(model.replay_buffer)  # what the two-phase run reloads at its switch
+    RewardLedger.from_file(str(tmp_path / "curiosity.pt")).relabel(reloaded)
+    callback.set_reward_mode("extrinsic")
+    np.testing.assert_array_equal(reloaded.rewards, model.replay_buffer.rewards)
+    np.testing.assert_array_equal(reloaded.timeouts, model.replay_buffer.timeouts)
+    assert reloaded.rewards[2, 0] == 25.0 and reloaded.timeouts[2, 0] == 0.0
+
+
+class InfoRecorder(BaseCallback):
+    """After a CuriosityCallback: keeps each env's steps' infos and stored rewards."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.steps: list[list[dict[str, Any]]] = []
+
+    def _on_step(self) -> bool:
+        self.steps.append([dict(info) for info in self.locals["infos"]])
+        return True
+
+
+def test_episode_returns_are_summed_once_and_left_in_the_last_info() -> None:
+    from sb3_toc.replay.ledger import EPISODE_TASK_RETURN_KEY, EPISODE_TRAINED_RETURN_KEY, TRAINED_REWARD_KEY
+
+    model, curiosity, _ = build_sac("rnd", None, env_class=PointEnv, n_envs=2)
+    callback, recorder = CuriosityCallback(curiosity, **CALLBACK_TINY), InfoRecorder()
+    model.learn(30, callback=CallbackList([callback, recorder]))
+    recorder.steps = []
+    model.learn(130, callback=CallbackList([callback, recorder]))  # restarts the count, resets the envs
+    checked = 0
+    for env in range(2):
+        task = trained = 0.0
+        for infos in recorder.steps:
+            info = infos[env]
+            task, trained = task + info["extrinsic_reward"], trained + info[TRAINED_REWARD_KEY]
+            if EPISODE_TASK_RETURN_KEY in info:  # the episode's last step
+                assert info[EPISODE_TASK_RETURN_KEY] == pytest.approx(task, rel=1e-12) and task < 0
+                assert info[EPISODE_TRAINED_RETURN_KEY] == pytest.approx(trained, rel=1e-12) and trained > 0
+                task = trained = 0.0
+                checked += 1
+    # Every episode's last step, and only those; the first ones after the reset were summed from the reset.
+    ends = sum("terminal_observation" in info for infos in recorder.steps for info in infos)
+    assert checked == ends >= 4
+
+
 def test_episodic_must_be_a_bool() -> None:
     _, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)
     with pytest.raises(ValueError, match=r"episodic must be True, False or None \(the model's default\)"):

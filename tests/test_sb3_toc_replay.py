@@ -81,3 +81,45 @@ def test_ledger_records_relabels_and_round_trips() -> None:
         restored.check_aligned(buffer)
     with pytest.raises(ValueError, match=r"buffer of \(buffer_size, n_envs\) = \(8, 2\), got one of \(4, 1\)"):
         ledger.relabel(ReplayBuffer(4, OBS, ACTIONS))
+
+
+def ended_buffer(episodic: bool) -> tuple[ReplayBuffer, RewardLedger]:
+    """Two stored transitions of one env, the second a true termination with a task reward of 5."""
+    buffer = ReplayBuffer(4, OBS, ACTIONS, n_envs=1)
+    ledger = RewardLedger(buffer.buffer_size, buffer.n_envs, episodic=episodic)
+    for terminated in (False, True):
+        flags = np.array([terminated])
+        stored = ledger.record(buffer, np.array([5.0 * terminated]), np.array([2.0]), np.zeros(1), np.ones(1), flags)
+        timeout = ledger.stores_as_timeout(flags, np.zeros(1))
+        buffer.add(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 2)), stored, flags, [{"TimeLimit.truncated": t}
+                   for t in timeout])  # fmt: skip
+    return buffer, ledger
+
+
+def test_the_one_termination_rule_stores_terminations_as_time_outs_only_without_a_task_part() -> None:
+    buffer, ledger = ended_buffer(episodic=False)
+    np.testing.assert_array_equal(ledger.stores_as_timeout(np.array([True, True, False]), np.array([0.0, 0.5, 0.0])),
+                                  [True, False, False])  # fmt: skip
+    assert buffer.timeouts[:2, 0].tolist() == [0.0, 1.0]  # the exploration's termination: a time-out
+    ledger.relabel(buffer)  # the task reward: a termination again, with its reward
+    assert buffer.timeouts[:2, 0].tolist() == [0.0, 0.0] and buffer.rewards[:2, 0].tolist() == [0.0, 5.0]
+    ledger.relabel(buffer, extrinsic_coef=0.0, intrinsic_coef=1.0)  # curiosity alone again: a time-out again
+    assert buffer.timeouts[:2, 0].tolist() == [0.0, 1.0] and buffer.rewards[:2, 0].tolist() == [2.0, 2.0]
+    ledger.relabel(buffer, extrinsic_coef=0.5, intrinsic_coef=1.0)  # a task part: a termination
+    assert buffer.timeouts[:2, 0].tolist() == [0.0, 0.0] and buffer.rewards[:2, 0].tolist() == [2.0, 4.5]
+    with pytest.raises(ValueError, match="intrinsic_coef must be a finite number, got nan"):
+        ledger.relabel(buffer, extrinsic_coef=0.0, intrinsic_coef=float("nan"))
+    assert buffer.rewards[:2, 0].tolist() == [2.0, 4.5] and buffer.timeouts[1, 0] == 0.0  # nothing changed
+
+    episodic_buffer, episodic_ledger = ended_buffer(episodic=True)
+    assert episodic_buffer.timeouts[1, 0] == 0.0
+    episodic_ledger.relabel(episodic_buffer, extrinsic_coef=0.0, intrinsic_coef=1.0)
+    assert episodic_buffer.timeouts[1, 0] == 0.0  # episodic: terminations stay terminations
+
+
+def test_the_ledger_saves_its_rule_and_reads_older_files_as_non_episodic() -> None:
+    buffer, ledger = ended_buffer(episodic=True)
+    state = ledger.state_dict(buffer)
+    assert RewardLedger.from_state_dict(state).episodic is True
+    del state["episodic"]  # a ledger saved before the rule was saved: every such ledger was non-episodic
+    assert RewardLedger.from_state_dict(state).episodic is False

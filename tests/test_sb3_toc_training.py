@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -17,7 +18,15 @@ import sb3_toc.lab.phases as phases
 import sb3_toc.lab.run_folder as run_folder
 from sb3_toc import SharedEncoderSAC, load_reward_ledger
 from sb3_toc.envs import PointEnv, TouchImageEnv
-from sb3_toc.lab import CSV_COLUMNS, RunSpec, TwoPhaseRun, evaluate_run, explore_then_adapt, set_adapt_hyperparameters
+from sb3_toc.lab import (
+    CSV_COLUMNS,
+    RunSpec,
+    TwoPhaseRun,
+    evaluate_run,
+    explore_then_adapt,
+    run_config,
+    set_adapt_hyperparameters,
+)
 from sb3_toc.lab.provenance import read_versions
 from sb3_toc.lab.run_folder import RunFolderError, RunLock
 
@@ -682,3 +691,37 @@ def test_env_module_may_be_a_python_file(tmp_path, monkeypatch) -> None:
     assert os.environ["SB3_TOC_TEST_IMPORTS"] == "1"  # the file is imported once per process, as a module name is
     with pytest.raises(ValueError, match=r"env_module '.*missing\.py' cannot be imported \(no file .*missing\.py\)"):
         RunSpec(env="TestFile/Point-v0", env_module=str(tmp_path / "missing.py")).make_env()
+
+
+def test_features_and_forward_weight_are_in_the_curiosity_group(tmp_path) -> None:
+    """One schema: --features / --forward-weight and --set curiosity.<key> are the same setting, checked once."""
+    by_field = run_config(tiny_spec(features="random", forward_weight=0.25))["resolved"]["curiosity"]
+    moved = {"curiosity.features": "random", "curiosity.forward_weight": 0.25}
+    by_override = replace(tiny_spec(), overrides={**TINY_OVERRIDES, **moved})
+    assert run_config(by_override)["resolved"]["curiosity"] == by_field
+    assert (by_field["features"], by_field["forward_weight"]) == ("random", 0.25)
+    assert run_config(tiny_spec())["resolved"]["curiosity"]["features"] is None  # the method's default
+    module = TwoPhaseRun(by_override, tmp_path / "run")._make_curiosity()
+    assert module.features.features == "random" and module.forward_weight == 0.25
+    with pytest.raises(ValueError, match=r"forward_weight=0.5 and the override curiosity.forward_weight=0.25 disagree"):
+        run_config(replace(by_override, forward_weight=0.5))
+    with pytest.raises(ValueError, match="method 'sac' has no curiosity"):
+        run_config(replace(by_override, method="sac"))
+    with pytest.raises(ValueError, match=r"method 'rnd' takes no forward_weight"):
+        run_config(replace(by_override, method="rnd", overrides={"curiosity.forward_weight": 0.25}))
+    with pytest.raises(ValueError, match=r"curiosity.forward_weight.*\[0, 1\]"):
+        run_config(replace(tiny_spec(), overrides={"curiosity.forward_weight": 1.5}))
+    with pytest.raises(ValueError, match=r"method 'toc' takes features \['learned', 'random', 'idf'\], got 'pixels'"):
+        run_config(replace(tiny_spec(), overrides={"curiosity.features": "pixels"}))
+
+
+def test_a_run_folder_from_before_the_keys_moved_still_resumes(tmp_path) -> None:
+    spec = tiny_spec(explore=20, total=40, features="random", forward_weight=0.25)
+    TwoPhaseRun(spec, tmp_path / "run").train()
+    config_file = tmp_path / "run" / "config.json"
+    saved = json.loads(config_file.read_text())
+    del saved["resolved"]["curiosity"]["features"], saved["resolved"]["curiosity"]["forward_weight"]
+    config_file.write_text(json.dumps(saved))  # as a run made before they joined the preset wrote it
+    assert TwoPhaseRun(spec, tmp_path / "run").config_differences() == []
+    assert TwoPhaseRun(replace(spec, forward_weight=0.5), tmp_path / "run").config_differences() == [
+        "forward_weight", "resolved"]  # fmt: skip

@@ -25,7 +25,8 @@ Per episode (:meth:`EpisodeMetrics.summary`; names in :data:`METRIC_NAMES`):
 - ``task_return``: the sum of the env's own rewards (``info["extrinsic_reward"]`` under
   :class:`~sb3_toc.CuriosityWrapper`, else the reward), and ``trained_return``: the sum of the rewards
   stored for training (during exploration the intrinsic rewards as labelled when the transitions were
-  stored; later refreshes are not counted);
+  stored; later refreshes are not counted). A :class:`~sb3_toc.CuriosityCallback` sums both, and leaves them in
+  the episode's last info, where they are read; only without one are they summed here;
 - ``reward_object_contact``, ``reward_table_contact``, ``reward_free_motion``: the mean stored reward
   of the episode's steps touching the object (``info["contact"]``), touching the table
   (``info["table_contact"]``), and touching neither: what curiosity pays for (NaN where no step
@@ -47,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_toc.wrapper import EXTRINSIC_REWARD_KEY
+from sb3_toc.replay.ledger import EPISODE_TASK_RETURN_KEY, EPISODE_TRAINED_RETURN_KEY, EXTRINSIC_REWARD_KEY
 
 #: Every per-episode metric, in CSV column order.
 METRIC_NAMES: tuple[str, ...] = (
@@ -173,8 +174,11 @@ class EpisodeMetrics:
 
     def _add_reward(self, info: Mapping[str, Any], reward: float) -> None:
         self._has_rewards = True
-        self._returns["trained"] += reward
-        self._returns["task"] += float(info.get(EXTRINSIC_REWARD_KEY, reward))
+        if EPISODE_TRAINED_RETURN_KEY in info:  # the episode's last step, whose returns CuriosityCallback summed
+            self._returns = {"task": info[EPISODE_TASK_RETURN_KEY], "trained": info[EPISODE_TRAINED_RETURN_KEY]}
+        else:
+            self._returns["trained"] += reward
+            self._returns["task"] += float(info.get(EXTRINSIC_REWARD_KEY, reward))
         touching, table = bool(info.get(self.info_keys.contact)), bool(info.get(self.info_keys.table_contact))
         if touching:
             self._rewards["object"].append(reward)

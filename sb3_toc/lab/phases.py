@@ -62,6 +62,7 @@ from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.presets import (
     Config,
     apply_torch_settings,
+    curiosity_kwargs,
     make_curiosity_callback,
     make_sac,
     with_added_keys,
@@ -85,7 +86,7 @@ from sb3_toc.lab.run_folder import (
     save_model_atomic,
     verify_checkpoint,
 )
-from sb3_toc.lab.spec import RunSpec, check_device, curiosity_arguments, run_config, segment_seed
+from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed
 from sb3_toc.lab.switch import non_finite_arrays, relabel_with_task_reward, set_adapt_hyperparameters
 from sb3_toc.lab.tensorboard import tensorboard_logger
 from sb3_toc.networks import set_bf16
@@ -263,7 +264,7 @@ class TwoPhaseRun:
         """
         saved = read_json(self.path(CONFIG_FILE))
         if isinstance(saved, dict) and "resolved" in saved:
-            saved = {**saved, "resolved": with_added_keys(saved["resolved"])}
+            saved = {**saved, "resolved": with_added_keys(saved["resolved"], saved)}
         if saved == json.loads(json.dumps(self.config)):
             return []
         saved = saved if isinstance(saved, dict) else {}
@@ -435,12 +436,7 @@ class TwoPhaseRun:
         if self._spaces is None:
             self.validate()
         assert self._spaces is not None
-        curiosity = make_curiosity(
-            self.spec.method,
-            *self._spaces,
-            features=self.spec.features,
-            **curiosity_arguments(self.spec, self.resolved),
-        )
+        curiosity = make_curiosity(self.spec.method, *self._spaces, **curiosity_kwargs(self.resolved))
         set_bf16(curiosity, self.resolved["torch"]["bf16"])
         return curiosity
 

@@ -62,10 +62,11 @@ from torch import nn
 
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity.base import REWARD_NORMALIZERS, CuriosityModule
+from sb3_toc.curiosity.features import FEATURE_TYPES
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
+from sb3_toc.replay.ledger import REWARD_MODES
 from sb3_toc.sac.algorithm import SharedEncoderSAC
-from sb3_toc.wrapper import REWARD_MODES
 
 Config = dict[str, dict[str, Any]]
 
@@ -131,6 +132,10 @@ def _normalizer(value: Any) -> str:
     return "" if good else "true (as 'std'), 'std', 'rms' or false"
 
 
+def _features(value: Any) -> str:
+    return "" if value is None or value in FEATURE_TYPES else f"one of {list(FEATURE_TYPES)} or null (the method's)"
+
+
 def _KEY(value: Any) -> str:
     return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
 
@@ -192,7 +197,11 @@ class PolicySettings(_Group):
 
 @dataclass(frozen=True)
 class CuriositySettings(_Group):
-    """The ``curiosity`` group: the module's networks and keys, and the exploration's reward mode and weights."""
+    """
+    The ``curiosity`` group: the module's features and ToC's lambda (``None``: the method's default; a run's
+    ``RunSpec.features`` and ``forward_weight`` set them too), its networks and keys, and the exploration's reward
+    mode and weights.
+    """
 
     group: ClassVar[str] = "curiosity"
 
@@ -205,6 +214,8 @@ class CuriositySettings(_Group):
     extrinsic_coef: float = _accepts(_FINITE)
     intrinsic_coef: float = _accepts(_FINITE)
     normalize_reward: bool | str = _accepts(_normalizer, default=True)
+    features: str | None = _accepts(_features, default=None)
+    forward_weight: float | None = _accepts(_or_none(_number(0.0, 1.0, low_open=False)), default=None)
 
 
 @dataclass(frozen=True)
@@ -360,20 +371,37 @@ PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
 
 #: Keys added after run folders were made, with the value those runs had: a ``config.json`` written before a key
 #: existed is read as having it (:func:`with_added_keys`), so the folder still resumes.
-ADDED_KEYS: Mapping[str, Any] = MappingProxyType({"torch.bf16": False, "curiosity.normalize_reward": True})
+ADDED_KEYS: Mapping[str, Any] = MappingProxyType(
+    {
+        "torch.bf16": False,
+        "curiosity.normalize_reward": True,
+        "curiosity.features": None,
+        "curiosity.forward_weight": None,
+    }
+)
 
 
-def with_added_keys(resolved: Any) -> Any:
+#: Keys that a ``config.json`` written before they joined the preset kept only in the run's definition (``RunSpec``'s
+#: field of the same meaning, at the top level): :func:`with_added_keys` reads them from there.
+MOVED_KEYS: Mapping[str, str] = MappingProxyType(
+    {"curiosity.features": "features", "curiosity.forward_weight": "forward_weight"}
+)
+
+
+def with_added_keys(resolved: Any, definition: Mapping[str, Any] | None = None) -> Any:
     """
     :param resolved: a resolved configuration as ``config.json`` stores it (``{group: {key: value}}``)
-    :return: a copy with every :data:`ADDED_KEYS` key it lacks, at the value runs had before the key existed
-        (anything that is not such a mapping is returned as it is)
+    :param definition: the whole ``config.json`` it came from, whose run definition gives the :data:`MOVED_KEYS`
+    :return: a copy with every :data:`ADDED_KEYS` key it lacks, at the value runs had before the key existed, or the
+        definition's value for a moved key (anything that is not such a mapping is returned as it is)
     """
     if not isinstance(resolved, dict) or not all(isinstance(values, dict) for values in resolved.values()):
         return resolved
     filled = {group: dict(values) for group, values in resolved.items()}
     for dotted, value in ADDED_KEYS.items():
         group, key = dotted.split(".")
+        if dotted in MOVED_KEYS and isinstance(definition, Mapping):
+            value = definition.get(MOVED_KEYS[dotted], value)
         if group in filled:
             filled[group].setdefault(key, value)
     return filled
@@ -511,7 +539,7 @@ def curiosity_kwargs(config: Config) -> dict[str, Any]:
     :return: the network sizes and observation keys to pass to :func:`sb3_toc.make_curiosity`
     """
     values = config["curiosity"]
-    return {
+    kwargs = {
         "features_dim": int(values["features_dim"]),
         "hidden_dims": tuple(values["hidden_dims"]),
         "cnn_channels": tuple(values["cnn_channels"]),
@@ -519,6 +547,11 @@ def curiosity_kwargs(config: Config) -> dict[str, Any]:
         "touch_key": values["touch_key"],
         "normalize_reward": values["normalize_reward"],
     }
+    # None: the method's default (make_curiosity's features=None; a forward_weight only for the methods with one).
+    kwargs["features"] = values.get("features")
+    if values.get("forward_weight") is not None:
+        kwargs["forward_weight"] = float(values["forward_weight"])
+    return kwargs
 
 
 def wrapper_kwargs(config: Config) -> dict[str, Any]:

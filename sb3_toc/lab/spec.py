@@ -19,8 +19,6 @@ import torch as th
 
 from sb3_toc.curiosity import METHODS, CuriosityModule
 from sb3_toc.lab.presets import (
-    Config,
-    curiosity_kwargs,
     resolve_config,
 )
 
@@ -183,18 +181,35 @@ class RunSpec:
             raise ValueError(f"env_kwargs must be a dict of gym.make keyword arguments, got {self.env_kwargs!r}")
         if not isinstance(self.overrides, dict):
             raise ValueError(f"overrides must be a dict of 'group.key' -> value, got {self.overrides!r}")
+        features, forward_weight = self.curiosity_choices()
         if self.method == "sac":
-            if self.features is not None or self.forward_weight is not None:
+            if features is not None or forward_weight is not None:
                 raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
             return
         module_class = METHODS[self.method]
-        if self.features is not None and self.features not in module_class.feature_types:
+        if features is not None and features not in module_class.feature_types:
             accepted = list(module_class.feature_types) or "none (the method has no feature choice)"
-            raise ValueError(f"method {self.method!r} takes features {accepted}, got {self.features!r}")
-        # Its range is the module's to check (TwoPhaseRun.validate builds one).
-        if self.forward_weight is not None and not _takes_forward_weight(module_class):
+            raise ValueError(f"method {self.method!r} takes features {accepted}, got {features!r}")
+        # Its range is the preset group's and the module's to check.
+        if forward_weight is not None and not _takes_forward_weight(module_class):
             takers = [name for name, cls in METHODS.items() if _takes_forward_weight(cls)]
             raise ValueError(f"method {self.method!r} takes no forward_weight (accepted by {takers})")
+
+    def curiosity_choices(self) -> tuple[str | None, float | None]:
+        """
+        :return: the run's ``features`` and ``forward_weight``: this spec's, or else the ``curiosity.features`` and
+            ``curiosity.forward_weight`` overrides (``None``: the method's default)
+        :raises ValueError: if a field and its override both give a value, and not the same
+        """
+        chosen = []
+        for name in ("features", "forward_weight"):
+            value, override = getattr(self, name), self.overrides.get(f"curiosity.{name}")
+            if value is not None and override is not None and value != override:
+                raise ValueError(
+                    f"{name}={value!r} and the override curiosity.{name}={override!r} disagree: give one of them"
+                )
+            chosen.append(value if value is not None else override)
+        return chosen[0], chosen[1]
 
 
 def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
@@ -208,13 +223,11 @@ def option_suffix(key: str, value: Any) -> str:
 
 
 def run_config(spec: RunSpec) -> dict[str, Any]:
-    """:return: what ``config.json`` holds: the run's definition and its resolved (and checked) preset"""
+    """
+    :return: what ``config.json`` holds: the run's definition and its resolved (and checked) preset, whose
+        ``curiosity.features`` and ``curiosity.forward_weight`` are the run's (:meth:`RunSpec.curiosity_choices`)
+    """
     spec.check()
-    return {**asdict(spec), "resolved": resolve_config(spec.preset, spec.overrides)}
-
-
-def curiosity_arguments(spec: RunSpec, config: Config) -> dict[str, Any]:
-    kwargs = curiosity_kwargs(config)
-    if spec.forward_weight is not None:
-        kwargs["forward_weight"] = spec.forward_weight
-    return kwargs
+    features, forward_weight = spec.curiosity_choices()
+    overrides = {**spec.overrides, "curiosity.features": features, "curiosity.forward_weight": forward_weight}
+    return {**asdict(spec), "resolved": resolve_config(spec.preset, overrides)}

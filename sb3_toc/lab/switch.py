@@ -13,8 +13,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 
-from sb3_toc.callback import load_reward_ledger
 from sb3_toc.lab.run_folder import RunFolderError, load_file
+from sb3_toc.replay.ledger import RewardLedger
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 
@@ -43,7 +43,9 @@ def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> N
     if not curiosity_file.exists():
         return
     ledger = load_file(
-        curiosity_file, lambda path: load_reward_ledger(str(path)), "the switch files are damaged: start the run again"
+        curiosity_file,
+        lambda path: RewardLedger.from_file(str(path)),
+        "the switch files are damaged: start the run again",
     )
     if ledger is None:
         stored = model.replay_buffer.size() * model.replay_buffer.n_envs  # type: ignore[union-attr]
@@ -53,7 +55,7 @@ def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> N
                 f"task rewards it should give: the switch files are inconsistent; start the run again"
             )
         return
-    ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]
+    ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]  # the one switch, as the callback's set_reward_mode
 
 
 def set_adapt_hyperparameters(model: SharedEncoderSAC, ent_coef: float | str, learning_rate: float) -> None:

@@ -1,6 +1,23 @@
-"""The replay side: the frame-once buffer for image observations and the reward ledger of its transitions."""
+"""The replay side: the frame-once buffer for image observations, and the reward's one home (the ledger)."""
 
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
-from sb3_toc.replay.ledger import NumpyObs, RewardLedger, read_transitions, stored_slots
+from sb3_toc.replay.ledger import (
+    REWARD_MODES,
+    NumpyObs,
+    RewardLedger,
+    mix_rewards,
+    read_transitions,
+    reward_coefficients,
+    stored_slots,
+)
 
-__all__ = ["FrameOnceDictReplayBuffer", "NumpyObs", "RewardLedger", "read_transitions", "stored_slots"]
+__all__ = [
+    "REWARD_MODES",
+    "FrameOnceDictReplayBuffer",
+    "NumpyObs",
+    "RewardLedger",
+    "mix_rewards",
+    "read_transitions",
+    "reward_coefficients",
+    "stored_slots",
+]

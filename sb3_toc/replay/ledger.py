@@ -1,6 +1,12 @@
 """
-The replay-buffer side of curiosity: reading stored transitions by slot, and :class:`RewardLedger`,
-the per-slot record of the rewards each stored transition was labelled with.
+The reward's one home, and reading stored transitions by slot.
+
+What an agent trains on is :func:`mix_rewards` of the env's (task) reward and the intrinsic reward, with the weights
+of a reward mode (:func:`reward_coefficients`); :class:`RewardLedger` keeps, for every transition of a replay
+buffer, both rewards, the weights and whether the episode truly terminated there, and :meth:`RewardLedger.relabel` is
+the one switch to other weights, with the one termination rule (:meth:`RewardLedger.stores_as_timeout`). The
+:class:`~sb3_toc.CuriosityWrapper` (the env's side), the :class:`~sb3_toc.CuriosityCallback` (the buffer's side) and
+the two-phase run's switch all use these.
 
 A slot is a pair ``(pos, env)`` of indices into the SB3 buffer's arrays (``buffer.rewards[pos, env]``).
 Only :func:`read_transitions` knows how a buffer lays out observations; a buffer with another
@@ -11,6 +17,8 @@ or dicts of them), which is used instead.
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any, Union
 
 import numpy as np
@@ -18,6 +26,52 @@ import torch as th
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 
 NumpyObs = Union[np.ndarray, dict[str, np.ndarray]]
+
+#: ``info`` key of the env's own (task) reward, which :class:`~sb3_toc.CuriosityWrapper` records.
+EXTRINSIC_REWARD_KEY = "extrinsic_reward"
+#: ``info`` keys of the weights of the extrinsic and intrinsic rewards for this step.
+EXTRINSIC_COEF_KEY = "extrinsic_coef"
+INTRINSIC_COEF_KEY = "intrinsic_coef"
+#: The info key under which :class:`~sb3_toc.CuriosityCallback` leaves each step's reward as it is stored for training
+#: (the mix of the env's and the intrinsic reward), for the callbacks after it (``sb3_toc.lab.MetricsCallback``).
+TRAINED_REWARD_KEY = "trained_reward"
+#: The info keys under which :class:`~sb3_toc.CuriosityCallback` leaves, at the last step of an episode, the
+#: episode's return of the env's reward and of the reward stored for training (the one place they are summed).
+EPISODE_TASK_RETURN_KEY = "episode_task_return"
+EPISODE_TRAINED_RETURN_KEY = "episode_trained_return"
+
+REWARD_MODES = ("intrinsic", "extrinsic", "mixed")
+
+
+def reward_coefficients(
+    reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0
+) -> tuple[float, float]:
+    """
+    :param reward_mode: ``"intrinsic"`` (weights 0 and 1), ``"extrinsic"`` (weights 1 and 0) or ``"mixed"``
+        (the weights given)
+    :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
+    :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
+    :return: the mode's ``(extrinsic_coef, intrinsic_coef)``
+    :raises ValueError: for an unknown mode or a weight that is not a finite number
+    """
+    for name, value in (("extrinsic_coef", extrinsic_coef), ("intrinsic_coef", intrinsic_coef)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if reward_mode == "intrinsic":
+        return 0.0, 1.0
+    if reward_mode == "extrinsic":
+        return 1.0, 0.0
+    if reward_mode != "mixed":
+        raise ValueError(f"unknown reward_mode {reward_mode!r}: accepted are {REWARD_MODES}")
+    return float(extrinsic_coef), float(intrinsic_coef)
+
+
+def mix_rewards(extrinsic: Any, intrinsic: Any, extrinsic_coef: Any, intrinsic_coef: Any) -> Any:
+    """
+    :return: the reward an agent trains on, ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic`` (numbers or
+        arrays, elementwise)
+    """
+    return extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
 
 
 def read_transitions(
@@ -67,10 +121,14 @@ class RewardLedger:
 
     For every stored transition it keeps the env's own reward (``extrinsic``), the latest
     intrinsic reward computed for it (``intrinsic``) and the coefficients it was stored with, so
-    that the buffer's reward is always ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``,
-    and whether the episode truly terminated there (``terminated``: a non-episodic exploration stores
-    terminations as time-outs, and :meth:`relabel` restores them).
-    Relabelling the buffer for a new phase is one call, e.g. with the task reward only:
+    that the buffer's reward is always ``mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)``,
+    and whether the episode truly terminated there (``terminated``).
+
+    **The one termination rule** (:meth:`stores_as_timeout`): a non-episodic ledger (``episodic=False``, RND's
+    intrinsic return) stores a true termination as a time-out while the reward it is stored with has no task part
+    (extrinsic weight 0), so SAC bootstraps through it and ending an episode does not forfeit the curiosity to come;
+    a reward with a task part ends there. :meth:`record` applies it to new transitions and :meth:`relabel`, the one
+    switch to other weights, to the stored ones. E.g. the task reward only, as the downstream phase needs:
 
     .. code-block:: python
 
@@ -78,13 +136,15 @@ class RewardLedger:
 
     :param buffer_size: the buffer's ``buffer_size``
     :param n_envs: the buffer's ``n_envs``
+    :param episodic: ``True``: terminations always stay terminations; ``False``: the rule above
     """
 
     ARRAYS = ("extrinsic", "intrinsic", "extrinsic_coef", "intrinsic_coef", "terminated")
 
-    def __init__(self, buffer_size: int, n_envs: int) -> None:
+    def __init__(self, buffer_size: int, n_envs: int, episodic: bool = False) -> None:
         self.buffer_size = buffer_size
         self.n_envs = n_envs
+        self.episodic = bool(episodic)
         self.extrinsic = np.zeros((buffer_size, n_envs), dtype=np.float32)
         self.intrinsic = np.zeros((buffer_size, n_envs), dtype=np.float32)
         self.extrinsic_coef = np.zeros((buffer_size, n_envs), dtype=np.float32)
@@ -118,6 +178,20 @@ class RewardLedger:
                 f"{theirs}: load the replay buffer saved together with the curiosity state (model.load_replay_buffer)"
             )
 
+    def stores_as_timeout(self, terminated: np.ndarray, extrinsic_coef: np.ndarray | float) -> np.ndarray:
+        """
+        The one termination rule.
+
+        :param terminated: whether each transition truly ended its episode
+        :param extrinsic_coef: the extrinsic weight each is stored with
+        :return: which of them are stored as time-outs: true terminations whose reward has no task part, unless the
+            ledger is episodic
+        """
+        terminated = np.asarray(terminated, dtype=bool)
+        if self.episodic:
+            return np.zeros_like(terminated)
+        return terminated & (np.asarray(extrinsic_coef) == 0)
+
     def record(
         self,
         buffer: ReplayBuffer,
@@ -128,7 +202,8 @@ class RewardLedger:
         terminated: np.ndarray | None = None,
     ) -> np.ndarray:
         """
-        Record the rewards of the transitions about to be added at ``buffer.pos`` (one per env).
+        Record the rewards of the transitions about to be added at ``buffer.pos`` (one per env). Which of them
+        are to be stored as time-outs is :meth:`stores_as_timeout` of ``terminated`` and ``extrinsic_coef``.
 
         :param buffer: the replay buffer, before its ``add()``
         :param extrinsic: the env rewards ``(n_envs,)``
@@ -136,7 +211,7 @@ class RewardLedger:
         :param extrinsic_coef: weight of the extrinsic rewards ``(n_envs,)``
         :param intrinsic_coef: weight of the intrinsic rewards ``(n_envs,)``
         :param terminated: whether each episode truly terminated with this transition ``(n_envs,)`` (``None``: no)
-        :return: the reward to store, ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``
+        :return: the reward to store, ``mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)``
         """
         pos = buffer.pos
         self.terminated[pos] = False if terminated is None else terminated
@@ -144,7 +219,7 @@ class RewardLedger:
         self.intrinsic[pos] = intrinsic
         self.extrinsic_coef[pos] = extrinsic_coef
         self.intrinsic_coef[pos] = intrinsic_coef
-        return self.extrinsic_coef[pos] * self.extrinsic[pos] + self.intrinsic_coef[pos] * self.intrinsic[pos]
+        return mix_rewards(self.extrinsic[pos], self.intrinsic[pos], self.extrinsic_coef[pos], self.intrinsic_coef[pos])
 
     def rewrite_intrinsic(
         self, buffer: ReplayBuffer, batch_inds: np.ndarray, env_inds: np.ndarray, intrinsic: np.ndarray
@@ -157,70 +232,68 @@ class RewardLedger:
         :param env_inds: env indices of the slots
         :param intrinsic: their new intrinsic rewards
         """
-        self.intrinsic[batch_inds, env_inds] = intrinsic
-        buffer.rewards[batch_inds, env_inds] = (
-            self.extrinsic_coef[batch_inds, env_inds] * self.extrinsic[batch_inds, env_inds]
-            + self.intrinsic_coef[batch_inds, env_inds] * intrinsic
+        slots = (batch_inds, env_inds)
+        self.intrinsic[slots] = intrinsic
+        buffer.rewards[slots] = mix_rewards(
+            self.extrinsic[slots], intrinsic, self.extrinsic_coef[slots], self.intrinsic_coef[slots]
         )
 
-    def relabel(
-        self,
-        buffer: ReplayBuffer,
-        extrinsic_coef: float = 1.0,
-        intrinsic_coef: float = 0.0,
-        restore_terminations: bool = True,
-    ) -> None:
+    def relabel(self, buffer: ReplayBuffer, extrinsic_coef: float = 1.0, intrinsic_coef: float = 0.0) -> None:
         """
-        Give every stored transition the reward ``extrinsic_coef * extrinsic + intrinsic_coef * intrinsic``
-        (by default the env's own reward), and keep these coefficients for later rewrites.
+        The one switch: give every stored transition the reward ``mix_rewards(extrinsic, intrinsic, extrinsic_coef,
+        intrinsic_coef)`` (by default the env's own reward), keep these weights for later rewrites, and store its
+        true terminations by the rule (:meth:`stores_as_timeout`): a weight with a task part makes them terminations
+        again (``buffer.timeouts`` cleared there); an intrinsic-only one, in a non-episodic ledger, time-outs.
 
         :param buffer: the replay buffer this ledger describes
         :param extrinsic_coef: new weight of the extrinsic rewards
         :param intrinsic_coef: new weight of the intrinsic rewards
-        :param restore_terminations: make the true terminations that a non-episodic exploration stored as
-            time-outs terminations again (``buffer.timeouts`` cleared there), as the task reward needs
+        :raises ValueError: for a weight that is not a finite number, or a buffer of another shape (nothing changed)
         """
+        reward_coefficients("mixed", extrinsic_coef, intrinsic_coef)  # checks the weights
         self.check_shape(buffer)
         batch_inds, env_inds = stored_slots(buffer)
         self.extrinsic_coef[batch_inds, env_inds] = extrinsic_coef
         self.intrinsic_coef[batch_inds, env_inds] = intrinsic_coef
         self.rewrite_intrinsic(buffer, batch_inds, env_inds, self.intrinsic[batch_inds, env_inds])
-        if restore_terminations:
-            ended = self.terminated[batch_inds, env_inds]
-            buffer.timeouts[batch_inds[ended], env_inds[ended]] = 0.0
-
-    def store_terminations_as_timeouts(self, buffer: ReplayBuffer) -> None:
-        """
-        Mark every stored true termination as a time-out in ``buffer.timeouts`` (SAC then bootstraps through it):
-        what a non-episodic exploration stores, for a switch back to an intrinsic-only reward.
-
-        :param buffer: the replay buffer this ledger describes
-        """
-        self.check_shape(buffer)
-        batch_inds, env_inds = stored_slots(buffer)
         ended = self.terminated[batch_inds, env_inds]
-        buffer.timeouts[batch_inds[ended], env_inds[ended]] = 1.0
+        as_timeout = self.stores_as_timeout(ended, extrinsic_coef)
+        buffer.timeouts[batch_inds[ended], env_inds[ended]] = as_timeout[ended].astype(buffer.timeouts.dtype)
 
     def state_dict(self, buffer: ReplayBuffer) -> dict[str, Any]:
         """
         :param buffer: the replay buffer this ledger describes, whose fill state is saved with it
-        :return: the arrays (as tensors, for ``torch.load(weights_only=True)``) and the fill state
+        :return: the arrays (as tensors, for ``torch.load(weights_only=True)``), the fill state and the rule
         """
         self.check_shape(buffer)
         self.pos, self.full = buffer.pos, buffer.full
         state: dict[str, Any] = {name: th.from_numpy(getattr(self, name).copy()) for name in self.ARRAYS}
-        state.update(buffer_size=self.buffer_size, n_envs=self.n_envs, pos=self.pos, full=self.full)
+        state.update(
+            buffer_size=self.buffer_size, n_envs=self.n_envs, pos=self.pos, full=self.full, episodic=self.episodic
+        )
         return state
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> RewardLedger:
         """
         :param state: what :meth:`state_dict` returned
-        :return: the ledger
+        :return: the ledger (one saved before ``episodic`` was saved is non-episodic, as every such ledger was)
         """
-        ledger = cls(int(state["buffer_size"]), int(state["n_envs"]))
+        ledger = cls(int(state["buffer_size"]), int(state["n_envs"]), bool(state.get("episodic", False)))
         for name in cls.ARRAYS:
             if name in state:  # ledgers saved before "terminated" existed have none
                 getattr(ledger, name)[...] = state[name].numpy()
         ledger.pos, ledger.full = int(state["pos"]), bool(state["full"])
         return ledger
+
+    @classmethod
+    def from_file(cls, path: str) -> RewardLedger | None:
+        """
+        Read the ledger from a file written by :meth:`CuriosityCallback.save <sb3_toc.CuriosityCallback.save>`,
+        without the module (e.g. to relabel a reloaded replay buffer with the task reward).
+
+        :param path: the companion file
+        :return: the ledger, or ``None`` if the callback had not been trained when saved
+        """
+        checkpoint = th.load(path, map_location="cpu", weights_only=True)
+        return None if checkpoint["rewards"] is None else cls.from_state_dict(checkpoint["rewards"])
