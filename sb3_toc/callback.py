@@ -42,16 +42,11 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
-from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.replay.ledger import (
-    EPISODE_TASK_RETURN_KEY,
-    EPISODE_TRAINED_RETURN_KEY,
-    EXTRINSIC_COEF_KEY,
-    EXTRINSIC_REWARD_KEY,
-    INTRINSIC_COEF_KEY,
     TRAINED_REWARD_KEY,
     NumpyObs,
     RewardLedger,
@@ -59,6 +54,15 @@ from sb3_toc.replay.ledger import (
     read_transitions,
     reward_coefficients,
     stored_slots,
+)
+from sb3_toc.steps import (
+    EpisodeReturns,
+    RolloutTransitions,
+    copy_obs,
+    mark_trained_rewards,
+    step_rewards,
+    true_next_observations,
+    true_terminations,
 )
 from sb3_toc.wrapper import CuriosityWrapper
 
@@ -73,28 +77,6 @@ def load_reward_ledger(path: str) -> RewardLedger | None:
     :return: its reward ledger (:meth:`RewardLedger.from_file <sb3_toc.RewardLedger.from_file>`)
     """
     return RewardLedger.from_file(path)
-
-
-def _copy_obs(observations: NumpyObs) -> NumpyObs:
-    if isinstance(observations, dict):
-        return {key: np.array(value) for key, value in observations.items()}
-    return np.array(observations)
-
-
-def _stack_obs(steps: list[Any]) -> Any:
-    """Concatenate per-step ``(n_envs, ...)`` arrays (or dicts of them) into ``(steps * n_envs, ...)``."""
-    if isinstance(steps[0], dict):
-        return {key: np.concatenate([step[key] for step in steps]) for key in steps[0]}
-    return np.concatenate(steps)
-
-
-def _index_obs(tensors: Any, rows: th.Tensor) -> Any:
-    return {key: value[rows] for key, value in tensors.items()} if isinstance(tensors, dict) else tensors[rows]
-
-
-def _mark_trained_rewards(infos: list[dict[str, Any]], rewards: np.ndarray) -> None:
-    for info, reward in zip(infos, rewards):
-        info[TRAINED_REWARD_KEY] = float(reward)
 
 
 class CuriosityCallback(BaseCallback):
@@ -160,29 +142,18 @@ class CuriosityCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if episodic is not None and not isinstance(episodic, bool):
-            raise ValueError(f"episodic must be True, False or None (the model's default), got {episodic!r}")
-        if curiosity is not None and not isinstance(curiosity, CuriosityModule):
-            raise ValueError(
-                f"curiosity must be a CuriosityModule (see make_curiosity) or None (the module of the first env's "
-                f"CuriosityWrapper), got {type(curiosity)}"
-            )
-        positive = {
-            "batch_size": batch_size,
-            "train_freq": train_freq,
-            "refresh_batch_size": refresh_batch_size,
-            "reward_log_window": reward_log_window,
-            "refresh_freq": 1 if refresh_freq is None else refresh_freq,
-        }
-        for name, value in positive.items():
-            if value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value}")
-        if gradient_steps < 0 or learning_starts < 0:
-            raise ValueError(
-                f"gradient_steps and learning_starts must be >= 0, got {gradient_steps} and {learning_starts}"
-            )
-        if not learning_rate > 0:
-            raise ValueError(f"learning_rate must be positive, got {learning_rate}")
+        check_arguments(
+            curiosity,
+            episodic,
+            learning_rate,
+            batch_size=batch_size,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            learning_starts=learning_starts,
+            refresh_freq=refresh_freq,
+            refresh_batch_size=refresh_batch_size,
+            reward_log_window=reward_log_window,
+        )
         self.curiosity = curiosity
         self.learning_rate = learning_rate
         self.batch_size = batch_size
@@ -197,8 +168,7 @@ class CuriosityCallback(BaseCallback):
         self.optimizer: th.optim.Adam | None = None
         # On-policy models (PPO, A2C): the transitions of the rollout under way, which the module trains on at its end.
         self.on_policy = False
-        self._rollout: list[tuple[NumpyObs, np.ndarray, NumpyObs]] = []
-        self._collected = 0  # on-policy: the transitions collected so far (for learning_starts)
+        self._rollout = RolloutTransitions()
         #: Per-slot rewards of the replay buffer (extrinsic ones included); set when training starts.
         self.rewards: RewardLedger | None = None
         self.n_updates = 0
@@ -209,10 +179,8 @@ class CuriosityCallback(BaseCallback):
         # The saved ledger as loaded, written back unchanged by a save() before learn() has applied it.
         self._pending_rewards_state: dict[str, Any] | None = None
         self._recent_rewards: deque[float] = deque(maxlen=reward_log_window)
-        # Per env, the returns of the episode under way (task, trained); per kind, those of the last 100 episodes.
-        self._episode_returns: np.ndarray | None = None
-        self._recent_returns: dict[str, deque[float]] = {"task": deque(maxlen=100), "trained": deque(maxlen=100)}
-        self._last_timestep: int | None = None
+        self._returns = EpisodeReturns()
+        self._last_timestep: int | None = None  # where the last step was, to see when learn() reset the envs
 
     @property
     def replay_buffer(self) -> ReplayBuffer:
@@ -232,24 +200,8 @@ class CuriosityCallback(BaseCallback):
             self._init_on_policy()
             return
         self.episodic = bool(self.episodic_setting)
-        buffer = getattr(self.model, "replay_buffer", None)
-        if not isinstance(buffer, ReplayBuffer):
-            raise ValueError(
-                f"CuriosityCallback needs an off-policy model with a ReplayBuffer (SAC, TD3, ...), "
-                f"got {type(self.model).__name__} with {type(buffer).__name__}"
-            )
-        if isinstance(buffer, HerReplayBuffer):
-            raise ValueError(
-                "CuriosityCallback does not support HerReplayBuffer: HER relabels sampled transitions with the env's "
-                "compute_reward, so its relabelled transitions would carry no intrinsic reward and the stored ones no "
-                "task reward (a silent mix); use a ReplayBuffer / DictReplayBuffer, or HER without curiosity"
-            )
-        self._check_model()
-        if not self.episodic and not getattr(buffer, "handle_timeout_termination", False):
-            raise ValueError(
-                "a non-episodic curiosity (episodic=False) stores terminations as time-outs, which needs a replay "
-                "buffer with handle_timeout_termination=True (SB3's default); or pass episodic=True"
-            )
+        buffer = check_replay_buffer(self.model, self.episodic)
+        check_model(self.model, self.curiosity, self.training_env)
         self._prepare_module()
         if self._pending_rewards is not None:
             self._pending_rewards.check_aligned(buffer)
@@ -264,35 +216,13 @@ class CuriosityCallback(BaseCallback):
         self.rewards.episodic = self.episodic  # the callback's setting decides the rule, whatever a loaded file said
         self._buffer_id = id(buffer)
 
-    def _check_model(self) -> None:
-        """The checks every model gets: no VecNormalize, the module's spaces, every env wrapped."""
-        if self.model.get_vec_normalize_env() is not None:
-            raise ValueError(
-                "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
-                "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
-            )
-        if self.model.observation_space != self.curiosity.model_observation_space:
-            raise ValueError(
-                f"the model's observation space {self.model.observation_space} is not the one the curiosity module "
-                f"expects, {self.curiosity.model_observation_space} (the env's {self.curiosity.observation_space} "
-                f"with channel-last images transposed, as SB3 does): build the module on the training env's space"
-            )
-        wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
-        if not all(wrapped):
-            raise ValueError(f"every training env must be wrapped in CuriosityWrapper, got env_is_wrapped={wrapped}")
-
     def _init_on_policy(self) -> None:
         """PPO, A2C: each step's reward is labelled before the rollout buffer stores it; the module trains later."""
-        if self.episodic_setting is False:
-            raise ValueError(
-                f"episodic=False (a non-episodic intrinsic return) is for off-policy models; "
-                f"{type(self.model).__name__}'s returns and advantages are computed within episodes: pass "
-                f"episodic=True or leave it None"
-            )
+        check_on_policy(self.model, self.episodic_setting)
         self.on_policy, self.episodic = True, True
-        self._check_model()
+        check_model(self.model, self.curiosity, self.training_env)
         self._prepare_module()
-        self._rollout = []
+        self._rollout.clear()
 
     def _prepare_module(self) -> None:
         """Move the module to the model's device; make its Adam optimizer once, with a loaded state if any."""
@@ -308,12 +238,12 @@ class CuriosityCallback(BaseCallback):
         # learn(reset_num_timesteps=True) restarts the timestep count, and resets the envs: their episodes restart.
         self.last_refresh_timestep = min(self.last_refresh_timestep, self.num_timesteps)
         if self.num_timesteps != self._last_timestep:
-            self._episode_returns = None
+            self._returns.restart()
         self._last_timestep = self.num_timesteps
 
     def _on_rollout_start(self) -> None:
         if self.on_policy:
-            self._rollout = []
+            self._rollout.clear()
 
     def _on_rollout_end(self) -> None:
         if self.on_policy:
@@ -336,20 +266,19 @@ class CuriosityCallback(BaseCallback):
 
     def _label_rollout_step(self) -> None:
         """
-        On-policy: make the reward about to be stored in the rollout buffer ``extrinsic_coef * r_e + intrinsic_coef *
-        r_i`` (before SB3 adds the value bootstrap of a time-out and, at the rollout's end, computes returns and
-        advantages from it), and keep the transition for the module's training at the end of the rollout.
+        On-policy: make the reward about to be stored in the rollout buffer the mix of both (before SB3 adds the value
+        bootstrap of a time-out and, at the rollout's end, computes returns and advantages from it), and keep the
+        transition for the module's training at the end of the rollout.
         """
-        infos, extrinsic, extrinsic_coef, intrinsic_coef = self._step_rewards()
-        dones = self.locals["dones"]
-        next_observations = self._true_next_observations(self.locals["new_obs"], dones, infos)
-        observations = _copy_obs(self.model._last_obs)  # s_t: SB3 moves _last_obs on after storing the step
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        extrinsic, extrinsic_coef, intrinsic_coef = step_rewards(infos)
+        next_observations = true_next_observations(self.locals["new_obs"], dones, infos)
+        observations = copy_obs(self.model._last_obs)  # s_t: SB3 moves _last_obs on after storing the step
         actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
         intrinsic = self._reward(observations, actions, next_observations, new=True)
         rewards: np.ndarray = self.locals["rewards"]
         rewards[:] = mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
-        self._rollout.append((observations, actions, next_observations))
-        _mark_trained_rewards(infos, rewards)
+        self._rollout.add(observations, actions, next_observations)
         self._log_step(intrinsic, infos, rewards, dones)
 
     def _train_on_rollout(self) -> None:
@@ -357,26 +286,15 @@ class CuriosityCallback(BaseCallback):
         On-policy: ``gradient_steps`` passes over the rollout's transitions in shuffled minibatches of ``batch_size``
         (once ``learning_starts`` transitions have been collected in all), and log the losses.
         """
-        if not self._rollout:
-            return
-        observations, actions, next_observations = (_stack_obs([step[i] for step in self._rollout]) for i in range(3))
-        self._rollout = []
-        count = len(actions)
-        self._collected += count
-        if self._collected < self.learning_starts or self.gradient_steps == 0:
+        transitions = self._rollout.take(self.curiosity.device)
+        if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
             return
         assert self.optimizer is not None
-        device = self.curiosity.device
-        tensors = (obs_as_tensor(observations, device), th.as_tensor(actions, device=device),
-                   obs_as_tensor(next_observations, device))  # fmt: skip
         history: dict[str, list[th.Tensor]] = {}
-        generator = th.Generator().manual_seed(int(self.n_updates))
-        for _ in range(self.gradient_steps):
-            order = th.randperm(count, generator=generator).to(device)
-            for start in range(0, count, self.batch_size):
-                rows = order[start : start + self.batch_size]
-                self._update(*(_index_obs(tensor, rows) for tensor in tensors), history)
-                self.n_updates += 1
+        batches = self._rollout.minibatches(transitions, self.gradient_steps, self.batch_size, seed=int(self.n_updates))
+        for batch in batches:
+            self._update(*batch, history)
+            self.n_updates += 1
         self._log_losses(history)
 
     def _stored_transitions(self) -> int:
@@ -397,18 +315,13 @@ class CuriosityCallback(BaseCallback):
 
     def _label_new_transitions(self) -> None:
         """Make the reward about to be stored for each env's new transition include its intrinsic reward."""
-        infos, extrinsic, extrinsic_coef, intrinsic_coef = self._step_rewards()
-        next_observations = self._true_next_observations(self.locals["new_obs"], self.locals["dones"], infos)
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        extrinsic, extrinsic_coef, intrinsic_coef = step_rewards(infos)
+        next_observations = true_next_observations(self.locals["new_obs"], dones, infos)
         # s_t: SB3 moves ``_last_obs`` on to ``new_obs`` only when it stores the transition, after this callback.
         observations = self.model._last_obs
         intrinsic = self._reward(observations, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
-        # A true termination (not a time limit, which VecEnvs mark "TimeLimit.truncated").
-        terminated = np.array(
-            [
-                bool(done) and not info.get("TimeLimit.truncated", False)
-                for done, info in zip(self.locals["dones"], infos)
-            ]
-        )
+        terminated = true_terminations(dones, infos)
         assert self.rewards is not None
         # The ledger's one termination rule: SB3 stores a step marked "TimeLimit.truncated" as a time-out.
         for index in np.flatnonzero(self.rewards.stores_as_timeout(terminated, extrinsic_coef)):
@@ -417,72 +330,24 @@ class CuriosityCallback(BaseCallback):
         rewards[:] = self.rewards.record(
             self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
         )
-        _mark_trained_rewards(infos, rewards)
-        self._log_step(intrinsic, infos, rewards, self.locals["dones"])
-
-    def _step_rewards(self) -> tuple[list[dict[str, Any]], np.ndarray, np.ndarray, np.ndarray]:
-        """:return: the step's infos, and per env the env's reward and both weights (:class:`CuriosityWrapper`'s)"""
-        infos: list[dict[str, Any]] = self.locals["infos"]
-        missing = [index for index, info in enumerate(infos) if INTRINSIC_COEF_KEY not in info]
-        if missing:
-            raise ValueError(f"the infos of envs {missing} lack {INTRINSIC_COEF_KEY!r}: wrap them in CuriosityWrapper")
-        extrinsic, extrinsic_coef, intrinsic_coef = (
-            np.array([info[key] for info in infos], dtype=np.float32)
-            for key in (EXTRINSIC_REWARD_KEY, EXTRINSIC_COEF_KEY, INTRINSIC_COEF_KEY)
-        )
-        return infos, extrinsic, extrinsic_coef, intrinsic_coef
+        self._log_step(intrinsic, infos, rewards, dones)
 
     def _log_step(
         self, intrinsic: np.ndarray, infos: list[dict[str, Any]], trained: np.ndarray, dones: np.ndarray
     ) -> None:
-        """Log the recent intrinsic rewards and the episode returns (:meth:`_add_returns`) of one step."""
+        """
+        Leave the stored rewards and, at an episode's end, its returns in the infos, for the callbacks after this one
+        (:class:`~sb3_toc.steps.EpisodeReturns`, the one place they are summed); log the recent intrinsic rewards and
+        episode returns.
+        """
+        mark_trained_rewards(infos, trained)
         self._recent_rewards.extend(intrinsic.tolist())
         self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
         self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
-        self._add_returns(infos, trained, dones)
-
-    def _add_returns(self, infos: list[dict[str, Any]], trained: np.ndarray, dones: np.ndarray) -> None:
-        """
-        Sum the episode returns of the task reward (the env's, as the wrapper recorded it) and of the reward trained
-        on, whatever Monitor records; at an episode's end leave them in its last info (:data:`EPISODE_TASK_RETURN_KEY`,
-        :data:`EPISODE_TRAINED_RETURN_KEY`, which ``sb3_toc.lab``'s metrics read) and log their recent means.
-        """
-        if self._episode_returns is None or len(self._episode_returns) != len(dones):
-            self._episode_returns = np.zeros((len(dones), 2))
-        extrinsic = np.array([info[EXTRINSIC_REWARD_KEY] for info in infos], dtype=np.float64)
-        self._episode_returns += np.stack([extrinsic, trained.astype(np.float64)], axis=1)
         self._last_timestep = self.num_timesteps
-        ended = np.flatnonzero(dones)
-        if len(ended) == 0:
-            return
-        for index in ended:
-            task, trained_return = (float(value) for value in self._episode_returns[index])
-            infos[index][EPISODE_TASK_RETURN_KEY] = task
-            infos[index][EPISODE_TRAINED_RETURN_KEY] = trained_return
-            self._recent_returns["task"].append(task)
-            self._recent_returns["trained"].append(trained_return)
-            self._episode_returns[index] = 0.0
-        # Recorded when an episode ends: SB3 dumps its logs at episode ends.
-        for kind, values in self._recent_returns.items():
-            self.logger.record(f"curiosity/ep_{kind}_return_mean", float(np.mean(values)))
-
-    @staticmethod
-    def _true_next_observations(new_obs: NumpyObs, dones: np.ndarray, infos: list[dict[str, Any]]) -> NumpyObs:
-        """``new_obs`` with the terminal observation of every env whose episode ended (as SB3 stores it)."""
-        if isinstance(new_obs, dict):
-            next_observations: NumpyObs = {key: value.copy() for key, value in new_obs.items()}
-        else:
-            next_observations = new_obs.copy()
-        for index, done in enumerate(dones):
-            terminal = infos[index].get("terminal_observation")
-            if not done or terminal is None:
-                continue
-            if isinstance(next_observations, dict):
-                for key, value in next_observations.items():
-                    value[index] = terminal[key]
-            else:
-                next_observations[index] = terminal
-        return next_observations
+        if self._returns.add(infos, trained, dones):  # recorded when an episode ends: SB3 dumps its logs then
+            for kind, values in self._returns.recent.items():
+                self.logger.record(f"curiosity/ep_{kind}_return_mean", float(np.mean(values)))
 
     def train(self) -> None:
         """Run ``gradient_steps`` Adam updates of the module on minibatches of the replay buffer, and log the losses."""

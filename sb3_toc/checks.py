@@ -1,0 +1,100 @@
+"""What :class:`~sb3_toc.CuriosityCallback` checks: its arguments, and the model it trains beside, before a step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+
+from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.wrapper import CuriosityWrapper
+
+
+def check_arguments(curiosity: Any, episodic: Any, learning_rate: float, **counts: int | None) -> None:
+    """
+    :param curiosity: a module, or ``None``
+    :param episodic: ``True``, ``False`` or ``None``
+    :param learning_rate: the module's learning rate
+    :param counts: ``gradient_steps`` and ``learning_starts`` (at least 0), ``refresh_freq`` (``None`` or at least 1)
+        and the other sizes (at least 1)
+    :raises ValueError: naming the first bad value and what is accepted
+    """
+    if episodic is not None and not isinstance(episodic, bool):
+        raise ValueError(f"episodic must be True, False or None (the model's default), got {episodic!r}")
+    if curiosity is not None and not isinstance(curiosity, CuriosityModule):
+        raise ValueError(
+            f"curiosity must be a CuriosityModule (see make_curiosity) or None (the module of the first env's "
+            f"CuriosityWrapper), got {type(curiosity)}"
+        )
+    for name, value in counts.items():
+        if name == "refresh_freq" and value is None:
+            continue
+        if name in ("gradient_steps", "learning_starts"):
+            if value < 0:  # type: ignore[operator]
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        elif value < 1:  # type: ignore[operator]
+            raise ValueError(f"{name} must be a positive integer, got {value}")
+    if not learning_rate > 0:
+        raise ValueError(f"learning_rate must be positive, got {learning_rate}")
+
+
+def check_model(model: BaseAlgorithm, curiosity: CuriosityModule, training_env: VecEnv) -> None:
+    """
+    The checks every model gets.
+
+    :raises ValueError: under VecNormalize, for a model observation space that is not the module's, or if an env is
+        not wrapped in :class:`~sb3_toc.CuriosityWrapper`
+    """
+    if model.get_vec_normalize_env() is not None:
+        raise ValueError(
+            "CuriosityCallback does not support VecNormalize: the curiosity modules normalise their own "
+            "rewards (normalize_reward) and RND its observations; remove the VecNormalize wrapper"
+        )
+    if model.observation_space != curiosity.model_observation_space:
+        raise ValueError(
+            f"the model's observation space {model.observation_space} is not the one the curiosity module "
+            f"expects, {curiosity.model_observation_space} (the env's {curiosity.observation_space} "
+            f"with channel-last images transposed, as SB3 does): build the module on the training env's space"
+        )
+    wrapped = training_env.env_is_wrapped(CuriosityWrapper)
+    if not all(wrapped):
+        raise ValueError(f"every training env must be wrapped in CuriosityWrapper, got env_is_wrapped={wrapped}")
+
+
+def check_replay_buffer(model: BaseAlgorithm, episodic: bool) -> ReplayBuffer:
+    """
+    :return: an off-policy model's replay buffer
+    :raises ValueError: for a model without a ``ReplayBuffer``, a ``HerReplayBuffer``, or a non-episodic curiosity on
+        a buffer that does not store time-outs
+    """
+    buffer = getattr(model, "replay_buffer", None)
+    if not isinstance(buffer, ReplayBuffer):
+        raise ValueError(
+            f"CuriosityCallback needs an off-policy model with a ReplayBuffer (SAC, TD3, ...), "
+            f"got {type(model).__name__} with {type(buffer).__name__}"
+        )
+    if isinstance(buffer, HerReplayBuffer):
+        raise ValueError(
+            "CuriosityCallback does not support HerReplayBuffer: HER relabels sampled transitions with the env's "
+            "compute_reward, so its relabelled transitions would carry no intrinsic reward and the stored ones no "
+            "task reward (a silent mix); use a ReplayBuffer / DictReplayBuffer, or HER without curiosity"
+        )
+    if not episodic and not getattr(buffer, "handle_timeout_termination", False):
+        raise ValueError(
+            "a non-episodic curiosity (episodic=False) stores terminations as time-outs, which needs a replay "
+            "buffer with handle_timeout_termination=True (SB3's default); or pass episodic=True"
+        )
+    return buffer
+
+
+def check_on_policy(model: BaseAlgorithm, episodic: bool | None) -> None:
+    """:raises ValueError: for ``episodic=False`` on an on-policy model, whose returns are computed within episodes"""
+    if episodic is False:
+        raise ValueError(
+            f"episodic=False (a non-episodic intrinsic return) is for off-policy models; "
+            f"{type(model).__name__}'s returns and advantages are computed within episodes: pass "
+            f"episodic=True or leave it None"
+        )
