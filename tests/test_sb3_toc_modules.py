@@ -154,8 +154,16 @@ def test_a_touch_vector_shorter_than_the_default_target_is_refused() -> None:
 def test_reward_normalisation_and_scale(touch_data: tuple) -> None:
     env = TouchImageEnv()
     raw = build("icm", env, normalize_reward=False).intrinsic_reward(*touch_data)
-    scaled = build("icm", env, normalize_reward=False, reward_scale=3.0).intrinsic_reward(*touch_data)
-    th.testing.assert_close(scaled, 3.0 * raw)
+    scaled_module = build("icm", env, normalize_reward=False, intrinsic_scale=3.0)
+    th.testing.assert_close(scaled_module.intrinsic_reward(*touch_data), 3.0 * raw)
+    # The name before 0.2.0 still builds the same module, with a warning; both names at once are refused.
+    with pytest.warns(DeprecationWarning, match="reward_scale=...\\) is now intrinsic_scale"):
+        old_name = build("icm", env, normalize_reward=False, reward_scale=3.0)
+    th.testing.assert_close(old_name.intrinsic_reward(*touch_data), 3.0 * raw)
+    with pytest.warns(DeprecationWarning, match="reward_scale is now intrinsic_scale"):
+        assert old_name.reward_scale == 3.0
+    with pytest.raises(ValueError, match="give intrinsic_scale only"):
+        build("icm", env, reward_scale=3.0, intrinsic_scale=3.0)
     normalised = build("icm", env)
     first = normalised.intrinsic_reward(*touch_data, update_stats=True)
     th.testing.assert_close(first, raw / raw.double().std(unbiased=False).float(), rtol=1e-4, atol=1e-6)

@@ -7,6 +7,7 @@ intrinsic reward.
 from __future__ import annotations
 
 import inspect
+import warnings
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Union
 
@@ -66,7 +67,7 @@ class CuriosityModule(nn.Module, ABC):
     [-1, 1]). :meth:`compute_loss` gives the losses to minimise; :meth:`intrinsic_reward` gives
     the reward of each transition ``(s_t, a_t, s_{t+1})``, optionally normalised by the running
     standard deviation of the rewards seen so far (as in RND and the large-scale curiosity study)
-    and multiplied by ``reward_scale``.
+    and multiplied by ``intrinsic_scale``.
 
     The vision input is ``obs[vision_key]`` for ``Dict`` observations and the whole observation for
     ``Box`` ones; the touch input is ``obs[touch_key]``. Methods that need touch
@@ -87,7 +88,8 @@ class CuriosityModule(nn.Module, ABC):
         spread, as an untrained module's on slowly changing observations is, the normalised reward is large too:
         hundreds per step); ``"rms"``: divide it by the running root mean square of the raw rewards instead, which
         keeps the rewards' mean square at 1 whatever their spread; ``False``: the raw reward
-    :param reward_scale: factor applied to the (normalised) reward
+    :param intrinsic_scale: factor applied to the (normalised) reward (called ``reward_scale`` before 0.2.0, a name
+        that now means only SAC's critic-target scale; :func:`~sb3_toc.make_curiosity` still reads it, with a warning)
     """
 
     #: Name under which :func:`sb3_toc.make_curiosity` builds the module.
@@ -113,7 +115,7 @@ class CuriosityModule(nn.Module, ABC):
         vision_key: str = "image",
         touch_key: str = "touch",
         normalize_reward: bool | str = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
     ) -> None:
         super().__init__()
         if not isinstance(action_space, (spaces.Box, spaces.Discrete, spaces.MultiDiscrete)):
@@ -121,8 +123,8 @@ class CuriosityModule(nn.Module, ABC):
                 f"{self.name} accepts Box (continuous: SAC, TD3, PPO), Discrete and MultiDiscrete (DQN, PPO) action "
                 f"spaces, got {action_space}"
             )
-        if not np.isfinite(reward_scale):
-            raise ValueError(f"reward_scale must be a finite number, got {reward_scale}")
+        if not np.isfinite(intrinsic_scale):
+            raise ValueError(f"intrinsic_scale must be a finite number, got {intrinsic_scale}")
         self.observation_space = observation_space
         self.action_space = action_space
         #: The sizes of the one-hot groups discrete actions are encoded as (``None``: continuous actions).
@@ -139,7 +141,7 @@ class CuriosityModule(nn.Module, ABC):
                 f"got {normalize_reward!r}"
             )
         self.normalize_reward = normalize_reward
-        self.reward_scale = float(reward_scale)
+        self.intrinsic_scale = float(intrinsic_scale)
         keys = _observation_keys(observation_space)
         if isinstance(observation_space, spaces.Dict):
             if vision_key not in keys:
@@ -191,6 +193,16 @@ class CuriosityModule(nn.Module, ABC):
         """
         if features not in self.feature_types:
             raise ValueError(f"{self.name} accepts features {self.feature_types}, got {features!r}")
+
+    @property
+    def reward_scale(self) -> float:
+        """:return: :attr:`intrinsic_scale`, under its name before 0.2.0 (deprecated)"""
+        warnings.warn(
+            "CuriosityModule.reward_scale is now intrinsic_scale (reward_scale means SAC's critic-target scale)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.intrinsic_scale
 
     @property
     def device(self) -> th.device:
@@ -337,7 +349,7 @@ class CuriosityModule(nn.Module, ABC):
     ) -> th.Tensor:
         """
         The intrinsic reward of each transition: the raw surprise, divided by the running reward
-        std (or root mean square: ``normalize_reward``), times ``reward_scale``.
+        std (or root mean square: ``normalize_reward``), times ``intrinsic_scale``.
 
         :param observations: batch of ``s_t``
         :param actions: batch of ``a_t`` (buffer actions)
@@ -362,7 +374,7 @@ class CuriosityModule(nn.Module, ABC):
             raw = raw / self.reward_rms.rms.to(raw.dtype)
         elif self.normalize_reward:
             raw = raw / self.reward_rms.std.to(raw.dtype)
-        return raw * self.reward_scale
+        return raw * self.intrinsic_scale
 
     def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:
         """

@@ -35,7 +35,7 @@ class Disagreement(CuriosityModule):
     :param hidden_dims: hidden widths of the forward (and inverse) models
     :param cnn_channels: widths of the four convolutions of an image encoder
     :param normalize_reward: divide the reward by its running std
-    :param reward_scale: factor applied to the reward
+    :param intrinsic_scale: factor applied to the reward
     """
 
     name = "disagreement"
@@ -54,7 +54,7 @@ class Disagreement(CuriosityModule):
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
     ) -> None:
         super().__init__(
             observation_space,
@@ -62,7 +62,7 @@ class Disagreement(CuriosityModule):
             vision_key=vision_key,
             touch_key=touch_key,
             normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
+            intrinsic_scale=intrinsic_scale,
         )
         self.check_features(features)
         if ensemble_size < 2:

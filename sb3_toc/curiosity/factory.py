@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
@@ -42,7 +43,7 @@ def make_curiosity(
         (``None``: the method's default; see each class's ``feature_types``)
     :param kwargs: the method's other parameters (e.g. ``forward_weight``, ``touch_target``,
         ``normalize_touch``, ``vision_key``, ``touch_key``, ``features_dim``, ``normalize_reward``,
-        ``reward_scale``); see the classes in :mod:`sb3_toc.curiosity`
+        ``intrinsic_scale``); see the classes in :mod:`sb3_toc.curiosity`
     :return: the module, on the CPU (``CuriosityCallback`` moves it to the model's device)
     :raises ValueError: for an unknown method, feature type or parameter (e.g. ``forward_weight`` for ICM), a
         missing observation key, or a method that needs touch on observations without it
@@ -50,6 +51,15 @@ def make_curiosity(
     if method not in METHODS:
         raise ValueError(f"unknown curiosity method {method!r}: accepted are {list(METHODS)}")
     module_class = METHODS[method]
+    if "reward_scale" in kwargs:
+        if "intrinsic_scale" in kwargs:
+            raise ValueError("give intrinsic_scale only: reward_scale is its name before 0.2.0")
+        warnings.warn(
+            "make_curiosity(reward_scale=...) is now intrinsic_scale (reward_scale means SAC's critic-target scale)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        kwargs["intrinsic_scale"] = kwargs.pop("reward_scale")
     accepted = module_class.parameter_names()
     unknown = sorted(set(kwargs) - set(accepted))
     if unknown:

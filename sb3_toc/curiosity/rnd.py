@@ -36,7 +36,7 @@ class RND(CuriosityModule):
     :param cnn_channels: widths of the four convolutions of image encoders
     :param obs_clip: clip range of the standardised observation
     :param normalize_reward: divide the reward by its running std
-    :param reward_scale: factor applied to the reward
+    :param intrinsic_scale: factor applied to the reward
     """
 
     name = "rnd"
@@ -53,7 +53,7 @@ class RND(CuriosityModule):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         obs_clip: float = 5.0,
         normalize_reward: bool = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
     ) -> None:
         super().__init__(
             observation_space,
@@ -61,7 +61,7 @@ class RND(CuriosityModule):
             vision_key=vision_key,
             touch_key=touch_key,
             normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
+            intrinsic_scale=intrinsic_scale,
         )
         if obs_clip <= 0:
             raise ValueError(f"obs_clip must be positive, got {obs_clip}")

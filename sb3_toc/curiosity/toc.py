@@ -131,7 +131,7 @@ class _TouchCuriosity(CuriosityModule):
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
         super().__init__(
@@ -140,7 +140,7 @@ class _TouchCuriosity(CuriosityModule):
             vision_key=vision_key,
             touch_key=touch_key,
             normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
+            intrinsic_scale=intrinsic_scale,
         )
         if self.fixed_forward_weight is not None:
             if forward_weight is not None:
@@ -293,7 +293,7 @@ class ToC(_TouchCuriosity):
     :param hidden_dims: hidden widths of the decoder and forward model (two layers of 128 in the paper)
     :param cnn_channels: widths of the four convolutions (the paper's by default)
     :param normalize_reward: divide the reward by its running std
-    :param reward_scale: factor applied to the reward
+    :param intrinsic_scale: factor applied to the reward
     :param normalize_touch: predict the touch target standardised by running statistics (see the
         module docstring) rather than in the touch vector's raw units
     """
@@ -315,7 +315,7 @@ class ToC(_TouchCuriosity):
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
         super().__init__(
@@ -330,7 +330,7 @@ class ToC(_TouchCuriosity):
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
             normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
+            intrinsic_scale=intrinsic_scale,
             normalize_touch=normalize_touch,
         )
         self.touch_decoder = mlp(features_dim, len(self.touch_indices), hidden_dims)
@@ -393,7 +393,7 @@ class ToCFuture(_TouchCuriosity):
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         normalize_reward: bool = True,
-        reward_scale: float = 1.0,
+        intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
         super().__init__(
@@ -408,7 +408,7 @@ class ToCFuture(_TouchCuriosity):
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
             normalize_reward=normalize_reward,
-            reward_scale=reward_scale,
+            intrinsic_scale=intrinsic_scale,
             normalize_touch=normalize_touch,
         )
         self.touch_forward_model = mlp(self.touch_dim + self.action_dim, len(self.touch_indices), hidden_dims)
