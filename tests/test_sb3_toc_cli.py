@@ -141,7 +141,8 @@ def test_python_m_sb3_toc_presets() -> None:
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (["--forward-weight", "2"], "forward_weight must be in [0, 1]"),
+        (["--forward-weight", "2"], "curiosity.forward_weight=2.0: accepted is a number in [0, 1] or null"),
+        (["--set", "curiosity.forward_weight=0.5", "--forward-weight", "0.2"], "forward_weight=0.2 and the override"),
         (["--method", "icm", "--features", "learned"], "takes features ['idf', 'random']"),
         (["--method", "icm", "--forward-weight", "0.5"], "takes no forward_weight"),
         (["--env", "MiniTouch/Nothing-v0"], "cannot make env 'MiniTouch/Nothing-v0'"),
