@@ -474,7 +474,7 @@ def test_one_process_per_run_folder(tmp_path) -> None:
     ("kwargs", "match"),
     [
         ({"seed": -1}, r"seed must be an integer in \[0"),
-        ({"forward_weight": 2.0}, r"forward_weight must be in \[0, 1\]"),
+        ({"forward_weight": 2.0}, r"curiosity.forward_weight=2.0: accepted is a number in \[0, 1\]"),
         ({"method": "icm", "features": "learned"}, "takes features \\['idf', 'random'\\]"),
         ({"method": "icm", "forward_weight": 0.5}, "takes no forward_weight"),
         ({"method": "toc-pure", "forward_weight": 0.5}, "takes no forward_weight"),
