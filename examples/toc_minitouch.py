@@ -16,7 +16,7 @@ At the end it prints what it measured over the first and the last quarter of the
 TensorBoard logs ``metrics.csv`` (one row per episode), ``heatmaps_explore.npz`` and ``summary.png`` (learning
 curves and heat maps; needs matplotlib: ``pip install -e ".[plots]"``). At this scale the curiosity module's
 losses fall and the stored intrinsic reward with them; whether the policy touches the cube more than chance is
-what ``results/README.md`` measures at 30k steps (it does not). ``--device auto`` uses CUDA when present.
+what ``results/archive/README.md`` measures at 30k steps (it does not). ``--device auto`` uses CUDA when present.
 """
 
 from __future__ import annotations

@@ -10,8 +10,8 @@
 
 Versions: ``-v1`` (use these) moves each action's end-effector target from the last target, so a zero action holds
 the hand. ``-v0`` moves it from the hand's measured position, which drifts the hand 5-8 cm per 200 steps of zero
-actions towards the task's centre; it is kept so that runs made with it (every result in ``results/`` but the
-``results/downstream/*_v1*`` folders; each run's ``config.json`` names its id) can be reproduced. ``-v2`` is the
+actions towards the task's centre; it is kept so that runs made with it (every result in ``results/archive/`` but the
+``results/archive/downstream/*_v1*`` folders; each run's ``config.json`` names its id) can be reproduced. ``-v2`` is the
 reference MiniTouch's benchmark (:mod:`minitouch_envs.tasks.v2`), and ``MiniTouch/<Task>State-v2`` the same tasks
 with the scene as numbers in place of the camera (:class:`MiniTouchEnv`'s ``obs_mode="state"``).
 """

@@ -2,13 +2,13 @@
 Collect the finished runs of a sweep (or of branches) into ``results/``: evaluate each one that has no
 ``evaluation.json`` yet, then copy its small files (never checkpoints or buffers) into ``OUT/<run>/``.
 
-    python results/collect_runs.py runs/downstream/pushing results/downstream/pushing --episodes 50
+    python results/collect_runs.py runs/downstream/pushing results/archive/downstream/pushing --episodes 50
 
 A run is finished when it holds ``final/model.zip``; the others are listed and skipped, so a sweep part-way can be
 collected again later. An ``evaluation.json`` that cannot be read (cut short by a full disk) is evaluated again. The
 evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out RUN/evaluation.json`` (deterministic, episodes
-seeded from 1,000,000), the one every table in ``results/downstream/`` reads. With ``--sampled`` each run also gets
-``evaluation_stochastic.json``: the same episodes with actions sampled from the policy (``--stochastic``). Copied:
+seeded from 1,000,000), the one every table in ``results/archive/downstream/`` reads. With ``--sampled`` each run also
+gets ``evaluation_stochastic.json``: the same episodes with actions sampled from the policy (``--stochastic``). Copied:
 ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run has them, ``evaluation_stochastic.json``,
 ``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
 (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB instead

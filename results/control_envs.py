@@ -1,12 +1,12 @@
-"""Control envs for the Playing puzzle of results/README.md: MiniTouch Playing with a reward that knows nothing.
+"""Control envs for the Playing puzzle of results/archive/README.md: MiniTouch Playing with a reward that knows nothing.
 
     sb3-toc train --env Control/PlayingSpikes-v0 --env-module results/control_envs.py --method sac ...
 
-(``--env-module`` takes the file's path; the runs in ``results/playing_pilot`` were made before it did, with
+(``--env-module`` takes the file's path; the runs in ``results/archive/playing_pilot`` were made before it did, with
 ``PYTHONPATH=results ... --env-module control_envs``, which ``run_playing_controls.sh`` keeps so that they resume.)
 
 ``Control/PlayingSpikes-v0`` is MiniTouch Playing whose reward is drawn independently of the state and the
-action, with the statistics of ToC-Pure's stored intrinsic reward at the end of exploration (results/README.md:
+action, with the statistics of ToC-Pure's stored intrinsic reward at the end of exploration (results/archive/README.md:
 about 0.7% of transitions earn about 7, the others about 0.003): 7.0 with probability 0.007, else 0.003. SAC
 trained on it (method ``sac``: the task reward) says whether a rare, large, *meaningless* reward alone drives the
 policy to the workspace bounds, as the curiosity policies went there.

@@ -1,6 +1,6 @@
 """
 Which way a run's critic and policy want the hand to move on Pushing, against where the cube is (issue 15;
-results/downstream/README.md, "Why SAC falls below random actions on Pushing").
+results/archive/downstream/README.md, "Why SAC falls below random actions on Pushing").
 
 For every step of a few episodes driven by uniform random actions (the states random actions visit, the same
 for every run given the seed), the run's model (final, else latest checkpoint) scores eight horizontal moves of
@@ -20,7 +20,7 @@ A critic that has learned the task prefers moving towards the cube (cosine near 
 scores the moves alike (small gap) and prefers one direction everywhere (high modal share).
 
     python results/critic_probe.py runs/downstream/pushing_cpu --episodes 20 \
-        --out results/downstream/pushing_cpu/critic_probe.csv
+        --out results/archive/downstream/pushing_cpu/critic_probe.csv
 """
 
 from __future__ import annotations

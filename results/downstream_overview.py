@@ -1,12 +1,13 @@
 """
 The three MiniTouch v1 downstream grids side by side, with the paper's numbers beside them (issue 15).
 
-    python results/downstream_overview.py [--out results/downstream/overview_v1]
+    python results/downstream_overview.py [--out results/archive/downstream/overview_v1]
 
-Reads the committed per-run tables ``results/downstream/{pushing,opening,picking}_v1/runs.csv`` (written by
+Reads the committed per-run tables ``results/archive/downstream/{pushing,opening,picking}_v1/runs.csv`` (written by
 ``results/downstream_table.py``; one row per finished run) and the random-policy reference
-``results/downstream/random_reference_v1.csv``. The three grids share one scale (30k exploration + 30k downstream
-steps, cpu preset, lr 3e-4, reward scale 1, ``adapt.ent_coef`` 0.01), so their rows compare. Per task and method it
+``results/archive/downstream/random_reference_v1.csv``. The three grids share one scale (30k exploration + 30k
+downstream steps, cpu preset, lr 3e-4, reward scale 1, ``adapt.ent_coef`` 0.01), so their rows compare. Per task and
+method it
 gives the mean over seeds with its 95% percentile-bootstrap interval (:func:`sb3_toc.lab.report.estimates`),
 the median, and P(a run of the method scores above a run of SAC)
 (:func:`sb3_toc.lab.report.probability_of_improvement`); every run's own row is in its folder's ``summary.md``.
@@ -29,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # the results/ scripts
 from downstream_table import random_rates  # the random reference's rates and Wilson bounds
 
 ROOT = Path(__file__).resolve().parent.parent
-DOWNSTREAM = ROOT / "results" / "downstream"
-#: (task id, folder under results/downstream/) of the v1 grids, in the paper's order.
+DOWNSTREAM = ROOT / "results" / "archive" / "downstream"
+#: (task id, folder under results/archive/downstream/) of the v1 grids, in the paper's order.
 TASKS = (
     ("MiniTouch/Pushing-v1", "pushing_v1"),
     ("MiniTouch/Opening-v1", "opening_v1"),

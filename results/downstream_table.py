@@ -1,7 +1,8 @@
-"""The downstream comparison's tables, recomputed from committed run folders (issue 15; results/downstream/README.md).
+"""The downstream comparison's tables, recomputed from committed run folders (issue 15; the MiniTouch v0 / v1 grids of
+results/archive/downstream/README.md).
 
-    python results/downstream_table.py results/downstream/opening --random results/downstream/random_reference.csv
-        [--out results/downstream/opening]
+    python results/downstream_table.py results/archive/downstream/opening \
+        --random results/archive/downstream/random_reference.csv [--out results/archive/downstream/opening]
 
 Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``evaluation.json`` written by
 ``sb3-toc evaluate RUN --out RUN/evaluation.json`` and ``evaluation_stochastic.json`` written by

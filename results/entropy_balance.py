@@ -1,10 +1,10 @@
 """
 How large SAC's entropy bonus was against the reward it trained on, per run and 5k-step window of the exploration
-phase, from each run's TensorBoard logs (issue 15; results/downstream/README.md, "The entropy term outweighed every
-reward").
+phase, from each run's TensorBoard logs (issue 15; results/archive/downstream/README.md, "The entropy term outweighed
+every reward").
 
     python results/entropy_balance.py runs/downstream/opening runs/downstream/pushing \
-        --out results/downstream/entropy_balance.csv
+        --out results/archive/downstream/entropy_balance.csv
 
 SB3's SAC logs the entropy coefficient ``train/ent_coef`` (alpha) and, while alpha is learned, its loss
 ``train/ent_coef_loss = -log(alpha) * (log_pi + target_entropy)`` averaged over the minibatch, with

@@ -1,7 +1,7 @@
 """One figure of the object and hand x-y heat maps, early and late in exploration, per method (seeds summed).
 
-    python results/heatmap_figures.py runs/results/Playing-v0__* --out results/playing_heatmaps.png
-    python results/heatmap_figures.py results/downstream/opening --out heatmaps.png --table hand_range.csv
+    python results/heatmap_figures.py runs/results/Playing-v0__* --out results/archive/playing_heatmaps.png
+    python results/heatmap_figures.py results/archive/downstream/opening --out heatmaps.png --table hand_range.csv
 
 Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.lab.MetricsCallback``: counts of positions over the
 first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without

@@ -1,8 +1,8 @@
 """One row per run folder: the Playing metrics over its exploration episodes and those of the last quarter of its steps.
 
-    python results/pilot_table.py results/playing/Playing-v0__toc-pure__0 results/playing_pilot/*
+    python results/pilot_table.py results/archive/playing/Playing-v0__toc-pure__0 results/archive/playing_pilot/*
 
-For runs of one method and seed that differ in one setting (results/run_playing_pilot.sh), where
+For runs of one method and seed that differ in one setting (results/archive/run_playing_pilot.sh), where
 ``results/summarize.py`` would pool them as seeds. Reads each folder's ``config.json`` and ``metrics.csv``.
 """
 

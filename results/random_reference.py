@@ -1,8 +1,8 @@
 """The random-policy reference of the downstream comparison: how often uniform random actions succeed by chance.
 
-    python results/random_reference.py --episodes 300 --out results/downstream/random_reference_v1.csv
+    python results/random_reference.py --episodes 300 --out results/archive/downstream/random_reference_v1.csv
     python results/random_reference.py --episodes 300 --tasks MiniTouch/{Pushing,Opening,Picking}-v0 \
-        --out results/downstream/random_reference.csv      # the reference of the runs on v0
+        --out results/archive/downstream/random_reference.csv      # the reference of the runs on v0
 
 For each task, ``--episodes`` episodes of ``gym.make(env_id)`` (200 steps, ending early on success or when the
 object leaves the bounding box) with actions drawn uniformly from the action space, env and action space seeded
@@ -50,7 +50,7 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("results/downstream/random_reference_v1.csv"))
+    parser.add_argument("--out", type=Path, default=Path("results/archive/downstream/random_reference_v1.csv"))
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")

@@ -1,18 +1,19 @@
 """
-Regenerate every table and figure of ``results/downstream/`` from the committed run files, in one command (issue 15).
+Regenerate every table and figure of ``results/archive/downstream/`` from the committed run files (issue 15).
 
-    python results/regenerate_downstream.py              # every folder of results/downstream/ that holds runs
+    python results/regenerate_downstream.py              # every folder of results/archive/downstream/ with runs
     python results/regenerate_downstream.py pushing_v1   # some of them
     python results/regenerate_downstream.py picking_v1 --all-outputs   # a new folder: its report/ and heat maps too
 
 For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv``, ``evaluation.json``, from
 ``results/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
-``results/downstream/README.md``:
+``results/archive/downstream/README.md``:
 
 - ``results/downstream_table.py FOLDER --random REFERENCE --out FOLDER`` (``runs.csv``, ``summary.md``,
   ``success.png``, ``success_windows.csv``), against the random-policy reference of the runs' MiniTouch version
   (``random_reference.csv`` for ``-v0`` ids, ``random_reference_<version>.csv`` for later ones);
-- ``sb3-toc report FOLDER --out FOLDER/report`` where the folder has a ``report/``;
+- ``sb3-toc report FOLDER --out FOLDER/report [--no-figure]`` where the folder has a ``report/`` (its
+  ``learning_curves.png`` only where the folder's ``report/`` has one, or with ``--all-outputs``);
 - ``results/heatmap_figures.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
   ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``);
 
@@ -22,7 +23,8 @@ collected). Last, ``results/downstream_overview.py`` rewrites ``overview_v1.md``
 
 Outputs computed from the run folders themselves (``entropy_balance``, ``policy_probe``, ``critic_probe``) need
 the models and TensorBoard logs, which are not committed; their commands are in the README. ``git status`` after
-this script shows any output that its committed files no longer reproduce.
+this script shows any output that its committed files no longer reproduce. ``python results/regenerate.py`` runs
+these commands with every other table of ``results/``; its ``--check`` compares them with the committed files.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from sb3_toc.lab.report import find_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
-DOWNSTREAM = RESULTS / "downstream"
+DOWNSTREAM = RESULTS / "archive" / "downstream"
 
 
 def run_folders(folder: Path) -> list[Path]:
@@ -73,7 +75,10 @@ def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
         [sys.executable, str(RESULTS / "downstream_table.py"), str(folder), "--random", reference, "--out", str(folder)]
     ]
     if all_outputs or (ROOT / folder / "report").is_dir():
-        found.append([sys.executable, "-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")])
+        report = [sys.executable, "-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")]
+        if not (all_outputs or (ROOT / folder / "report" / "learning_curves.png").exists()):
+            report.append("--no-figure")  # the committed report/ folders hold summary.csv and summary.md only
+        found.append(report)
     for suffix, phase in (("", []), ("_adapt", ["--phase", "adapt"])):
         if all_outputs or (ROOT / folder / f"heatmaps{suffix}.png").exists():
             figure, table = folder / f"heatmaps{suffix}.png", folder / f"hand_range{suffix}.csv"
@@ -94,7 +99,9 @@ def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("folders", nargs="*", help="folder names under results/downstream/ (default: all with runs)")
+    parser.add_argument(
+        "folders", nargs="*", help="folder names under results/archive/downstream/ (default: all with runs)"
+    )
     parser.add_argument(
         "--all-outputs", action="store_true", help="also make the report/ and heat maps a folder does not have yet"
     )

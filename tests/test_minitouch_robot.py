@@ -132,7 +132,7 @@ def test_v0_keeps_the_measured_controller_whose_hand_drifts_under_zero_actions()
     start = np.array(info["ee_position"])
     for _ in range(50):
         info = env.step(np.zeros(4, dtype=np.float32))[-1]
-    assert np.linalg.norm(info["ee_position"] - start) > 0.01  # results/hand_drift.csv: 2.8 cm after 50 steps
+    assert np.linalg.norm(info["ee_position"] - start) > 0.01  # results/archive/hand_drift.csv: 2.8 cm after 50 steps
     env.close()
 
 

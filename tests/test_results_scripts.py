@@ -1,4 +1,5 @@
-"""The results/ scripts of the downstream comparison (issue 15): collect_runs.py and downstream_table.py."""
+"""The results/ scripts: the downstream comparison's (issue 15: collect_runs.py, downstream_table.py, ...) and
+regenerate.py, which remakes every committed table (issue 32)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import importlib.util
 import json
 import math
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,12 +16,13 @@ import pytest
 from sb3_toc.lab.plotting import load_run
 
 ROOT = Path(__file__).resolve().parents[1]
-RUN = ROOT / "results" / "downstream" / "opening_v1" / "Opening-v1__toc__0"
+RUN = ROOT / "results" / "archive" / "downstream" / "opening_v1" / "Opening-v1__toc__0"
 
 
 def _script(name: str):
     spec = importlib.util.spec_from_file_location(name, ROOT / "results" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # as importlib's recipe does (dataclasses look their module up there)
     spec.loader.exec_module(module)
     return module
 
@@ -197,3 +200,40 @@ def test_regenerate_downstream_all_outputs_for_a_new_folder(tmp_path: Path, monk
     assert heatmaps[heatmaps.index("--out") + 1] == str(folder / "heatmaps.png")
     assert heatmaps_adapt[3:5] == ["--phase", "adapt"]
     assert heatmaps_adapt[heatmaps_adapt.index("--table") + 1] == str(folder / "hand_range_adapt.csv")
+
+
+def test_regenerate_check_remakes_the_committed_parity_table():
+    # One cheap step on committed files (the parity JSON files; numpy only), run in a scratch copy: its table.md is
+    # the committed one byte for byte, and nothing is written into the checkout.
+    regenerate = _script("regenerate")
+    (step,) = [step for step in regenerate.steps() if step.name == "parity"]
+    assert step.command == ("python", "benchmarks/reference_parity.py", "--table", "results/parity")
+    committed = (ROOT / "results" / "parity" / "table.md").read_bytes()
+    (outcome,) = regenerate.run([step], check=True)
+    assert outcome.outputs == {"results/parity/table.md": "same"} and outcome.reproduced
+    assert (ROOT / "results" / "parity" / "table.md").read_bytes() == committed
+
+
+def test_regenerate_reports_a_changed_output_and_writes_it_back_without_check(tmp_path: Path):
+    regenerate = _script("regenerate")
+    shutil.copytree(ROOT / "results" / "parity", tmp_path / "results" / "parity")
+    (tmp_path / "benchmarks").mkdir()
+    shutil.copy(ROOT / "benchmarks" / "reference_parity.py", tmp_path / "benchmarks")
+    table = tmp_path / "results" / "parity" / "table.md"
+    table.write_text(table.read_text().replace("28/200 = 0.140", "28/200 = 0.141"))
+    edited = table.read_text()
+    command = ("python", "benchmarks/reference_parity.py", "--table", "results/parity")
+    step = regenerate.Step("parity", command, ("results/parity/table.md",))
+    (outcome,) = regenerate.run([step], root=tmp_path, check=True)
+    assert outcome.outputs["results/parity/table.md"].startswith("differs: -1 +1") and not outcome.reproduced
+    assert table.read_text() == edited  # --check writes nothing
+    regenerate.run([step], root=tmp_path)
+    assert table.read_bytes() == (ROOT / "results" / "parity" / "table.md").read_bytes()
+    # A command that prints its table is checked row by row against the README that shows it.
+    readme = tmp_path / "results" / "README.md"
+    readme.write_text("| a | b |\n")
+    printing = regenerate.Step(
+        "echo", ("python", "-c", "print('| a | b |'); print('| c | d |')"), table_in="results/README.md"
+    )
+    (printed,) = regenerate.run([printing], root=tmp_path, check=True)
+    assert printed.rows == 2 and printed.missing == ["| c | d |"] and not printed.reproduced

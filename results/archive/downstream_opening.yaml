@@ -1,13 +1,13 @@
-# The downstream comparison on MiniTouch Opening (issue 15; results/downstream/README.md): SAC, ToC and ICM x seeds
+# The downstream comparison on MiniTouch Opening (issue 15; results/archive/downstream/README.md): SAC, ToC and ICM x seeds
 # 0-2, 30k exploration steps (intrinsic reward only; SAC trains on the task reward throughout) then 30k downstream
 # steps on the sparse task reward; cpu preset with the paper's SAC learning rate 3e-5 in both phases (at the
-# preset's 3e-4 rare large rewards drive SAC's mean action to the workspace bounds: results/README.md), two runs at
-# a time with one CPU and one PyTorch thread each. Seed 0 of SAC and ToC is the pilot (results/downstream_pilot.yaml,
+# preset's 3e-4 rare large rewards drive SAC's mean action to the workspace bounds: results/archive/README.md), two runs at
+# a time with one CPU and one PyTorch thread each. Seed 0 of SAC and ToC is the pilot (results/archive/downstream_pilot.yaml,
 # the same configuration). The tables:
 #
-#   sb3-toc sweep results/downstream_opening.yaml --max-concurrent 2
-#   python results/downstream_table.py results/downstream/opening --random results/downstream/random_reference.csv \
-#       --out results/downstream/opening
+#   sb3-toc sweep results/archive/downstream_opening.yaml --max-concurrent 2
+#   python results/downstream_table.py results/archive/downstream/opening --random results/archive/downstream/random_reference.csv \
+#       --out results/archive/downstream/opening
 name: opening
 logdir: runs/downstream
 grid:

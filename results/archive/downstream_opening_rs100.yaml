@@ -1,6 +1,6 @@
 # MiniTouch Opening with the paper's SAC reward scale (100) beside its learning rate (3e-5), SAC and ToC x seeds 0-2
-# (issue 15; results/downstream/README.md, "The entropy term outweighed every reward"). Otherwise the configuration
-# of results/downstream_opening.yaml: 30k exploration steps on the intrinsic reward only (SAC on the task reward
+# (issue 15; results/archive/downstream/README.md, "The entropy term outweighed every reward"). Otherwise the configuration
+# of results/archive/downstream_opening.yaml: 30k exploration steps on the intrinsic reward only (SAC on the task reward
 # throughout), then 30k downstream steps on the sparse task reward; cpu preset; adapt.ent_coef 0.01; two runs at a
 # time with one CPU and one PyTorch thread each. With the cpu preset's reward scale 1 and lr 3e-5, the entropy
 # coefficient stayed at 0.66-1.0 through the whole exploration and every policy at the largest entropy its action
@@ -8,10 +8,10 @@
 # reward (std 0.5-1) and made ending an episode by success (25) a loss for SAC. The paper pairs lr 3e-5 with reward
 # scale 100. Seed-major, so a sweep stopped part-way leaves whole seeds. The tables:
 #
-#   sb3-toc sweep results/downstream_opening_rs100.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/opening_rs100 results/downstream/opening_rs100 --episodes 50
-#   python results/downstream_table.py results/downstream/opening_rs100 \
-#       --random results/downstream/random_reference.csv --out results/downstream/opening_rs100
+#   sb3-toc sweep results/archive/downstream_opening_rs100.yaml --max-concurrent 2
+#   python results/collect_runs.py runs/downstream/opening_rs100 results/archive/downstream/opening_rs100 --episodes 50
+#   python results/downstream_table.py results/archive/downstream/opening_rs100 \
+#       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/opening_rs100
 name: opening_rs100
 logdir: runs/downstream
 grid:

@@ -1,13 +1,13 @@
-# MiniTouch Opening-v1 (the controller that holds a zero action; results/README.md, first section), SAC, ToC and ICM
+# MiniTouch Opening-v1 (the controller that holds a zero action; results/archive/README.md, first section), SAC, ToC and ICM
 # x seeds 0-2 (ToC-Pure added once they had finished; the sweep skips finished runs, so the same command trains only
-# its runs), with the settings of results/downstream_opening_cpu.yaml (cpu preset, SAC learning rate 3e-4 in both
+# its runs), with the settings of results/archive/downstream_opening_cpu.yaml (cpu preset, SAC learning rate 3e-4 in both
 # phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), which ran the same on Opening-v0, whose hand drifts
 # under zero actions. Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
-#   sb3-toc sweep results/downstream_opening_v1.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/opening_v1 results/downstream/opening_v1 --episodes 50
-#   python results/downstream_table.py results/downstream/opening_v1 \
-#       --random results/downstream/random_reference_v1.csv --out results/downstream/opening_v1
+#   sb3-toc sweep results/archive/downstream_opening_v1.yaml --max-concurrent 2
+#   python results/collect_runs.py runs/downstream/opening_v1 results/archive/downstream/opening_v1 --episodes 50
+#   python results/downstream_table.py results/archive/downstream/opening_v1 \
+#       --random results/archive/downstream/random_reference_v1.csv --out results/archive/downstream/opening_v1
 name: opening_v1
 logdir: runs/downstream
 grid:

@@ -1,8 +1,8 @@
 # MiniTouch Picking-v1 (Pick-up; the controller that holds a zero action), SAC, ToC, ICM and ToC-Pure x seeds 0-2,
-# with the settings of results/downstream_opening_v1.yaml and downstream_pushing_v1.yaml (cpu preset, SAC learning
+# with the settings of results/archive/downstream_opening_v1.yaml and downstream_pushing_v1.yaml (cpu preset, SAC learning
 # rate 3e-4 in both phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), so the three tasks compare at one
 # scale.
-# Random actions succeed in 4 of 300 episodes on Picking-v1 (results/downstream/random_reference_v1.csv). Run
+# Random actions succeed in 4 of 300 episodes on Picking-v1 (results/archive/downstream/random_reference_v1.csv). Run
 # (all twelve, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 on 2026-12-15 (78acd9d-b02d494; 21 min
 # a SAC run, 24-27 min a ToC run, two at a time on 2 cores), SAC seed 2 and ICM seeds 0-2 on 2026-12-16 (ba280a3,
 # on a Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run), ToC-Pure seeds 0-2 on 2026-12-16 (29be882, the
@@ -11,8 +11,8 @@
 # same name, trains only those.
 # Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
-#   sb3-toc sweep results/downstream_picking_v1.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/picking_v1 results/downstream/picking_v1 --episodes 50 --sampled
+#   sb3-toc sweep results/archive/downstream_picking_v1.yaml --max-concurrent 2
+#   python results/collect_runs.py runs/downstream/picking_v1 results/archive/downstream/picking_v1 --episodes 50 --sampled
 #   python results/regenerate_downstream.py picking_v1
 name: picking_v1
 logdir: runs/downstream

@@ -1,9 +1,9 @@
-# Pilot of the downstream comparison (issue 15; results/downstream/README.md): MiniTouch Opening, ToC against SAC,
+# Pilot of the downstream comparison (issue 15; results/archive/downstream/README.md): MiniTouch Opening, ToC against SAC,
 # seed 0, 30k exploration steps then 30k downstream steps on the sparse task reward (cpu preset with the paper's
 # SAC learning rate 3e-5: at the preset's 3e-4 rare large rewards drive SAC's mean action to the workspace bounds,
-# results/README.md). It chooses the explore / adapt split and the budget of the grid.
+# results/archive/README.md). It chooses the explore / adapt split and the budget of the grid.
 #
-#   sb3-toc sweep results/downstream_pilot.yaml --max-concurrent 2
+#   sb3-toc sweep results/archive/downstream_pilot.yaml --max-concurrent 2
 name: downstream_pilot
 logdir: runs/downstream
 grid:

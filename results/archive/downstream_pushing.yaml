@@ -1,14 +1,14 @@
-# The downstream comparison on MiniTouch Pushing (issue 15; results/downstream/README.md): SAC, ToC and ICM x seeds
-# 0-2 (ToC-Pure, the fourth method, is results/downstream_pushing_toc_pure.yaml: same folder, same settings), in the
-# configuration of results/downstream_opening.yaml (30k exploration steps on the intrinsic reward only, SAC on the
+# The downstream comparison on MiniTouch Pushing (issue 15; results/archive/downstream/README.md): SAC, ToC and ICM x seeds
+# 0-2 (ToC-Pure, the fourth method, is results/archive/downstream_pushing_toc_pure.yaml: same folder, same settings), in the
+# configuration of results/archive/downstream_opening.yaml (30k exploration steps on the intrinsic reward only, SAC on the
 # task reward throughout, then 30k downstream steps on the sparse task reward; cpu preset with the paper's SAC
 # learning rate 3e-5 in both phases; two runs at a time with one CPU and one PyTorch thread each), so the two tasks
 # are read side by side. seed is the grid's first axis: the runs go seed by seed, so a sweep stopped part-way leaves
 # whole seeds of every method rather than every seed of some. The tables:
 #
-#   sb3-toc sweep results/downstream_pushing.yaml --max-concurrent 2
-#   python results/downstream_table.py results/downstream/pushing --random results/downstream/random_reference.csv \
-#       --out results/downstream/pushing
+#   sb3-toc sweep results/archive/downstream_pushing.yaml --max-concurrent 2
+#   python results/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
+#       --out results/archive/downstream/pushing
 name: pushing
 logdir: runs/downstream
 grid:

@@ -1,10 +1,10 @@
-# ToC-Pure on MiniTouch Pushing x seeds 0-2 (issue 15): the fourth method of results/downstream_pushing.yaml, split
+# ToC-Pure on MiniTouch Pushing x seeds 0-2 (issue 15): the fourth method of results/archive/downstream_pushing.yaml, split
 # off so that the three-method grid's seeds finish first within a session's compute. Same settings and the same
 # folder (runs/downstream/pushing), so the tables read all four methods together:
 #
-#   sb3-toc sweep results/downstream_pushing_toc_pure.yaml --max-concurrent 2
-#   python results/downstream_table.py results/downstream/pushing --random results/downstream/random_reference.csv \
-#       --out results/downstream/pushing
+#   sb3-toc sweep results/archive/downstream_pushing_toc_pure.yaml --max-concurrent 2
+#   python results/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
+#       --out results/archive/downstream/pushing
 name: pushing
 logdir: runs/downstream
 grid:

@@ -1,13 +1,13 @@
-# MiniTouch Pushing-v1 (the controller that holds a zero action; results/README.md, first section), SAC, ToC, ICM and
+# MiniTouch Pushing-v1 (the controller that holds a zero action; results/archive/README.md, first section), SAC, ToC, ICM and
 # ToC-Pure x seeds 0-2 (ICM and ToC-Pure added once SAC and ToC had finished; the sweep skips finished runs, so the
-# same command trains only theirs), with the settings of results/downstream_pushing_cpu.yaml (cpu preset, SAC learning
+# same command trains only theirs), with the settings of results/archive/downstream_pushing_cpu.yaml (cpu preset, SAC learning
 # rate 3e-4 in both phases, reward scale 1, 30k + 30k steps), which ran the same on Pushing-v0, whose hand drifts
 # under zero actions. Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
-#   sb3-toc sweep results/downstream_pushing_v1.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/pushing_v1 results/downstream/pushing_v1 --episodes 50
-#   python results/downstream_table.py results/downstream/pushing_v1 \
-#       --random results/downstream/random_reference_v1.csv --out results/downstream/pushing_v1
+#   sb3-toc sweep results/archive/downstream_pushing_v1.yaml --max-concurrent 2
+#   python results/collect_runs.py runs/downstream/pushing_v1 results/archive/downstream/pushing_v1 --episodes 50
+#   python results/downstream_table.py results/archive/downstream/pushing_v1 \
+#       --random results/archive/downstream/random_reference_v1.csv --out results/archive/downstream/pushing_v1
 name: pushing_v1
 logdir: runs/downstream
 grid:

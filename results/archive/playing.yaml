@@ -1,10 +1,10 @@
-# The Playing comparison of results/README.md as a sweep: SAC, ToC-Pure, ToC and ICM x seeds 0-2, exploration
+# The Playing comparison of results/archive/README.md as a sweep: SAC, ToC-Pure, ToC and ICM x seeds 0-2, exploration
 # only (Playing has no task reward), cpu preset, 30k env steps per run, two runs at a time on a 2-core machine
-# (one CPU and one PyTorch thread each). The committed runs in results/playing/ were made with the equivalent
-# shell loop results/run_playing.sh (same options) before `sb3-toc sweep` existed.
+# (one CPU and one PyTorch thread each). The committed runs in results/archive/playing/ were made with the equivalent
+# shell loop results/archive/run_playing.sh (same options) before `sb3-toc sweep` existed.
 #
-#   sb3-toc sweep results/playing.yaml --max-concurrent 2
-#   sb3-toc report results/playing --out results/playing      # the summary, from the committed files
+#   sb3-toc sweep results/archive/playing.yaml --max-concurrent 2
+#   sb3-toc report results/archive/playing --out results/archive/playing      # the summary, from the committed files
 name: playing
 logdir: runs/sweeps
 grid:

@@ -1,8 +1,8 @@
-# The Playing puzzle's learning-rate pilot repeated on more seeds (results/README.md): ToC-Pure with the paper's
+# The Playing puzzle's learning-rate pilot repeated on more seeds (results/archive/README.md): ToC-Pure with the paper's
 # SAC learning rate 3e-5 instead of the cpu preset's 3e-4, seeds 1 and 2 (seed 0 is
-# results/playing_pilot/Playing-v0__toc-pure__0__lr3e-5), otherwise the Playing comparison's command.
+# results/archive/playing_pilot/Playing-v0__toc-pure__0__lr3e-5), otherwise the Playing comparison's command.
 #
-#   sb3-toc sweep results/playing_lr.yaml --max-concurrent 2
+#   sb3-toc sweep results/archive/playing_lr.yaml --max-concurrent 2
 name: playing_lr
 logdir: runs/sweeps
 grid:

@@ -8,7 +8,7 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
     sb3-toc evaluate runs/Pushing-v1__toc__0 --episodes 20 [--video pushing.gif]
     sb3-toc plot runs/Playing-v1__* --out playing.png
-    sb3-toc sweep results/playing.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]
+    sb3-toc sweep results/archive/playing.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another

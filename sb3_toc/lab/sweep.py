@@ -320,7 +320,7 @@ def sweep(
 
     .. code-block:: python
 
-        result = sb3_toc.lab.sweep("results/playing.yaml", max_concurrent=2)
+        result = sb3_toc.lab.sweep("results/archive/playing.yaml", max_concurrent=2)
         assert result.ok
 
     :param grid: the grid file (YAML) or its mapping

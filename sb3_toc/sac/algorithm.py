@@ -20,7 +20,7 @@ as in SAC-AE and DrQ (Yarats et al.), where this is what made image SAC stable.
 Besides SB3's ``train/`` values it logs ``train/entropy``: the minibatch's mean ``-log pi`` of the policy's own
 actions, an estimate of the policy's entropy (at most ``dim(action) * log 2`` for a policy on the ``[-1, 1]`` box,
 the entropy of uniform random actions). Read beside ``train/ent_coef``: the entropy bonus a step carries in the soft
-value is their product, against the rewards times ``reward_scale`` (results/downstream/README.md).
+value is their product, against the rewards times ``reward_scale`` (results/archive/downstream/README.md).
 
 ``overlap_env_steps=True`` runs the env step of the next action while the gradient steps run: at the end of each
 collection (every ``train_freq`` env steps), the next action is sampled from the policy as it is *before* the
