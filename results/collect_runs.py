@@ -18,7 +18,6 @@ of 214 kB), which ``results/heatmap_figures.py`` reads.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from sb3_toc.lab import EVALUATION_FILES, PHASES, heatmap_file, is_finished
 from sb3_toc.lab.cli import main as sb3_toc_main
 from sb3_toc.lab.heatmaps import HEATMAP_NAMES
 from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.run_folder import RunFolderError, read_json
 
 #: The evaluation files: (name, extra ``sb3-toc evaluate`` arguments).
 EVALUATIONS = {EVALUATION_FILES[True]: (), EVALUATION_FILES[False]: ("--stochastic",)}
@@ -45,8 +45,8 @@ def copy_heatmaps(source: Path, target: Path) -> None:
 def has_evaluation(run: Path, name: str = EVALUATION_FILES[True]) -> bool:
     """:return: whether ``run`` holds a readable evaluation file ``name`` (one cut short by a full disk is not)"""
     try:
-        saved = json.loads((run / name).read_text())
-    except (OSError, ValueError):
+        saved = read_json(run / name)
+    except RunFolderError:  # missing, unreadable or not JSON
         return False
     return isinstance(saved, dict) and "success_rate" in saved
 

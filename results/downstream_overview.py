@@ -25,9 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from sb3_toc.lab.report import estimates, probability_of_improvement
+from sb3_toc.lab.spec import import_env_module
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # the results/ scripts are not a package
-from downstream_table import random_rates  # the random reference's rates and Wilson bounds
+# The results/ scripts are no package: the sibling is imported from its file, as --env-module imports a .py path.
+import_env_module(str(Path(__file__).resolve().parent / "downstream_table.py"))
+random_rates = sys.modules["downstream_table"].random_rates  # the random reference's rates and Wilson bounds
 
 ROOT = Path(__file__).resolve().parent.parent
 DOWNSTREAM = ROOT / "results" / "archive" / "downstream"

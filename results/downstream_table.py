@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 from pathlib import Path
 
@@ -52,7 +51,8 @@ import numpy as np
 import minitouch_envs  # noqa: F401  (registers the MiniTouch ids, whose time limits are read)
 from sb3_toc.lab import EVALUATION_FILES, is_finished
 from sb3_toc.lab.plotting import Run, load_run
-from sb3_toc.lab.report import estimates, find_runs, run_score, wilson_interval
+from sb3_toc.lab.report import estimates, find_runs, late_window, run_score, wilson_interval
+from sb3_toc.lab.run_folder import read_json
 
 #: Per-run figures, in column order.
 FIGURES = (
@@ -107,8 +107,7 @@ def run_figures(run: Run) -> dict[str, float]:
     }
     adapt = run.phases.get("adapt", {})
     empty = np.array([])
-    total = run.config["total_steps"]
-    late = adapt.get("timestep", empty) > total - (total - run.config["explore_steps"]) // 4
+    late = late_window(adapt.get("timestep", empty), run.config["explore_steps"], run.config["total_steps"])
     figures["late_success"] = float(np.nanmean(adapt["success"][late])) if late.any() else math.nan
     steps = np.concatenate([phase["timestep"][phase["success"] > 0] for phase in run.phases.values()])
     figures["first_success_step"] = float(steps.min()) if len(steps) else math.nan
@@ -124,7 +123,7 @@ def run_figures(run: Run) -> dict[str, float]:
     )
     for name, deterministic in (("eval_success", True), ("eval_success_sampled", False)):
         evaluation = run.path / EVALUATION_FILES[deterministic]
-        found = json.loads(evaluation.read_text()) if evaluation.exists() else {"success_rate": math.nan}
+        found = read_json(evaluation) if evaluation.exists() else {"success_rate": math.nan}
         if found.get("deterministic", deterministic) != deterministic:
             raise ValueError(
                 f"{evaluation} has deterministic={found['deterministic']}; this file must hold "
@@ -240,9 +239,7 @@ def main() -> None:
         # A run counts once it has finished (its final model is written last; a committed copy has no model, but
         # its evaluation.json names the model evaluated); a run part-way is never reported.
         evaluation = path / EVALUATION_FILES[True]
-        evaluated_final = evaluation.exists() and json.loads(evaluation.read_text()).get("model", "").startswith(
-            "final"
-        )
+        evaluated_final = evaluation.exists() and read_json(evaluation).get("model", "").startswith("final")
         if is_finished(path) or evaluated_final:
             runs.append(load_run(path))
         else:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import logging
 import math
 import warnings
@@ -43,6 +42,7 @@ import numpy as np
 from minitouch_envs.tasks.base import SUCCESS_REWARD
 from sb3_toc.lab import is_finished, load_run_spec
 from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.run_folder import CONFIG_FILE, read_json
 
 WINDOW = 5_000
 COLUMNS = (
@@ -78,7 +78,7 @@ def window_mean(series: dict[int, float], start: int, end: int) -> float:
 
 def run_rows(run_dir: Path, phase: str = "explore") -> list[dict[str, object]]:
     """:return: the run's rows per window of its exploration (``phase="all"``: and of its downstream phase)"""
-    config = json.loads((run_dir / "config.json").read_text())
+    config = read_json(run_dir / CONFIG_FILE)
     explore_steps, total_steps = int(config["explore_steps"]), int(config["total_steps"])
     reward_scale = float(config["resolved"]["sac"]["reward_scale"])
     env = load_run_spec(run_dir).make_env()

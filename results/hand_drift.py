@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import minitouch_envs  # registers the ids
+from sb3_toc.lab import EpisodeMetrics
 
 TASKS = tuple(
     f"MiniTouch/{task}-{version}"
@@ -48,25 +49,24 @@ def run(task: str, policy: str, episodes: int, seed: int) -> dict[str, object]:
             _, info = env.reset(seed=seed + episode)
             start_hand = np.asarray(info["ee_position"], dtype=np.float64)
             start_object = info.get("object_position")
-            previous, succeeded, done, step = start_hand, False, False, 0
+            previous, done, metrics = start_hand, False, EpisodeMetrics()  # metrics: its steps and success
             while not done:
                 if policy == "zero":
                     action = np.zeros(env.action_space.shape, dtype=np.float32)
                 else:
                     action = env.action_space.sample()
                 _, _, terminated, truncated, info = env.step(action)
-                step += 1
+                metrics.add(info)
                 hand = np.asarray(info["ee_position"], dtype=np.float64)
                 per_step.append(float(np.linalg.norm(hand - previous)))
                 previous = hand
-                succeeded = succeeded or bool(info.get("is_success", False))
-                if step == 50:
+                if metrics.steps == 50:
                     drift_50.append(float(np.linalg.norm(hand - start_hand)))
                 done = terminated or truncated
-            if step < 50:
+            if metrics.steps < 50:
                 drift_50.append(float(np.linalg.norm(hand - start_hand)))
             drift_end.append(float(np.linalg.norm(hand - start_hand)))
-            successes.append(succeeded)
+            successes.append(bool(metrics.summary()["success"]))
             if start_object is not None and info.get("object_position") is not None:
                 shift = np.asarray(info["object_position"])[:2] - np.asarray(start_object)[:2]
                 moved.append(bool(np.linalg.norm(shift) > 0.002))

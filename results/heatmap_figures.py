@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 from sb3_toc.lab import heatmap_file
 from sb3_toc.lab.heatmaps import HEATMAP_NAMES
 from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.run_folder import CONFIG_FILE, read_json
 
 
 def hand_range(counts: np.ndarray) -> tuple[float, int]:
@@ -69,7 +69,7 @@ def main() -> None:
     except ValueError as error:  # neither a run folder nor a folder of them
         raise SystemExit(str(error)) from None
     for run_dir in run_dirs:
-        config = json.loads((run_dir / "config.json").read_text())
+        config = read_json(run_dir / CONFIG_FILE)
         method = config["method"]
         with np.load(run_dir / heatmap_file(args.phase)) as saved:
             edges = (saved["x_edges"], saved["y_edges"])

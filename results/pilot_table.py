@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_toc.lab.plotting import load_run
+from sb3_toc.lab.report import late_window
 
 METRICS = ("object_touch_interaction", "touch_contacts", "object_displacement_mm", "table_contacts")
 
@@ -27,8 +28,7 @@ def main() -> None:
     for run_dir in args.run_dirs:
         run = load_run(run_dir)
         episodes = run.phases["explore"]
-        total = run.config["total_steps"]
-        late = episodes["timestep"] > total - total // 4
+        late = late_window(episodes["timestep"], 0, run.config["total_steps"])
         cells = []
         for name in METRICS:
             values = [np.mean(episodes[name]), np.mean(episodes[name][late])]

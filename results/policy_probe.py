@@ -33,7 +33,7 @@ import torch as th
 
 import minitouch_envs  # noqa: F401 - registers the ids
 from sb3_toc import SharedEncoderSAC
-from sb3_toc.lab import find_model, load_run_spec
+from sb3_toc.lab import EpisodeMetrics, find_model, load_run_spec
 from sb3_toc.lab.run_folder import MODEL_FILE, SWITCH
 
 
@@ -45,7 +45,7 @@ def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> 
     successes: list[bool] = []  # per episode, on tasks that report success
     for episode in range(episodes):
         observation, _ = env.reset(seed=seed + episode)
-        onsets, previous, done, succeeded = 0, False, False, None
+        metrics, done, succeeded = EpisodeMetrics(), False, None  # metrics: the cube contacts' onsets
         while not done:
             action, mean, std = policy(observation, env)
             if mean is not None:
@@ -53,20 +53,19 @@ def probe(policy, make_env: Callable[[], gym.Env], episodes: int, seed: int) -> 
                 means.append(np.tanh(mean[:2]))
                 stds.append(float(np.mean(std)))
             observation, _, terminated, truncated, info = env.step(action)
+            metrics.add(info)
             hand, cube = info["ee_position"][:2], info["object_position"][:2]
             distance = float(np.linalg.norm(hand - cube))
             distances.append(distance)
             hand_x.append(float(hand[0]))
             near.append(distance < 0.05)
             touching.append(info["contact"])
-            onsets += int(info["contact"] and not previous)
-            previous = info["contact"]
             margin = np.minimum(hand - task.hand_low[:2], task.hand_high[:2] - hand)
             at_bound.append(bool(np.any(margin < 0.01)))
             if "is_success" in info:
                 succeeded = bool(succeeded) or bool(info["is_success"])
             done = terminated or truncated
-        contacts.append(onsets)
+        contacts.append(metrics.summary()["touch_contacts"])
         if succeeded is not None:
             successes.append(succeeded)
     env.close()

@@ -72,7 +72,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent  # where sb3_toc is, and the default root
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # the results/ scripts are not a package
 
 #: The files a scratch copy needs besides ``results/``.
 EXTRA_INPUTS = ("benchmarks/reference_parity.py",)
@@ -131,7 +130,11 @@ def _outputs_of(command: list[str]) -> tuple[str, ...]:
 
 def downstream_steps() -> list[Step]:
     """The commands of ``results/regenerate_downstream.py`` for every folder of ``archive/downstream/`` with runs."""
-    import regenerate_downstream as downstream
+    from sb3_toc.lab.spec import import_env_module
+
+    # The results/ scripts are no package: the sibling is imported from its file, as --env-module imports a .py path.
+    import_env_module(str(Path(__file__).resolve().parent / "regenerate_downstream.py"))
+    downstream = sys.modules["regenerate_downstream"]
 
     root, folder = downstream.ROOT, downstream.DOWNSTREAM
     folders = [path.relative_to(root) for path in sorted((root / folder).iterdir())]

@@ -30,12 +30,12 @@ these commands with every other table of ``results/``; its ``--check`` compares 
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 from pathlib import Path
 
 from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.run_folder import CONFIG_FILE, read_json
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
@@ -57,7 +57,7 @@ def holds_runs(folder: Path) -> bool:
 
 def random_reference(runs: list[Path]) -> Path:
     """:return: the random-policy reference of the runs' MiniTouch version (one version per folder)"""
-    versions = {json.loads((ROOT / run / "config.json").read_text())["env"].rsplit("-", 1)[-1] for run in runs}
+    versions = {read_json(ROOT / run / CONFIG_FILE)["env"].rsplit("-", 1)[-1] for run in runs}
     if len(versions) != 1:
         raise SystemExit(f"{runs[0].parent} mixes env versions {sorted(versions)}: one random reference per folder")
     (version,) = versions

@@ -237,3 +237,126 @@ def test_regenerate_reports_a_changed_output_and_writes_it_back_without_check(tm
     )
     (printed,) = regenerate.run([printing], root=tmp_path, check=True)
     assert printed.rows == 2 and printed.missing == ["| c | d |"] and not printed.reproduced
+
+
+class _TouchEnv:
+    """A stand-in for a MiniTouch task (no physics): the hand moves by the action, the cube jitters, contacts come from
+    a seeded coin, success while the hand is near the cube, an early end now and then; the info keys the probing
+    scripts read. ``episodes`` keeps, per episode, the reset's info and the infos of its steps."""
+
+    def __init__(self, report_success: bool = True) -> None:
+        import gymnasium as gym
+        import numpy as np
+
+        self.report_success = report_success
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self.task = type("Task", (), {"hand_low": np.array([-0.1, -0.1, 0.0]), "hand_high": np.array([0.1, 0.1, 0.2])})
+        self.unwrapped = self
+        self.episodes: list[tuple[dict, list[dict]]] = []
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        import numpy as np
+
+        self.rng = np.random.default_rng(seed)
+        self.hand, self.cube, self.steps = self.rng.uniform(-0.1, 0.1, 3), self.rng.uniform(-0.1, 0.1, 3), 0
+        info = {"ee_position": self.hand.copy(), "object_position": self.cube.copy()}
+        self.episodes.append((info, []))
+        return self.hand.astype(np.float32), info
+
+    def step(self, action):
+        import numpy as np
+
+        self.steps += 1
+        self.hand = np.clip(self.hand + 0.02 * np.asarray(action, dtype=np.float64)[:3], -0.1, 0.2)
+        self.cube = self.cube + self.rng.normal(0.0, 0.001, 3)
+        info = {
+            "ee_position": self.hand.copy(),
+            "object_position": self.cube.copy(),
+            "contact": bool(self.rng.random() < 0.4),
+            "table_contact": bool(self.rng.random() < 0.2),
+            "force_torque": self.rng.normal(0.0, 1.0, 6),
+        }
+        if self.report_success:
+            info["is_success"] = bool(np.linalg.norm(self.hand[:2] - self.cube[:2]) < 0.05)
+        self.episodes[-1][1].append(info)
+        terminated = bool(self.rng.random() < 0.03)
+        return self.hand.astype(np.float32), 0.0, terminated, self.steps >= 60, info
+
+    def close(self) -> None:
+        pass
+
+
+def _onsets(flags: list[bool]) -> int:
+    """:return: the steps where a flag turned true (the first step counts if it is)"""
+    return sum(now and not before for before, now in zip([False, *flags], flags))
+
+
+@pytest.mark.parametrize("report_success", [True, False])
+def test_policy_probe_counts_contact_onsets_and_success_per_episode(report_success: bool):
+    pytest.importorskip("minitouch_envs")
+    import numpy as np
+
+    probe = _script("policy_probe")
+    envs: list[_TouchEnv] = []
+
+    def make_env() -> _TouchEnv:
+        envs.append(_TouchEnv(report_success))
+        return envs[-1]
+
+    rng = np.random.default_rng(0)
+    row = probe.probe(lambda observation, env: (rng.uniform(-1, 1, 4), None, None), make_env, 6, seed=11)
+    episodes = [infos for _, infos in envs[0].episodes]
+    contacts = [_onsets([info["contact"] for info in infos]) for infos in episodes]
+    assert row["contacts_per_episode"] == np.mean(contacts) and max(contacts) > 1
+    assert row["steps_touching"] == np.mean([info["contact"] for infos in episodes for info in infos])
+    if report_success:
+        successes = [any(info["is_success"] for info in infos) for infos in episodes]
+        assert row["success_rate"] == np.mean(successes) and 0 < row["success_rate"] < 1
+    else:  # an env that reports no success gets no success rate (not 0)
+        assert "success_rate" not in row
+    assert math.isnan(row["actor_std"])  # a policy without a mean and std
+
+
+def test_hand_drift_reads_the_hand_at_step_50_and_counts_success(monkeypatch):
+    pytest.importorskip("minitouch_envs")
+    import numpy as np
+
+    drift = _script("hand_drift")
+    envs: list[_TouchEnv] = []
+
+    def make(task: str) -> _TouchEnv:
+        envs.append(_TouchEnv())
+        return envs[-1]
+
+    monkeypatch.setattr(drift.gym, "make", make)
+    for policy in ("zero", "random"):
+        row = drift.run("Test/Touch-v0", policy, 8, seed=5)
+        episodes = envs[-1].episodes
+        lengths = [len(infos) for _, infos in episodes]
+        assert min(lengths) < 50 < max(lengths)  # episodes ending before step 50 count their last step
+        at_50 = [
+            np.linalg.norm(infos[min(50, len(infos)) - 1]["ee_position"] - reset["ee_position"])
+            for reset, infos in episodes
+        ]
+        assert row["drift_50_cm"] == 100 * float(np.mean(at_50))
+        successes = [any(info["is_success"] for info in infos) for _, infos in episodes]
+        assert row["success"] == np.mean(successes)
+
+
+def test_late_window_is_the_last_quarter_of_the_steps():
+    import numpy as np
+
+    from sb3_toc.lab.report import late_window
+
+    # The downstream phase of 600 + 600 steps: its last quarter is after step 1,050; all steps of 1,001: after 751.
+    ends = np.array([600, 1049, 1050, 1051, 1200])
+    assert late_window(ends, 600, 1200).tolist() == [False, False, False, True, True]
+    assert late_window(np.array([750, 751, 752]), 0, 1001).tolist() == [False, False, True]
+    assert late_window(np.array([]), 0, 100).shape == (0,)
+
+
+def test_no_script_needs_pythonpath_or_a_sys_path_hack():
+    # A script that imports a sibling imports it from its file (sb3_toc.lab.spec.import_env_module), so each runs
+    # from the repository root as `python results/<script>.py`, with no PYTHONPATH=results.
+    hacks = [path.name for path in (ROOT / "results").glob("*.py") if "sys.path" in path.read_text()]
+    assert hacks == []

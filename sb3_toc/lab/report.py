@@ -59,6 +59,17 @@ def run_score(run: Run, phase: str, metric: str) -> float:
     return float(np.mean(finite)) if len(finite) else math.nan
 
 
+def late_window(timesteps: np.ndarray, start: int, end: int) -> np.ndarray:
+    """
+    :param timesteps: the env step each episode ended at (a phase's ``"timestep"``)
+    :param start: the step the steps counted start after (0; ``explore_steps`` for the downstream phase)
+    :param end: the last step (``total_steps``; ``explore_steps`` for the exploration phase)
+    :return: per episode, whether it ended in the last quarter of the steps ``start`` to ``end``: after step
+        ``end - (end - start) // 4``
+    """
+    return np.asarray(timesteps) > end - (end - start) // 4
+
+
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     """
     :param paths: run folders, or folders holding run folders (a sweep folder)
