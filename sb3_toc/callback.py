@@ -46,15 +46,8 @@ from stable_baselines3.common.utils import obs_as_tensor
 from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import fused_adam_kwargs
-from sb3_toc.replay.ledger import (
-    TRAINED_REWARD_KEY,
-    NumpyObs,
-    RewardLedger,
-    mix_rewards,
-    read_transitions,
-    reward_coefficients,
-    stored_slots,
-)
+from sb3_toc.replay.ledger import TRAINED_REWARD_KEY, RewardLedger, mix_rewards, reward_coefficients
+from sb3_toc.replay.slots import NumpyObs, read_transitions, stored_slots
 from sb3_toc.steps import (
     EpisodeReturns,
     RolloutTransitions,

@@ -23,8 +23,8 @@ from sb3_toc.replay.ledger import (
     EXTRINSIC_REWARD_KEY,
     INTRINSIC_COEF_KEY,
     TRAINED_REWARD_KEY,
-    NumpyObs,
 )
+from sb3_toc.replay.slots import NumpyObs
 
 Infos = list[dict[str, Any]]
 

@@ -19,7 +19,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_toc import CuriosityCallback, CuriosityWrapper, make_curiosity
 from sb3_toc.envs import TouchImageEnv
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
-from sb3_toc.replay.ledger import read_transitions, stored_slots
+from sb3_toc.replay.slots import read_transitions, stored_slots
 
 OBS_SPACE = spaces.Dict(
     {

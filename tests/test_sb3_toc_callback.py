@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_toc import CuriosityCallback, CuriosityWrapper, load_reward_ledger, make_curiosity
 from sb3_toc.curiosity import CuriosityModule
 from sb3_toc.envs import PointEnv, TouchImageEnv
-from sb3_toc.replay.ledger import read_transitions, stored_slots
+from sb3_toc.replay.slots import read_transitions, stored_slots
 
 SAC_TINY: dict[str, Any] = {
     "buffer_size": 500,

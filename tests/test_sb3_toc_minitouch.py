@@ -11,7 +11,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
-from sb3_toc.replay.ledger import read_transitions, stored_slots
+from sb3_toc.replay.slots import read_transitions, stored_slots
 
 minitouch_envs = pytest.importorskip("minitouch_envs")
 

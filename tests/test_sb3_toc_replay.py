@@ -8,7 +8,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 
 from sb3_toc import RewardLedger
-from sb3_toc.replay.ledger import read_transitions, stored_slots
+from sb3_toc.replay.slots import read_transitions, stored_slots
 
 OBS = spaces.Box(-10, 10, (3,), np.float32)
 ACTIONS = spaces.Box(-1, 1, (2,), np.float32)

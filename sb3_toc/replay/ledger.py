@@ -1,5 +1,5 @@
 """
-The reward's one home, and reading stored transitions by slot.
+The reward's one home.
 
 What an agent trains on is :func:`mix_rewards` of the env's (task) reward and the intrinsic reward, with the weights
 of a reward mode (:func:`reward_coefficients`); :class:`RewardLedger` keeps, for every transition of a replay
@@ -8,24 +8,21 @@ the one switch to other weights, with the one termination rule (:meth:`RewardLed
 :class:`~sb3_toc.CuriosityWrapper` (the env's side), the :class:`~sb3_toc.CuriosityCallback` (the buffer's side) and
 the two-phase run's switch all use these.
 
-A slot is a pair ``(pos, env)`` of indices into the SB3 buffer's arrays (``buffer.rewards[pos, env]``).
-Only :func:`read_transitions` knows how a buffer lays out observations; a buffer with another
-layout (e.g. one storing each frame once) plugs in by defining
-``transitions(batch_inds, env_inds) -> (observations, actions, next_observations)`` (numpy arrays
-or dicts of them), which is used instead.
+A slot is a pair ``(pos, env)`` of indices into the buffer's arrays; :mod:`sb3_toc.replay.slots` reads the
+transitions stored there (``read_transitions`` and ``stored_slots`` still import from here).
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.buffers import ReplayBuffer
 
-NumpyObs = Union[np.ndarray, dict[str, np.ndarray]]
+from sb3_toc.replay.slots import NumpyObs, read_transitions, stored_slots
 
 #: ``info`` key of the env's own (task) reward, which :class:`~sb3_toc.CuriosityWrapper` records.
 EXTRINSIC_REWARD_KEY = "extrinsic_reward"
@@ -41,6 +38,22 @@ EPISODE_TASK_RETURN_KEY = "episode_task_return"
 EPISODE_TRAINED_RETURN_KEY = "episode_trained_return"
 
 REWARD_MODES = ("intrinsic", "extrinsic", "mixed")
+
+__all__ = [
+    "EPISODE_TASK_RETURN_KEY",
+    "EPISODE_TRAINED_RETURN_KEY",
+    "EXTRINSIC_COEF_KEY",
+    "EXTRINSIC_REWARD_KEY",
+    "INTRINSIC_COEF_KEY",
+    "REWARD_MODES",
+    "TRAINED_REWARD_KEY",
+    "NumpyObs",
+    "RewardLedger",
+    "mix_rewards",
+    "read_transitions",
+    "reward_coefficients",
+    "stored_slots",
+]
 
 
 def reward_coefficients(
@@ -72,47 +85,6 @@ def mix_rewards(extrinsic: Any, intrinsic: Any, extrinsic_coef: Any, intrinsic_c
         arrays, elementwise)
     """
     return extrinsic_coef * extrinsic + intrinsic_coef * intrinsic
-
-
-def read_transitions(
-    buffer: ReplayBuffer, batch_inds: np.ndarray, env_inds: np.ndarray
-) -> tuple[NumpyObs, np.ndarray, NumpyObs]:
-    """
-    Read stored transitions by slot, unnormalised (as stored).
-
-    :param buffer: an SB3 ``ReplayBuffer`` / ``DictReplayBuffer`` (``optimize_memory_usage`` included)
-        or any buffer with a ``transitions(batch_inds, env_inds)`` method
-    :param batch_inds: positions in the buffer
-    :param env_inds: env indices, same length
-    :return: observations, buffer actions and next observations of those slots
-    """
-    custom = getattr(buffer, "transitions", None)
-    if callable(custom):
-        return custom(batch_inds, env_inds)
-    if isinstance(buffer, DictReplayBuffer):
-        observations = {key: value[batch_inds, env_inds] for key, value in buffer.observations.items()}
-        next_observations = {key: value[batch_inds, env_inds] for key, value in buffer.next_observations.items()}
-    elif isinstance(buffer, ReplayBuffer):
-        observations = buffer.observations[batch_inds, env_inds]
-        if buffer.optimize_memory_usage:
-            next_observations = buffer.observations[(batch_inds + 1) % buffer.buffer_size, env_inds]
-        else:
-            next_observations = buffer.next_observations[batch_inds, env_inds]
-    else:
-        raise TypeError(
-            f"cannot read transitions from a {type(buffer).__name__}: use an SB3 ReplayBuffer / DictReplayBuffer "
-            f"or give the buffer a transitions(batch_inds, env_inds) method"
-        )
-    return observations, buffer.actions[batch_inds, env_inds], next_observations
-
-
-def stored_slots(buffer: ReplayBuffer) -> tuple[np.ndarray, np.ndarray]:
-    """
-    :param buffer: a replay buffer
-    :return: ``(batch_inds, env_inds)`` of every stored transition, oldest position first
-    """
-    flat = np.arange(buffer.size() * buffer.n_envs)
-    return flat // buffer.n_envs, flat % buffer.n_envs
 
 
 class RewardLedger:
