@@ -33,7 +33,8 @@ The steps (``--list`` prints each command):
   ``metrics.csv``, all that the plot reads);
   ``summarize.py`` and ``pilot_table.py``: the tables of ``archive/README.md``;
 - ``state``: ``sb3-toc report results/state/pilot`` -> ``state/pilot/summary.md`` (written by the pilot's sweep,
-  which runs the same report over the same two runs; its ``summary.csv`` is not committed);
+  which runs the same report over the same two runs; its ``summary.csv`` is not committed); ``state_table.py`` ->
+  ``state/pilot/table.md`` (the paper's four metrics beside random actions and the paper's numbers);
 - ``intrinsic_scale``: ``intrinsic_scale.py --summarize`` of both CSV files: the tables of ``results/README.md``;
 - ``classic_control``: ``classic_control/run.py --table`` of its three folders: the tables of its README.
 
@@ -199,6 +200,11 @@ def steps() -> list[Step]:
             table_in=f"{archive}/README.md",
         ),
         Step("state pilot report", _report("results/state/pilot"), ("results/state/pilot/summary.md",)),
+        Step(
+            "state pilot table",
+            (PYTHON, "results/state_table.py", "results/state/pilot", "--out", "results/state/pilot/table.md"),
+            ("results/state/pilot/table.md",),
+        ),
         *(
             Step(
                 f"intrinsic_scale {name}",

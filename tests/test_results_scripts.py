@@ -360,3 +360,17 @@ def test_no_script_needs_pythonpath_or_a_sys_path_hack():
     # from the repository root as `python results/<script>.py`, with no PYTHONPATH=results.
     hacks = [path.name for path in (ROOT / "results").glob("*.py") if "sys.path" in path.read_text()]
     assert hacks == []
+
+
+def test_state_table_of_the_pilot_is_the_committed_one_and_reads_the_runs():
+    state_table = _script("state_table")
+    pilot = ROOT / "results" / "state" / "pilot"
+    table = state_table.state_table([str(pilot)], "opening")
+    assert table == (pilot / "table.md").read_text()
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:] for line in table.splitlines() if "|" in line}
+    # ToC opened the door in 11 of 257 exploration episodes and 3 of 251 downstream ones (results/state/README.md).
+    assert rows["exploration success"][1].startswith("0.0428 (one run: no interval)")
+    assert rows["success"][1].startswith("0.012 ") and "P(> SAC) 1.00" in rows["success"][1]
+    assert rows["episode steps (downstream successes)"][0] == "- (n 0)"  # SAC had no downstream success
+    assert rows["exploration success"][2] == "0/200 [0.000, 0.019]"  # random actions on Opening-v2
+    assert rows["touch interaction (exploration, N^2)"][3].rstrip(" |") == "600.1 / 288.0 / 43.6"

@@ -1,0 +1,132 @@
+"""
+The issue-30 table of the state-observation grid: the paper's four metrics per method, with 95% bootstrap intervals
+over seeds and P(better than SAC), beside random actions and the paper's numbers.
+
+.. code-block:: bash
+
+    python results/state_table.py results/state/opening --task opening --out results/state/opening/table.md
+
+The metrics, from each run's ``metrics.csv`` (a run's score is its mean over the phase's episodes, as
+``sb3-toc report`` computes it, through :func:`sb3_toc.lab.report.summarize`):
+
+- **exploration success**: ``success`` over the exploration's episodes (no task reward for the curiosity methods);
+- **success**: ``success`` over the downstream episodes;
+- **episode steps**: ``steps_to_success`` over the downstream episodes that succeeded (the paper: "steps an episode
+  needed to succeed"; a run with no downstream success has none and is left out, ``n`` says how many count);
+- **touch interaction**: ``touch_interaction`` over the exploration's episodes (the variance of each force/torque
+  component over the episode, summed; the paper's definition).
+
+Random actions: the share of 200 seeded random-action episodes that succeeded (with its Wilson interval) and their
+median touch interaction, measured on the image ids in ``results/parity/ours_v2.json`` (the same physics and touch
+as the state ids). The paper's numbers: image observations, 1M steps, 5 seeds, the reference MiniTouch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from sb3_toc.lab.plotting import load_run
+from sb3_toc.lab.report import find_runs, summarize, wilson_interval
+
+PARITY = Path(__file__).resolve().parent / "parity" / "ours_v2.json"
+
+#: (row label, phase, metric of metrics.csv, the paper's key)
+ROWS = (
+    ("exploration success", "explore", "success", "exploration success"),
+    ("success", "adapt", "success", "success"),
+    ("episode steps (downstream successes)", "adapt", "steps_to_success", "episode steps"),
+    ("touch interaction (exploration, N^2)", "explore", "touch_interaction", "touch interaction"),
+)
+
+#: The paper's Table "Touch-based future prediction" (1M steps, 5 seeds): ToC / ToC-future / ICM.
+PAPER = {
+    "opening": {
+        "exploration success": (0.669, 0.355, 0.083),
+        "success": (0.983, 0.571, 0.114),
+        "episode steps": (23.34, 97.1, 199.3),
+        "touch interaction": (600.1, 288.0, 43.6),
+    },
+    "pushing": {
+        "exploration success": (0.403, 0.291, 0.187),
+        "success": (0.733, 0.678, 0.597),
+        "episode steps": (57.84, 87.61, 95.24),
+        "touch interaction": (247.8, 210.1, 202.7),
+    },
+}
+
+
+def _number(value: float) -> str:
+    return "-" if not math.isfinite(value) else f"{value:.3g}" if abs(value) < 10 else f"{value:.1f}"
+
+
+def _cell(row: dict) -> str:
+    if row["n"] == 0:
+        return "- (n 0)"
+    interval = (
+        "(one run: no interval)" if row["n"] == 1 else f"[{_number(row['mean_low'])}, {_number(row['mean_high'])}]"
+    )
+    text = f"{_number(row['mean'])} {interval}; median {_number(row['median'])}; n {row['n']}"
+    if math.isfinite(row["p_improvement_over_sac"]):
+        text += f"; P(> SAC) {row['p_improvement_over_sac']:.2f}"
+    return text
+
+
+def random_reference(task: str) -> dict[str, str]:
+    """:return: per paper key, the random-action figure of ``parity/ours_v2.json`` (``-`` where it has none)"""
+    figures = json.loads(PARITY.read_text())[task]
+    low, high = wilson_interval(figures["successes"], figures["episodes"])
+    success = f"{figures['successes']}/{figures['episodes']} [{low:.3f}, {high:.3f}]"
+    return {
+        "exploration success": success,
+        "success": success,
+        "episode steps": "-",
+        "touch interaction": f"{figures['touch_variance_median']:.1f} (median)",
+    }
+
+
+def state_table(run_dirs: list[str], task: str) -> str:
+    """
+    :param run_dirs: run folders, or folders of them
+    :param task: ``"opening"`` or ``"pushing"`` (which paper numbers and random reference)
+    :return: the table, in Markdown
+    """
+    runs = [load_run(path) for path in find_runs(run_dirs)]
+    rows = summarize(runs, metrics=("success", "steps_to_success", "touch_interaction"))
+    methods = list(dict.fromkeys(row["method"] for row in rows))
+    envs = sorted({row["env"] for row in rows})
+    random, paper = random_reference(task), PAPER[task]
+    header = ["metric", *methods, "random actions", "paper ToC / ToC-future / ICM"]
+    lines = [
+        f"{', '.join(envs)}: {len(runs)} runs; mean [95% bootstrap over seeds]; median; n runs; P(> SAC)",
+        "",
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join("---" for _ in header) + " |",
+    ]
+    for label, phase, metric, key in ROWS:
+        cells = []
+        for method in methods:
+            found = [row for row in rows if (row["phase"], row["metric"], row["method"]) == (phase, metric, method)]
+            cells.append(_cell(found[0]) if found else "-")
+        lines.append(f"| {label} | " + " | ".join([*cells, random[key], " / ".join(map(str, paper[key]))]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].strip())
+    parser.add_argument("runs", nargs="+", help="run folders, or folders of them")
+    parser.add_argument("--task", choices=sorted(PAPER), default="opening")
+    parser.add_argument("--out", type=Path, help="write the table here (default: print it)")
+    args = parser.parse_args()
+    table = state_table(args.runs, args.task)
+    if args.out is None:
+        print(table, end="")
+    else:
+        args.out.write_text(table)
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
