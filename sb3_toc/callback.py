@@ -135,18 +135,15 @@ class CuriosityCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        check_arguments(
-            curiosity,
-            episodic,
-            learning_rate,
-            batch_size=batch_size,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            learning_starts=learning_starts,
-            refresh_freq=refresh_freq,
-            refresh_batch_size=refresh_batch_size,
-            reward_log_window=reward_log_window,
-        )
+        positive = {
+            "batch_size": batch_size,
+            "train_freq": train_freq,
+            "refresh_batch_size": refresh_batch_size,
+            "reward_log_window": reward_log_window,
+            "refresh_freq": 1 if refresh_freq is None else refresh_freq,  # None: never refresh
+        }
+        non_negative = {"gradient_steps": gradient_steps, "learning_starts": learning_starts}
+        check_arguments(curiosity, episodic, learning_rate, positive, non_negative)
         self.curiosity = curiosity
         self.learning_rate = learning_rate
         self.batch_size = batch_size
@@ -279,12 +276,14 @@ class CuriosityCallback(BaseCallback):
         On-policy: ``gradient_steps`` passes over the rollout's transitions in shuffled minibatches of ``batch_size``
         (once ``learning_starts`` transitions have been collected in all), and log the losses.
         """
-        transitions = self._rollout.take(self.curiosity.device)
+        transitions = self._rollout.take()
         if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
             return
         assert self.optimizer is not None
         history: dict[str, list[th.Tensor]] = {}
-        batches = self._rollout.minibatches(transitions, self.gradient_steps, self.batch_size, seed=int(self.n_updates))
+        batches = self._rollout.minibatches(
+            transitions, self.curiosity.device, self.gradient_steps, self.batch_size, seed=int(self.n_updates)
+        )
         for batch in batches:
             self._update(*batch, history)
             self.n_updates += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -13,13 +14,15 @@ from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.wrapper import CuriosityWrapper
 
 
-def check_arguments(curiosity: Any, episodic: Any, learning_rate: float, **counts: int | None) -> None:
+def check_arguments(
+    curiosity: Any, episodic: Any, learning_rate: float, positive: Mapping[str, int], non_negative: Mapping[str, int]
+) -> None:
     """
     :param curiosity: a module, or ``None``
     :param episodic: ``True``, ``False`` or ``None``
     :param learning_rate: the module's learning rate
-    :param counts: ``gradient_steps`` and ``learning_starts`` (at least 0), ``refresh_freq`` (``None`` or at least 1)
-        and the other sizes (at least 1)
+    :param positive: the sizes that must be at least 1, by name
+    :param non_negative: the counts that must be at least 0, by name
     :raises ValueError: naming the first bad value and what is accepted
     """
     if episodic is not None and not isinstance(episodic, bool):
@@ -29,14 +32,12 @@ def check_arguments(curiosity: Any, episodic: Any, learning_rate: float, **count
             f"curiosity must be a CuriosityModule (see make_curiosity) or None (the module of the first env's "
             f"CuriosityWrapper), got {type(curiosity)}"
         )
-    for name, value in counts.items():
-        if name == "refresh_freq" and value is None:
-            continue
-        if name in ("gradient_steps", "learning_starts"):
-            if value < 0:  # type: ignore[operator]
-                raise ValueError(f"{name} must be >= 0, got {value}")
-        elif value < 1:  # type: ignore[operator]
+    for name, value in positive.items():
+        if value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value}")
+    for name, value in non_negative.items():
+        if value < 0:
+            raise ValueError(f"{name} must be >= 0, got {value}")
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be positive, got {learning_rate}")
 

@@ -136,31 +136,33 @@ class RolloutTransitions:
         """Keep one step's ``(n_envs, ...)`` transitions."""
         self._steps.append((observations, actions, next_observations))
 
-    def take(self, device: th.device) -> tuple[Any, th.Tensor, Any] | None:
+    def take(self) -> tuple[NumpyObs, np.ndarray, NumpyObs] | None:
         """
-        :return: the rollout's transitions as tensors on ``device`` (``None`` if it has none), which are forgotten
-            and counted in :attr:`collected`
+        :return: the rollout's transitions stacked over its steps (``None`` if it has none), which are forgotten and
+            counted in :attr:`collected`
         """
         if not self._steps:
             return None
         observations, actions, next_observations = (_stack_obs([step[i] for step in self._steps]) for i in range(3))
         self._steps = []
         self.collected += len(actions)
-        return (obs_as_tensor(observations, device), th.as_tensor(actions, device=device),
-                obs_as_tensor(next_observations, device))  # fmt: skip
+        return observations, actions, next_observations
 
     @staticmethod
     def minibatches(
-        transitions: tuple[Any, th.Tensor, Any], passes: int, batch_size: int, seed: int
+        transitions: tuple[NumpyObs, np.ndarray, NumpyObs], device: th.device, passes: int, batch_size: int, seed: int
     ) -> Iterator[tuple[Any, th.Tensor, Any]]:
-        """:return: ``passes`` shuffles of the transitions, each cut into minibatches of ``batch_size``"""
-        count = len(transitions[1])
+        """:return: ``passes`` shuffles of the transitions (as tensors on ``device``), each cut into minibatches"""
+        observations, actions, next_observations = transitions
+        tensors = (obs_as_tensor(observations, device), th.as_tensor(actions, device=device),
+                   obs_as_tensor(next_observations, device))  # fmt: skip
+        count = len(actions)
         generator = th.Generator().manual_seed(seed)
         for _ in range(passes):
-            order = th.randperm(count, generator=generator).to(transitions[1].device)
+            order = th.randperm(count, generator=generator).to(device)
             for start in range(0, count, batch_size):
                 rows = order[start : start + batch_size]
-                yield tuple(_index_obs(tensor, rows) for tensor in transitions)  # type: ignore[misc]
+                yield tuple(_index_obs(tensor, rows) for tensor in tensors)  # type: ignore[misc]
 
 
 def _stack_obs(steps: list[Any]) -> Any:

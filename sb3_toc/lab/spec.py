@@ -18,9 +18,7 @@ import numpy as np
 import torch as th
 
 from sb3_toc.curiosity import METHODS, CuriosityModule
-from sb3_toc.lab.presets import (
-    resolve_config,
-)
+from sb3_toc.lab.presets import resolve_config
 
 #: ``method`` values: plain SAC or one of the curiosity methods.
 TRAIN_METHODS = ("sac", *METHODS)
