@@ -1,6 +1,6 @@
 """Where an env step of SAC + ToC goes: each component timed alone, beside the physical floor.
 
-    python benchmarks/train_components.py [--env MiniTouch/Playing-v1] [--preset cpu] [--repeats 200]
+    python benchmarks/train_components.py [--env MiniTouch/Playing-v1] [--preset cpu|paper|state] [--repeats 200]
         [--threads N]
 
 Builds the preset's SAC + ToC run (``make_sac``, the ToC module and its callback), fills the replay buffer with
@@ -100,7 +100,7 @@ def curiosity_arithmetic(model: SharedEncoderSAC, callback: CuriosityCallback) -
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="MiniTouch/Playing-v1")
-    parser.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
+    parser.add_argument("--preset", default="cpu", choices=["cpu", "paper", "state"])
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--steps", type=int, default=1000, help="env steps of the timed learn()")
     parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")

@@ -1,12 +1,15 @@
 """Env steps per second including learning: plain SAC against SAC + ToC, with the same preset.
 
-    python benchmarks/train_throughput.py [--env MiniTouch/Playing-v1] [--presets cpu paper]
-        [--steps 2000] [--paper-steps 200] [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
+    python benchmarks/train_throughput.py [--env MiniTouch/Playing-v1] [--presets cpu paper state]
+        [--steps 2000] [--paper-steps 200] [--state-env MiniTouch/OpeningState-v2] [--state-steps 1000]
+        [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
 
 For each preset, both runs use :func:`sb3_toc.lab.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
 first collects the preset's ``learning_starts`` steps and trains for 200 more (untimed warm-up), then times
-``--steps`` env steps of ``learn()``: collection, SAC updates, curiosity updates and reward labelling.
+``--steps`` env steps of ``learn()``: collection, SAC updates, curiosity updates and reward labelling. The
+``state`` preset (the paper's SAC table on MLPs) runs on ``--state-env``, a state-observation id, for
+``--state-steps`` steps; the image presets run on ``--env``.
 
 The refresh of the stored intrinsic rewards (every ``callback.refresh_freq`` steps) rarely falls in a short
 window, so it is timed apart: one refresh at the end, scaled linearly to a full replay buffer and spread over
@@ -21,6 +24,9 @@ env steps in a worker process while the updates run (a one-round policy lag, see
 ``--baseline`` also times SB3's own ``SAC("MultiInputPolicy")`` with the preset's values: once with this
 project's extractor (the preset's encoder, unshared between actor and critics) and frame-once buffer, which
 isolates the effect of ``SharedEncoderSAC``'s update, and once as SB3 ships it (NatureCNN, ``DictReplayBuffer``).
+With the ``state`` preset the light baseline's extractor reads ``state`` alone, as the preset's policy does, and
+the shipped one is ``CombinedExtractor`` (``state`` and ``touch`` flattened) on a ``DictReplayBuffer``; both get the
+preset's 2 x 128 LeakyReLU layers, which are the paper's settings.
 Prints a Markdown table.
 """
 
@@ -97,19 +103,25 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
     if variant.startswith("sb3-sac"):
         sac = {key: value for key, value in config["sac"].items() if key != "reward_scale"}
         kwargs: dict[str, Any] = {}
+        policy = config["policy"]
+        layers = {"net_arch": list(policy["net_arch"]), "activation_fn": th.nn.LeakyReLU}
         if variant == "sb3-sac-light":
             # SB3's SAC.train (unshared encoders, five passes per update) on this project's extractor and buffer.
-            policy = config["policy"]
+            extractor_kwargs: dict[str, Any] = {
+                "cnn_channels": tuple(policy["cnn_channels"]),
+                "cnn_output_dim": policy["cnn_output_dim"],
+            }
+            if policy["input"] == "state":
+                extractor_kwargs["keys"] = ["state"]
             kwargs["policy_kwargs"] = {
-                "net_arch": list(policy["net_arch"]),
-                "activation_fn": th.nn.LeakyReLU,
+                **layers,
                 "features_extractor_class": ImageTouchExtractor,
-                "features_extractor_kwargs": {
-                    "cnn_channels": tuple(policy["cnn_channels"]),
-                    "cnn_output_dim": policy["cnn_output_dim"],
-                },
+                "features_extractor_kwargs": extractor_kwargs,
             }
             kwargs["replay_buffer_class"] = FrameOnceDictReplayBuffer
+        elif policy["input"] == "state":
+            # As shipped (CombinedExtractor, DictReplayBuffer), with the paper's layers.
+            kwargs["policy_kwargs"] = layers
         model = SAC("MultiInputPolicy", env, seed=seed, device="auto", **sac, **kwargs)
     else:
         model = make_sac(env, config, seed=seed)
@@ -132,9 +144,11 @@ def run(env_id: str, preset: str, variant: str, steps: int, threads: int | None,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="MiniTouch/Playing-v1")
-    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"], choices=["cpu", "paper"])
+    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"], choices=["cpu", "paper", "state"])
     parser.add_argument("--steps", type=int, default=2000, help="timed env steps with the cpu preset")
     parser.add_argument("--paper-steps", type=int, default=200, help="timed env steps with the paper preset")
+    parser.add_argument("--state-env", default="MiniTouch/OpeningState-v2", help="the state preset's env")
+    parser.add_argument("--state-steps", type=int, default=1000, help="timed env steps with the state preset")
     parser.add_argument("--baseline", action="store_true", help="also time SB3's SAC('MultiInputPolicy')")
     parser.add_argument("--threads", type=int, default=None, help="PyTorch threads (default: PyTorch's choice)")
     parser.add_argument("--repeats", type=int, default=1, help="measure every variant this many times")
@@ -144,16 +158,18 @@ def main() -> None:
 
     device = "cuda" if th.cuda.is_available() else "cpu"
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, device {device}")
-    print(f"env: {args.env}; PyTorch threads: {args.threads or th.get_num_threads()}\n")
+    envs = {preset: args.state_env if preset == "state" else args.env for preset in args.presets}
+    print(f"env: {', '.join(sorted(set(envs.values())))}; PyTorch threads: {args.threads or th.get_num_threads()}\n")
     print("| preset | variant | timed steps | env steps/s | time / plain SAC time |")
     print("| --- | --- | --- | --- | --- |")
     for preset in args.presets:
-        steps = args.steps if preset == "cpu" else args.paper_steps
+        steps = {"cpu": args.steps, "paper": args.paper_steps, "state": args.state_steps}[preset]
         variants = ["sac", "toc"] + (["sac-overlap", "toc-overlap"] if args.overlap else [])
         variants += ["sac-bf16", "toc-bf16"] if args.bf16 else []
         variants += ["sb3-sac-light", "sb3-sac"] if args.baseline else []
         # Repeats interleave the variants, so that a slow phase of a shared machine hits them alike.
-        repeats = [{v: run(args.env, preset, v, steps, args.threads) for v in variants} for _ in range(args.repeats)]
+        env_id = envs[preset]
+        repeats = [{v: run(env_id, preset, v, steps, args.threads) for v in variants} for _ in range(args.repeats)]
         rates = {v: [r[v]["steps_per_s"] for r in repeats] for v in variants}
         for variant in [v for v in variants if v.startswith("toc")]:
             rates[variant.replace("toc", "toc+refresh", 1)] = [r[variant]["with_refresh"] for r in repeats]
@@ -169,7 +185,9 @@ def main() -> None:
             "toc-bf16": "SAC + ToC, encoders in bfloat16",
             "toc+refresh-bf16": "SAC + ToC, bfloat16, refresh at full buffer",
             "sb3-sac-light": "SB3 SAC, same extractor and buffer",
-            "sb3-sac": "SB3 SAC MultiInputPolicy (NatureCNN)",
+            "sb3-sac": "SB3 SAC MultiInputPolicy (CombinedExtractor)"
+            if preset == "state"
+            else "SB3 SAC MultiInputPolicy (NatureCNN)",
         }
         for variant, name in names.items():
             if variant in rates:
