@@ -374,3 +374,17 @@ def test_state_table_of_the_pilot_is_the_committed_one_and_reads_the_runs():
     assert rows["episode steps (downstream successes)"][0] == "- (n 0)"  # SAC had no downstream success
     assert rows["exploration success"][2] == "0/200 [0.000, 0.019]"  # random actions on Opening-v2
     assert rows["touch interaction (exploration, N^2)"][3].rstrip(" |") == "600.1 / 288.0 / 43.6"
+
+
+def test_state_progress_counts_the_pilots_successes_per_phase():
+    state_progress = _script("state_progress")
+    lines = state_progress.progress_table([str(ROOT / "results" / "state" / "pilot")], window=50)
+    rows = {line.split(" | ")[0].lstrip("| "): line.rstrip(" |").split(" | ")[1:] for line in lines[2:]}
+    # ToC: 11 of 257 exploration and 3 of 251 downstream episodes opened the door (results/state/README.md).
+    toc, sac = rows["OpeningState-v2__toc__0"], rows["OpeningState-v2__sac__0"]
+    assert (toc[0], toc[2], toc[4]) == ("adapt", "11 / 257 (1 / 50)", "3 / 251 (3 / 50)")
+    assert toc[3] == "522 / 1,929"  # mean touch interaction of its first and last 50 exploration episodes
+    assert sac[1] == "100,000"
+    assert sac[2] == sac[4] == "0 / 250 (0 / 50)"
+    with pytest.raises(ValueError, match="window=0"):
+        state_progress.progress_table([str(ROOT / "results" / "state" / "pilot")], window=0)

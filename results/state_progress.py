@@ -1,0 +1,74 @@
+"""
+Where each run of a grid stands, read from its ``metrics.csv`` while it trains: the interim figures that
+``results/state/README.md`` quotes between sessions.
+
+.. code-block:: bash
+
+    python results/state_progress.py /work/runs/state/state_opening [--window 100]
+
+Per run folder (any folder below the given paths holding ``config.json`` and ``metrics.csv``), one row:
+
+- the phase and env step of its last logged episode (an episode is logged when it ends, so a run is up to one
+  episode further on; a resumed run rewrites the rows after its checkpoint);
+- per phase, how many episodes succeeded out of how many, and how many of the phase's last ``--window``;
+- per phase, the mean ``touch_interaction`` of its first and last ``--window`` episodes.
+
+Nothing here is a result: a part-way run's figures say how far it got, not how it ends.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from sb3_toc.lab.plotting import Run, load_run
+from sb3_toc.lab.report import find_runs
+
+PHASES = ("explore", "adapt")
+
+
+def phase_cells(run: Run, phase: str, window: int) -> list[str]:
+    """:return: the phase's successes (all and last ``window``) and touch interaction (first and last ``window``)"""
+    values = run.phases.get(phase)
+    if values is None or len(values["timestep"]) == 0:
+        return ["-", "-"]
+    success = values["success"]
+    touch = values["touch_interaction"]
+    late = success[-window:]
+    successes = f"{int(np.nansum(success)):,} / {len(success):,} ({int(np.nansum(late))} / {len(late)})"
+    if np.all(np.isnan(touch)):
+        return [successes, "-"]
+    return [successes, f"{np.nanmean(touch[:window]):,.0f} / {np.nanmean(touch[-window:]):,.0f}"]
+
+
+def progress_table(paths: list[str | Path], window: int) -> list[str]:
+    """:return: the Markdown table's lines, one row per run folder found below ``paths``"""
+    if window < 1:
+        raise ValueError(f"window={window!r} must be a positive number of episodes")
+    header = ["run", "phase", "last logged step"]
+    for phase in PHASES:
+        header += [f"{phase}: successes (last {window})", f"{phase}: touch, first / last {window} (N^2)"]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(["---"] * len(header)) + " |"]
+    for folder in find_runs(paths):
+        run = load_run(folder)
+        logged = [(phase, values["timestep"]) for phase, values in run.phases.items() if len(values["timestep"])]
+        phase, steps = logged[-1] if logged else ("-", np.array([0]))
+        cells = [folder.name, phase, f"{int(steps[-1]):,}"]
+        for name in PHASES:
+            cells += phase_cells(run, name, window)
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("paths", nargs="+", help="run folders, or folders holding them")
+    parser.add_argument("--window", type=int, default=100, help="episodes in the first and last windows")
+    args = parser.parse_args()
+    print("\n".join(progress_table(args.paths, args.window)))
+
+
+if __name__ == "__main__":
+    main()
