@@ -4,7 +4,7 @@ Where each run of a grid stands, read from its ``metrics.csv`` while it trains: 
 
 .. code-block:: bash
 
-    python results/state_progress.py /work/runs/state/state_opening [--window 100]
+    python results/state_progress.py /work/runs/state/state_opening [--window 100] [--curves 200]
 
 Per run folder (any folder below the given paths holding ``config.json`` and ``metrics.csv``), one row:
 
@@ -13,12 +13,19 @@ Per run folder (any folder below the given paths holding ``config.json`` and ``m
 - per phase, how many episodes succeeded out of how many, and how many of the phase's last ``--window``;
 - per phase, the mean ``touch_interaction`` of its first and last ``--window`` episodes.
 
+With ``--curves K``, a second table per run and consecutive block of K episodes: the block's last logged step,
+its successes, and the means of ``touch_interaction``, ``touch_contacts``, ``reward_object_contact`` and
+``reward_free_motion`` (the mean stored reward of the steps touching the object and of those touching nothing:
+what the run's reward paid for; the curiosity methods store the normalised intrinsic reward during the
+exploration, before ``sac.reward_scale``).
+
 Nothing here is a result: a part-way run's figures say how far it got, not how it ends.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,12 +69,52 @@ def progress_table(paths: list[str | Path], window: int) -> list[str]:
     return lines
 
 
+#: (column, metric of metrics.csv, format) of the ``--curves`` table; ``success`` is summed, the others averaged.
+CURVE_COLUMNS = (
+    ("successes", "success", "{:.0f}"),
+    ("touch interaction (N^2)", "touch_interaction", "{:,.0f}"),
+    ("contact onsets", "touch_contacts", "{:.1f}"),
+    ("reward touching the object", "reward_object_contact", "{:.3f}"),
+    ("reward touching nothing", "reward_free_motion", "{:.3f}"),
+)
+
+
+def curve_table(paths: list[str | Path], block: int) -> list[str]:
+    """:return: the Markdown lines of the per-block table (one row per run, phase and block of ``block`` episodes)"""
+    if block < 1:
+        raise ValueError(f"block={block!r} must be a positive number of episodes")
+    header = ["run", "phase", "episodes", "last step", *(name for name, _, _ in CURVE_COLUMNS)]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(["---"] * len(header)) + " |"]
+    for folder in find_runs(paths):
+        run = load_run(folder)
+        for phase, values in run.phases.items():
+            for start in range(0, len(values["timestep"]), block):
+                window = slice(start, start + block)
+                episodes = len(values["timestep"][window])
+                cells = [
+                    folder.name,
+                    phase,
+                    f"{start + 1}-{start + episodes}",
+                    f"{int(values['timestep'][window][-1]):,}",
+                ]
+                for _, metric, form in CURVE_COLUMNS:
+                    numbers = values[metric][window]
+                    finite = numbers[~np.isnan(numbers)]
+                    value = finite.sum() if metric == "success" else finite.mean() if len(finite) else math.nan
+                    cells.append("-" if math.isnan(value) else form.format(value))
+                lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("paths", nargs="+", help="run folders, or folders holding them")
     parser.add_argument("--window", type=int, default=100, help="episodes in the first and last windows")
+    parser.add_argument("--curves", type=int, default=None, metavar="K", help="also a table per block of K episodes")
     args = parser.parse_args()
     print("\n".join(progress_table(args.paths, args.window)))
+    if args.curves is not None:
+        print("\n" + "\n".join(curve_table(args.paths, args.curves)))
 
 
 if __name__ == "__main__":

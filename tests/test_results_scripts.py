@@ -388,3 +388,26 @@ def test_state_progress_counts_the_pilots_successes_per_phase():
     assert sac[2] == sac[4] == "0 / 250 (0 / 50)"
     with pytest.raises(ValueError, match="window=0"):
         state_progress.progress_table([str(ROOT / "results" / "state" / "pilot")], window=0)
+
+
+def test_state_progress_curves_split_each_phase_into_blocks():
+    state_progress = _script("state_progress")
+    lines = state_progress.curve_table([str(ROOT / "results" / "state" / "pilot")], block=100)
+    rows = [line.rstrip(" |").split(" | ") for line in lines[2:]]
+    toc = [row for row in rows if row[0].endswith("toc__0")]
+    assert [(row[1], row[2]) for row in toc] == [
+        ("explore", "1-100"),
+        ("explore", "101-200"),
+        ("explore", "201-257"),
+        ("adapt", "1-100"),
+        ("adapt", "101-200"),
+        ("adapt", "201-251"),
+    ]
+    assert sum(int(row[4]) for row in toc if row[1] == "explore") == 11  # its 11 exploration successes
+    assert [row[4] for row in toc if row[1] == "adapt"] == ["0", "0", "3"]
+    # ToC stored more intrinsic reward for the steps touching the door than for those touching nothing.
+    assert all(float(row[7]) > float(row[8]) for row in toc if row[1] == "explore")
+    # SAC's exploration trains on the task reward, 0 in every one of its steps.
+    assert {row[7] for row in rows if row[0].endswith("sac__0") and row[1] == "explore"} == {"0.000"}
+    with pytest.raises(ValueError, match="block=0"):
+        state_progress.curve_table([str(ROOT / "results" / "state" / "pilot")], block=0)
