@@ -1,16 +1,19 @@
 """A ToC exploration run on a MiniTouch task: a few minutes that learn, a table of early against late, a picture.
 
     python examples/toc_minitouch.py                       # Playing, 5,000 steps, about 2-3 minutes on 2 cores
+    python examples/toc_minitouch.py --env MiniTouch/OpeningState-v2   # state observations, the state preset
     tensorboard --logdir runs
 
 SAC learns from the intrinsic reward alone (the paper's exploration phase); the task reward is kept in
-``info["extrinsic_reward"]`` and never used. Networks, batch sizes and update ratios are the ``cpu`` preset's
-(``sb3_toc.lab.presets``), with SAC and the curiosity module learning from step 500 so that a short run trains,
-and the stored intrinsic rewards refreshed every 1,000 steps. Besides SB3's and the curiosity module's
-TensorBoard logs (``curiosity/touch_loss``, ``curiosity/forward_loss``, ``curiosity/intrinsic_reward_mean``, ...),
-the run logs the paper's metrics per episode (``explore/touch_interaction``, ``explore/touch_contacts``, ...),
-heat maps of the object and hand positions, and ``explore/contact_rate`` (the share of steps touching the object)
-and ``explore/at_bound_rate`` (the share of steps with the hand within 1 cm of an x-y bound of the workspace).
+``info["extrinsic_reward"]`` and never used. Networks, batch sizes and update ratios are the ``--preset``'s
+(``sb3_toc.lab.presets``: by default ``cpu`` for the image ids and ``state``, the paper's SAC table on MLPs, for
+the state-observation ids such as ``MiniTouch/OpeningState-v2``), with SAC and the curiosity module learning from
+step 500 so that a short run trains, and the stored intrinsic rewards refreshed every 1,000 steps. Besides SB3's
+and the curiosity module's TensorBoard logs (``curiosity/touch_loss``, ``curiosity/forward_loss``,
+``curiosity/intrinsic_reward_mean``, ...), the run logs the paper's metrics per episode
+(``explore/touch_interaction``, ``explore/touch_contacts``, ...), heat maps of the object and hand positions, and
+``explore/contact_rate`` (the share of steps touching the object) and ``explore/at_bound_rate`` (the share of
+steps with the hand within 1 cm of an x-y bound of the workspace).
 
 At the end it prints what it measured over the first and the last quarter of the run, and writes next to the
 TensorBoard logs ``metrics.csv`` (one row per episode), ``heatmaps_explore.npz`` and ``summary.png`` (learning
@@ -173,13 +176,28 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--logdir", default="runs", help="TensorBoard log folder")
     parser.add_argument("--device", default="auto")
+    parser.add_argument(
+        "--preset",
+        default=None,
+        choices=["cpu", "paper", "state"],
+        help="settings (default: state for the state-observation ids, else cpu)",
+    )
     args = parser.parse_args()
     if args.steps < 8:
         parser.error(f"--steps must be at least 8 (a first and a last quarter), got {args.steps}")
+    state_env = args.env in minitouch_envs.STATE_IDS
+    preset = args.preset or ("state" if state_env else "cpu")
+    if state_env != (preset == "state"):
+        reads, has = ("the state vector", "images") if preset == "state" else ("images", "the state vector only")
+        parser.error(
+            f"--preset {preset} reads {reads}, but {args.env} observes {has}: use --preset "
+            f"{'cpu or paper' if preset == 'state' else 'state'} with it, or a "
+            f"{'state-observation id (e.g. MiniTouch/OpeningState-v2)' if preset == 'state' else 'camera id'}"
+        )
 
     starts = min(500, args.steps // 4)
     overrides = {"sac.learning_starts": starts, "callback.learning_starts": starts, "callback.refresh_freq": 1000}
-    config = resolve_config("cpu", overrides)
+    config = resolve_config(preset, overrides)
     apply_torch_settings(config)
     set_random_seed(args.seed)  # before the curiosity module draws its initial weights: --seed gives one run
     probe = gym.make(args.env)

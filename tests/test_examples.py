@@ -53,6 +53,29 @@ def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp
         assert heatmaps["hand_early"].sum() == 110 and heatmaps["hand_late"].sum() == 110
 
 
+def test_toc_run_on_a_state_id_takes_the_state_preset(tmp_path):
+    stdout = _run("toc_minitouch.py", "--env", "MiniTouch/OpeningState-v2", "--steps", "240", "--logdir", str(tmp_path))
+    # The state preset: one SAC and one curiosity update per env step from step 60 (a quarter of the run).
+    assert "SAC updates: 180; curiosity updates: 180; episodes: 1" in stdout
+    (run_dir,) = list(tmp_path.iterdir())
+    assert run_dir.name.startswith("OpeningState-v2__toc__0__")
+    assert len((run_dir / "metrics.csv").read_text().splitlines()) == 2  # header and one 200-step episode
+
+
+@pytest.mark.parametrize(
+    ("env_id", "preset", "message"),
+    [
+        ("MiniTouch/OpeningState-v2", "cpu", "--preset cpu reads images, but MiniTouch/OpeningState-v2 observes"),
+        ("MiniTouch/Opening-v2", "state", "--preset state reads the state vector, but MiniTouch/Opening-v2"),
+    ],
+)
+def test_toc_run_refuses_a_preset_that_cannot_read_the_env(env_id, preset, message):
+    script = str(ROOT / "examples" / "toc_minitouch.py")
+    command = [sys.executable, script, "--env", env_id, "--preset", preset, "--steps", "8"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and message in result.stderr
+
+
 def test_two_phase_pushing_writes_a_run_folder(tmp_path):
     run_dir = tmp_path / "pushing"
     stdout = _run("two_phase_pushing.py", "--explore-steps", "200", "--total-steps", "400", "--run-dir", str(run_dir))
