@@ -27,6 +27,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/rollout.png", help="PNG file to write")
     args = parser.parse_args()
+    if args.env in minitouch_envs.STATE_IDS:
+        twin = args.env.replace("State-v", "-v")
+        parser.error(f"{args.env} observes no image (state observations): {twin} has the same task with its camera")
 
     env = gym.make(args.env)
     obs, _ = env.reset(seed=args.seed)

@@ -27,6 +27,12 @@ def test_rollout_writes_a_png(tmp_path):
     assert "success True" in stdout
 
 
+def test_rollout_refuses_a_state_id_naming_its_camera_twin():
+    command = [sys.executable, str(ROOT / "examples" / "minitouch_rollout.py"), "--env", "MiniTouch/PushingState-v2"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "MiniTouch/Pushing-v2 has the same task with its camera" in result.stderr
+
+
 def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp_path):
     event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
     pytest.importorskip("matplotlib")

@@ -482,6 +482,17 @@ def test_one_process_per_run_folder(tmp_path) -> None:
         ({"overrides": {"sac.gamma": 2}}, r"sac\.gamma=2: accepted is a number in \[0, 1\]"),
         ({"env": "MiniTouch/Missing-v0"}, "cannot make env 'MiniTouch/Missing-v0'"),
         ({"env_module": "no_such_module"}, "env_module 'no_such_module' cannot be imported"),
+        (
+            {"env": "MiniTouch/OpeningState-v2"},
+            r"the preset 'cpu' reads policy.input='image' and curiosity.vision_key='image', but the env "
+            r"'MiniTouch/OpeningState-v2' observes the keys \['state', 'touch'\]: .* use the preset 'state'",
+        ),
+        ({"env": "MiniTouch/OpeningState-v2", "method": "sac"}, r"reads policy.input='image', but .*preset 'state'"),
+        ({"env": "MiniTouch/Opening-v2", "preset": "state"}, r"observes images \(\['image'\]\): use the preset 'cpu'"),
+        (
+            {"env": "MiniTouch/Opening-v2", "overrides": {"curiosity.vision_key": "rgb"}},
+            r"reads curiosity.vision_key='rgb', but .*set curiosity.vision_key \(and policy.input\)",
+        ),
     ],
 )
 def test_bad_runs_are_refused_before_anything_is_written(tmp_path, kwargs, match) -> None:

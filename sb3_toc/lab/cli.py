@@ -76,7 +76,12 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--logdir", default="runs", help="folder of the run folders")
     train.add_argument("--run-name", default=None, help="run folder name (default <env>__<method>__<seed>)")
-    train.add_argument("--preset", default="cpu", choices=list(PRESETS))
+    train.add_argument(
+        "--preset",
+        default="cpu",
+        choices=list(PRESETS),
+        help="the settings (sb3-toc presets NAME prints them): cpu and paper read images, state a state vector",
+    )
     train.add_argument("--set", dest="overrides", action="append", default=[], metavar="GROUP.KEY=VALUE")
     train.add_argument("--features", default=None, choices=FEATURE_TYPES)
     train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")

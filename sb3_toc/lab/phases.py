@@ -53,6 +53,7 @@ import gymnasium as gym
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 
@@ -416,9 +417,37 @@ class TwoPhaseRun:
                 f"the env {self.spec.env!r} has a {type(self._spaces[1]).__name__} action space: the two-phase runs "
                 f"train SAC, which needs continuous (Box) actions"
             )
+        self._check_inputs(self._spaces[0])
         if self.uses_curiosity:
             with th.random.fork_rng(devices=[]):
                 self._make_curiosity()
+
+    def _check_inputs(self, space: gym.Space) -> None:
+        """:raises ValueError: if the preset reads a key the env's ``Dict`` observation lacks, naming what to use"""
+        if not isinstance(space, gym.spaces.Dict):
+            return
+        keys = list(space.spaces)
+        images = [key for key in keys if is_image_space(space[key], check_channels=False, normalized_image=False)]
+        policy_input = self.resolved["policy"]["input"]
+        missing = []
+        if policy_input == "state" and "state" not in keys:
+            missing.append("policy.input='state'")
+        if policy_input == "image" and not images:
+            missing.append("policy.input='image'")
+        if self.uses_curiosity and self.resolved["curiosity"]["vision_key"] not in keys:
+            missing.append(f"curiosity.vision_key={self.resolved['curiosity']['vision_key']!r}")
+        if not missing:
+            return
+        if "state" in keys and not images and self.spec.preset != "state":
+            hint = "it observes a state vector: use the preset 'state' (--preset state), made for such envs"
+        elif images and self.spec.preset == "state":
+            hint = f"it observes images ({images}): use the preset 'cpu' or 'paper'"
+        else:
+            hint = "set curiosity.vision_key (and policy.input) to what it observes, with --set GROUP.KEY=VALUE"
+        raise ValueError(
+            f"the preset {self.spec.preset!r} reads {' and '.join(missing)}, but the env {self.spec.env!r} observes "
+            f"the keys {keys}: {hint}"
+        )
 
     def _make_env(self, phase: str, curiosity: CuriosityModule | None, seed: int) -> VecEnv:
         wrapper = CuriosityWrapper if phase == "explore" and curiosity is not None else None
