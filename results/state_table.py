@@ -13,6 +13,10 @@ The metrics, from each run's ``metrics.csv`` (a run's score is its mean over the
 - **success**: ``success`` over the downstream episodes;
 - **episode steps**: ``steps_to_success`` over the downstream episodes that succeeded (the paper: "steps an episode
   needed to succeed"; a run with no downstream success has none and is left out, ``n`` says how many count);
+  beside it, ``episode_steps`` over all downstream episodes (an episode ends at its success, a failure counts its
+  200 steps). The paper's words fit the first and do not rule out the second, and its ICM figure of 199.3 steps at
+  0.114 success reads oddly under either; the second row was added on 2026-12-17, before any grid run reached its
+  downstream phase, so that the table does not depend on the choice;
 - **touch interaction**: ``touch_interaction`` over the exploration's episodes (the variance of each force/torque
   component over the episode, summed; the paper's definition).
 
@@ -38,6 +42,7 @@ ROWS = (
     ("exploration success", "explore", "success", "exploration success"),
     ("success", "adapt", "success", "success"),
     ("episode steps (downstream successes)", "adapt", "steps_to_success", "episode steps"),
+    ("episode steps (all downstream episodes)", "adapt", "episode_steps", "episode steps"),
     ("touch interaction (exploration, N^2)", "explore", "touch_interaction", "touch interaction"),
 )
 
@@ -94,7 +99,7 @@ def state_table(run_dirs: list[str], task: str) -> str:
     :return: the table, in Markdown
     """
     runs = [load_run(path) for path in find_runs(run_dirs)]
-    rows = summarize(runs, metrics=("success", "steps_to_success", "touch_interaction"))
+    rows = summarize(runs, metrics=("success", "steps_to_success", "episode_steps", "touch_interaction"))
     methods = list(dict.fromkeys(row["method"] for row in rows))
     envs = sorted({row["env"] for row in rows})
     random, paper = random_reference(task), PAPER[task]
