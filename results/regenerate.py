@@ -43,7 +43,8 @@ Every ``sb3-toc report`` runs with ``--no-figure``: no committed report folder h
 **Not regenerated**, because their scripts play the env or train, or read what is not committed:
 
 - ``archive/downstream/random_reference*.csv`` (``random_reference.py``: 300 episodes of random actions per task),
-  ``archive/hand_drift.csv`` and its table (``hand_drift.py``: env rollouts), the parity JSON files and the speed
+  ``archive/hand_drift.csv`` and its table (``hand_drift.py``: env rollouts), ``notes.md``'s table from
+  ``object_touch_fill.py`` (env rollouts), the parity JSON files and the speed
   figures (``benchmarks/reference_parity.py --side``, ``benchmarks/env_throughput.py``: env rollouts, the
   reference's in its own venv), ``notes.md``'s tables from ``touch_fidelity.py`` and ``pickup_graspable.py`` (env
   rollouts);
