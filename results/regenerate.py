@@ -44,10 +44,10 @@ Every ``sb3-toc report`` runs with ``--no-figure``: no committed report folder h
 
 - ``archive/downstream/random_reference*.csv`` (``random_reference.py``: 300 episodes of random actions per task),
   ``archive/hand_drift.csv`` and its table (``hand_drift.py``: env rollouts), ``notes.md``'s table from
-  ``object_touch_fill.py`` (env rollouts), the parity JSON files and the speed
-  figures (``benchmarks/reference_parity.py --side``, ``benchmarks/env_throughput.py``: env rollouts, the
-  reference's in its own venv), ``notes.md``'s tables from ``touch_fidelity.py`` and ``pickup_graspable.py`` (env
-  rollouts);
+  ``object_touch_fill.py`` (env rollouts), ``door_angles.py``'s tables (the run folders' models, env rollouts),
+  the parity JSON files and the speed figures (``benchmarks/reference_parity.py --side``,
+  ``benchmarks/env_throughput.py``: env rollouts, the reference's in its own venv), ``notes.md``'s tables from
+  ``touch_fidelity.py`` and ``pickup_graspable.py`` (env rollouts);
 - ``intrinsic_scale.csv``, ``intrinsic_scale_normalize.csv`` (``intrinsic_scale.py --out``: trains SAC, 18 and 12
   runs), the run folders of every grid (training), ``reproducibility/metrics.csv`` (training;
   ``tests/test_reproduction.py --runslow`` remakes it);

@@ -411,3 +411,39 @@ def test_state_progress_curves_split_each_phase_into_blocks():
     assert {row[7] for row in rows if row[0].endswith("sac__0") and row[1] == "explore"} == {"0.000"}
     with pytest.raises(ValueError, match="block=0"):
         state_progress.curve_table([str(ROOT / "results" / "state" / "pilot")], block=0)
+
+
+def test_door_angles_play_the_switch_and_final_models(tmp_path):
+    from sb3_toc.lab import RunSpec, TwoPhaseRun
+
+    door_angles = _script("door_angles")
+    overrides = {
+        "sac.buffer_size": 200,
+        "sac.learning_starts": 20,
+        "callback.learning_starts": 20,
+        "policy.net_arch": [16, 16],
+        "curiosity.features_dim": 8,
+        "curiosity.hidden_dims": [16, 16],
+    }
+    spec = RunSpec(
+        env="MiniTouch/OpeningState-v2",
+        method="toc",
+        explore_steps=30,
+        total_steps=60,
+        preset="state",
+        overrides=overrides,
+        env_kwargs={"max_episode_steps": 25},
+        env_module="minitouch_envs",
+    )
+    run_dir = tmp_path / "OpeningState-v2__toc__0"
+    TwoPhaseRun(spec, run_dir, progress_bar=False).train()
+    for model in ("switch", "final"):
+        rows = door_angles.largest_angles(run_dir, model, episodes=2, deterministic=True)
+        assert [row["seed"] for row in rows] == [1_000_000, 1_000_001]
+        assert all(row["steps"] == 25 and 0.0 <= row["largest_angle"] < 0.524 for row in rows)
+        assert not any(row["success"] for row in rows)
+    line = door_angles.summary_row(run_dir.name, "final", rows)
+    assert line.startswith("| OpeningState-v2__toc__0 | final | 2 | 0 | ")
+    (run_dir / "switch" / "model.zip").unlink()
+    with pytest.raises(FileNotFoundError, match=r"has no switch/model\.zip"):
+        door_angles.largest_angles(run_dir, "switch", episodes=1, deterministic=True)

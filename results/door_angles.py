@@ -1,0 +1,114 @@
+"""
+How far a run's policy opens MiniTouch's door: the largest door angle of each seeded episode, for the model at the
+end of the exploration (``switch``) or of the run (``final``). The state grid's plan (``results/state/README.md``)
+names the door angles reached as evidence of why a method does or does not open the door.
+
+.. code-block:: bash
+
+    python results/door_angles.py /work/runs/state/state_opening --model switch final --episodes 20 \
+        [--stochastic] [--out results/state/opening/door_angles.csv]
+
+Episodes are reset with seeds 1,000,000 + i, as ``sb3-toc evaluate`` resets them; actions are the policy's mean, or
+sampled with ``--stochastic``. Per run and model, one row: the episodes, how many succeeded (the door past 30
+degrees, which ends the episode), the median and the largest of the episodes' largest angles, and the share of
+episodes whose largest angle passed 0.1 rad and 0.3 rad (the success threshold is 0.524 rad). ``--out`` writes
+every episode's row as CSV. A run without the requested model (a run still exploring has no ``switch``) is listed
+and skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from sb3_toc.lab.evaluation import load_run_spec
+from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.run_folder import FINAL, MODEL_FILE, SWITCH, load_file
+from sb3_toc.sac.algorithm import SharedEncoderSAC
+
+MODELS = {"switch": SWITCH, "final": FINAL}
+#: The first episode's seed, ``sb3_toc.lab.evaluate_run``'s default.
+FIRST_SEED = 1_000_000
+#: Angles (rad) whose share of episodes is reported.
+THRESHOLDS = (0.1, 0.3)
+
+
+def largest_angles(run_dir: Path, model_name: str, episodes: int, deterministic: bool) -> list[dict[str, float]]:
+    """
+    :return: per episode, its seed, largest door angle (rad), length and success
+    :raises FileNotFoundError: if the run has no such model
+    :raises ValueError: if the env reports no ``door_angle`` (not an Opening task)
+    """
+    path = run_dir / MODELS[model_name] / MODEL_FILE
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir} has no {MODELS[model_name]}/{MODEL_FILE}")
+    model = load_file(path, lambda file: SharedEncoderSAC.load(file, device="cpu"), "the run's model is damaged")
+    env = load_run_spec(run_dir).make_env()
+    rows = []
+    try:
+        for index in range(episodes):
+            observation, _ = env.reset(seed=FIRST_SEED + index)
+            largest, length, success, done = -np.inf, 0, False, False
+            while not done:
+                action, _ = model.predict(observation, deterministic=deterministic)
+                observation, _, terminated, truncated, info = env.step(action)
+                if "door_angle" not in info:
+                    raise ValueError(f"{run_dir}: the env reports no door_angle in its info (an Opening task does)")
+                largest = max(largest, float(info["door_angle"]))
+                length += 1
+                success = success or bool(info.get("is_success", False))
+                done = terminated or truncated
+            rows.append({"seed": FIRST_SEED + index, "largest_angle": largest, "steps": length, "success": success})
+    finally:
+        env.close()
+    return rows
+
+
+def summary_row(run: str, model_name: str, rows: list[dict[str, float]]) -> str:
+    """:return: the Markdown row of one run and model"""
+    angles = np.array([row["largest_angle"] for row in rows])
+    shares = " | ".join(f"{np.mean(angles > threshold):.2f}" for threshold in THRESHOLDS)
+    successes = sum(bool(row["success"]) for row in rows)
+    return (
+        f"| {run} | {model_name} | {len(rows)} | {successes} | {np.median(angles):.3f} | {angles.max():.3f} | "
+        f"{shares} |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", help="run folders, or folders holding them")
+    parser.add_argument("--model", nargs="+", choices=list(MODELS), default=["switch", "final"])
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--stochastic", action="store_true", help="sample the actions (default: the policy's mean)")
+    parser.add_argument("--out", type=Path, help="CSV file of every episode")
+    args = parser.parse_args()
+    if args.episodes < 1:
+        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    shares = " | ".join(f"share > {threshold} rad" for threshold in THRESHOLDS)
+    print(f"| run | model | episodes | successes | median largest angle (rad) | largest (rad) | {shares} |")
+    print("| --- | --- | ---: | ---: | ---: | ---: |" + " ---: |" * len(THRESHOLDS))
+    every = []
+    for run_dir in find_runs(args.runs):
+        for model_name in args.model:
+            try:
+                rows = largest_angles(run_dir, model_name, args.episodes, not args.stochastic)
+            except FileNotFoundError as error:
+                print(f"| {run_dir.name} | {model_name} | skipped: {error} | | | | |" + " |" * len(THRESHOLDS))
+                continue
+            print(summary_row(run_dir.name, model_name, rows), flush=True)
+            every += [{"run": run_dir.name, "model": model_name, **row} for row in rows]
+    if args.out is not None and every:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with args.out.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=list(every[0]))
+            writer.writeheader()
+            writer.writerows(every)
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
