@@ -26,7 +26,7 @@ from sb3_toc.lab.report import (
     report,
     summarize,
 )
-from sb3_toc.lab.sweep import load_sweep, sweep
+from sb3_toc.lab.sweep import last_logged_step, load_sweep, sweep
 
 yaml = pytest.importorskip("yaml")
 
@@ -128,6 +128,7 @@ def test_a_sweep_killed_midway_resumes_its_runs(tmp_path, local_ray, monkeypatch
         with pytest.raises(Killed):
             TwoPhaseRun(victim.spec, victim.run_dir, checkpoint_freq=victim.checkpoint_freq).train()
     assert victim.steps_done() == 40 and not victim.finished()
+    assert victim.steps_logged() == max(40, last_logged_step(victim.run_dir / "metrics.csv"))
     lines: list[str] = []
     result = sweep(tiny_grid(tmp_path), dry_run=True, print_fn=lines.append)
     assert "TouchImage-v0__toc__1: 100 env steps (resume at 40)" in lines
@@ -333,3 +334,18 @@ def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch, cap
     with pytest.raises(SystemExit) as exit_info:
         main(["sweep", str(grid_file)])
     assert exit_info.value.code == 2 and "sweeps run on Ray" in capsys.readouterr().err
+
+
+def test_last_logged_step_reads_the_last_complete_row(tmp_path) -> None:
+    metrics = tmp_path / "metrics.csv"
+    assert last_logged_step(metrics) == 0  # no file
+    metrics.write_text("phase,timestep,episode,success\n")
+    assert last_logged_step(metrics) == 0  # the header alone
+    rows = "".join(f"explore,{200 * (index + 1)},{index},0.0\n" for index in range(2_000))
+    metrics.write_text("phase,timestep,episode,success\n" + rows)
+    assert last_logged_step(metrics) == 400_000
+    assert last_logged_step(metrics, tail_bytes=40) == 400_000  # a tail that starts inside a row
+    metrics.write_text("phase,timestep,episode,success\n" + rows + "adapt,400200,20")  # a row being written
+    assert last_logged_step(metrics) == 400_000
+    metrics.write_text("phase,episode\nexplore,3\n")
+    assert last_logged_step(metrics) == 0  # no timestep column

@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_toc.lab.phases import TwoPhaseRun
-from sb3_toc.lab.run_folder import CHECKPOINT, CONFIG_FILE, STATE_FILE, is_finished, read_json
+from sb3_toc.lab.run_folder import CHECKPOINT, CONFIG_FILE, METRICS_FILE, STATE_FILE, is_finished, read_json
 from sb3_toc.lab.spec import RunSpec, default_env_module, env_module_option, option_suffix, run_name
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
@@ -108,6 +108,37 @@ class SweepRun:
             return int(read_json(state)["num_timesteps"]) if state.exists() else 0
         except (ValueError, KeyError, TypeError):
             return 0
+
+    def steps_logged(self) -> int:
+        """
+        :return: the env step of the last episode in ``metrics.csv`` (written as each episode ends, so it runs
+            ahead of the checkpoints; 0 without one), or :meth:`steps_done` where that is further on
+        """
+        return max(self.steps_done(), last_logged_step(self.run_dir / METRICS_FILE))
+
+
+def last_logged_step(metrics_file: Path, tail_bytes: int = 8192) -> int:
+    """:return: the ``timestep`` of the last complete row of a ``metrics.csv`` (0 if none can be read)"""
+    try:
+        with metrics_file.open("rb") as file:
+            header = file.readline().decode().strip().split(",")
+            file.seek(0, 2)
+            size = file.tell()
+            file.seek(max(size - tail_bytes, 0))
+            lines = file.read().decode(errors="replace").split("\n")
+    except OSError:
+        return 0
+    if "timestep" not in header:
+        return 0
+    column = header.index("timestep")
+    for line in reversed(lines[1:] if size > tail_bytes else lines):  # the first piece may be a partial row
+        cells = line.strip().split(",")
+        if len(cells) == len(header) and cells != header:
+            try:
+                return int(float(cells[column]))
+            except ValueError:
+                return 0
+    return 0
 
 
 @dataclass
@@ -297,7 +328,8 @@ def _duration(seconds: float) -> str:
 
 
 def _progress(sweep: Sweep, done: int, start_steps: int, start_time: float, width: int = 20) -> str:
-    steps = sum(run.steps_done() for run in sweep.runs)
+    # Per episode rather than per checkpoint, so that the rate and the time left do not jump at each checkpoint.
+    steps = sum(run.steps_logged() for run in sweep.runs)
     rate = (steps - start_steps) / max(time.monotonic() - start_time, 1e-9)
     left = (sweep.total_steps - steps) / rate if rate > 0 else math.inf
     filled = int(width * steps / max(sweep.total_steps, 1))
@@ -386,7 +418,7 @@ def _run_on_ray(
             ) from error
     task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
     queue, pending = list(todo), {}
-    start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)
+    start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)  # where runs resume
     done = len(result.skipped)
     try:
         while queue or pending:
