@@ -121,7 +121,7 @@ def last_logged_step(metrics_file: Path, tail_bytes: int = 8192) -> int:
     """:return: the ``timestep`` of the last complete row of a ``metrics.csv`` (0 if none can be read)"""
     try:
         with metrics_file.open("rb") as file:
-            header = file.readline().decode().strip().split(",")
+            header = file.readline().decode(errors="replace").strip().split(",")
             file.seek(0, 2)
             size = file.tell()
             file.seek(max(size - tail_bytes, 0))
