@@ -24,14 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_toc.lab.evaluation import load_run_spec
+from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, episode_steps, load_model, load_run_spec
 from sb3_toc.lab.report import find_runs
-from sb3_toc.lab.run_folder import FINAL, MODEL_FILE, SWITCH, load_file
-from sb3_toc.sac.algorithm import SharedEncoderSAC
+from sb3_toc.lab.run_folder import FINAL, MODEL_FILE, SWITCH
 
 MODELS = {"switch": SWITCH, "final": FINAL}
-#: The first episode's seed, ``sb3_toc.lab.evaluate_run``'s default.
-FIRST_SEED = 1_000_000
 #: Angles (rad) whose share of episodes is reported.
 THRESHOLDS = (0.1, 0.3)
 
@@ -45,23 +42,19 @@ def largest_angles(run_dir: Path, model_name: str, episodes: int, deterministic:
     path = run_dir / MODELS[model_name] / MODEL_FILE
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} has no {MODELS[model_name]}/{MODEL_FILE}")
-    model = load_file(path, lambda file: SharedEncoderSAC.load(file, device="cpu"), "the run's model is damaged")
+    model = load_model(path, device="cpu")
     env = load_run_spec(run_dir).make_env()
     rows = []
     try:
-        for index in range(episodes):
-            observation, _ = env.reset(seed=FIRST_SEED + index)
-            largest, length, success, done = -np.inf, 0, False, False
-            while not done:
-                action, _ = model.predict(observation, deterministic=deterministic)
-                observation, _, terminated, truncated, info = env.step(action)
+        for seed in range(FIRST_EPISODE_SEED, FIRST_EPISODE_SEED + episodes):
+            largest, length, success = -np.inf, 0, False
+            for _, info in episode_steps(model, env, seed, deterministic):
                 if "door_angle" not in info:
                     raise ValueError(f"{run_dir}: the env reports no door_angle in its info (an Opening task does)")
                 largest = max(largest, float(info["door_angle"]))
                 length += 1
                 success = success or bool(info.get("is_success", False))
-                done = terminated or truncated
-            rows.append({"seed": FIRST_SEED + index, "largest_angle": largest, "steps": length, "success": success})
+            rows.append({"seed": seed, "largest_angle": largest, "steps": length, "success": success})
     finally:
         env.close()
     return rows

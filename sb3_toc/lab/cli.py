@@ -30,7 +30,7 @@ from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.lab.branch import branch_name, branch_run
-from sb3_toc.lab.evaluation import evaluate_run, find_model, load_run_spec
+from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.lab.presets import PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
@@ -123,7 +123,7 @@ def _parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser("evaluate", help="evaluate a run's policy (its mean action; --stochastic samples)")
     evaluate.add_argument("run_dir")
     evaluate.add_argument("--episodes", type=int, default=10)
-    evaluate.add_argument("--seed", type=int, default=1_000_000, help="seed of the first evaluation episode")
+    evaluate.add_argument("--seed", type=int, default=FIRST_EPISODE_SEED, help="seed of the first evaluation episode")
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     evaluate.add_argument("--device", default="auto")
     evaluate.add_argument("--video", default=None, help="also record episodes to this .gif (or .mp4) file")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,6 +24,37 @@ from sb3_toc.sac.algorithm import SharedEncoderSAC
 #: The file a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
 #: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).
 EVALUATION_FILES = {True: "evaluation.json", False: "evaluation_stochastic.json"}
+
+
+#: The seed of the first evaluation episode (episode ``i`` is reset with ``FIRST_EPISODE_SEED + i``): seeds the
+#: training's episodes do not use.
+FIRST_EPISODE_SEED = 1_000_000
+
+
+def load_model(path: str | Path, device: str = "auto") -> SharedEncoderSAC:
+    """
+    :param path: a saved model (``final/model.zip``, ``switch/model.zip``, ...)
+    :param device: where the policy runs
+    :return: the model
+    :raises RunFolderError: if the file is damaged
+    """
+    return load_file(path, lambda file: SharedEncoderSAC.load(file, device=device), "the run's model is damaged")
+
+
+def episode_steps(model: SharedEncoderSAC, env: gym.Env, seed: int, deterministic: bool) -> Iterator[tuple[float, Any]]:
+    """
+    Play one episode of ``model``'s policy, reset with ``seed``.
+
+    :param deterministic: use the policy's mean action
+    :return: per step, the env's reward and ``info``
+    """
+    observation, _ = env.reset(seed=seed)
+    done = False
+    while not done:
+        action, _ = model.predict(observation, deterministic=deterministic)
+        observation, reward, terminated, truncated, info = env.step(action)
+        yield float(reward), info
+        done = terminated or truncated
 
 
 def find_model(run_dir: str | Path) -> Path:
@@ -53,7 +85,7 @@ def load_run_spec(run_dir: str | Path) -> RunSpec:
 def evaluate_run(
     run_dir: str | Path,
     episodes: int = 10,
-    seed: int = 1_000_000,
+    seed: int = FIRST_EPISODE_SEED,
     deterministic: bool = True,
     device: str = "auto",
     env_fn: Callable[[], gym.Env] | None = None,
@@ -75,23 +107,17 @@ def evaluate_run(
         raise ValueError(f"episodes must be a positive integer, got {episodes}")
     check_device(device)
     make_env = env_fn or load_run_spec(run_dir).make_env
-    model = load_file(
-        find_model(run_dir), lambda path: SharedEncoderSAC.load(path, device=device), "the run's model is damaged"
-    )
+    model = load_model(find_model(run_dir), device)
     env = make_env()
     successes, lengths, success_lengths, returns = [], [], [], []
     try:
         for index in range(episodes):
-            observation, _ = env.reset(seed=seed + index)
-            done, length, total, first_success = False, 0, 0.0, None
-            while not done:
-                action, _ = model.predict(observation, deterministic=deterministic)
-                observation, reward, terminated, truncated, info = env.step(action)
+            length, total, first_success = 0, 0.0, None
+            for reward, info in episode_steps(model, env, seed + index, deterministic):
                 length += 1
-                total += float(reward)
+                total += reward
                 if first_success is None and info.get("is_success", False):
                     first_success = length
-                done = terminated or truncated
             successes.append(first_success is not None)
             lengths.append(length)
             returns.append(total)

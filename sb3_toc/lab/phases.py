@@ -53,7 +53,6 @@ import gymnasium as gym
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 
@@ -64,6 +63,7 @@ from sb3_toc.lab.presets import (
     Config,
     apply_torch_settings,
     curiosity_kwargs,
+    image_keys,
     make_curiosity_callback,
     make_sac,
     with_added_keys,
@@ -427,7 +427,7 @@ class TwoPhaseRun:
         if not isinstance(space, gym.spaces.Dict):
             return
         keys = list(space.spaces)
-        images = [key for key in keys if is_image_space(space[key], check_channels=False, normalized_image=False)]
+        images = image_keys(space)
         policy_input = self.resolved["policy"]["input"]
         missing = []
         if policy_input == "state" and "state" not in keys:

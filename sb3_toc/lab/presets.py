@@ -475,6 +475,15 @@ def apply_torch_settings(config: Config) -> int:
     return th.get_num_threads()
 
 
+def image_keys(space: spaces.Dict) -> list[str]:
+    """:return: the keys of ``space`` that hold images (SB3's ``is_image_space``, the channels not checked)"""
+    return [
+        key
+        for key, value in space.spaces.items()
+        if is_image_space(value, check_channels=False, normalized_image=False)
+    ]
+
+
 def make_sac(
     env: VecEnv,
     config: Config,
@@ -506,11 +515,7 @@ def make_sac(
             )
         extractor_kwargs["keys"] = ["state"]
     if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
-        images = [
-            key
-            for key, space in env.observation_space.spaces.items()
-            if is_image_space(space, check_channels=False, normalized_image=False)
-        ]
+        images = image_keys(env.observation_space)
         if not images:
             raise ValueError(
                 f"policy.input='image' but the observation has no image key ({list(env.observation_space.spaces)}): "

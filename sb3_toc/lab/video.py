@@ -17,8 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_toc.lab.run_folder import load_file
-from sb3_toc.sac.algorithm import SharedEncoderSAC
+from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, find_model, load_model
 
 #: The info key of the touch reading drawn beside the frames (MiniTouch's force/torque).
 FORCE_KEY = "force_torque"
@@ -93,7 +92,7 @@ def record_video(
     path: str | Path,
     make_env: Callable[..., gym.Env],
     episodes: int = 1,
-    seed: int = 1_000_000,
+    seed: int = FIRST_EPISODE_SEED,
     deterministic: bool = True,
     device: str = "auto",
     fps: int = 10,
@@ -115,17 +114,13 @@ def record_video(
     :raises ValueError: for a bad argument, or an env that renders no ``rgb_array`` frame
     :raises ImportError: without imageio (``pip install -e ".[video]"``)
     """
-    from sb3_toc.lab.evaluation import find_model
-
     if episodes < 1 or fps < 1 or not force_scale > 0:
         raise ValueError(f"need episodes >= 1, fps >= 1 and force_scale > 0, got {episodes}, {fps} and {force_scale}")
     try:
         import imageio.v2 as imageio
     except ImportError as error:
         raise ImportError('videos need imageio: pip install -e ".[video]" (or pip install imageio)') from error
-    model = load_file(
-        find_model(run_dir), lambda file: SharedEncoderSAC.load(file, device=device), "the run's model is damaged"
-    )
+    model = load_model(find_model(run_dir), device)
     env = make_env(render_mode="rgb_array")
     frames: list[np.ndarray] = []
     try:
