@@ -84,8 +84,8 @@ def test_a_branch_killed_part_way_resumes(source, tmp_path, monkeypatch) -> None
 
     save = TwoPhaseRun.save_checkpoint
 
-    def save_then_kill(self, phase):
-        save(self, phase)
+    def save_then_kill(self, phase, exact=False):
+        save(self, phase, exact)
         raise Killed
 
     changes = {"adapt.ent_coef": 0.05}

@@ -118,8 +118,8 @@ def test_a_sweep_killed_midway_resumes_its_runs(tmp_path, local_ray, monkeypatch
 
     save = TwoPhaseRun.save_checkpoint
 
-    def save_then_die(self, phase):
-        save(self, phase)
+    def save_then_die(self, phase, exact=False):
+        save(self, phase, exact)
         if self.model.num_timesteps >= 40:
             raise Killed
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import warnings
 from dataclasses import replace
 
 import gymnasium as gym
@@ -153,15 +154,16 @@ class Killed(RuntimeError):
 def kill_after_checkpoint_at(monkeypatch, step: int) -> None:
     save = TwoPhaseRun.save_checkpoint
 
-    def save_then_kill(self, phase):
-        save(self, phase)
+    def save_then_kill(self, phase, exact=False):
+        save(self, phase, exact)
         if self.model.num_timesteps >= step:
             raise Killed(f"killed at {self.model.num_timesteps}")
 
     monkeypatch.setattr(TwoPhaseRun, "save_checkpoint", save_then_kill)
 
 
-@pytest.mark.parametrize(("kill_at", "phase"), [(50, "explore"), (130, "adapt")])
+# 30-step episodes: a checkpoint due every 10 steps waits for an episode's end (30, 60, 90; 130 downstream).
+@pytest.mark.parametrize(("kill_at", "phase"), [(60, "explore"), (130, "adapt")])
 def test_resume_continues_from_the_last_checkpoint(tmp_path, monkeypatch, kill_at: int, phase: str) -> None:
     with monkeypatch.context() as patch:
         kill_after_checkpoint_at(patch, kill_at)
@@ -406,7 +408,7 @@ def test_resume_after_a_kill_keeps_metrics_one_timeline(tmp_path, monkeypatch, t
 
 def test_a_checkpoint_lost_between_its_renames_is_recovered(tmp_path, monkeypatch) -> None:
     with monkeypatch.context() as patch:
-        kill_after_checkpoint_at(patch, 50)
+        kill_after_checkpoint_at(patch, 60)
         with pytest.raises(Killed):
             TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
     run_dir = tmp_path / "run"
@@ -421,7 +423,7 @@ def test_a_checkpoint_lost_between_its_renames_is_recovered(tmp_path, monkeypatc
 
     monkeypatch.setattr(training.TwoPhaseRun, "_load_model", spy)
     assert run.train(resume=True).num_timesteps == 160
-    assert loads[0] == ("checkpoint", 50)
+    assert loads[0] == ("checkpoint", 60)
 
 
 def truncate(path) -> None:
@@ -450,18 +452,19 @@ def set_phase_adapt(path) -> None:
         (lambda run: garble_in_place(run / "checkpoint" / "replay_buffer.pkl"), r"replay_buffer\.pkl does not match"),
         (lambda run: garble_in_place(run / "checkpoint" / "model.zip"), r"model\.zip does not match the SHA-256"),
         (lambda run: nan_reward(run / "checkpoint"), r"holds NaN or inf in rewards"),
-        (lambda run: rewrite_state(run / "checkpoint", buffer_pos=49), r"buffer_pos 50 \(state: 49\)"),
+        (lambda run: rewrite_state(run / "checkpoint", buffer_pos=1), r"buffer_pos \d+ \(state: 1\)"),
         (lambda run: rewrite_state(run / "checkpoint", n_updates=3), r"n_updates \d+ \(state: 3\)"),
     ],
 )
 def test_damaged_run_files_are_refused_with_their_name(tmp_path, monkeypatch, damage, match) -> None:
     with monkeypatch.context() as patch:
-        kill_after_checkpoint_at(patch, 50)
+        kill_after_checkpoint_at(patch, 50)  # the first checkpoint at an episode's end from step 50 on
         with pytest.raises(Killed):
-            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train()
+            TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
+    assert TwoPhaseRun(tiny_spec(), tmp_path / "run").checkpoint_state()["phase"] == "explore"
     damage(tmp_path / "run")
     with pytest.raises(RunFolderError, match=match):
-        TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=50).train(resume=True)
+        TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train(resume=True)
 
 
 def test_one_process_per_run_folder(tmp_path) -> None:
@@ -540,10 +543,10 @@ def spy_checkpoints(monkeypatch) -> list[tuple[str, int, int, int]]:
     saved: list[tuple[str, int, int, int]] = []
     save = TwoPhaseRun.save_checkpoint
 
-    def spy(self, phase):
+    def spy(self, phase, exact=False):
         model = self.model
         saved.append((phase, model.num_timesteps, model.replay_buffer.pos, model._n_updates))
-        save(self, phase)
+        save(self, phase, exact)
 
     monkeypatch.setattr(TwoPhaseRun, "save_checkpoint", spy)
     return saved
@@ -606,6 +609,36 @@ def test_kills_at_the_phase_ends_resume_to_the_uninterrupted_run(tmp_path, monke
     final = SharedEncoderSAC.load(run.path("final", "model.zip"), device="cpu")
     for name, value in state_of(reference_model).items():
         assert th.equal(state_of(final)[name], value), name
+
+
+@pytest.mark.parametrize(
+    ("method", "kill_at", "phase"),
+    [("toc", 40, "explore"), ("sac", 20, "explore"), ("toc", 80, "adapt"), ("icm", 40, "explore")],
+)
+def test_a_resume_in_the_middle_of_a_phase_trains_the_uninterrupted_run(
+    tmp_path, monkeypatch, method, kill_at, phase
+) -> None:
+    # 10-step episodes: a checkpoint every 20 steps falls at an episode's end, and records the random state.
+    reference = touch_run(tmp_path / "reference", method=method, checkpoint_freq=20)
+    reference_model = reference.train()
+    with monkeypatch.context() as patch:
+        kill_after_checkpoint_at(patch, kill_at)
+        with pytest.raises(Killed):
+            touch_run(tmp_path / "killed", method=method, checkpoint_freq=20).train()
+    run = touch_run(tmp_path / "killed", method=method, checkpoint_freq=20)
+    state = run.checkpoint_state()
+    assert (state["phase"], state["num_timesteps"]) == (phase, kill_at)
+    assert "random_state.json" in state["files"]
+    reference_rows = reference.path("metrics.csv").read_bytes()
+    assert run.path("metrics.csv").read_bytes() != reference_rows  # the killed run stopped part-way
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no warning that the resume is not exact
+        model = run.train(resume=True)
+    assert run.path("metrics.csv").read_bytes() == reference_rows
+    np.testing.assert_array_equal(model.replay_buffer.rewards[:100], reference_model.replay_buffer.rewards[:100])
+    np.testing.assert_array_equal(model.replay_buffer.actions[:100], reference_model.replay_buffer.actions[:100])
+    for name, value in state_of(reference_model).items():
+        assert th.equal(state_of(model)[name], value), name
 
 
 def test_a_cut_final_model_is_not_a_finished_run_and_resume_rebuilds_it(tmp_path) -> None:

@@ -57,7 +57,8 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return overrides
 
 
-#: The help of ``--keep-checkpoint`` (train and branch; a grid file's ``keep_checkpoint``).
+#: The help of ``--checkpoint-freq`` and ``--keep-checkpoint`` (train and branch; a grid file's keys of those names).
+CHECKPOINT_HELP = "env steps between checkpoints (one env: the first episode end from then on, for an exact resume)"
 KEEP_HELP = (
     "keep checkpoint/ once the run has finished (the default); --no-keep-checkpoint removes it then: it holds the "
     "final model again and the last replay buffer (0.7 GB at the cpu preset), which nothing reads once final/ exists"
@@ -87,7 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")
     train.add_argument("--n-envs", type=int, default=1)
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
-    train.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    train.add_argument("--checkpoint-freq", type=int, default=10_000, help=CHECKPOINT_HELP)
     train.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
     train.add_argument("--resume", action="store_true", help="continue the run folder from its latest checkpoint")
     train.add_argument(
@@ -114,7 +115,7 @@ def _parser() -> argparse.ArgumentParser:
     branch.add_argument("--logdir", default=None, help="folder of the new run folder (default: the source's)")
     branch.add_argument("--run-name", default=None, help="folder name (default <source>__<key>=<value>...)")
     branch.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
-    branch.add_argument("--checkpoint-freq", type=int, default=10_000, help="env steps between checkpoints")
+    branch.add_argument("--checkpoint-freq", type=int, default=10_000, help=CHECKPOINT_HELP)
     branch.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
     branch.add_argument("--resume", action="store_true", help="go on with the branch made earlier in that folder")
     branch.add_argument("--no-progress-bar", action="store_true")

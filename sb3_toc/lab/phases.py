@@ -30,16 +30,18 @@ A finished run's ``checkpoint/`` is its final model again plus the replay buffer
 the cpu preset), which nothing reads once ``final/model.zip`` exists (resuming a finished run returns the final
 model; branches start from ``switch/``). ``keep_checkpoint=False`` removes it when the run finishes.
 
-Checkpoints are written every ``checkpoint_freq`` steps and at the end of each phase, atomically
-(:mod:`sb3_toc.lab.run_folder`). ``resume=True`` continues from the latest checkpoint: the steps since it
-are trained again, and the ``metrics.csv`` rows and TensorBoard events they had written are dropped,
-so that the metrics stay one timeline. A run killed after the exploration resumes in the downstream
-phase from the switch files, exactly as the uninterrupted run. Without ``resume`` a run folder that
-already holds a run is refused. Everything is validated before anything is written.
+Checkpoints are written every ``checkpoint_freq`` steps (with one env, at the first episode end from then on)
+and at the end of each phase, atomically (:mod:`sb3_toc.lab.run_folder`). ``resume=True`` continues from the
+latest checkpoint: the steps since it are trained again, and the ``metrics.csv`` rows and TensorBoard events they
+had written are dropped, so that the metrics stay one timeline. A run killed after the exploration resumes in the
+downstream phase from the switch files, exactly as the uninterrupted run; one killed inside a phase resumes
+exactly too where its checkpoint recorded the random state (:mod:`sb3_toc.lab.exact_resume`). Without
+``resume`` a run folder that already holds a run is refused. Everything is validated before anything is written.
 
 Seeding: the exploration is seeded with ``seed`` (the curiosity module's initial weights included),
 the downstream phase afresh with ``seed + 10_000`` at the switch; a segment resumed from a checkpoint
-in the middle of a phase with a seed derived from those and the checkpoint's step.
+in the middle of a phase goes on from the random state the checkpoint recorded, or, from one without it,
+with a seed derived from those and the checkpoint's step.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
+from sb3_toc.lab import exact_resume
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.presets import (
     Config,
@@ -76,6 +79,7 @@ from sb3_toc.lab.run_folder import (
     CURIOSITY_FILE,
     METRICS_FILE,
     MODEL_FILE,
+    RANDOM_STATE_FILE,
     STATE_FILE,
     SWITCH,
     RunFolder,
@@ -113,6 +117,13 @@ class PhaseCheckpointCallback(BaseCallback):
     (``on_step`` comes before SB3 stores the step's transition and trains.) The last steps of a phase are
     saved by :meth:`TwoPhaseRun._learn` once ``learn()`` returns, so no step is saved twice.
 
+    With a single env, a checkpoint that is due waits for the end of an episode, and also records the random
+    generators and the env's reset (:mod:`sb3_toc.lab.exact_resume`): a resume from it trains exactly what the
+    uninterrupted run trains. The wait is at most the longest episode this segment has run (``save_freq`` steps
+    before any episode ended); past it, and with several envs, whose episodes end at different steps, the checkpoint
+    is written without them, and a resume from it is reproducible but not identical to the uninterrupted run. When
+    ``learn()`` starts on a resumed run, this callback (the last of the list) puts those states back.
+
     :param run: the run being trained (owns the files)
     :param phase: ``"explore"`` or ``"adapt"``
     :param save_freq: env steps between checkpoints
@@ -122,16 +133,31 @@ class PhaseCheckpointCallback(BaseCallback):
         super().__init__()
         self.run, self.phase, self.save_freq = run, phase, save_freq
         self.last_save = 0
+        self._episode_ended = False
+        self._episode_length = 0  # steps of the episode under way (one env)
+        self._longest_episode: int | None = None
 
     def _on_training_start(self) -> None:
         self.last_save = self.num_timesteps
+        self._episode_ended, self._episode_length, self._longest_episode = False, 0, None
+        self.run.restore_random_state(self.training_env)
 
     def _on_rollout_start(self) -> None:
-        if self.num_timesteps - self.last_save >= self.save_freq:
-            self.run.save_checkpoint(self.phase)
+        since = self.num_timesteps - self.last_save
+        if since < self.save_freq:
+            return
+        wait = self.save_freq if self._longest_episode is None else self._longest_episode
+        if self._episode_ended or self.training_env.num_envs > 1 or since >= self.save_freq + wait:
+            self.run.save_checkpoint(self.phase, exact=self._episode_ended)
             self.last_save = self.num_timesteps
 
     def _on_step(self) -> bool:
+        dones = self.locals["dones"]
+        self._episode_ended = len(dones) == 1 and bool(dones[0])
+        self._episode_length += 1
+        if self._episode_ended:
+            self._longest_episode = max(self._longest_episode or 0, self._episode_length)
+            self._episode_length = 0
         return True
 
 
@@ -190,6 +216,8 @@ class TwoPhaseRun:
         self.metrics_callback: MetricsCallback | None = None
         self.env: VecEnv | None = None
         self._spaces: tuple[gym.Space, gym.Space] | None = None
+        # A resumed segment's random_state.json and its path, put back when learn() starts.
+        self._pending_random_state: tuple[dict[str, Any], Path] | None = None
 
     # -- the run: train (or resume), then explore, switch, adapt -----------------------------------
 
@@ -295,6 +323,7 @@ class TwoPhaseRun:
         else:
             self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
             self.model.set_random_seed(seed)
+            self._read_random_state(resume_from, state)  # type: ignore[arg-type]
         callbacks: list[BaseCallback] = []
         if curiosity is not None:
             self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
@@ -334,6 +363,8 @@ class TwoPhaseRun:
         self.env = self._make_env("adapt", None, seed)
         self.model = self._load_model(source, state)
         self.model.set_random_seed(seed)
+        if resume_from is not None:
+            self._read_random_state(resume_from, state)
         if resume_from is None:
             relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
@@ -361,12 +392,21 @@ class TwoPhaseRun:
         """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
         return self.folder.checkpoint_state()
 
-    def save_checkpoint(self, phase: str) -> None:
-        """Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`)."""
+    def save_checkpoint(self, phase: str, exact: bool = False) -> None:
+        """
+        Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`).
+
+        :param exact: an episode has just ended (its reset done, nothing of the next one stepped): record the
+            random generators and the env's reset too, for a resume that trains what the uninterrupted run trains
+            (``random_state.json``; not written where the env cannot replay its reset)
+        """
         model, metrics = self.model, self.metrics_callback
-        assert model is not None
+        assert model is not None and self.env is not None
+        random_state = exact_resume.capture(model, self.env) if exact else None
 
         def write_files(folder: Path) -> None:
+            if random_state is not None:
+                (folder / RANDOM_STATE_FILE).write_text(json.dumps(random_state))
             model.save(folder / MODEL_FILE)
             model.save_replay_buffer(folder / BUFFER_FILE)
             if phase == "explore" and self.curiosity_callback is not None:
@@ -385,6 +425,30 @@ class TwoPhaseRun:
             "n_updates": int(model._n_updates),
         }
         self.folder.write_checkpoint(write_files, state)
+
+    def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
+        """Keep a checkpoint's ``random_state.json`` (if it has one) for :meth:`restore_random_state`."""
+        self._pending_random_state = None
+        if RANDOM_STATE_FILE in state.get("files", {}):
+            path = checkpoint / RANDOM_STATE_FILE
+            saved = read_json(path)
+            try:
+                exact_resume.check(saved, str(path))
+            except ValueError as error:
+                raise RunFolderError(f"{error}: remove {checkpoint} to resume from the stage before") from error
+            self._pending_random_state = (saved, path)
+
+    def restore_random_state(self, env: VecEnv) -> None:
+        """
+        Called when ``learn()`` starts: on a segment resumed from a checkpoint with ``random_state.json``, replay
+        the env's reset and put the random generators back (:func:`sb3_toc.lab.exact_resume.restore`).
+        """
+        if self._pending_random_state is None:
+            return
+        saved, path = self._pending_random_state
+        self._pending_random_state = None
+        assert self.model is not None
+        exact_resume.restore(self.model, env, saved, str(path))
 
     def drop_checkpoint(self) -> None:
         """Remove a finished run's ``checkpoint/`` (and what a kill between its renames left) unless it is kept."""
@@ -452,7 +516,7 @@ class TwoPhaseRun:
     def _make_env(self, phase: str, curiosity: CuriosityModule | None, seed: int) -> VecEnv:
         wrapper = CuriosityWrapper if phase == "explore" and curiosity is not None else None
         env = make_vec_env(
-            self.env_fn,
+            lambda: exact_resume.ResetRecorder(self.env_fn()),
             n_envs=self.spec.n_envs,
             seed=seed,
             wrapper_class=wrapper,

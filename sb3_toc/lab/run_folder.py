@@ -41,6 +41,8 @@ MODEL_FILE = "model.zip"
 BUFFER_FILE = "replay_buffer.pkl"
 CURIOSITY_FILE = "curiosity.pt"
 STATE_FILE = "state.json"
+#: The random generators' states and the env's last reset, for an exact resume (``sb3_toc.lab.exact_resume``).
+RANDOM_STATE_FILE = "random_state.json"
 METRICS_FILE = "metrics.csv"
 LOCK_FILE = ".lock"
 CHECKPOINT = "checkpoint"

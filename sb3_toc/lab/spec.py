@@ -45,7 +45,8 @@ def segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
     """
     The seed of a training segment: ``seed`` for the exploration, ``seed + 10,000`` for the downstream
     phase, and for a segment resumed from a checkpoint one derived from both and the checkpoint's step,
-    so that a resumed run is reproducible too (though not the same as the uninterrupted run).
+    so that a resumed run is reproducible too. (Where the checkpoint recorded the random state,
+    :mod:`sb3_toc.lab.exact_resume` then puts it back, and the resumed run is the uninterrupted one.)
     """
     base = seed if phase == "explore" else seed + ADAPT_SEED_OFFSET
     if num_timesteps is None:
