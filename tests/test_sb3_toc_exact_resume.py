@@ -102,7 +102,8 @@ def test_several_envs_checkpoint_where_due_without_the_random_state(tmp_path, mo
     run = killed_after_checkpoint(tmp_path / "run", TouchImageEnv, 20, monkeypatch, n_envs=2)
     state = run.checkpoint_state()
     assert state["num_timesteps"] == 20 and "random_state.json" not in state["files"]
-    assert run.train(resume=True).num_timesteps == 100
+    with pytest.warns(UserWarning, match="holds no random_state.json .* reproducible but not the uninterrupted"):
+        assert run.train(resume=True).num_timesteps == 100
 
 
 def test_a_checkpoint_waits_for_an_episode_end_at_most_one_interval(tmp_path, monkeypatch) -> None:
@@ -112,7 +113,8 @@ def test_a_checkpoint_waits_for_an_episode_end_at_most_one_interval(tmp_path, mo
     run = killed_after_checkpoint(tmp_path / "run", endless, 20, monkeypatch)
     state = run.checkpoint_state()
     assert state["num_timesteps"] == 40 and "random_state.json" not in state["files"]
-    assert run.train(resume=True).num_timesteps == 100
+    with pytest.warns(UserWarning, match="holds no random_state.json .* reproducible but not the uninterrupted"):
+        assert run.train(resume=True).num_timesteps == 100
 
 
 def test_a_random_state_of_another_version_is_refused_before_anything_is_written(tmp_path, monkeypatch) -> None:

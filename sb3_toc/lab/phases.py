@@ -47,6 +47,7 @@ with a seed derived from those and the checkpoint's step.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -427,8 +428,16 @@ class TwoPhaseRun:
         self.folder.write_checkpoint(write_files, state)
 
     def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
-        """Keep a checkpoint's ``random_state.json`` (if it has one) for :meth:`restore_random_state`."""
+        """Keep a checkpoint's ``random_state.json`` for :meth:`restore_random_state`; warn if it has none."""
         self._pending_random_state = None
+        end = self.spec.explore_steps if state["phase"] == "explore" else self.spec.total_steps
+        if RANDOM_STATE_FILE not in state.get("files", {}) and state["num_timesteps"] < end:
+            warnings.warn(
+                f"resuming from {checkpoint} (step {state['num_timesteps']}), which holds no {RANDOM_STATE_FILE} "
+                f"(several envs, no episode end within the wait, or an earlier version): the steps from here are "
+                f"reproducible but not the uninterrupted run's",
+                stacklevel=2,
+            )
         if RANDOM_STATE_FILE in state.get("files", {}):
             path = checkpoint / RANDOM_STATE_FILE
             saved = read_json(path)
