@@ -162,16 +162,17 @@ def kill_after_checkpoint_at(monkeypatch, step: int) -> None:
     monkeypatch.setattr(TwoPhaseRun, "save_checkpoint", save_then_kill)
 
 
-# 30-step episodes: a checkpoint due every 10 steps waits for an episode's end (30, 60, 90; 130 downstream).
-@pytest.mark.parametrize(("kill_at", "phase"), [(60, "explore"), (130, "adapt")])
-def test_resume_continues_from_the_last_checkpoint(tmp_path, monkeypatch, kill_at: int, phase: str) -> None:
+@pytest.mark.parametrize(("kill_from", "phase"), [(50, "explore"), (130, "adapt")])
+def test_resume_continues_from_the_last_checkpoint(tmp_path, monkeypatch, kill_from: int, phase: str) -> None:
     with monkeypatch.context() as patch:
-        kill_after_checkpoint_at(patch, kill_at)
+        kill_after_checkpoint_at(patch, kill_from)
         with pytest.raises(Killed):
             TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
     run = TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10)
     state = run.checkpoint_state()
-    assert (state["phase"], state["num_timesteps"]) == (phase, kill_at)
+    # The first checkpoint from that step on (at an episode's end: the episodes may end early, on success).
+    kill_at = state["num_timesteps"]
+    assert state["phase"] == phase and kill_from <= kill_at < (100 if phase == "explore" else 160)
     loaded = []
     load = SharedEncoderSAC.load.__func__
 
@@ -408,10 +409,12 @@ def test_resume_after_a_kill_keeps_metrics_one_timeline(tmp_path, monkeypatch, t
 
 def test_a_checkpoint_lost_between_its_renames_is_recovered(tmp_path, monkeypatch) -> None:
     with monkeypatch.context() as patch:
-        kill_after_checkpoint_at(patch, 60)
+        kill_after_checkpoint_at(patch, 50)
         with pytest.raises(Killed):
             TwoPhaseRun(tiny_spec(), tmp_path / "run", checkpoint_freq=10).train()
     run_dir = tmp_path / "run"
+    kill_at = json.loads((run_dir / "checkpoint" / "state.json").read_text())["num_timesteps"]
+    assert 50 <= kill_at < 100
     (run_dir / "checkpoint").rename(run_dir / "checkpoint.old")  # the kill fell between the two renames
     run = TwoPhaseRun(tiny_spec(), run_dir, checkpoint_freq=10)
     loads = []
@@ -423,7 +426,7 @@ def test_a_checkpoint_lost_between_its_renames_is_recovered(tmp_path, monkeypatc
 
     monkeypatch.setattr(training.TwoPhaseRun, "_load_model", spy)
     assert run.train(resume=True).num_timesteps == 160
-    assert loads[0] == ("checkpoint", 60)
+    assert loads[0] == ("checkpoint", kill_at)
 
 
 def truncate(path) -> None:
