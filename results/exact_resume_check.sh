@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# End-to-end check of an exact resume after a SIGKILL, through the command line, on the state grid's env and preset:
+# MiniTouch/OpeningState-v2, ToC, --preset state, 1,400 + 300 steps, a checkpoint due every 500 steps. One run goes
+# through; the other is killed (kill -9) 5 s after its first checkpoint from step 1,000 on (where learning starts;
+# the Opening episodes run 200 steps unless the door opens, so the checkpoint falls at an episode's end) and resumed
+# with --resume. Prints whether metrics.csv and the final weights are the same.
+#
+#   bash results/exact_resume_check.sh [WORKDIR]      (with the project's venv active; about 3 minutes on one core)
+set -u
+work=${1:-/tmp/exact_resume_check}
+mkdir -p "$work" && cd "$work" && rm -rf ref killed
+args="--env MiniTouch/OpeningState-v2 --method toc --preset state --explore-steps 1400 --total-steps 1700
+      --checkpoint-freq 500 --no-progress-bar"
+# shellcheck disable=SC2086
+sb3-toc train $args --logdir ref --run-name run > ref.log 2>&1 || { echo "the reference run failed: $work/ref.log"; exit 1; }
+# shellcheck disable=SC2086
+sb3-toc train $args --logdir killed --run-name run > killed.log 2>&1 &
+pid=$!
+step=0
+state=killed/run/checkpoint/state.json
+while [ "$step" -lt 1000 ]; do
+    sleep 0.5
+    [ -f "$state" ] && step=$(python -c "import json; print(json.load(open('$state'))['num_timesteps'])" 2>/dev/null || echo 0)
+done
+sleep 5
+kill -9 "$pid"
+wait "$pid" 2>/dev/null
+files=$(python -c "import json; print(sorted(json.load(open('$state'))['files']))")
+echo "killed 5 s after the checkpoint at step $step ($files)"
+# shellcheck disable=SC2086
+sb3-toc train $args --logdir killed --run-name run --resume > resumed.log 2>&1 || { echo "the resume failed: $work/resumed.log"; exit 1; }
+rows=$(($(wc -l < ref/run/metrics.csv) - 1))
+if cmp -s ref/run/metrics.csv killed/run/metrics.csv; then echo "metrics.csv: the same bytes ($rows rows)"; else echo "metrics.csv: DIFFERENT"; fi
+python - <<'PY'
+import torch as th
+
+from sb3_toc import SharedEncoderSAC
+
+ref = SharedEncoderSAC.load("ref/run/final/model.zip", device="cpu").policy.state_dict()
+resumed = SharedEncoderSAC.load("killed/run/final/model.zip", device="cpu").policy.state_dict()
+same = all(th.equal(ref[name], resumed[name]) for name in ref)
+print(f"final weights: {'the same' if same else 'DIFFERENT'} ({len(ref)} tensors)")
+PY
+grep -i "warn" resumed.log || echo "no warning in the resume's log"
