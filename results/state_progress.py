@@ -4,7 +4,7 @@ Where each run of a grid stands, read from its ``metrics.csv`` while it trains: 
 
 .. code-block:: bash
 
-    python results/state_progress.py /work/runs/state/state_opening [--window 100] [--curves 200]
+    python results/state_progress.py /work/runs/state/state_opening [--window 100] [--curves 200] [--correlate 50]
 
 Per run folder (any folder below the given paths holding ``config.json`` and ``metrics.csv``), one row:
 
@@ -18,6 +18,11 @@ its successes, and the means of ``touch_interaction``, ``touch_contacts``, ``rew
 ``reward_free_motion`` (the mean stored reward of the steps touching the object and of those touching nothing:
 what the run's reward paid for; the curiosity methods store the normalised intrinsic reward during the
 exploration, before ``sac.reward_scale``).
+
+With ``--correlate K``, per run and phase, over consecutive blocks of K episodes (those with a step touching the
+object): the Spearman correlation between a block's successes and its mean ``reward_object_contact``, and between
+its successes and that reward of the block before. Neighbouring blocks of one run are not independent: these
+describe a run, they test nothing.
 
 Nothing here is a result: a part-way run's figures say how far it got, not how it ends.
 """
@@ -106,15 +111,55 @@ def curve_table(paths: list[str | Path], block: int) -> list[str]:
     return lines
 
 
+def correlation_table(paths: list[str | Path], block: int) -> list[str]:
+    """
+    :return: the Markdown lines of the ``--correlate`` table: per run and phase, the number of blocks of ``block``
+        episodes and the Spearman correlations of their successes with their reward touching the object, in the
+        same block and in the block before (``-`` where fewer than 3 blocks, or a constant series, give none)
+    """
+    from scipy.stats import spearmanr
+
+    if block < 2:
+        raise ValueError(f"block={block!r} must be at least 2 episodes")
+    header = ["run", "phase", "blocks", "successes vs reward touching the object", "vs that of the block before"]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(["---"] * len(header)) + " |"]
+    for folder in find_runs(paths):
+        run = load_run(folder)
+        for phase, values in run.phases.items():
+            successes, rewards = [], []
+            for start in range(0, len(values["timestep"]) - block + 1, block):  # whole blocks only
+                window = slice(start, start + block)
+                reward = values["reward_object_contact"][window]
+                successes.append(np.nansum(values["success"][window]))
+                rewards.append(np.nanmean(reward) if np.any(~np.isnan(reward)) else math.nan)
+            successes_array, rewards_array = np.array(successes), np.array(rewards)
+
+            def rho(x: np.ndarray, y: np.ndarray) -> str:
+                keep = ~np.isnan(y)
+                if keep.sum() < 3 or np.ptp(x[keep]) == 0 or np.ptp(y[keep]) == 0:
+                    return "-"
+                return f"{spearmanr(x[keep], y[keep]).statistic:.2f}"
+
+            same = rho(successes_array, rewards_array)
+            before = rho(successes_array[1:], rewards_array[:-1])
+            lines.append(f"| {folder.name} | {phase} | {len(successes)} | {same} | {before} |")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("paths", nargs="+", help="run folders, or folders holding them")
     parser.add_argument("--window", type=int, default=100, help="episodes in the first and last windows")
     parser.add_argument("--curves", type=int, default=None, metavar="K", help="also a table per block of K episodes")
+    parser.add_argument(
+        "--correlate", type=int, default=None, metavar="K", help="also successes against the reward, per K episodes"
+    )
     args = parser.parse_args()
     print("\n".join(progress_table(args.paths, args.window)))
     if args.curves is not None:
         print("\n" + "\n".join(curve_table(args.paths, args.curves)))
+    if args.correlate is not None:
+        print("\n" + "\n".join(correlation_table(args.paths, args.correlate)))
 
 
 if __name__ == "__main__":

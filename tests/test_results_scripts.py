@@ -413,6 +413,36 @@ def test_state_progress_curves_split_each_phase_into_blocks():
         state_progress.curve_table([str(ROOT / "results" / "state" / "pilot")], block=0)
 
 
+def test_state_progress_correlates_successes_with_the_reward_touching_the_object(tmp_path):
+    state_progress = _script("state_progress")
+    source = ROOT / "results" / "state" / "pilot" / "OpeningState-v2__toc__0"
+    run = tmp_path / "runs" / source.name
+    run.mkdir(parents=True)
+    shutil.copy(source / "config.json", run / "config.json")
+    with (source / "metrics.csv").open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    explore = [row for row in rows if row["phase"] == "explore"]
+    # Blocks of 10 exploration episodes: block b succeeds (b % 5) times and pays 1 / (1 + that) touching the door.
+    for index, row in enumerate(explore):
+        block, within = divmod(index, 10)
+        row["success"] = "1.0" if within < block % 5 else "0.0"
+        row["reward_object_contact"] = str(1.0 / (1.0 + block % 5))
+    with (run / "metrics.csv").open("w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = state_progress.correlation_table([str(tmp_path / "runs")], block=10)
+    table = {row[1]: row[2:] for row in (line.rstrip(" |").split(" | ") for line in lines[2:])}
+    assert table["explore"][0] == "25"  # 257 episodes: 25 whole blocks
+    assert table["explore"][1] == "-1.00"  # the more successes, the less reward: in rank, exactly
+    assert float(table["explore"][2]) > -1.0  # the block before's reward: the cycle of 5 shifts it
+    # The pilot's SAC never succeeded in its exploration: a constant series has no correlation.
+    pilot = state_progress.correlation_table([str(ROOT / "results" / "state" / "pilot")], block=50)
+    assert "| OpeningState-v2__sac__0 | explore | 5 | - | - |" in pilot
+    with pytest.raises(ValueError, match="block=1"):
+        state_progress.correlation_table([str(tmp_path / "runs")], block=1)
+
+
 def test_door_angles_play_the_switch_and_final_models(tmp_path):
     from sb3_toc.lab import RunSpec, TwoPhaseRun
 
