@@ -137,6 +137,12 @@ def test_a_sweep_killed_midway_resumes_its_runs(tmp_path, local_ray, monkeypatch
     assert result.ok and len(result.trained) == 4
     for run in plan.runs:
         assert_one_timeline(run.run_dir)
+    # Its checkpoint fell at an episode's end (20-step episodes) and recorded the random state: resumed in a Ray
+    # worker, the run trained what the same run trains uninterrupted in a sweep of its own.
+    alone = tiny_grid(tmp_path / "alone", grid={"method": ["toc"], "seed": [1]})
+    assert sweep(alone, progress_interval=5, print_fn=lines.append).ok
+    uninterrupted = tmp_path / "alone" / "sweeps" / "tiny" / victim.name / "metrics.csv"
+    assert (victim.run_dir / "metrics.csv").read_bytes() == uninterrupted.read_bytes()
 
 
 def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, local_ray, capsys) -> None:
