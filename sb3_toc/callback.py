@@ -102,7 +102,8 @@ class CuriosityCallback(BaseCallback):
         training env's :class:`~sb3_toc.CuriosityWrapper` (for configurations that build it by name, e.g. rl-zoo3)
     :param learning_rate: Adam learning rate of the module
     :param batch_size: minibatch size of the module's updates
-    :param train_freq: train the module every ``train_freq`` env steps (calls of ``env.step``)
+    :param train_freq: train the module every ``train_freq`` env steps (calls of ``env.step``), counted from the
+        model's ``num_timesteps``, so that a ``learn()`` that goes on from a saved model keeps the schedule
     :param gradient_steps: module updates each time it trains
     :param learning_starts: stored transitions needed before the module trains
     :param refresh_freq: recompute the rewards of all stored transitions every ``refresh_freq``
@@ -243,7 +244,9 @@ class CuriosityCallback(BaseCallback):
         if self.on_policy:
             self._label_rollout_step()
             return True
-        if self.n_calls % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
+        # Counted from the model's step, not this learn() call's: a run resumed from a checkpoint keeps the schedule.
+        env_steps = self.num_timesteps // self.training_env.num_envs
+        if env_steps % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
             self.train()
         self._label_new_transitions()
         if self.refresh_freq is not None and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:

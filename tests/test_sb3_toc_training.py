@@ -615,20 +615,26 @@ def test_kills_at_the_phase_ends_resume_to_the_uninterrupted_run(tmp_path, monke
 
 
 @pytest.mark.parametrize(
-    ("method", "kill_at", "phase"),
-    [("toc", 40, "explore"), ("sac", 20, "explore"), ("toc", 80, "adapt"), ("icm", 40, "explore")],
+    ("method", "kill_at", "phase", "freq"),
+    [
+        ("toc", 40, "explore", 20),
+        ("sac", 20, "explore", 20),
+        ("toc", 80, "adapt", 20),
+        ("icm", 40, "explore", 20),
+        ("toc", 30, "explore", 10),  # not a multiple of the curiosity update's train_freq, 4
+    ],
 )
 def test_a_resume_in_the_middle_of_a_phase_trains_the_uninterrupted_run(
-    tmp_path, monkeypatch, method, kill_at, phase
+    tmp_path, monkeypatch, method, kill_at, phase, freq
 ) -> None:
-    # 10-step episodes: a checkpoint every 20 steps falls at an episode's end, and records the random state.
-    reference = touch_run(tmp_path / "reference", method=method, checkpoint_freq=20)
+    # 10-step episodes: a checkpoint every 10 or 20 steps falls at an episode's end, and records the random state.
+    reference = touch_run(tmp_path / "reference", method=method, checkpoint_freq=1_000)
     reference_model = reference.train()
     with monkeypatch.context() as patch:
         kill_after_checkpoint_at(patch, kill_at)
         with pytest.raises(Killed):
-            touch_run(tmp_path / "killed", method=method, checkpoint_freq=20).train()
-    run = touch_run(tmp_path / "killed", method=method, checkpoint_freq=20)
+            touch_run(tmp_path / "killed", method=method, checkpoint_freq=freq).train()
+    run = touch_run(tmp_path / "killed", method=method, checkpoint_freq=freq)
     state = run.checkpoint_state()
     assert (state["phase"], state["num_timesteps"]) == (phase, kill_at)
     assert "random_state.json" in state["files"]
