@@ -21,13 +21,14 @@ from sb3_toc.lab.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.phases import (
     PhaseCheckpointCallback,
+    RunStopped,
     TwoPhaseRun,
     explore_then_adapt,
     relabel_with_task_reward,
     set_adapt_hyperparameters,
 )
 from sb3_toc.lab.presets import PRESETS
-from sb3_toc.lab.run_folder import PHASES, RunFolder, heatmap_file, is_finished
+from sb3_toc.lab.run_folder import PHASES, RunFolder, heatmap_file, is_finished, request_stop
 from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, TRAIN_METHODS, RunSpec, check_device, run_config
 from sb3_toc.lab.sweep import sweep
 
@@ -48,6 +49,7 @@ __all__ = [
     "PositionHeatmap",
     "RunFolder",
     "RunSpec",
+    "RunStopped",
     "TwoPhaseRun",
     "branch_name",
     "branch_run",
@@ -61,6 +63,7 @@ __all__ = [
     "is_finished",
     "load_run_spec",
     "relabel_with_task_reward",
+    "request_stop",
     "run_config",
     "set_adapt_hyperparameters",
     "sweep",

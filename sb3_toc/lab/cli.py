@@ -31,10 +31,10 @@ from typing import Any
 from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.lab.branch import branch_name, branch_run
 from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, evaluate_run, find_model, load_run_spec
-from sb3_toc.lab.phases import TwoPhaseRun
+from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
 from sb3_toc.lab.presets import PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
-from sb3_toc.lab.run_folder import write_text_atomic
+from sb3_toc.lab.run_folder import request_stop, write_text_atomic
 from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, env_module_option, run_name
 
 
@@ -164,6 +164,13 @@ def _parser() -> argparse.ArgumentParser:
         help="also draw learning_curves.png: each metric per method with its 95%% bootstrap band (needs matplotlib)",
     )
 
+    stop = commands.add_parser(
+        "stop",
+        help="ask the runs training in run folders, or in a sweep's folder, to write a checkpoint at their next "
+        "episode end and stop (a sweep then starts no more runs); they resume with --resume or the same sweep",
+    )
+    stop.add_argument("folders", nargs="+", type=Path, help="run folders, or the folders holding a sweep's runs")
+
     presets = commands.add_parser("presets", help="print the presets' values")
     presets.add_argument("name", nargs="?", choices=list(PRESETS))
     return parser
@@ -197,7 +204,11 @@ def _train(args: argparse.Namespace) -> None:
         keep_checkpoint=args.keep_checkpoint,
     )
     print(f"run folder: {run_dir}")
-    model = run.train(resume=args.resume)
+    try:
+        model = run.train(resume=args.resume)
+    except RunStopped as stopped:
+        print(f"stopped: {stopped}; go on with the same command and --resume")
+        return
     print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
 
 
@@ -208,19 +219,28 @@ def _branch(args: argparse.Namespace) -> None:
     _check_folder_name(name)
     run_dir = Path(args.logdir if args.logdir is not None else source.parent) / name
     print(f"run folder: {run_dir}")
-    model = branch_run(
-        source,
-        run_dir,
-        overrides,
-        total_steps=args.total_steps,
-        resume=args.resume,
-        device=args.device,
-        checkpoint_freq=args.checkpoint_freq,
-        progress_bar=not args.no_progress_bar,
-        verbose=args.verbose,
-        keep_checkpoint=args.keep_checkpoint,
-    )
+    try:
+        model = branch_run(
+            source,
+            run_dir,
+            overrides,
+            total_steps=args.total_steps,
+            resume=args.resume,
+            device=args.device,
+            checkpoint_freq=args.checkpoint_freq,
+            progress_bar=not args.no_progress_bar,
+            verbose=args.verbose,
+            keep_checkpoint=args.keep_checkpoint,
+        )
+    except RunStopped as stopped:
+        print(f"stopped: {stopped}; go on with the same command and --resume")
+        return
     print(f"done: {model.num_timesteps} env steps; TensorBoard: tensorboard --logdir {run_dir / 'tb'}")
+
+
+def _stop(args: argparse.Namespace) -> None:
+    for folder in args.folders:
+        print(f"asked the runs in {folder} to stop at their next episode end: {request_stop(folder)}")
 
 
 def _check_folder_name(name: str) -> None:
@@ -276,9 +296,15 @@ def _sweep(args: argparse.Namespace) -> int:
         progress_interval=args.progress_interval,
         print_fn=lambda line: print(line, flush=True),
     )
-    if not result.ok:
+    if result.failed:
         print(f"{len(result.failed)} run(s) failed: {sorted(result.failed)}", file=sys.stderr)
-    return 0 if result.ok else 1
+        return 1
+    if result.stopped or result.not_started:
+        print(
+            f"stopped on request: {len(result.stopped)} run(s) stopped, {len(result.not_started)} not started; run the "
+            f"same command to go on"
+        )
+    return 0
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -320,6 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "plot": _plot,
         "sweep": _sweep,
         "report": _report,
+        "stop": _stop,
         "presets": _presets,
     }
     try:

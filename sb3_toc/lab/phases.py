@@ -47,6 +47,7 @@ with a seed derived from those and the checkpoint's step.
 from __future__ import annotations
 
 import json
+import time
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -90,6 +91,7 @@ from sb3_toc.lab.run_folder import (
     load_file,
     read_json,
     save_model_atomic,
+    stop_request,
     verify_checkpoint,
 )
 from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed
@@ -101,11 +103,33 @@ from sb3_toc.wrapper import CuriosityWrapper
 
 __all__ = [
     "PhaseCheckpointCallback",
+    "RunStopped",
     "TwoPhaseRun",
     "explore_then_adapt",
     "relabel_with_task_reward",
     "set_adapt_hyperparameters",
 ]
+
+
+class RunStopped(Exception):
+    """
+    Training stopped on request (``sb3-toc stop``: a ``STOP`` file in the run folder or the folder above it), after
+    writing a checkpoint that holds every step trained: nothing is lost, and a resume goes on from there.
+
+    :param run_dir: the run folder
+    :param phase: the phase it stopped in
+    :param num_timesteps: the step of its checkpoint
+    :param exact: whether the checkpoint recorded the random state (a resume then trains the uninterrupted run)
+    :param request: the ``STOP`` file
+    """
+
+    def __init__(self, run_dir: Path, phase: str, num_timesteps: int, exact: bool, request: Path) -> None:
+        self.run_dir, self.phase, self.num_timesteps, self.exact = run_dir, phase, num_timesteps, exact
+        how = "exactly" if exact else "reproducibly (no episode end came within the wait)"
+        super().__init__(
+            f"{run_dir} stopped at step {num_timesteps:,} ({phase}) as {request} asked; its checkpoint holds every "
+            f"step trained and it resumes {how}"
+        )
 
 
 class PhaseCheckpointCallback(BaseCallback):
@@ -125,6 +149,10 @@ class PhaseCheckpointCallback(BaseCallback):
     is written without them, and a resume from it is reproducible but not identical to the uninterrupted run. When
     ``learn()`` starts on a resumed run, this callback (the last of the list) puts those states back.
 
+    A stop request (:func:`sb3_toc.lab.run_folder.request_stop`) made after the run started training is seen at the
+    next step; the checkpoint is then written as one that is due (at an episode's end, within the same wait) and
+    :class:`RunStopped` is raised.
+
     :param run: the run being trained (owns the files)
     :param phase: ``"explore"`` or ``"adapt"``
     :param save_freq: env steps between checkpoints
@@ -137,17 +165,25 @@ class PhaseCheckpointCallback(BaseCallback):
         self._episode_ended = False
         self._episode_length = 0  # steps of the episode under way (one env)
         self._longest_episode: int | None = None
+        self._stop: tuple[Path, int] | None = None  # the request and the step it was seen at
 
     def _on_training_start(self) -> None:
         self.last_save = self.num_timesteps
         self._episode_ended, self._episode_length, self._longest_episode = False, 0, None
+        self._stop = None
         self.run.restore_random_state(self.training_env)
 
     def _on_rollout_start(self) -> None:
+        wait = self.save_freq if self._longest_episode is None else self._longest_episode
+        if self._stop is not None:
+            request, seen = self._stop
+            if self._episode_ended or self.training_env.num_envs > 1 or self.num_timesteps - seen >= wait:
+                exact = self.run.save_checkpoint(self.phase, exact=self._episode_ended)
+                raise RunStopped(self.run.run_dir, self.phase, self.num_timesteps, exact, request)
+            return
         since = self.num_timesteps - self.last_save
         if since < self.save_freq:
             return
-        wait = self.save_freq if self._longest_episode is None else self._longest_episode
         if self._episode_ended or self.training_env.num_envs > 1 or since >= self.save_freq + wait:
             self.run.save_checkpoint(self.phase, exact=self._episode_ended)
             self.last_save = self.num_timesteps
@@ -159,6 +195,10 @@ class PhaseCheckpointCallback(BaseCallback):
         if self._episode_ended:
             self._longest_episode = max(self._longest_episode or 0, self._episode_length)
             self._episode_length = 0
+        if self._stop is None:
+            request = stop_request((self.run.run_dir, self.run.run_dir.parent), self.run.started_at)
+            if request is not None:
+                self._stop = (request, self.num_timesteps)
         return True
 
 
@@ -219,6 +259,8 @@ class TwoPhaseRun:
         self._spaces: tuple[gym.Space, gym.Space] | None = None
         # A resumed segment's random_state.json and its path, put back when learn() starts.
         self._pending_random_state: tuple[dict[str, Any], Path] | None = None
+        #: When this process started training the run: a stop request counts from then on.
+        self.started_at = time.time()
 
     # -- the run: train (or resume), then explore, switch, adapt -----------------------------------
 
@@ -236,6 +278,7 @@ class TwoPhaseRun:
         :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
             run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
         """
+        self.started_at = time.time()
         apply_torch_settings(self.resolved)
         self.validate()
         if resume and not self.folder.holds_run():
@@ -393,13 +436,14 @@ class TwoPhaseRun:
         """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
         return self.folder.checkpoint_state()
 
-    def save_checkpoint(self, phase: str, exact: bool = False) -> None:
+    def save_checkpoint(self, phase: str, exact: bool = False) -> bool:
         """
         Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`).
 
         :param exact: an episode has just ended (its reset done, nothing of the next one stepped): record the
             random generators and the env's reset too, for a resume that trains what the uninterrupted run trains
             (``random_state.json``; not written where the env cannot replay its reset)
+        :return: whether the checkpoint holds ``random_state.json``
         """
         model, metrics = self.model, self.metrics_callback
         assert model is not None and self.env is not None
@@ -426,6 +470,7 @@ class TwoPhaseRun:
             "n_updates": int(model._n_updates),
         }
         self.folder.write_checkpoint(write_files, state)
+        return random_state is not None
 
     def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
         """Keep a checkpoint's ``random_state.json`` for :meth:`restore_random_state`; warn if it has none."""
@@ -599,7 +644,12 @@ class TwoPhaseRun:
         )
         steps = until - self.model.num_timesteps
         if steps > 0:
-            self.model.learn(steps, callback=everything, reset_num_timesteps=False, progress_bar=self.progress_bar)
+            try:
+                self.model.learn(steps, callback=everything, reset_num_timesteps=False, progress_bar=self.progress_bar)
+            except RunStopped:
+                assert self.env is not None
+                self.env.close()
+                raise
             self.save_checkpoint(phase)
         else:
             # Nothing to train: bind the callbacks anyway, so that the state they restore (the reward ledger, the

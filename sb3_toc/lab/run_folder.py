@@ -50,6 +50,9 @@ SWITCH = "switch"
 FINAL = "final"
 PARTIAL_SUFFIX = ".partial"
 OLD_SUFFIX = ".old"
+#: Asks the runs of a folder to stop at their next episode end (``sb3-toc stop``): in a run folder, or in the folder
+#: holding a sweep's run folders. Only a request made after a run's process started training counts.
+STOP_FILE = "STOP"
 #: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
 RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, FINAL, "tb")
 
@@ -174,6 +177,36 @@ def copy_checkpoint(source: Path, destination: Path) -> None:
     state = read_json(source / STATE_FILE)
     kept = {key: value for key, value in state.items() if key not in ("files", "sha256")}
     write_checkpoint(destination, link_files, kept)
+
+
+def request_stop(folder: str | Path) -> Path:
+    """
+    Ask the runs training in a run folder, or in the run folders of a sweep's folder, to stop: each writes a
+    checkpoint at its next episode end and stops (``RunStopped``); a sweep starts no more runs.
+
+    :param folder: a run folder or a sweep's folder
+    :return: the request's file (``<folder>/STOP``, made or touched now)
+    :raises FileNotFoundError: if ``folder`` is not a folder
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder} is not a folder: give a run folder or the folder of a sweep's run folders")
+    path = folder / STOP_FILE
+    path.touch()
+    os.utime(path)  # a request already there counts again, from now
+    return path
+
+
+def stop_request(folders: tuple[Path, ...], since: float) -> Path | None:
+    """:return: the first ``STOP`` file of ``folders`` made or touched at or after ``since`` (a time.time()), if any"""
+    for folder in folders:
+        path = folder / STOP_FILE
+        try:
+            if path.stat().st_mtime >= since:
+                return path
+        except OSError:
+            continue
+    return None
 
 
 def final_model(run_dir: str | Path) -> Path:

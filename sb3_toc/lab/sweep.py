@@ -46,8 +46,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sb3_toc.lab.phases import TwoPhaseRun
-from sb3_toc.lab.run_folder import CHECKPOINT, CONFIG_FILE, METRICS_FILE, STATE_FILE, is_finished, read_json
+from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
+from sb3_toc.lab.run_folder import (
+    CHECKPOINT,
+    CONFIG_FILE,
+    METRICS_FILE,
+    STATE_FILE,
+    is_finished,
+    read_json,
+    stop_request,
+)
 from sb3_toc.lab.spec import RunSpec, default_env_module, env_module_option, option_suffix, run_name
 
 #: The options of a run (``sb3-toc train``'s long names with ``_``), allowed at the top and under ``grid``.
@@ -160,17 +168,22 @@ class Sweep:
 
 @dataclass
 class SweepResult:
-    """What a sweep did: the runs finished before, those it trained, and those that failed (name -> error)."""
+    """
+    What a sweep did: the runs finished before, those it trained, those that failed (name -> error), those that
+    stopped on request (``sb3-toc stop``) and those it did not start because of that request.
+    """
 
     folder: Path
     skipped: list[str] = field(default_factory=list)
     trained: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
+    stopped: list[str] = field(default_factory=list)
+    not_started: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         """:return: whether every run is finished"""
-        return not self.failed
+        return not (self.failed or self.stopped or self.not_started)
 
 
 def _read_grid_file(source: str | Path) -> dict[str, Any]:
@@ -314,10 +327,14 @@ def _check_existing(run: SweepRun, trainer: TwoPhaseRun) -> None:
         )
 
 
-def _train_run(run: SweepRun) -> int:
-    """The Ray task: train (or resume) one run folder; :return: its env steps."""
+def _train_run(run: SweepRun) -> tuple[str, int]:
+    """The Ray task: train (or resume) one run folder; :return: ``"finished"`` or ``"stopped"``, and its env steps."""
     resume = (run.run_dir / CONFIG_FILE).exists()
-    return int(run.trainer().train(resume=resume).num_timesteps)
+    try:
+        model = run.trainer().train(resume=resume)
+    except RunStopped as stopped:
+        return "stopped", stopped.num_timesteps
+    return "finished", int(model.num_timesteps)
 
 
 def _duration(seconds: float) -> str:
@@ -419,9 +436,15 @@ def _run_on_ray(
     task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
     queue, pending = list(todo), {}
     start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)  # where runs resume
+    started_at = time.time()  # a stop request counts from here
     done = len(result.skipped)
     try:
         while queue or pending:
+            request = stop_request((plan.folder,), started_at) if queue else None
+            if request is not None:
+                result.not_started.extend(run.name for run in queue)
+                print_fn(f"stop requested ({request}): {len(queue)} run(s) not started")
+                queue.clear()
             while queue and (max_concurrent is None or len(pending) < max_concurrent):
                 run = queue.pop(0)
                 pending[task.remote(run)] = run
@@ -430,11 +453,15 @@ def _run_on_ray(
                 run = pending.pop(ref)
                 done += 1
                 try:
-                    steps = ray.get(ref)
+                    status, steps = ray.get(ref)
                 except Exception as error:  # the run's error (RayTaskError) or a worker lost beyond max_retries
                     cause = getattr(error, "cause", None) or error
                     result.failed[run.name] = f"{type(cause).__name__}: {cause}"
                     print_fn(f"FAILED {run.name}: {result.failed[run.name]}")
+                    continue
+                if status == "stopped":
+                    result.stopped.append(run.name)
+                    print_fn(f"stopped {run.name} at step {steps:,} (on request; its checkpoint holds every step)")
                 else:
                     result.trained.append(run.name)
                     print_fn(f"finished {run.name}: {steps:,} env steps")
