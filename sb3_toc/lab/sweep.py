@@ -28,7 +28,10 @@ Each run is one Ray task, retried from its checkpoint when its worker dies (``ma
 process, a lost node); a run that raises (a bad value found late, a NaN) is reported and not retried, and the
 others go on. A sweep started again with the same file skips the finished runs (``final/model.zip``), resumes the
 unfinished ones from their checkpoints (their ``metrics.csv`` and TensorBoard logs stay one timeline) and starts
-the rest. Everything (keys, values, every point's configuration, a changed file over existing run folders) is
+the rest. ``sb3-toc stop <logdir>/<name>`` (:func:`sb3_toc.lab.request_stop`) stops a sweep without losing steps:
+each running run writes its checkpoint at its next episode end and stops, and no run is started after it; the
+sweep reports them (:attr:`SweepResult.stopped`, :attr:`SweepResult.not_started`) and the same command goes on.
+Everything (keys, values, every point's configuration, a changed file over existing run folders) is
 checked before the first run starts. At the end the sweep writes ``summary.csv`` / ``summary.md``
 (:mod:`sb3_toc.lab.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
 
