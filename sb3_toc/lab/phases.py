@@ -277,6 +277,7 @@ class TwoPhaseRun:
         :raises FileNotFoundError: if ``resume`` and the run folder holds no run
         :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
             run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
+        :raises RunStopped: if a stop was requested (``sb3-toc stop``) while it trained, once its checkpoint is written
         """
         self.started_at = time.time()
         apply_torch_settings(self.resolved)
@@ -713,6 +714,7 @@ def explore_then_adapt(
     :param verbose: SB3 verbosity
     :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (see :class:`TwoPhaseRun`)
     :return: the trained model
+    :raises RunStopped: if a stop was requested (``sb3-toc stop``) while it trained: go on with ``resume=True``
     """
     if callable(env):
         if env_kwargs or env_module:
