@@ -158,13 +158,11 @@ def restore(model: BaseAlgorithm, env: VecEnv, saved: dict[str, Any], where: str
 
     :param model: the model, loaded from the checkpoint, being trained on ``env``
     :param env: its (single) env, already reset by ``learn()``
-    :param saved: what :func:`capture` returned
+    :param saved: what :func:`capture` returned (read back from JSON: pass it through :func:`check` first)
     :param where: the checkpoint, for the messages
     :return: whether the resume is exact; if not (the env reset to another observation), the env stays where the
         replayed reset put it, the generators as they were, and a warning says so
-    :raises ValueError: for a state :func:`check` refuses
     """
-    check(saved, where)
     seed = env.env_method("replay_reset", saved["env_reset"], indices=[0])[0]
     if seed is not None:
         env.seed(seed)
@@ -183,9 +181,7 @@ def restore(model: BaseAlgorithm, env: VecEnv, saved: dict[str, Any], where: str
     th.set_rng_state(th.tensor(saved["torch"]["cpu"], dtype=th.uint8))
     if "cuda" in saved["torch"] and th.cuda.is_available():
         th.cuda.set_rng_state_all([th.tensor(state, dtype=th.uint8) for state in saved["torch"]["cuda"]])
-    numpy_state = saved["numpy"]
-    key = np.array(numpy_state["state"]["key"], dtype=np.uint32)
-    np.random.set_state({**numpy_state, "state": {**numpy_state["state"], "key": key}})
+    np.random.set_state(saved["numpy"])  # the key as a list, as JSON holds it: NumPy takes it
     version, internal, gauss = saved["python"]
     random.setstate((version, tuple(internal), gauss))
     model.action_space.np_random.bit_generator.state = saved["action_space"]

@@ -174,19 +174,19 @@ class PhaseCheckpointCallback(BaseCallback):
         self.run.restore_random_state(self.training_env)
 
     def _on_rollout_start(self) -> None:
-        wait = self.save_freq if self._longest_episode is None else self._longest_episode
         if self._stop is not None:
-            request, seen = self._stop
-            if self._episode_ended or self.training_env.num_envs > 1 or self.num_timesteps - seen >= wait:
-                exact = self.run.save_checkpoint(self.phase, exact=self._episode_ended)
-                raise RunStopped(self.run.run_dir, self.phase, self.num_timesteps, exact, request)
+            waited = self.num_timesteps - self._stop[1]  # since the request was seen
+        else:
+            waited = self.num_timesteps - self.last_save - self.save_freq  # since the checkpoint fell due
+            if waited < 0:
+                return
+        wait = self.save_freq if self._longest_episode is None else self._longest_episode
+        if not (self._episode_ended or self.training_env.num_envs > 1 or waited >= wait):
             return
-        since = self.num_timesteps - self.last_save
-        if since < self.save_freq:
-            return
-        if self._episode_ended or self.training_env.num_envs > 1 or since >= self.save_freq + wait:
-            self.run.save_checkpoint(self.phase, exact=self._episode_ended)
-            self.last_save = self.num_timesteps
+        exact = self.run.save_checkpoint(self.phase, exact=self._episode_ended)
+        self.last_save = self.num_timesteps
+        if self._stop is not None:
+            raise RunStopped(self.run.run_dir, self.phase, self.num_timesteps, exact, self._stop[0])
 
     def _on_step(self) -> bool:
         dones = self.locals["dones"]
@@ -410,7 +410,7 @@ class TwoPhaseRun:
         self.model.set_random_seed(seed)
         if resume_from is not None:
             self._read_random_state(resume_from, state)
-        if resume_from is None:
+        else:
             relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
             set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
         if prepare is not None:
@@ -476,22 +476,23 @@ class TwoPhaseRun:
     def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
         """Keep a checkpoint's ``random_state.json`` for :meth:`restore_random_state`; warn if it has none."""
         self._pending_random_state = None
-        end = self.spec.explore_steps if state["phase"] == "explore" else self.spec.total_steps
-        if RANDOM_STATE_FILE not in state.get("files", {}) and state["num_timesteps"] < end:
-            warnings.warn(
-                f"resuming from {checkpoint} (step {state['num_timesteps']}), which holds no {RANDOM_STATE_FILE} "
-                f"(several envs, no episode end within the wait, or an earlier version): the steps from here are "
-                f"reproducible but not the uninterrupted run's",
-                stacklevel=2,
-            )
-        if RANDOM_STATE_FILE in state.get("files", {}):
-            path = checkpoint / RANDOM_STATE_FILE
-            saved = read_json(path)
-            try:
-                exact_resume.check(saved, str(path))
-            except ValueError as error:
-                raise RunFolderError(f"{error}: remove {checkpoint} to resume from the stage before") from error
-            self._pending_random_state = (saved, path)
+        if RANDOM_STATE_FILE not in state.get("files", {}):
+            end = self.spec.explore_steps if state["phase"] == "explore" else self.spec.total_steps
+            if state["num_timesteps"] < end:
+                warnings.warn(
+                    f"resuming from {checkpoint} (step {state['num_timesteps']}), which holds no {RANDOM_STATE_FILE} "
+                    f"(several envs, no episode end within the wait, or an earlier version): the steps from here are "
+                    f"reproducible but not the uninterrupted run's",
+                    stacklevel=2,
+                )
+            return
+        path = checkpoint / RANDOM_STATE_FILE
+        saved = read_json(path)
+        try:
+            exact_resume.check(saved, str(path))
+        except ValueError as error:
+            raise RunFolderError(f"{error}: remove {checkpoint} to resume from the stage before") from error
+        self._pending_random_state = (saved, path)
 
     def restore_random_state(self, env: VecEnv) -> None:
         """
