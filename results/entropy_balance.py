@@ -24,8 +24,15 @@ over the minibatch, so ``q_policy = alpha * log_pi - train/actor_loss`` at each 
 exploration phase; ``--phase all`` adds the downstream phase's windows, for runs that log ``train/entropy`` (the
 downstream phase may fix alpha, ``adapt.ent_coef``, and then logs no loss to read ``log_pi`` from). The second table
 averages each folder's task and method's runs per window. ``--out`` writes the first table as CSV and both, as
-printed, to the same path with ``.md``. Branches (``sb3-toc branch``) copy their source's exploration logs: for the
-exploration give the sources' folders, not the branches' (a branch's downstream windows are its own).
+printed, to the same path with ``.md``; an ``--out`` file that already holds rows of other runs or phases (a grid's
+earlier runs, whose logs may be gone) is refused, naming them, unless ``--merge`` keeps those rows (as the CSV has
+them, to 3 significant digits) in both tables, beside the rows read this time. Branches (``sb3-toc branch``) copy
+their source's exploration logs: for the exploration give the sources' folders, not the branches' (a branch's
+downstream windows are its own).
+
+Only finished runs are read, unless ``--part-way``: then a run still training (a grid's live run folder) is read
+too, up to the last step its logs reach; its last window ends there (``window_end``), and its windows beyond are
+left out. A part-way run's rows describe the run so far, as ``state_progress.py``'s do.
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ import numpy as np
 
 from minitouch_envs.tasks.base import SUCCESS_REWARD
 from sb3_toc.lab import is_finished, load_run_spec
-from sb3_toc.lab.report import find_runs
+from sb3_toc.lab.report import find_runs, kept_rows
 from sb3_toc.lab.run_folder import CONFIG_FILE, read_json
 
 WINDOW = 5_000
@@ -76,8 +83,11 @@ def window_mean(series: dict[int, float], start: int, end: int) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
-def run_rows(run_dir: Path, phase: str = "explore") -> list[dict[str, object]]:
-    """:return: the run's rows per window of its exploration (``phase="all"``: and of its downstream phase)"""
+def run_rows(run_dir: Path, phase: str = "explore", part_way: bool = False) -> list[dict[str, object]]:
+    """
+    :return: the run's rows per window of its exploration (``phase="all"``: and of its downstream phase);
+        ``part_way``: only the windows its logs reach, the last one ending at its last logged step
+    """
     config = read_json(run_dir / CONFIG_FILE)
     explore_steps, total_steps = int(config["explore_steps"]), int(config["total_steps"])
     reward_scale = float(config["resolved"]["sac"]["reward_scale"])
@@ -103,9 +113,11 @@ def run_rows(run_dir: Path, phase: str = "explore") -> list[dict[str, object]]:
         for step, value in log_pi.items()
         if step in alpha and step in actor_loss
     }
+    if part_way:
+        end_steps = min(end_steps, max(alpha, default=0))
     rows = []
     for start in range(0, end_steps, WINDOW):
-        end = min(start + WINDOW, explore_steps if start < explore_steps else end_steps)
+        end = min(start + WINDOW, explore_steps if start < explore_steps else end_steps, end_steps)
         mean_alpha, mean_log_pi = window_mean(alpha, start, end), window_mean(log_pi, start, end)
         intrinsic_mean = window_mean(logged.get("curiosity/intrinsic_reward_mean", {}), start, end)
         intrinsic_std = window_mean(logged.get("curiosity/intrinsic_reward_std", {}), start, end)
@@ -129,27 +141,51 @@ def run_rows(run_dir: Path, phase: str = "explore") -> list[dict[str, object]]:
     return rows
 
 
+def read_back(row: dict[str, str]) -> dict[str, object]:
+    """:return: a row of an ``--out`` CSV with its numbers as numbers (an empty cell: NaN)"""
+    values: dict[str, object] = {key: row[key] for key in COLUMNS[:3]}
+    values.update({key: int(row[key]) for key in ("window_start", "window_end")})
+    values.update({key: float(row[key]) if row[key] else math.nan for key in COLUMNS[5:]})
+    return values
+
+
 def fmt(value: object) -> str:
     if isinstance(value, float):
         return "" if math.isnan(value) else f"{value:.3g}"
     return str(value)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folders", nargs="+", type=Path, help="folders of run folders (each with config.json, tb/)")
     parser.add_argument("--out", type=Path, default=None, help="CSV file to write (and its tables beside it, .md)")
     parser.add_argument(
         "--phase", choices=("explore", "all"), default="explore", help="all: the downstream phase's windows too"
     )
-    arguments = parser.parse_args()
+    parser.add_argument(
+        "--part-way", action="store_true", help="also runs still training, up to the last step their logs reach"
+    )
+    parser.add_argument(
+        "--merge", action="store_true", help="keep the rows --out holds of other runs and phases, in both tables"
+    )
+    arguments = parser.parse_args(argv)
+    if arguments.merge and arguments.out is None:
+        parser.error("--merge keeps the rows of an --out file: give --out")
     rows = []
     for run_dir in find_runs(arguments.folders):
-        if is_finished(run_dir) and (run_dir / "tb").is_dir():
-            rows.extend(run_rows(run_dir, arguments.phase))
+        if (arguments.part_way or is_finished(run_dir)) and (run_dir / "tb").is_dir():
+            rows.extend(run_rows(run_dir, arguments.phase, arguments.part_way))
     if not rows:
-        raise SystemExit(f"no finished run with TensorBoard logs under {[str(f) for f in arguments.folders]}")
+        which = "run" if arguments.part_way else "finished run (--part-way: runs still training too)"
+        raise SystemExit(f"no {which} with TensorBoard logs under {[str(f) for f in arguments.folders]}")
     if arguments.out:
+        key = ("folder", "run", "phase")
+        keys = {tuple(str(row[name]) for name in key) for row in rows}
+        try:
+            kept = kept_rows(arguments.out, keys, key=key, keep=arguments.merge, columns=COLUMNS)
+        except ValueError as error:
+            raise SystemExit(f"nothing written: {error}") from None
+        rows = [*map(read_back, kept), *rows]
         with arguments.out.open("w", newline="") as file:
             writer = csv.DictWriter(file, fieldnames=COLUMNS)
             writer.writeheader()

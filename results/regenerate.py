@@ -34,7 +34,9 @@ The steps (``--list`` prints each command):
   ``summarize.py`` and ``pilot_table.py``: the tables of ``archive/README.md``;
 - ``state``: ``sb3-toc report results/state/pilot`` -> ``state/pilot/summary.md`` (written by the pilot's sweep,
   which runs the same report over the same two runs; its ``summary.csv`` is not committed); ``state_table.py`` ->
-  ``state/pilot/table.md`` (the paper's four metrics beside random actions and the paper's numbers);
+  ``state/pilot/table.md`` (the paper's four metrics beside random actions and the paper's numbers), and of the
+  grid's finished runs, ``sb3-toc report results/state/opening`` -> ``state/opening/summary.md`` and
+  ``state/opening/table.md``;
 - ``intrinsic_scale``: ``intrinsic_scale.py --summarize`` of both CSV files: the tables of ``results/README.md``;
 - ``classic_control``: ``classic_control/run.py --table`` of its three folders: the tables of its README.
 
@@ -207,6 +209,20 @@ def steps() -> list[Step]:
             "state pilot table",
             (PYTHON, "results/state_table.py", "results/state/pilot", "--out", "results/state/pilot/table.md"),
             ("results/state/pilot/table.md",),
+        ),
+        Step("state grid report", _report("results/state/opening"), ("results/state/opening/summary.md",)),
+        Step(
+            "state grid table",
+            (
+                PYTHON,
+                "results/state_table.py",
+                "results/state/opening",
+                "--task",
+                "opening",
+                "--out",
+                "results/state/opening/table.md",
+            ),
+            ("results/state/opening/table.md",),
         ),
         *(
             Step(

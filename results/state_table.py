@@ -119,12 +119,12 @@ def state_table(run_dirs: list[str], task: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].strip())
     parser.add_argument("runs", nargs="+", help="run folders, or folders of them")
     parser.add_argument("--task", choices=sorted(PAPER), default="opening")
     parser.add_argument("--out", type=Path, help="write the table here (default: print it)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     table = state_table(args.runs, args.task)
     if args.out is None:
         print(table, end="")

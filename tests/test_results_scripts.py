@@ -443,10 +443,10 @@ def test_state_progress_correlates_successes_with_the_reward_touching_the_object
         state_progress.correlation_table([str(tmp_path / "runs")], block=1)
 
 
-def test_door_angles_play_the_switch_and_final_models(tmp_path):
+def _tiny_state_run(run_dir: Path) -> Path:
+    """A finished ToC run of 30 + 30 steps on OpeningState-v2 (episodes of 25 steps), with tiny networks."""
     from sb3_toc.lab import RunSpec, TwoPhaseRun
 
-    door_angles = _script("door_angles")
     overrides = {
         "sac.buffer_size": 200,
         "sac.learning_starts": 20,
@@ -465,11 +465,17 @@ def test_door_angles_play_the_switch_and_final_models(tmp_path):
         env_kwargs={"max_episode_steps": 25},
         env_module="minitouch_envs",
     )
-    run_dir = tmp_path / "OpeningState-v2__toc__0"
     TwoPhaseRun(spec, run_dir, progress_bar=False).train()
+    return run_dir
+
+
+def test_door_angles_play_the_switch_and_final_models(tmp_path):
+    door_angles = _script("door_angles")
+    run_dir = _tiny_state_run(tmp_path / "OpeningState-v2__toc__0")
     for model in ("switch", "final"):
         rows = door_angles.largest_angles(run_dir, model, episodes=2, deterministic=True)
         assert [row["seed"] for row in rows] == [1_000_000, 1_000_001]
+        assert ["run", "model", *rows[0]] == list(door_angles.COLUMNS)  # what --out writes, and checks a file for
         assert all(row["steps"] == 25 and 0.0 <= row["largest_angle"] < 0.524 for row in rows)
         assert not any(row["success"] for row in rows)
     line = door_angles.summary_row(run_dir.name, "final", rows)
@@ -477,3 +483,272 @@ def test_door_angles_play_the_switch_and_final_models(tmp_path):
     (run_dir / "switch" / "model.zip").unlink()
     with pytest.raises(FileNotFoundError, match=r"has no switch/model\.zip"):
         door_angles.largest_angles(run_dir, "switch", episodes=1, deterministic=True)
+
+
+def _logged_run(folder: Path, name: str, steps: range) -> Path:
+    """A part-way run folder (no final model) of the state grid's SAC config, 10k + 10k steps, whose TensorBoard
+    logs hold known scalars."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    run_dir = folder / name
+    run_dir.mkdir(parents=True)
+    config = json.loads((ROOT / "results/state/opening/OpeningState-v2__sac__0/config.json").read_text())
+    config.update(explore_steps=10_000, total_steps=20_000)
+    (run_dir / "config.json").write_text(json.dumps(config))
+    writer = SummaryWriter(str(run_dir / "tb"))
+    for step in steps:
+        writer.add_scalar("train/ent_coef", 0.5, step)
+        writer.add_scalar("train/entropy", -2.0, step)  # log pi = 2
+        writer.add_scalar("train/actor_loss", -9.0, step)  # q_policy = 0.5 * 2 + 9 = 10
+    writer.close()
+    return run_dir
+
+
+def test_entropy_balance_reads_a_part_way_run_only_when_asked(tmp_path, monkeypatch, capsys):
+    balance = _script("entropy_balance")
+    folder = tmp_path / "grid"
+    run_dir = _logged_run(folder, "OpeningState-v2__sac__0", range(1_000, 13_001, 1_000))
+    monkeypatch.setattr(sys, "argv", ["entropy_balance.py", str(folder), "--phase", "all"])
+    with pytest.raises(SystemExit, match=r"no finished run.*--part-way"):
+        balance.main()
+    rows = balance.run_rows(run_dir, "all", part_way=True)
+    # The windows the logs reach: 0-5k, 5k-10k (exploration), then 10k-13k, cut at the last logged step.
+    assert [(row["phase"], row["window_start"], row["window_end"]) for row in rows] == [
+        ("explore", 0, 5_000),
+        ("explore", 5_000, 10_000),
+        ("adapt", 10_000, 13_000),
+    ]
+    for row in rows:
+        assert row["alpha"] == pytest.approx(0.5) and row["log_pi"] == pytest.approx(2.0)
+        assert row["entropy_bonus"] == pytest.approx(-1.0) and row["q_policy"] == pytest.approx(10.0)
+        assert row["success_reward"] == pytest.approx(100.0 * 25)
+    # Without part_way the same logs fill every window of the run's 20k steps; those past 13k have no values.
+    whole = balance.run_rows(run_dir, "all")
+    assert [row["window_end"] for row in whole] == [5_000, 10_000, 15_000, 20_000]
+    assert math.isnan(whole[-1]["alpha"])
+    monkeypatch.setattr(sys, "argv", ["entropy_balance.py", str(folder), "--phase", "all", "--part-way"])
+    balance.main()
+    assert "| grid | OpeningState-v2__sac__0 | adapt | 10000 | 13000 | 0.5 | 2 |" in capsys.readouterr().out
+
+
+STATE_OPENING = ROOT / "results" / "state" / "opening"
+
+
+def test_entropy_balance_out_keeps_rows_of_runs_whose_logs_are_gone_only_with_merge(tmp_path, monkeypatch, capsys):
+    """SAC seed 0's TensorBoard logs went with the grid's first machine; its rows live only in the committed CSV."""
+    balance = _script("entropy_balance")
+    out = tmp_path / "entropy_balance.csv"
+    shutil.copy(STATE_OPENING / "entropy_balance.csv", out)
+    committed = out.read_text().splitlines()
+    _logged_run(tmp_path / "state_opening", "OpeningState-v2__sac__1", range(1_000, 13_001, 1_000))
+    argv = ["entropy_balance.py", str(tmp_path / "state_opening"), "--phase", "all", "--part-way", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit, match=r"nothing written: .*state_opening/OpeningState-v2__sac__0/explore.*--merge"):
+        balance.main()
+    assert out.read_text().splitlines() == committed
+    monkeypatch.setattr(sys, "argv", [*argv, "--merge"])
+    for _ in range(2):  # a second merge replaces seed 1's rows, it does not add them again
+        balance.main()
+        lines = out.read_text().splitlines()
+        assert lines[: len(committed)] == committed
+        assert len(lines) == len(committed) + 3 and all(",OpeningState-v2__sac__1," in line for line in lines[-3:])
+    markdown = out.with_suffix(".md").read_text()
+    old_markdown = (STATE_OPENING / "entropy_balance.md").read_text().splitlines()
+    seed0 = [line for line in old_markdown if line.startswith("| state_opening | OpeningState-v2__sac__0 |")]
+    assert len(seed0) == len(committed) - 1 and all(line in markdown for line in seed0)
+    # The summary averages both seeds where both have a window: 0.5 for seed 1 and 0.938 for seed 0 in 0-5k.
+    assert "| state_opening: OpeningState-v2 sac | 2 | 5000 | 0.719 |" in markdown
+    assert "| state_opening: OpeningState-v2 sac | 1 | 1000000 |" in markdown
+    monkeypatch.setattr(sys, "argv", ["entropy_balance.py", str(tmp_path / "state_opening"), "--merge"])
+    with pytest.raises(SystemExit):
+        balance.main()
+    assert "--merge keeps the rows of an --out file" in capsys.readouterr().err
+
+
+def test_door_angles_out_keeps_rows_of_other_runs_and_models_only_with_merge(tmp_path, monkeypatch):
+    door_angles = _script("door_angles")
+    out = tmp_path / "door_angles.csv"
+    shutil.copy(STATE_OPENING / "door_angles.csv", out)
+    committed = out.read_text().splitlines()
+    run_dir = tmp_path / "state_opening" / "OpeningState-v2__toc__0"
+    run_dir.mkdir(parents=True)
+    shutil.copy(STATE_OPENING / "OpeningState-v2__sac__0" / "config.json", run_dir / "config.json")
+
+    played = []
+
+    def angles(run, model_name, episodes, deterministic):
+        played.append(model_name)
+        angle = 0.6 if model_name == "final" else 0.2
+        return [
+            {"seed": 1_000_000 + i, "largest_angle": angle, "steps": 30, "success": angle > 0.524}
+            for i in range(episodes)
+        ]
+
+    monkeypatch.setattr(door_angles, "largest_angles", angles)
+    argv = ["door_angles.py", str(run_dir), "--episodes", "2", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit, match=r"nothing written: .*OpeningState-v2__sac__0/final.*--merge"):
+        door_angles.main()
+    assert out.read_text().splitlines() == committed
+    assert played == []  # refused before any episode was played
+    monkeypatch.setattr(sys, "argv", [*argv, "--merge"])
+    door_angles.main()
+    assert played == ["switch", "final"]
+    lines = out.read_text().splitlines()
+    assert lines[: len(committed)] == committed
+    assert lines[len(committed) :] == [
+        "OpeningState-v2__toc__0,switch,1000000,0.2,30,False",
+        "OpeningState-v2__toc__0,switch,1000001,0.2,30,False",
+        "OpeningState-v2__toc__0,final,1000000,0.6,30,True",
+        "OpeningState-v2__toc__0,final,1000001,0.6,30,True",
+    ]
+    # Playing only the final model again keeps that run's switch rows only with --merge, and replaces its final ones.
+    monkeypatch.setattr(
+        sys, "argv", ["door_angles.py", str(run_dir), "--model", "final", "--episodes", "1", "--out", str(out)]
+    )
+    with pytest.raises(SystemExit, match=r"OpeningState-v2__toc__0/switch"):
+        door_angles.main()
+    monkeypatch.setattr(sys, "argv", [*sys.argv, "--merge"])
+    door_angles.main()
+    lines = out.read_text().splitlines()
+    assert lines[len(committed) :] == [
+        "OpeningState-v2__toc__0,switch,1000000,0.2,30,False",
+        "OpeningState-v2__toc__0,switch,1000001,0.2,30,False",
+        "OpeningState-v2__toc__0,final,1000000,0.6,30,True",
+    ]
+
+
+def test_state_grid_rest_orders_every_run_of_the_registered_grid_but_the_committed_one(tmp_path: Path):
+    rest = _script("state_grid_rest")
+    pytest.importorskip("yaml")
+    import yaml
+
+    grid = yaml.safe_load(rest.GRID_FILE.read_text())
+    grid["logdir"] = str(tmp_path)  # the grid's own run folders (outside the checkout) are not read
+    plan = rest.sweeps.load_sweep(grid)
+    runs = rest.ordered_runs(plan)
+    assert [run.name for run in runs] == list(rest.ORDER)
+    assert not set(rest.COMMITTED) & {run.name for run in runs}
+    assert all(run.spec.total_steps == 1_000_000 and run.spec.explore_steps == 500_000 for run in runs)
+    # ToC and SAC of every seed come before any ICM run (the issue's order).
+    methods = [run.spec.method for run in runs]
+    assert methods.index("icm") == len(methods) - 3 and methods.count("icm") == 3
+    # The committed run is SAC seed 0, whose files are there.
+    assert all((ROOT / "results" / "state" / "opening" / name / "metrics.csv").exists() for name in rest.COMMITTED)
+    grid["grid"]["seed"] = [0, 1, 2, 3]
+    with pytest.raises(ValueError, match="update ORDER"):
+        rest.ordered_runs(rest.sweeps.load_sweep(grid))
+
+
+def test_kept_rows_refuses_a_file_of_other_columns_and_keeps_other_runs_when_asked(tmp_path):
+    from sb3_toc.lab.report import kept_rows
+
+    out = tmp_path / "table.csv"
+    assert kept_rows(out, {("a",)}, key=("run",), keep=False, columns=("run", "value")) == []  # no file yet
+    out.write_text("run,other\nb,2\n")
+    with pytest.raises(ValueError, match=r"has the columns \['run', 'other'\], the new rows \['run', 'value'\]"):
+        kept_rows(out, {("a",)}, key=("run",), keep=True, columns=("run", "value"))
+    out.write_text("run,value\nb,2\na,0.5\n")
+    with pytest.raises(ValueError, match=r"holds rows of 1 run\(s\) not read this time \(b\)"):
+        kept_rows(out, {("a",)}, key=("run",), keep=False, columns=("run", "value"))
+    assert kept_rows(out, {("a",)}, key=("run",), keep=True, columns=("run", "value")) == [{"run": "b", "value": "2"}]
+    assert kept_rows(out, {("a",), ("b",)}, key=("run",), keep=False, columns=("run", "value")) == []
+
+
+def test_collect_state_grid_collects_a_finished_run_and_keeps_the_rows_of_runs_whose_folders_are_gone(tmp_path, capsys):
+    collector = _script("collect_state_grid")
+    grid = tmp_path / "state_opening"
+    _tiny_state_run(grid / "OpeningState-v2__toc__0")
+    out = tmp_path / "opening"
+    shutil.copytree(STATE_OPENING / "OpeningState-v2__sac__0", out / "OpeningState-v2__sac__0")
+    row_files = ("door_angles.csv", "door_angles_stochastic.csv", "entropy_balance.csv")
+    for name in row_files:
+        shutil.copy(STATE_OPENING / name, out / name)
+    committed = {name: (out / name).read_text().splitlines() for name in row_files}
+    assert collector.pending(grid, out) == {
+        "OpeningState-v2__toc__0": ["evaluation.json", "evaluation_stochastic.json", *row_files]
+    }
+    collector.main([str(grid), str(out), "--episodes", "1"])
+    run = out / "OpeningState-v2__toc__0"
+    for name in ("config.json", "metrics.csv", "evaluation.json", "evaluation_stochastic.json"):
+        assert (run / name).is_file()
+    assert json.loads((run / "evaluation.json").read_text())["episodes"] == 1
+    assert json.loads((run / "evaluation_stochastic.json").read_text())["deterministic"] is False
+    for name in row_files:
+        lines = (out / name).read_text().splitlines()
+        assert lines[: len(committed[name])] == committed[name]  # SAC seed 0's rows, whose run folder is gone
+        assert any("OpeningState-v2__toc__0," in line for line in lines[len(committed[name]) :])
+    assert [line.split(",")[:3] for line in (out / "door_angles.csv").read_text().splitlines()[-2:]] == [
+        ["OpeningState-v2__toc__0", "switch", "1000000"],
+        ["OpeningState-v2__toc__0", "final", "1000000"],
+    ]
+    table = (out / "table.md").read_text()
+    assert "toc" in table and "sac" in table
+    assert "toc" in (out / "summary.md").read_text()
+    assert collector.pending(grid, out) == {}
+    capsys.readouterr()
+    collector.main([str(grid), str(out)])  # a second collection finds nothing to do and writes nothing
+    assert "nothing to collect" in capsys.readouterr().out
+
+
+def test_state_partway_saves_part_way_rows_and_refuses_a_rerun_that_differs(tmp_path, capsys):
+    import zipfile
+
+    partway = _script("state_partway")
+    pilot = ROOT / "results" / "state" / "pilot" / "OpeningState-v2__toc__0"
+    lines = (pilot / "metrics.csv").read_bytes().splitlines(keepends=True)
+    grid, out = tmp_path / "grid", tmp_path / "partway"
+    live = grid / pilot.name
+    live.mkdir(parents=True)
+    shutil.copy(pilot / "config.json", live / "config.json")
+
+    def log(rows: int, tail: bytes = b"") -> None:
+        (live / "metrics.csv").write_bytes(b"".join(lines[: rows + 1]) + tail)
+
+    done = grid / "OpeningState-v2__sac__0"  # a finished run: collected elsewhere, never copied here
+    (done / "final").mkdir(parents=True)
+    shutil.copy(pilot / "config.json", done / "config.json")
+    (done / "metrics.csv").write_bytes(b"".join(lines[:3]))
+    with zipfile.ZipFile(done / "final" / "model.zip", "w") as archive:
+        archive.writestr("data", "{}")
+
+    log(100, tail=b"explore,20200,100,0,0.0")  # a row still being written is left out
+    assert partway.main(["save", str(grid), str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "OpeningState-v2__sac__0: finished" in printed and f"{pilot.name}: new (100 rows live, 0 saved)" in printed
+    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:101])
+    assert (out / pilot.name / "config.json").read_bytes() == (pilot / "config.json").read_bytes()
+    assert not (out / done.name).exists()
+    entry = json.loads((out / "partway.json").read_text())[pilot.name]
+    row_100 = lines[100].decode().split(",")
+    assert (entry["rows"], entry["phase"], entry["timestep"]) == (100, row_100[0], int(row_100[1]))
+
+    log(200)  # the run went on: the saved rows are replaced
+    assert partway.main(["save", str(grid), str(out)]) == 0
+    assert "extends (200 rows live, 100 saved)" in capsys.readouterr().out
+    assert json.loads((out / "partway.json").read_text())[pilot.name]["rows"] == 200
+
+    log(50)  # the run started again from step 0 (a lost machine): its rows so far are the saved ones' start
+    assert partway.main(["save", str(grid), str(out)]) == 0
+    assert "identical so far (50 rows live, 200 saved)" in capsys.readouterr().out
+    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:201])  # nothing lost
+
+    changed = lines[:51]
+    changed[10] = changed[10].replace(b"explore,", b"adapt,", 1)
+    (live / "metrics.csv").write_bytes(b"".join(changed))
+    assert partway.main(["check", str(grid), str(out)]) == 1
+    assert "differs (50 rows live, 200 saved): row 10 differs" in capsys.readouterr().out
+    assert partway.main(["save", str(grid), str(out)]) == 1
+    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:201])
+    assert partway.main(["save", str(grid), str(out), "--replace"]) == 0
+    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(changed)
+
+    log(60)
+    (live / "config.json").write_text("{}")
+    assert partway.main(["check", str(grid), str(out)]) == 1
+    assert "config.json differs" in capsys.readouterr().out
+    (out / pilot.name / "config.json").unlink()
+    assert partway.main(["check", str(grid), str(out)]) == 1
+    assert "config.json is missing" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="neither a run folder"):
+        partway.main(["check", str(tmp_path / "missing"), str(out)])

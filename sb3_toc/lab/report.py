@@ -20,7 +20,7 @@ import csv
 import json
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 from statistics import NormalDist
 from typing import Any
@@ -86,6 +86,41 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
             raise ValueError(f"{path} is neither a run folder (no {CONFIG_FILE}) nor a folder of run folders")
         runs.extend(found)
     return runs
+
+
+def kept_rows(
+    path: str | Path, keys: Collection[tuple[str, ...]], key: Sequence[str], keep: bool, columns: Sequence[str]
+) -> list[dict[str, str]]:
+    """
+    The rows a results CSV keeps when it is written again from some runs (a grid's table, made again as its runs
+    finish, when the run folders of the earlier runs may be gone): those of the other runs, only when asked.
+
+    :param path: the CSV file (it need not exist)
+    :param keys: the ``key`` values of the rows written now (strings), whose old rows are replaced
+    :param key: the columns that name a run's rows (e.g. ``("run", "model")``)
+    :param keep: keep the file's rows whose key is not in ``keys``; ``False``: refuse if there are any
+    :param columns: the columns of the rows written now, which the file must have
+    :return: the file's rows of the other runs, as it has them (strings), in its order
+    :raises ValueError: if the file has other columns; if it holds rows of other runs and ``keep`` is false, naming
+        them
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as file:
+        reader = csv.DictReader(file)
+        old = list(reader)
+        found = list(reader.fieldnames or [])
+    if found != list(columns):
+        raise ValueError(f"{path} has the columns {found}, the new rows {list(columns)}: write another file")
+    others = [row for row in old if tuple(row[name] for name in key) not in keys]
+    if others and not keep:
+        lost = sorted({tuple(row[name] for name in key) for row in others})
+        raise ValueError(
+            f"{path} holds rows of {len(lost)} run(s) not read this time ({', '.join('/'.join(k) for k in lost)}): "
+            "keep them beside the new rows with --merge, or remove the file to write only the new ones"
+        )
+    return others
 
 
 def _flat_settings(config: dict[str, Any]) -> dict[str, str]:

@@ -110,6 +110,10 @@ class SweepRun:
         """:return: whether the run folder holds the final model"""
         return is_finished(self.run_dir)
 
+    def status(self, finished: bool) -> str:
+        """:return: ``"finished"``, ``"resume at N"`` (the steps of its checkpoint) or ``"new"`` (no run folder)"""
+        return "finished" if finished else f"resume at {self.steps_done():,}" if self.run_dir.exists() else "new"
+
     def steps_done(self) -> int:
         """:return: the env steps the run folder holds (its latest checkpoint's; all of them when finished)"""
         if self.finished():
@@ -393,8 +397,7 @@ def sweep(
     for run in plan.runs:
         finished = run.finished()
         if dry_run:
-            state = "finished" if finished else f"resume at {run.steps_done():,}" if run.run_dir.exists() else "new"
-            print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({state})")
+            print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({run.status(finished)})")
         if finished:
             result.skipped.append(run.name)
         else:
