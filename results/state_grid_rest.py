@@ -9,7 +9,8 @@ registered grid file, leaves out the runs whose files are committed (:data:`COMM
 sweep loop of ``sb3_toc.lab.sweep`` (Ray, two at a time, checkpoints, resumes, retries) in :data:`ORDER`. The
 settings, run folders and names are the grid file's; only the order of the runs differs from the registered
 seed-major one, and no run of the new order had finished when it was chosen. The runs left train on ``main``'s code
-at 4927928, frozen in its own clone (``results/state/README.md``, "Session of 2026-12-21").
+frozen in its own clone: at 4927928 from 2026-12-21, at d844b31 (the same training code; 4927928 never landed) from
+2026-12-22 06:53 (``results/state/README.md``, "Session of 2026-12-21" and "Session of 2026-12-22, 06:53 on").
 
 Run it, resume it (it skips finished runs and resumes the others) and stop it at a session's end:
 
