@@ -33,7 +33,6 @@ module made with the same ``make_curiosity`` arguments.
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import numpy as np
@@ -46,10 +45,12 @@ from stable_baselines3.common.utils import obs_as_tensor
 from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import fused_adam_kwargs
+from sb3_toc.optim import adam_step, zero_grad
 from sb3_toc.replay.ledger import TRAINED_REWARD_KEY, RewardLedger, mix_rewards, reward_coefficients
 from sb3_toc.replay.slots import NumpyObs, read_transitions, stored_slots
 from sb3_toc.steps import (
     EpisodeReturns,
+    RecentValues,
     RolloutTransitions,
     copy_obs,
     mark_trained_rewards,
@@ -169,7 +170,7 @@ class CuriosityCallback(BaseCallback):
         self._pending_rewards: RewardLedger | None = None
         # The saved ledger as loaded, written back unchanged by a save() before learn() has applied it.
         self._pending_rewards_state: dict[str, Any] | None = None
-        self._recent_rewards: deque[float] = deque(maxlen=reward_log_window)
+        self._recent_rewards = RecentValues(reward_log_window)
         self._returns = EpisodeReturns()
         self._last_timestep: int | None = None  # where the last step was, to see when learn() reset the envs
 
@@ -283,7 +284,7 @@ class CuriosityCallback(BaseCallback):
         if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
             return
         assert self.optimizer is not None
-        history: dict[str, list[th.Tensor]] = {}
+        history: dict[str, list[float]] = {}
         batches = self._rollout.minibatches(
             transitions, self.curiosity.device, self.gradient_steps, self.batch_size, seed=int(self.n_updates)
         )
@@ -336,9 +337,9 @@ class CuriosityCallback(BaseCallback):
         episode returns.
         """
         mark_trained_rewards(infos, trained)
-        self._recent_rewards.extend(intrinsic.tolist())
-        self.logger.record("curiosity/intrinsic_reward_mean", float(np.mean(self._recent_rewards)))
-        self.logger.record("curiosity/intrinsic_reward_std", float(np.std(self._recent_rewards)))
+        self._recent_rewards.extend(intrinsic)
+        self.logger.record("curiosity/intrinsic_reward_mean", self._recent_rewards.mean())
+        self.logger.record("curiosity/intrinsic_reward_std", self._recent_rewards.std())
         self._last_timestep = self.num_timesteps
         if self._returns.add(infos, trained, dones):  # recorded when an episode ends: SB3 dumps its logs then
             for kind, values in self._returns.recent.items():
@@ -347,7 +348,7 @@ class CuriosityCallback(BaseCallback):
     def train(self) -> None:
         """Run ``gradient_steps`` Adam updates of the module on minibatches of the replay buffer, and log the losses."""
         assert self.optimizer is not None, "the callback is not initialised: pass it to model.learn()"
-        history: dict[str, list[th.Tensor]] = {}
+        history: dict[str, list[float]] = {}
         for _ in range(self.gradient_steps):
             batch = self.replay_buffer.sample(self.batch_size)
             self._update(batch.observations, batch.actions, batch.next_observations, history)
@@ -355,22 +356,22 @@ class CuriosityCallback(BaseCallback):
         self._log_losses(history)
 
     def _update(
-        self, observations: Any, actions: th.Tensor, next_observations: Any, history: dict[str, list[th.Tensor]]
+        self, observations: Any, actions: th.Tensor, next_observations: Any, history: dict[str, list[float]]
     ) -> None:
         """One Adam update of the module on a minibatch; its losses are appended to ``history``."""
         assert self.optimizer is not None
         losses = self.curiosity.compute_loss(observations, actions, next_observations)
-        self.optimizer.zero_grad()
+        zero_grad(self.optimizer)
         losses["loss"].backward()
-        self.optimizer.step()
-        for name, value in losses.items():
-            history.setdefault(name, []).append(value.detach())
+        adam_step(self.optimizer)
+        for name, value in self.curiosity.last_loss_values.items():
+            history.setdefault(name, []).append(value)
 
-    def _log_losses(self, history: dict[str, list[th.Tensor]]) -> None:
+    def _log_losses(self, history: dict[str, list[float]]) -> None:
         """Log the update count and each loss's mean over the updates in ``history``."""
         self.logger.record("curiosity/n_updates", self.n_updates)
         for name, values in history.items():
-            self.logger.record(f"curiosity/{name}", th.stack(values).mean().item())
+            self.logger.record(f"curiosity/{name}", float(np.mean(values)))
 
     def set_reward_mode(self, reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0) -> None:
         """

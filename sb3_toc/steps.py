@@ -78,6 +78,42 @@ def copy_obs(observations: NumpyObs) -> NumpyObs:
     return np.array(observations)
 
 
+class RecentValues:
+    """
+    The last ``window`` values of a stream in a ring buffer, for their mean and std: a deque's ``np.mean`` copies it
+    into an array at every call, which per env step costs more than the curiosity reward it summarises.
+
+    :param window: how many of the latest values are kept
+    """
+
+    def __init__(self, window: int) -> None:
+        if window < 1:
+            raise ValueError(f"window must be a positive integer, got {window}")
+        self._values = np.zeros(window, dtype=np.float64)
+        self._next = 0
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def extend(self, values: np.ndarray) -> None:
+        """:param values: new values, oldest first (only the last ``window`` of them matter)"""
+        window = len(self._values)
+        values = np.asarray(values, dtype=np.float64).reshape(-1)[-window:]
+        positions = (self._next + np.arange(len(values))) % window
+        self._values[positions] = values
+        self._next = (self._next + len(values)) % window
+        self._count = min(self._count + len(values), window)
+
+    def mean(self) -> float:
+        """:return: the mean of the kept values (NaN if none)"""
+        return float(self._values[: self._count].mean()) if self._count else float("nan")
+
+    def std(self) -> float:
+        """:return: the standard deviation of the kept values (NaN if none)"""
+        return float(self._values[: self._count].std()) if self._count else float("nan")
+
+
 class EpisodeReturns:
     """
     The returns of the episodes under way, per env, of the task reward (the env's, as the wrapper recorded it) and of

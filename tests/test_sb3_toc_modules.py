@@ -20,7 +20,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_toc import METHODS, CuriosityCallback, CuriosityWrapper, make_curiosity
 from sb3_toc.curiosity import CuriosityModule, ToC, ToCFuture, ToCPure
 from sb3_toc.curiosity.features import LatentFeatures
-from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.normalizer import RunningMeanStd, apply_if_finite
 from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS, ConvEncoder, MlpEncoder, make_encoder
@@ -182,6 +182,58 @@ def test_running_mean_std_matches_numpy() -> None:
     np.testing.assert_allclose(rms.mean.numpy(), data.mean(axis=0), rtol=1e-10)
     np.testing.assert_allclose(rms.var.numpy(), data.var(axis=0), rtol=1e-10)
     assert rms.count.item() == 300
+
+
+def welford_reference(mean: float, var: float, count: float, batch: th.Tensor) -> tuple[float, float, float]:
+    """The parallel Welford update of a scalar statistic, on float64 tensors as RunningMeanStd computed it before."""
+    batch_mean, batch_var, batch_count = RunningMeanStd.moments(batch)
+    np.testing.assert_allclose(batch_var.item(), batch.to(th.float64).var(unbiased=False).item(), rtol=1e-12)
+    if count == 0:
+        return batch_mean.item(), batch_var.item(), float(batch_count)
+    mean_t, var_t, count_t = (th.tensor(value, dtype=th.float64) for value in (mean, var, count))
+    total = count_t + batch_count
+    delta = batch_mean - mean_t
+    m2 = var_t * count_t + batch_var * batch_count + delta.square() * count_t * batch_count / total
+    return (mean_t + delta * batch_count / total).item(), (m2 / total).item(), total.item()
+
+
+def test_scalar_running_statistics_are_the_float64_welford_update_bit_for_bit() -> None:
+    """The rewards' statistics are updated on Python floats: the same float64 operations as on 0-d tensors."""
+    rng = np.random.default_rng(1)
+    rms, expected = RunningMeanStd(()), (0.0, 1.0, 0.0)
+    for size in (1, 5, 1, 64, 3, 1):
+        batch = th.as_tensor(rng.normal(2.0, 3.0, size=size).astype(np.float32))
+        rms.update(batch)
+        expected = welford_reference(*expected, batch)
+        assert (rms.mean.item(), rms.var.item(), rms.count.item()) == expected
+
+
+def test_cached_float_statistics_follow_every_change_of_the_buffers() -> None:
+    rms = RunningMeanStd((3,), min_count=2)
+    assert th.equal(rms.std_as(), th.ones(3)) and th.equal(rms.mean_as(), th.zeros(3))
+    rms.update(th.tensor([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]]))
+    assert rms.mean_as() is rms.mean_as()  # kept between changes
+    assert th.equal(rms.mean_as(), rms.mean.float()) and th.equal(rms.std_as(), rms.std.float())
+    assert rms.std_as(th.float64).dtype == th.float64 and th.equal(rms.rms_as(), rms.rms.float())
+    other = RunningMeanStd((3,), min_count=2)
+    other.update(th.tensor([[10.0, 0.0, 0.0], [12.0, 0.0, 4.0]]))
+    rms.load_state_dict(other.state_dict())  # in-place copies into the buffers
+    assert th.equal(rms.mean_as(), other.mean.float()) and th.equal(rms.std_as(), other.std.float())
+    rms.mean.fill_(7.0)  # any in-place write
+    assert th.equal(rms.mean_as(), th.full((3,), 7.0))
+    rms.to(th.device("cpu"), dtype=th.float64)  # a move makes new buffers
+    assert th.equal(rms.std_as(), rms.std.float())
+
+
+def test_statistics_take_a_batch_only_when_every_batch_is_finite() -> None:
+    first, second = RunningMeanStd((2,)), RunningMeanStd(())
+    assert apply_if_finite([(first, th.ones(4, 2)), (second, th.arange(4.0))])
+    assert first.count.item() == 4 and second.count.item() == 4
+    for bad in (float("nan"), float("inf")):
+        assert not apply_if_finite([(first, th.ones(4, 2)), (second, th.tensor([0.0, bad, 1.0, 2.0]))])
+        assert first.count.item() == 4 and second.count.item() == 4  # neither changed
+    assert apply_if_finite([(first, th.ones(0, 2)), (second, th.tensor([5.0]))])  # an empty batch changes nothing
+    assert first.count.item() == 4 and second.count.item() == 5
 
 
 def test_rnd_normalises_observations(touch_data: tuple) -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import SAC
+from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import SACPolicy
@@ -16,7 +17,7 @@ from sb3_toc import ImageTouchExtractor, SharedEncoderSAC, SharedEncoderSACPolic
 from sb3_toc.envs import PointEnv, TouchImageEnv
 from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.sac.algorithm import _OverlappedVecEnv
-from sb3_toc.sac.policies import symlog
+from sb3_toc.sac.policies import squashed_gaussian_sample, symlog
 
 POLICY_KWARGS = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_output_dim": 8, "cnn_channels": (4, 8)}}
 
@@ -334,3 +335,66 @@ def test_train_logs_the_policy_entropy_that_the_entropy_loss_reads() -> None:
     action_dim = model.action_space.shape[0]
     # An untrained policy (unit std before the tanh) is near uniform random actions: entropy just under dim * log 2.
     assert 0.5 * action_dim * math.log(2) < logged["train/entropy"] < action_dim * math.log(2) + 0.3
+
+
+def test_squashed_gaussian_sample_is_sb3s_distribution_bit_for_bit() -> None:
+    """The same actions, log-probabilities and gradients as SquashedDiagGaussianDistribution on the same draw."""
+    layer = th.nn.Linear(5, 6)
+    inputs = th.randn(32, 5, generator=th.Generator().manual_seed(0))
+
+    def sample(function) -> tuple[th.Tensor, ...]:
+        out = layer(inputs)
+        th.manual_seed(7)
+        actions, log_prob = function(out[:, :3], out[:, 3:].clamp(-20, 2))
+        gradients = th.autograd.grad(log_prob.sum() + actions.square().sum(), list(layer.parameters()))
+        return actions, log_prob, *gradients
+
+    sb3 = sample(SquashedDiagGaussianDistribution(3).log_prob_from_params)
+    ours = sample(squashed_gaussian_sample)
+    assert all(th.equal(a, b) for a, b in zip(sb3, ours))
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_predict_is_sb3s_actor_bit_for_bit(deterministic: bool) -> None:
+    model = make_model()
+    observation, _ = model.policy.obs_to_tensor(model.get_env().reset())
+    th.manual_seed(3)
+    ours = model.policy._predict(observation, deterministic=deterministic)
+    th.manual_seed(3)
+    assert th.equal(ours, model.policy.actor(observation, deterministic=deterministic))
+
+
+def test_updates_equal_sb3s_sac_train_bit_for_bit_on_vector_observations() -> None:
+    """
+    With a parameter-free extractor, SB3's SAC.train and SharedEncoderSAC.train are the same algorithm: after three
+    updates on the same batches every weight, the entropy coefficient and the logged losses are the same bits
+    (the actor's backward pass stopping at the actor, the entropy loss back-propagated with it, the lean Adam
+    steps and the one pass of the next observations for both critics change nothing).
+    """
+    env = make_vec_env(PointEnv, n_envs=1, seed=0)
+    kwargs = {"buffer_size": 300, "learning_starts": 1_000, "policy_kwargs": {"net_arch": [16, 16]}, "seed": 0}
+    ours = SharedEncoderSAC("SharedEncoderPolicy", env, **kwargs)
+    assert ours.policy.extractors_are_functions()
+    ours.learn(200)
+    sb3 = SAC(SharedEncoderSACPolicy, env, **kwargs)
+    sb3.policy.load_state_dict(ours.policy.state_dict())
+    sb3.log_ent_coef.data.copy_(ours.log_ent_coef.data)
+    sb3.replay_buffer = ours.replay_buffer
+    sb3.set_logger(ours.logger)
+    keys = ("train/critic_loss", "train/actor_loss", "train/ent_coef_loss", "train/ent_coef")
+    logged = []
+    for model in (sb3, ours):
+        np.random.seed(1)
+        th.manual_seed(1)
+        model.train(gradient_steps=3, batch_size=32)
+        logged.append({key: model.logger.name_to_value[key] for key in keys})
+    assert logged[0] == logged[1]
+    for (name, theirs), mine in zip(sb3.policy.state_dict().items(), ours.policy.state_dict().values()):
+        assert th.equal(theirs, mine), name
+    assert th.equal(sb3.log_ent_coef, ours.log_ent_coef) and not th.equal(ours.log_ent_coef, th.zeros(1))
+
+
+def test_only_image_free_extractors_share_the_next_features() -> None:
+    assert not make_model().policy.extractors_are_functions()  # images: the target has its own encoder
+    env = make_vec_env(PointEnv, n_envs=1, seed=0)
+    assert SharedEncoderSAC("SharedEncoderPolicy", env, buffer_size=100).policy.extractors_are_functions()

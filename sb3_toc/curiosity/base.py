@@ -7,6 +7,7 @@ intrinsic reward.
 from __future__ import annotations
 
 import inspect
+import math
 import warnings
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Union
@@ -18,7 +19,7 @@ from stable_baselines3.common.preprocessing import is_image_space, is_image_spac
 from stable_baselines3.common.vec_env import VecTransposeImage
 from torch import nn
 
-from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.normalizer import RunningMeanStd, apply_if_finite
 
 TensorObs = Union[th.Tensor, dict[str, th.Tensor]]
 #: The constructor parameters of every module that :meth:`CuriosityModule.parameter_names` leaves out.
@@ -177,6 +178,8 @@ class CuriosityModule(nn.Module, ABC):
                 raise ValueError(f"touch observation {self.touch_key!r} must be a 1-d Box, got {touch_space}")
             self.touch_dim = int(touch_space.shape[0])
         self.reward_rms = RunningMeanStd((), min_count=REWARD_NORM_MIN_COUNT)
+        #: The losses of the last :meth:`compute_loss` as floats, by name (for logs: read without another sync).
+        self.last_loss_values: dict[str, float] = {}
 
     @classmethod
     def parameter_names(cls) -> list[str]:
@@ -286,10 +289,7 @@ class CuriosityModule(nn.Module, ABC):
         :param next_observations: batch of ``s_{t+1}``
         :param next_features: :meth:`_training_features` of ``next_observations``
         """
-        batches = self._training_batches(observations, next_observations, next_features)
-        if all(bool(th.isfinite(batch).all()) for _, batch in batches):
-            for rms, batch in batches:
-                rms.update(batch)
+        apply_if_finite(self._training_batches(observations, next_observations, next_features))
 
     def encode_actions(self, actions: th.Tensor) -> th.Tensor:
         """
@@ -322,7 +322,8 @@ class CuriosityModule(nn.Module, ABC):
             training batches (the feature and touch statistics) first; pass ``False`` to evaluate the
             losses without changing the module
         :return: scalar losses: ``"loss"`` (the total to minimise) and the method's named parts,
-            e.g. ``"touch_loss"`` and ``"forward_loss"``
+            e.g. ``"touch_loss"`` and ``"forward_loss"``; their values as floats are also left in
+            :attr:`last_loss_values`
         :raises FloatingPointError: if a loss is NaN or infinite
         """
         actions = self.encode_actions(actions)
@@ -331,7 +332,10 @@ class CuriosityModule(nn.Module, ABC):
         if update_stats:
             self._observe_training_batch(observations, next_observations, next_features)
         losses = self._losses(observations, actions, next_observations, next_features)
-        bad = {key: value.item() for key, value in losses.items() if not th.isfinite(value).all()}
+        with th.no_grad():  # one read of all the losses, for the check and for the callers' logs
+            values = th.stack([value.reshape(()) for value in losses.values()]).tolist()
+        self.last_loss_values = dict(zip(losses, values))
+        bad = {key: value for key, value in self.last_loss_values.items() if not math.isfinite(value)}
         if bad:
             raise FloatingPointError(
                 f"{self.name}: non-finite curiosity loss {bad}; check the observations for NaN / inf "
@@ -371,9 +375,9 @@ class CuriosityModule(nn.Module, ABC):
         if update_stats:
             self.reward_rms.update(raw)
         if self.normalize_reward == "rms":
-            raw = raw / self.reward_rms.rms.to(raw.dtype)
+            raw = raw / self.reward_rms.rms_as(raw.dtype)
         elif self.normalize_reward:
-            raw = raw / self.reward_rms.std.to(raw.dtype)
+            raw = raw / self.reward_rms.std_as(raw.dtype)
         return raw * self.intrinsic_scale
 
     def load_checkpoint_state(self, method: str, state_dict: dict[str, th.Tensor]) -> None:

@@ -130,7 +130,7 @@ class LatentFeatures(nn.Module):
         :return: ``raw`` standardised per dimension by the running statistics (constants for the
             gradient); NaN and inf stay non-finite, for the checks of the losses and rewards
         """
-        return (raw - self.feature_rms.mean.float()) / self.feature_rms.std.float()
+        return (raw - self.feature_rms.mean_as()) / self.feature_rms.std_as()
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         """

@@ -83,7 +83,7 @@ class RND(CuriosityModule):
         return x / 255.0 if self.scale_input else x
 
     def _standardise(self, observations: TensorObs) -> th.Tensor:
-        x = (self._scaled(observations) - self.obs_rms.mean.float()) / self.obs_rms.std.float()
+        x = (self._scaled(observations) - self.obs_rms.mean_as()) / self.obs_rms.std_as()
         return x.clamp(-self.obs_clip, self.obs_clip)
 
     def observe(self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs) -> None:

@@ -118,7 +118,7 @@ class ToC(TouchCuriosity):
         predicted = self.touch_decoder(self.features.for_objective(self.features(self.vision(observations))))
         if self.touch_rms is None:
             return predicted
-        return predicted * self.touch_rms.std.float() + self.touch_rms.mean.float()
+        return predicted * self.touch_rms.std_as() + self.touch_rms.mean_as()
 
     def _touch_error(
         self, observations: TensorObs, actions: th.Tensor, next_observations: TensorObs, next_z: th.Tensor

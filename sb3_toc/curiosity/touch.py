@@ -64,7 +64,7 @@ def standardize_touch(touch: th.Tensor, rms: RunningMeanStd | None) -> th.Tensor
     """
     if rms is None:
         return touch
-    standardised = (touch - rms.mean.float()) / rms.std.float()
+    standardised = (touch - rms.mean_as()) / rms.std_as()
     return th.where(standardised.isfinite(), standardised.clamp(-TOUCH_CLIP, TOUCH_CLIP), standardised)
 
 
@@ -146,7 +146,11 @@ class TouchCuriosity(CuriosityModule):
         self.check_features(features)
         self.forward_weight = float(forward_weight)
         self.touch_indices: th.Tensor
-        self.register_buffer("touch_indices", th.tensor(resolve_touch_target(touch_target, self.touch_dim)))
+        indices = resolve_touch_target(touch_target, self.touch_dim)
+        self.register_buffer("touch_indices", th.tensor(indices))
+        # Consecutive indices (the default, the last 6) are read as a view instead of a gather.
+        consecutive = indices == list(range(indices[0], indices[0] + len(indices)))
+        self._touch_slice = slice(indices[0], indices[0] + len(indices)) if consecutive else None
         self.normalize_touch = normalize_touch
         #: Running per-entry statistics of the touch target (``None`` without ``normalize_touch``).
         self.touch_rms = touch_statistics((len(self.touch_indices),), normalize_touch)
@@ -174,7 +178,8 @@ class TouchCuriosity(CuriosityModule):
         :param observations: a batch of observations
         :return: the selected entries of their touch vectors, in the touch vector's units
         """
-        return self.touch(observations)[:, self.touch_indices]
+        touch = self.touch(observations)
+        return touch[:, self.touch_indices] if self._touch_slice is None else touch[:, self._touch_slice]
 
     def touch_target(self, observations: TensorObs) -> th.Tensor:
         """

@@ -34,6 +34,7 @@ is in flight when ``learn()`` returns, a checkpoint is written or the env is res
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -49,6 +50,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 from torch.nn import functional as F
 
+from sb3_toc.optim import adam_step, zero_grad
 from sb3_toc.sac.policies import SharedEncoderSACPolicy
 
 
@@ -99,7 +101,7 @@ class SharedEncoderSAC(SAC):
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_overlapped", "_prefetched"]
+        return [*super()._excluded_save_params(), "_overlapped", "_prefetched", "_polyak_lists"]
 
     def _setup_learn(
         self,
@@ -158,13 +160,33 @@ class SharedEncoderSAC(SAC):
         return super()._sample_action(learning_starts, action_noise, n_envs)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SAC updates with one encoder pass per network that reads a frame (see the module docstring)."""
+        """
+        SAC updates with one encoder pass per network that reads a frame (see the module docstring).
+
+        SB3's update, in fewer operations and the same values: the entropy coefficient's loss is back-propagated
+        with the actor's (their graphs are disjoint: the same gradients) and stepped after it (the coefficient the
+        critic target and the actor loss read is taken before its step, as in SB3); the actor's backward pass
+        stops at the actor's parameters (SB3 also fills the critics' gradients with it, which the next update's
+        ``zero_grad`` discards unread); the Adam steps go through :func:`sb3_toc.optim.adam_step`; a
+        parameter-free extractor (the ``state`` preset's) is run once on the next observations for the online and
+        the target networks; each loss is read once, for its finiteness check and the log.
+        """
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None:
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
         policy = self.policy
+        actor_parameters = [
+            parameter
+            for group in self.actor.optimizer.param_groups
+            for parameter in group["params"]
+            if parameter.requires_grad
+        ]
+        tune_ent_coef = self.ent_coef_optimizer is not None and self.log_ent_coef is not None
+        if tune_ent_coef:
+            actor_parameters.append(self.log_ent_coef)
+        shared_next_features = policy.extractors_are_functions()
         ent_coef_losses, ent_coefs, actor_losses, critic_losses, entropies = [], [], [], [], []
 
         for gradient_step in range(gradient_steps):
@@ -179,14 +201,11 @@ class SharedEncoderSAC(SAC):
             entropies.append(-log_prob.detach().mean())
 
             ent_coef_loss = None
-            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
+            if tune_ent_coef:
                 ent_coef = th.exp(self.log_ent_coef.detach())
                 assert isinstance(self.target_entropy, float)
                 ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
                 ent_coef_losses.append(ent_coef_loss.item())
-                self.ent_coef_optimizer.zero_grad()
-                ent_coef_loss.backward()
-                self.ent_coef_optimizer.step()
             else:
                 ent_coef = self.ent_coef_tensor
             ent_coefs.append(ent_coef.item())
@@ -194,7 +213,10 @@ class SharedEncoderSAC(SAC):
             with th.no_grad():
                 next_features = policy.encoder(next_observations)
                 next_actions, next_log_prob = policy.actor_from_features(next_features)
-                target_features = self.critic_target.features_extractor(next_observations)
+                if shared_next_features:
+                    target_features = next_features
+                else:
+                    target_features = self.critic_target.features_extractor(next_observations)
                 next_q_values = policy.q_from_features(self.critic_target, target_features, next_actions)
                 next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
                 next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
@@ -207,21 +229,24 @@ class SharedEncoderSAC(SAC):
                 for index in range(current_q_values.shape[1])
             )
             assert isinstance(critic_loss, th.Tensor)
-            self._check_finite("critic loss", critic_loss)
-            critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
+            critic_losses.append(self._finite_value("critic loss", critic_loss))
+            zero_grad(self.critic.optimizer)
             critic_loss.backward()
-            self.critic.optimizer.step()
+            adam_step(self.critic.optimizer)
 
             min_qf_pi, _ = th.min(
                 policy.q_from_features(self.critic, features.detach(), actions_pi), dim=1, keepdim=True
             )
             actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
-            self._check_finite("actor loss", actor_loss)
-            actor_losses.append(actor_loss.item())
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
+            actor_losses.append(self._finite_value("actor loss", actor_loss))
+            zero_grad(self.actor.optimizer)
+            if ent_coef_loss is not None:
+                zero_grad(self.ent_coef_optimizer)  # type: ignore[arg-type]
+                (actor_loss + ent_coef_loss).backward(inputs=actor_parameters)
+                adam_step(self.ent_coef_optimizer)  # type: ignore[arg-type]
+            else:
+                actor_loss.backward(inputs=actor_parameters)
+            adam_step(self.actor.optimizer)
 
             if gradient_step % self.target_update_interval == 0:
                 self._polyak_update()
@@ -242,19 +267,28 @@ class SharedEncoderSAC(SAC):
         SB3's ``polyak_update`` computes it (the same two operations, so the same values) in two multi-tensor
         calls instead of a Python loop over the tensors; batch-norm statistics, if any, are copied.
         """
-        with th.no_grad():
+        lists = self.__dict__.get("_polyak_lists")
+        if lists is None or lists[0] is not self.critic or lists[1] is not self.critic_target:
+            # The parameter lists, made once per pair of networks (walking the module tree costs more than the update).
             online, target = list(self.critic.parameters()), list(self.critic_target.parameters())
+            lists = (self.critic, self.critic_target, online, target)
+            self.__dict__["_polyak_lists"] = lists
+        online, target = lists[2], lists[3]
+        with th.no_grad():
             th._foreach_mul_(target, 1 - self.tau)
             th._foreach_add_(target, online, alpha=self.tau)
         polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
 
     @staticmethod
-    def _check_finite(name: str, loss: th.Tensor) -> None:
-        if not th.isfinite(loss):
+    def _finite_value(name: str, loss: th.Tensor) -> float:
+        """:return: the scalar ``loss`` as a float; :raises FloatingPointError: if it is NaN or infinite"""
+        value = loss.item()
+        if not math.isfinite(value):
             raise FloatingPointError(
-                f"SharedEncoderSAC: the {name} is {loss.item()}; check the observations and rewards for NaN / inf "
+                f"SharedEncoderSAC: the {name} is {value}; check the observations and rewards for NaN / inf "
                 f"or lower the learning rate"
             )
+        return value
 
 
 class _OverlappedVecEnv(VecEnvWrapper):

@@ -15,6 +15,7 @@ An image SAC policy whose actor and critics share one encoder, trained by the cr
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -35,6 +36,31 @@ def symlog(x: th.Tensor) -> th.Tensor:
     :return: ``sign(x) * log(1 + |x|)``: the identity near 0, logarithmic for large magnitudes
     """
     return th.sign(x) * th.log1p(th.abs(x))
+
+
+#: ``log(sqrt(2 pi))``, the Gaussian log-density's constant, as ``torch.distributions.Normal.log_prob`` computes it.
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+
+
+def squashed_gaussian_sample(mean: th.Tensor, log_std: th.Tensor, epsilon: float = 1e-6) -> tuple[th.Tensor, th.Tensor]:
+    """
+    A reparametrised sample of SAC's tanh-squashed diagonal Gaussian and its log-probability: the values, the
+    gradients and the random draw of SB3's ``SquashedDiagGaussianDistribution.log_prob_from_params`` (the same
+    operations in the same order, on the same ``normal_()`` draw), without building a
+    ``torch.distributions.Normal``, whose construction and argument checks cost more than the arithmetic on
+    small batches.
+
+    :param mean: the Gaussian's mean ``(B, action_dim)``
+    :param log_std: its log standard deviation, broadcastable to ``mean``
+    :param epsilon: SB3's ``epsilon`` of the squashing correction ``log(1 - tanh(u)^2 + epsilon)``
+    :return: the squashed actions ``tanh(u)`` ``(B, action_dim)`` and their log-probabilities ``(B,)``
+    """
+    std = th.ones_like(mean) * log_std.exp()
+    gaussian = mean + th.empty_like(mean).normal_() * std
+    log_prob = -((gaussian - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI
+    actions = th.tanh(gaussian)
+    log_prob = log_prob.sum(dim=1) - th.sum(th.log(1 - actions**2 + epsilon), dim=1)
+    return actions, log_prob
 
 
 class ImageTouchExtractor(BaseFeaturesExtractor):
@@ -188,6 +214,32 @@ class SharedEncoderSACPolicy(SACPolicy):
         """
         return preprocess_obs(observations, self.observation_space, normalize_images=self.normalize_images)
 
+    def extractors_are_functions(self) -> bool:
+        """
+        :return: whether the online and the target extractors compute the same function of the observations
+            whatever the training: both :class:`ImageTouchExtractor` without images (vectors through symlog, no
+            parameters or buffers), so one pass serves both
+        """
+        extractors = (self.critic.features_extractor, self.critic_target.features_extractor)
+        cached = self.__dict__.get("_extractors_are_functions")
+        if cached is not None and cached[0] is extractors[0] and cached[1] is extractors[1]:
+            return cached[2]
+        answer = self._check_extractors_are_functions(extractors)
+        self.__dict__["_extractors_are_functions"] = (*extractors, answer)
+        return answer
+
+    @staticmethod
+    def _check_extractors_are_functions(extractors: tuple[BaseFeaturesExtractor, BaseFeaturesExtractor]) -> bool:
+        if any(getattr(extractor, "keys", None) != getattr(extractors[0], "keys", None) for extractor in extractors):
+            return False
+        return all(
+            type(extractor) is ImageTouchExtractor
+            and not extractor.image_keys
+            and not any(True for _ in extractor.parameters())
+            and not any(True for _ in extractor.buffers())
+            for extractor in extractors
+        )
+
     @property
     def encoder(self) -> BaseFeaturesExtractor:
         """:return: the shared features extractor (online; the target critics hold their own copy)"""
@@ -202,12 +254,29 @@ class SharedEncoderSACPolicy(SACPolicy):
         log_std = th.clamp(self.actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)  # type: ignore[operator]
         return self.actor.mu(latent), log_std
 
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        """
+        The actor's action, as SB3's ``Actor.forward`` gives it (``tanh`` of the Gaussian's mean, or of a sample from
+        it drawn with the same ``normal_()``), without building a ``torch.distributions.Normal`` per call.
+
+        :param observation: a batch of observations (as ``policy.predict`` makes them tensors)
+        :param deterministic: the mean's action instead of a sample
+        :return: squashed actions in [-1, 1]
+        """
+        features = self.actor.extract_features(observation, self.actor.features_extractor)
+        mean, log_std = self.action_dist_params(features)
+        if deterministic:
+            return th.tanh(mean)
+        std = th.ones_like(mean) * log_std.exp()
+        return th.tanh(mean + th.empty_like(mean).normal_() * std)
+
     def actor_from_features(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         :param features: extractor features of a batch of observations
-        :return: actions sampled by the actor (squashed, in [-1, 1]) and their log-probabilities ``(B,)``
+        :return: actions sampled by the actor (squashed, in [-1, 1]) and their log-probabilities ``(B,)``, as SB3's
+            ``action_dist.log_prob_from_params`` gives them (:func:`squashed_gaussian_sample`)
         """
-        return self.actor.action_dist.log_prob_from_params(*self.action_dist_params(features))
+        return squashed_gaussian_sample(*self.action_dist_params(features), self.actor.action_dist.epsilon)
 
     @staticmethod
     def q_from_features(critic: nn.Module, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
