@@ -20,6 +20,7 @@ from typing import Any
 from sb3_toc.callback import CuriosityCallback, load_reward_ledger
 from sb3_toc.curiosity import METHODS, CuriosityModule, make_curiosity
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
+from sb3_toc.replay.compact import CompactReplayBuffer
 from sb3_toc.replay.ledger import RewardLedger
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.sac.policies import ImageTouchExtractor, SharedEncoderSACPolicy
@@ -55,6 +56,7 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "METHODS",
+    "CompactReplayBuffer",
     "CuriosityCallback",
     "CuriosityModule",
     "CuriosityWrapper",

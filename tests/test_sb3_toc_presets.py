@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_toc import FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
+from sb3_toc import CompactReplayBuffer, FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
 from sb3_toc.envs import PointEnv
 from sb3_toc.lab.presets import (
     CPU_PRESET,
@@ -215,6 +215,15 @@ def test_policy_input_image_needs_an_image() -> None:
         make_sac(dict_env, config, device="cpu")
     with pytest.raises(ValueError, match=r"policy\.input='touch'"):
         resolve_config("cpu", {"policy.input": "touch"})
+
+
+def test_make_sac_uses_buffers_that_pickle_their_filled_slots_only() -> None:
+    config = resolve_config("cpu", {"sac.buffer_size": 100})
+    assert type(make_sac(make_vec_env(PointEnv), config, device="cpu").replay_buffer) is CompactReplayBuffer
+    space = gym.spaces.Dict({"state": PointEnv().observation_space})
+    dict_env = make_vec_env(lambda: gym.wrappers.TransformObservation(PointEnv(), lambda x: {"state": x}, space))
+    config = resolve_config("state", {"sac.buffer_size": 100})
+    assert type(make_sac(dict_env, config, device="cpu").replay_buffer) is FrameOnceDictReplayBuffer
 
 
 def test_the_reward_normaliser_is_a_curiosity_setting() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 
@@ -123,3 +124,21 @@ def test_the_ledger_saves_its_rule_and_reads_older_files_as_non_episodic() -> No
     assert RewardLedger.from_state_dict(state).episodic is True
     del state["episodic"]  # a ledger saved before the rule was saved: every such ledger was non-episodic
     assert RewardLedger.from_state_dict(state).episodic is False
+
+
+@pytest.mark.parametrize("n_steps", [0, 2, 5], ids=["empty", "part-filled", "wrapped"])
+def test_the_ledger_saves_its_filled_rows_and_reads_whole_arrays(n_steps: int) -> None:
+    buffer = ReplayBuffer(4, OBS, ACTIONS, n_envs=1)
+    ledger = RewardLedger(buffer.buffer_size, buffer.n_envs)
+    for step in range(n_steps):
+        stored = ledger.record(buffer, np.array([step]), np.array([2.0 * step]), np.ones(1), np.ones(1), np.ones(1))
+        buffer.add(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 2)), stored, np.zeros(1), [{}])
+    state = ledger.state_dict(buffer)
+    rows = min(n_steps, 4)
+    assert all(len(state[name]) == rows for name in RewardLedger.ARRAYS)
+    # A ledger saved before, with the whole arrays, reads the same.
+    whole = {**state, **{name: th.from_numpy(getattr(ledger, name).copy()) for name in RewardLedger.ARRAYS}}
+    for restored in (RewardLedger.from_state_dict(state), RewardLedger.from_state_dict(whole)):
+        for name in RewardLedger.ARRAYS:
+            np.testing.assert_array_equal(getattr(restored, name), getattr(ledger, name))
+        restored.check_aligned(buffer)

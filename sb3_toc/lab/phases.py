@@ -26,9 +26,10 @@ The run folder::
     final/model.zip      the model at the end of training
     .lock                held by the process training the run
 
-A finished run's ``checkpoint/`` is its final model again plus the replay buffer at the end (0.7 GB per run at
-the cpu preset), which nothing reads once ``final/model.zip`` exists (resuming a finished run returns the final
-model; branches start from ``switch/``). ``keep_checkpoint=False`` removes it when the run finishes.
+A finished run's ``checkpoint/`` is its final model again plus the replay buffer at the end (its filled slots only:
+0.7 GB per run once the cpu preset's 100k slots are filled), which nothing reads once ``final/model.zip`` exists
+(resuming a finished run returns the final model; branches start from ``switch/``). ``keep_checkpoint=False``
+removes it when the run finishes.
 
 Checkpoints are written every ``checkpoint_freq`` steps (with one env, at the first episode end from then on)
 and at the end of each phase, atomically (:mod:`sb3_toc.lab.run_folder`). ``resume=True`` continues from the

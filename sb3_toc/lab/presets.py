@@ -65,6 +65,7 @@ from sb3_toc.curiosity.base import REWARD_NORMALIZERS, CuriosityModule
 from sb3_toc.curiosity.features import FEATURE_TYPES
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
 from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
+from sb3_toc.replay.compact import CompactReplayBuffer
 from sb3_toc.replay.ledger import REWARD_MODES
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 
@@ -493,7 +494,8 @@ def make_sac(
     verbose: int = 0,
 ) -> SharedEncoderSAC:
     """
-    :param env: the training envs (``Dict`` observations use the frame-once replay buffer)
+    :param env: the training envs (``Dict`` observations use the frame-once replay buffer, others SB3's, pickled
+        with the filled slots only as the frame-once one is)
     :param config: a resolved configuration (:func:`resolve_config`)
     :param seed: the model's seed
     :param device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``
@@ -524,7 +526,7 @@ def make_sac(
         extractor_kwargs["keys"] = images
     policy_kwargs = {"net_arch": list(policy["net_arch"]), "activation_fn": nn.LeakyReLU}
     policy_kwargs["features_extractor_kwargs"] = extractor_kwargs
-    buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else None
+    buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else CompactReplayBuffer
     return SharedEncoderSAC(
         "SharedEncoderPolicy",
         env,

@@ -20,9 +20,8 @@ samples for the same transitions and the same ``np.random`` state.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -31,10 +30,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-try:
-    import psutil
-except ImportError:  # psutil is optional, as in SB3: without it the memory check is skipped
-    psutil = None
+from sb3_toc.replay.compact import CompactPickleMixin, warn_if_short_of_memory
 
 
 def is_frame_space(space: spaces.Space) -> bool:
@@ -46,7 +42,7 @@ def is_frame_space(space: spaces.Space) -> bool:
     return isinstance(space, spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
 
 
-class FrameOnceDictReplayBuffer(DictReplayBuffer):
+class FrameOnceDictReplayBuffer(CompactPickleMixin, DictReplayBuffer):
     """
     Dict replay buffer that stores each image frame once.
 
@@ -69,6 +65,14 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
     the relabelling for a new phase belong to the curiosity callback's
     :class:`~sb3_toc.replay.ledger.RewardLedger`.
 
+    Pickled (``model.save_replay_buffer``), it holds its filled slots only
+    (:class:`~sb3_toc.replay.compact.CompactPickleMixin`): the first ``pos`` rows (every row once ``full``) of
+    ``observations``, ``next_observations``, ``actions``, ``rewards``, ``dones``, ``timeouts`` and
+    ``has_next_frame``, at the dtypes of the spaces, with ``next_frames`` and ``pending_next`` whole; unpickled,
+    these arrays have ``buffer_size`` rows again. 800 transitions of MiniTouch state observations in a 1M-slot
+    buffer pickle to 0.15 MB (185 bytes a slot), not 185 MB. Pickles of the whole arrays, written before, still
+    load.
+
     :param buffer_size: Max number of element in the buffer
     :param observation_space: Observation space (a ``spaces.Dict``)
     :param action_space: Action space
@@ -80,6 +84,8 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         separately and treat the task as infinite horizon task.
     :param image_keys: the keys whose frames are stored once; by default every 3-d uint8 ``Box`` key
     """
+
+    SLOT_ARRAYS: ClassVar[tuple[str, ...]] = (*CompactPickleMixin.SLOT_ARRAYS, "has_next_frame")
 
     def __init__(
         self,
@@ -131,14 +137,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             for key in self.image_keys
         }
 
-        if psutil is not None:
-            mem_available = psutil.virtual_memory().available
-            if self.nbytes() > mem_available:
-                warnings.warn(
-                    "This system does not have apparently enough memory to store the complete "
-                    f"replay buffer {self.nbytes() / 1e9:.2f}GB > {mem_available / 1e9:.2f}GB",
-                    stacklevel=2,
-                )
+        warn_if_short_of_memory(self.nbytes())
 
     @staticmethod
     def _check_image_keys(observation_space: spaces.Dict, image_keys: Sequence[str] | None) -> tuple[str, ...]:

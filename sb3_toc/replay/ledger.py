@@ -235,11 +235,13 @@ class RewardLedger:
     def state_dict(self, buffer: ReplayBuffer) -> dict[str, Any]:
         """
         :param buffer: the replay buffer this ledger describes, whose fill state is saved with it
-        :return: the arrays (as tensors, for ``torch.load(weights_only=True)``), the fill state and the rule
+        :return: the arrays' filled rows (the first ``pos``, every row once ``full``; as tensors, for
+            ``torch.load(weights_only=True)``), the fill state and the rule
         """
         self.check_shape(buffer)
         self.pos, self.full = buffer.pos, buffer.full
-        state: dict[str, Any] = {name: th.from_numpy(getattr(self, name).copy()) for name in self.ARRAYS}
+        rows = self.buffer_size if self.full else self.pos
+        state: dict[str, Any] = {name: th.from_numpy(getattr(self, name)[:rows].copy()) for name in self.ARRAYS}
         state.update(
             buffer_size=self.buffer_size, n_envs=self.n_envs, pos=self.pos, full=self.full, episodic=self.episodic
         )
@@ -248,13 +250,14 @@ class RewardLedger:
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> RewardLedger:
         """
-        :param state: what :meth:`state_dict` returned
+        :param state: what :meth:`state_dict` returned (or, from before, the arrays' ``buffer_size`` rows)
         :return: the ledger (one saved before ``episodic`` was saved is non-episodic, as every such ledger was)
         """
         ledger = cls(int(state["buffer_size"]), int(state["n_envs"]), bool(state.get("episodic", False)))
         for name in cls.ARRAYS:
             if name in state:  # ledgers saved before "terminated" existed have none
-                getattr(ledger, name)[...] = state[name].numpy()
+                array = state[name].numpy()
+                getattr(ledger, name)[: len(array)] = array
         ledger.pos, ledger.full = int(state["pos"]), bool(state["full"])
         return ledger
 
