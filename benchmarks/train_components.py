@@ -1,4 +1,4 @@
-"""Where an env step of SAC + ToC goes: each component timed alone, beside the physical floor.
+"""Where an env step of SAC + ToC goes: each component timed alone, beside the updates' passes alone.
 
     python benchmarks/train_components.py [--env MiniTouch/Playing-v1] [--preset cpu|paper|state] [--repeats 200]
         [--threads N]
@@ -13,10 +13,11 @@ Builds the preset's SAC + ToC run (``make_sac``, the ToC module and its callback
 * ``labelling``: the intrinsic reward of one new transition, as the callback computes it per env step;
 * ``refresh``: the refresh of every stored transition, per transition.
 
-Floors: the env alone is the env step; the update's arithmetic is the SAC update's forward and backward passes
-(the three encoder passes, actor, critics, target critics, the critic and actor losses' backward) on one fixed
-batch, without sampling, optimizer steps or logging; the curiosity update's arithmetic likewise (the module's
-``compute_loss`` and its backward on one fixed batch of the callback's size). The per-env-step sum weighs each
+Passes alone: the SAC update's forward and backward passes (the three encoder passes, actor, critics, target
+critics, the critic and actor losses' backward) on one fixed batch, without sampling, optimizer steps or logging;
+the curiosity update's likewise (the module's ``compute_loss`` and its backward on one fixed batch of the callback's
+size). They still pay every operator's dispatch: the arithmetic alone (the matrix products' floating-point
+operations at the machine's rate) is what ``update_profile.py`` prints. The per-env-step sum weighs each
 component by how often it runs (SAC updates per env step ``gradient_steps / train_freq``, curiosity updates
 ``1 / callback.train_freq``, a refresh of a full buffer every ``refresh_freq`` steps) and is compared with a timed
 ``learn()`` of ``--steps`` steps: the difference is the per-step overhead of SB3's loop (buffer add, callbacks,
@@ -158,11 +159,11 @@ def main() -> None:
     print(f"| timed learn() of {args.steps} steps | | | {measured_ms:.2f} ({1000 / measured_ms:.1f} env steps/s) |")
     print(f"| overhead of the loop (learn() - sum) | | | {measured_ms - total:.2f} |")
     print(
-        f"| floor: SAC update's arithmetic (fixed batch) | {arithmetic:.3f} | {1 / sac['train_freq']:g} | "
+        f"| SAC update's passes alone (fixed batch) | {arithmetic:.3f} | {1 / sac['train_freq']:g} | "
         f"{arithmetic / sac['train_freq']:.2f} |"
     )
     print(
-        f"| floor: curiosity update's arithmetic (fixed batch) | {curiosity_floor:.3f} | {1 / cb['train_freq']:g} | "
+        f"| curiosity update's passes alone (fixed batch) | {curiosity_floor:.3f} | {1 / cb['train_freq']:g} | "
         f"{curiosity_floor / cb['train_freq']:.2f} |"
     )
 
