@@ -1,10 +1,10 @@
 """
 Collect the state grid's runs that finished since the last collection, in one command (issue 30;
-``results/state/README.md``, "Collecting a run when it finishes").
+``results/state/README.md``).
 
 .. code-block:: bash
 
-    python results/collect_state_grid.py /work/runs/state/state_opening results/state/opening --episodes 20
+    python results/collect_state_grid.py runs/state/state_opening results/state/opening --episodes 20
 
 A finished run (``final/model.zip``) of the grid's folder is collected when ``OUT`` lacks any of its files: its
 folder with both evaluations, its rows of ``door_angles.csv`` and ``door_angles_stochastic.csv``, or its rows of
@@ -17,8 +17,8 @@ folder with both evaluations, its rows of ``door_angles.csv`` and ``door_angles_
 4. ``sb3-toc report OUT`` and ``state_table.py OUT --task TASK``: ``summary.md`` and ``table.md`` of every run in
    ``OUT``.
 
-The files made from run folders keep the rows of runs whose folders are gone (``--merge``): the grid lost SAC seed
-0's folder with its first machine, and its rows live only in ``OUT``. ``--dry-run`` lists what would be collected.
+The files made from run folders keep the rows of runs whose folders are gone (``--merge``): a run collected earlier
+(SAC seed 0 of ``results/state/opening``) may live only in ``OUT``. ``--dry-run`` lists what would be collected.
 """
 
 from __future__ import annotations
@@ -71,9 +71,7 @@ def pending(grid: Path, out: Path) -> dict[str, list[str]]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument(
-        "grid", type=Path, help="the grid's folder of run folders (e.g. /work/runs/state/state_opening)"
-    )
+    parser.add_argument("grid", type=Path, help="the grid's folder of run folders (e.g. runs/state/state_opening)")
     parser.add_argument("out", type=Path, help="the results folder (e.g. results/state/opening)")
     parser.add_argument("--episodes", type=int, default=20, help="episodes of each evaluation and door-angle play")
     parser.add_argument("--task", default="opening", help="state_table.py's --task")

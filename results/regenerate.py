@@ -57,8 +57,8 @@ Every ``sb3-toc report`` runs with ``--no-figure``: no committed report folder h
   ``policy_probe*.md``, ``critic_probe.csv``, the policy-probe tables and ``reward_by_state.py``'s and
   ``touch_height.py``'s tables of ``archive/README.md`` (the run folders' models and replay buffers), and the first
   Playing comparison's tables and ``*_old_env.png`` figures (its run files were never committed);
-- ``state_progress.py``'s interim figures of a part-way grid in ``state/README.md`` (the live run folders outside
-  the checkout; a finished run's files are committed and ``state_table.py`` reads them);
+- ``state/README.md``'s notes from runs that did not finish (read from run folders that are gone; the rows kept of
+  two of them are in ``archive/state_opening_partway/``);
 - the tables the READMEs quote from the outputs above (``archive/downstream/README.md``, ``state/README.md``,
   ``parity/README.md``): their sources are the files this script checks.
 """

@@ -7,7 +7,7 @@
 #
 #   sb3-toc sweep results/state_opening_pilot.yaml --max-concurrent 2
 name: state_opening_pilot
-logdir: /work/runs/state
+logdir: runs/state
 grid:
   env: [MiniTouch/OpeningState-v2]
   method: [toc, sac]

@@ -1,10 +1,10 @@
 """
-Where each run of a grid stands, read from its ``metrics.csv`` while it trains: the interim figures that
-``results/state/README.md`` quotes between sessions.
+Where each run of a grid stands, read from its ``metrics.csv`` while it trains (or from the rows kept of a run that
+stopped part-way, ``results/archive/state_opening_partway/``).
 
 .. code-block:: bash
 
-    python results/state_progress.py /work/runs/state/state_opening [--window 100] [--curves 200] [--correlate 50]
+    python results/state_progress.py runs/state/state_opening [--window 100] [--curves 200] [--correlate 50]
 
 Per run folder (any folder below the given paths holding ``config.json`` and ``metrics.csv``), one row:
 

@@ -15,7 +15,7 @@ The metrics, from each run's ``metrics.csv`` (a run's score is its mean over the
   needed to succeed"; a run with no downstream success has none and is left out, ``n`` says how many count);
   beside it, ``episode_steps`` over all downstream episodes (an episode ends at its success, a failure counts its
   200 steps). The paper's words fit the first and do not rule out the second, and its ICM figure of 199.3 steps at
-  0.114 success reads oddly under either; the second row was added on 2026-12-17, before any grid run reached its
+  0.114 success reads oddly under either; the second row was added before any grid run reached its
   downstream phase, so that the table does not depend on the choice;
 - **touch interaction**: ``touch_interaction`` over the exploration's episodes (the variance of each force/torque
   component over the episode, summed; the paper's definition).

@@ -618,28 +618,6 @@ def test_door_angles_out_keeps_rows_of_other_runs_and_models_only_with_merge(tmp
     ]
 
 
-def test_state_grid_rest_orders_every_run_of_the_registered_grid_but_the_committed_one(tmp_path: Path):
-    rest = _script("state_grid_rest")
-    pytest.importorskip("yaml")
-    import yaml
-
-    grid = yaml.safe_load(rest.GRID_FILE.read_text())
-    grid["logdir"] = str(tmp_path)  # the grid's own run folders (outside the checkout) are not read
-    plan = rest.sweeps.load_sweep(grid)
-    runs = rest.ordered_runs(plan)
-    assert [run.name for run in runs] == list(rest.ORDER)
-    assert not set(rest.COMMITTED) & {run.name for run in runs}
-    assert all(run.spec.total_steps == 1_000_000 and run.spec.explore_steps == 500_000 for run in runs)
-    # ToC and SAC of every seed come before any ICM run (the issue's order).
-    methods = [run.spec.method for run in runs]
-    assert methods.index("icm") == len(methods) - 3 and methods.count("icm") == 3
-    # The committed run is SAC seed 0, whose files are there.
-    assert all((ROOT / "results" / "state" / "opening" / name / "metrics.csv").exists() for name in rest.COMMITTED)
-    grid["grid"]["seed"] = [0, 1, 2, 3]
-    with pytest.raises(ValueError, match="update ORDER"):
-        rest.ordered_runs(rest.sweeps.load_sweep(grid))
-
-
 def test_kept_rows_refuses_a_file_of_other_columns_and_keeps_other_runs_when_asked(tmp_path):
     from sb3_toc.lab.report import kept_rows
 
@@ -689,66 +667,3 @@ def test_collect_state_grid_collects_a_finished_run_and_keeps_the_rows_of_runs_w
     capsys.readouterr()
     collector.main([str(grid), str(out)])  # a second collection finds nothing to do and writes nothing
     assert "nothing to collect" in capsys.readouterr().out
-
-
-def test_state_partway_saves_part_way_rows_and_refuses_a_rerun_that_differs(tmp_path, capsys):
-    import zipfile
-
-    partway = _script("state_partway")
-    pilot = ROOT / "results" / "state" / "pilot" / "OpeningState-v2__toc__0"
-    lines = (pilot / "metrics.csv").read_bytes().splitlines(keepends=True)
-    grid, out = tmp_path / "grid", tmp_path / "partway"
-    live = grid / pilot.name
-    live.mkdir(parents=True)
-    shutil.copy(pilot / "config.json", live / "config.json")
-
-    def log(rows: int, tail: bytes = b"") -> None:
-        (live / "metrics.csv").write_bytes(b"".join(lines[: rows + 1]) + tail)
-
-    done = grid / "OpeningState-v2__sac__0"  # a finished run: collected elsewhere, never copied here
-    (done / "final").mkdir(parents=True)
-    shutil.copy(pilot / "config.json", done / "config.json")
-    (done / "metrics.csv").write_bytes(b"".join(lines[:3]))
-    with zipfile.ZipFile(done / "final" / "model.zip", "w") as archive:
-        archive.writestr("data", "{}")
-
-    log(100, tail=b"explore,20200,100,0,0.0")  # a row still being written is left out
-    assert partway.main(["save", str(grid), str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "OpeningState-v2__sac__0: finished" in printed and f"{pilot.name}: new (100 rows live, 0 saved)" in printed
-    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:101])
-    assert (out / pilot.name / "config.json").read_bytes() == (pilot / "config.json").read_bytes()
-    assert not (out / done.name).exists()
-    entry = json.loads((out / "partway.json").read_text())[pilot.name]
-    row_100 = lines[100].decode().split(",")
-    assert (entry["rows"], entry["phase"], entry["timestep"]) == (100, row_100[0], int(row_100[1]))
-
-    log(200)  # the run went on: the saved rows are replaced
-    assert partway.main(["save", str(grid), str(out)]) == 0
-    assert "extends (200 rows live, 100 saved)" in capsys.readouterr().out
-    assert json.loads((out / "partway.json").read_text())[pilot.name]["rows"] == 200
-
-    log(50)  # the run started again from step 0 (a lost machine): its rows so far are the saved ones' start
-    assert partway.main(["save", str(grid), str(out)]) == 0
-    assert "identical so far (50 rows live, 200 saved)" in capsys.readouterr().out
-    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:201])  # nothing lost
-
-    changed = lines[:51]
-    changed[10] = changed[10].replace(b"explore,", b"adapt,", 1)
-    (live / "metrics.csv").write_bytes(b"".join(changed))
-    assert partway.main(["check", str(grid), str(out)]) == 1
-    assert "differs (50 rows live, 200 saved): row 10 differs" in capsys.readouterr().out
-    assert partway.main(["save", str(grid), str(out)]) == 1
-    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(lines[:201])
-    assert partway.main(["save", str(grid), str(out), "--replace"]) == 0
-    assert (out / pilot.name / "metrics.csv").read_bytes() == b"".join(changed)
-
-    log(60)
-    (live / "config.json").write_text("{}")
-    assert partway.main(["check", str(grid), str(out)]) == 1
-    assert "config.json differs" in capsys.readouterr().out
-    (out / pilot.name / "config.json").unlink()
-    assert partway.main(["check", str(grid), str(out)]) == 1
-    assert "config.json is missing" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="neither a run folder"):
-        partway.main(["check", str(tmp_path / "missing"), str(out)])

@@ -26,7 +26,7 @@ from sb3_toc.lab.report import (
     report,
     summarize,
 )
-from sb3_toc.lab.sweep import last_logged_step, load_sweep, sweep
+from sb3_toc.lab.sweep import SweepRun, last_logged_step, load_sweep, sweep
 
 yaml = pytest.importorskip("yaml")
 
@@ -217,6 +217,106 @@ def test_dry_run_lists_the_runs_and_ablation_names(tmp_path, capsys) -> None:
     assert "TouchImage-v0__toc__2__forward_weight=0.8: 100 env steps (new)" in out
     assert "sweep tiny: 6 runs, 600 env steps" in out
     assert not (tmp_path / "sweeps").exists()
+
+
+def commit(run: SweepRun, done: Path, model: str | None = "final/model.zip", **config_changes) -> Path:
+    """
+    Write into ``done/<run>`` what results/collect_runs.py commits of a run (its config.json, a metrics.csv and an
+    evaluation.json of ``model``; ``None``: none), without training it.
+    """
+    folder = done / run.name
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({**run.trainer().config, **config_changes}))
+    with (folder / "metrics.csv").open("w", newline="") as file:
+        writer = csv.writer(file)
+        writer.writerow(["phase", "timestep", "episode", "env", "episode_steps", "success"])
+        for episode in range(5):  # 100 steps of 20-step episodes
+            writer.writerow(["explore" if episode < 3 else "adapt", 20 * (episode + 1), episode, 0, 20, 0.0])
+    if model is not None:
+        (folder / "evaluation.json").write_text(json.dumps({"model": model, "episodes": 1, "success_rate": 0.0}))
+    return folder
+
+
+def test_runs_committed_to_the_results_folder_are_not_trained(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # a sweep that trained anything would need Ray
+    done = tmp_path / "results"
+    plan = load_sweep(tiny_grid(tmp_path))
+    for run in plan.runs:
+        commit(run, done)
+    lines: list[str] = []
+    result = sweep(tiny_grid(tmp_path), done=done, print_fn=lines.append)
+    assert result.ok and result.trained == [] and result.skipped == []
+    assert sorted(result.committed) == sorted(run.name for run in plan.runs)
+    assert f"(0 finished, 4 committed in {done}, 0 to train)" in lines[0]
+    assert not any(run.run_dir.exists() for run in plan.runs)
+    assert "| sb3_toc/TouchImage-v0 | sac |" in (plan.folder / "summary.md").read_text()  # reported from done/
+
+
+def test_dry_run_says_which_runs_are_committed_and_what_the_others_lack(tmp_path, capsys) -> None:
+    grid = tiny_grid(tmp_path, grid={"method": ["sac", "toc"], "seed": [0, 1, 2]})
+    done = tmp_path / "results"
+    runs = {run.name: run for run in load_sweep(grid).runs}
+    commit(runs["TouchImage-v0__sac__0"], done)
+    part_way = commit(runs["TouchImage-v0__sac__1"], done, model="checkpoint/model.zip")
+    unevaluated = commit(runs["TouchImage-v0__toc__0"], done, model=None)
+    (done / "TouchImage-v0__toc__1").mkdir()  # no config.json
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(grid))
+    assert main(["sweep", str(grid_file), "--done", str(done), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert f"TouchImage-v0__sac__0: 100 env steps (committed in {done / 'TouchImage-v0__sac__0'}: skipped)\n" in out
+    assert (
+        f"TouchImage-v0__sac__1: 100 env steps (new; not committed: {part_way / 'evaluation.json'} evaluates "
+        f"checkpoint/model.zip, not final/model.zip: the run had not finished when committed)\n"
+    ) in out
+    assert f"TouchImage-v0__toc__0: 100 env steps (new; not committed: {unevaluated} holds no evaluation.json" in out
+    assert f"TouchImage-v0__toc__1: 100 env steps (new; not committed: {done / 'TouchImage-v0__toc__1'} holds no" in out
+    assert "TouchImage-v0__toc__2: 100 env steps (new)\n" in out
+    assert f"(0 finished, 1 committed in {done}, 5 to train)" in out
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_a_committed_run_of_another_configuration_is_refused(tmp_path, capsys) -> None:
+    grid = tiny_grid(tmp_path, grid={"method": ["sac"], "seed": [0]})
+    done = tmp_path / "results"
+    (run,) = load_sweep(grid).runs
+    committed = commit(run, done, total_steps=200)
+    with pytest.raises(ValueError, match="another configuration") as refused:
+        sweep(grid, done=done, dry_run=True, print_fn=lambda line: None)
+    message = str(refused.value)
+    assert str(committed) in message and str(run.run_dir) in message and "differing: ['total_steps']" in message
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(grid))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(grid_file), "--done", str(tmp_path / "missing")])
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 2 and f"the results folder {tmp_path / 'missing'} (--done) is not a folder" in error
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_the_done_option_goes_on_where_the_committed_runs_stand(tmp_path, local_ray, capsys) -> None:
+    """One machine trains SAC seed 0 and its files are committed; the next trains only ToC seed 0 from the grid."""
+    first = tmp_path / "first"
+    (sac,) = load_sweep(tiny_grid(first, grid={"method": ["sac"], "seed": [0]})).runs
+    sac.trainer().train()
+    done = tmp_path / "results"
+    (done / sac.name).mkdir(parents=True)
+    for name in ("config.json", "metrics.csv"):
+        (done / sac.name / name).write_bytes((sac.run_dir / name).read_bytes())
+    evaluation = done / sac.name / "evaluation.json"
+    assert main(["evaluate", str(sac.run_dir), "--episodes", "1", "--device", "cpu", "--out", str(evaluation)]) == 0
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(tiny_grid(tmp_path / "second", grid={"method": ["sac", "toc"], "seed": [0]})))
+    capsys.readouterr()
+    assert main(["sweep", str(grid_file), "--done", str(done), "--progress-interval", "5"]) == 0
+    out = capsys.readouterr().out
+    assert f"(0 finished, 1 committed in {done}, 1 to train)" in out
+    assert "finished TouchImage-v0__toc__0: 100 env steps" in out and "2/2 runs, 200/200 env steps" in out
+    folder = tmp_path / "second" / "sweeps" / "tiny"
+    assert (folder / "TouchImage-v0__toc__0" / "final" / "model.zip").exists()
+    assert not (folder / sac.name).exists()
+    summary = (folder / "summary.md").read_text()
+    assert "| sb3_toc/TouchImage-v0 | sac |" in summary and "| sb3_toc/TouchImage-v0 | toc |" in summary
 
 
 def test_statistics_match_a_hand_computation() -> None:

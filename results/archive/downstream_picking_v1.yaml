@@ -3,12 +3,11 @@
 # rate 3e-4 in both phases, reward scale 1, adapt.ent_coef 0.01, 30k + 30k steps), so the three tasks compare at one
 # scale.
 # Random actions succeed in 4 of 300 episodes on Picking-v1 (results/archive/downstream/random_reference_v1.csv). Run
-# (all twelve, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 on 2026-12-15 (78acd9d-b02d494; 21 min
-# a SAC run, 24-27 min a ToC run, two at a time on 2 cores), SAC seed 2 and ICM seeds 0-2 on 2026-12-16 (ba280a3,
-# on a Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run), ToC-Pure seeds 0-2 on 2026-12-16 (29be882, the
-# same Xeon, three at a time on 2 cores and the test suite beside them for 22 min: 89-96 min a run). A fresh
-# machine has no runs/, so a grid that cannot finish in one session is lost; a grid with only the missing runs,
-# same name, trains only those.
+# (all twelve, the same sb3_toc and env code): SAC seeds 0-1 and ToC seeds 0-2 at 78acd9d-b02d494 (21 min a SAC
+# run, 24-27 min a ToC run, two at a time on 2 cores of an AMD EPYC), SAC seed 2 and ICM seeds 0-2 at ba280a3 (on a
+# Xeon without AMX: 48 min a SAC run, 59-60 min an ICM run), ToC-Pure seeds 0-2 at 29be882 (the same Xeon, three at
+# a time on 2 cores and the test suite beside them for 22 min: 89-96 min a run). The same file again trains only
+# the runs its folder lacks.
 # Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
 #   sb3-toc sweep results/archive/downstream_picking_v1.yaml --max-concurrent 2

@@ -1,5 +1,5 @@
 # ToC-Pure on MiniTouch Pushing x seeds 0-2 (issue 15): the fourth method of results/archive/downstream_pushing.yaml, split
-# off so that the three-method grid's seeds finish first within a session's compute. Same settings and the same
+# off so that the three-method grid's seeds finish first. Same settings and the same
 # folder (runs/downstream/pushing), so the tables read all four methods together:
 #
 #   sb3-toc sweep results/archive/downstream_pushing_toc_pure.yaml --max-concurrent 2

@@ -8,7 +8,7 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
     sb3-toc evaluate runs/Pushing-v1__toc__0 --episodes 20 [--video pushing.gif]
     sb3-toc plot runs/Playing-v1__* --out playing.png
-    sb3-toc sweep results/archive/playing.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]
+    sb3-toc sweep results/archive/playing.yaml [--address ADDRESS] [--max-concurrent N] [--done DIR] [--dry-run]
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
@@ -61,7 +61,8 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 CHECKPOINT_HELP = "env steps between checkpoints (one env: the first episode end from then on, for an exact resume)"
 KEEP_HELP = (
     "keep checkpoint/ once the run has finished (the default); --no-keep-checkpoint removes it then: it holds the "
-    "final model again and the last replay buffer (0.7 GB at the cpu preset), which nothing reads once final/ exists"
+    "final model again and the last replay buffer (its filled slots: 0.7 GB once the cpu preset's 100k are filled), "
+    "which nothing reads once final/ exists"
 )
 
 
@@ -149,7 +150,19 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("grid", help="the grid file (see sb3_toc.lab.sweep)")
     sweep.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     sweep.add_argument("--max-concurrent", type=int, default=None, help="at most this many runs at a time")
-    sweep.add_argument("--dry-run", action="store_true", help="list the runs and their env steps, train nothing")
+    sweep.add_argument(
+        "--done",
+        default=None,
+        metavar="DIR",
+        help="a results folder: also skip the runs committed there, DIR/<run folder name> holding the run's "
+        "config.json (the same configuration, else an error), metrics.csv and the evaluation.json of its final model "
+        "(what results/collect_runs.py copies from a finished run)",
+    )
+    sweep.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the runs and their env steps (and, with --done, which are committed and skipped), train nothing",
+    )
     sweep.add_argument("--progress-interval", type=float, default=60.0, help="seconds between progress lines")
 
     report = commands.add_parser("report", help="mean, median, IQM with 95%% CIs and P(improvement) over SAC")
@@ -295,6 +308,7 @@ def _sweep(args: argparse.Namespace) -> int:
         dry_run=args.dry_run,
         progress_interval=args.progress_interval,
         print_fn=lambda line: print(line, flush=True),
+        done=args.done,
     )
     if result.failed:
         print(f"{len(result.failed)} run(s) failed: {sorted(result.failed)}", file=sys.stderr)

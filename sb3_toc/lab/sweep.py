@@ -15,11 +15,11 @@ Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a clus
     set:                     # the --set overrides
       callback.refresh_freq: 1000
     checkpoint_freq: 5000
-    keep_checkpoint: false   # remove each run's checkpoint/ once it has finished (0.7 GB each at the cpu preset)
+    keep_checkpoint: false   # remove each run's checkpoint/ once it has finished (up to 0.7 GB each at the cpu preset)
 
-``sb3-toc sweep GRID.yaml [--address ADDRESS] [--max-concurrent N] [--dry-run]`` or :func:`sweep`. Every key of
-``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``, ...;
-``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one run folder
+``sb3-toc sweep GRID.yaml [--address ADDRESS] [--max-concurrent N] [--done DIR] [--dry-run]`` or :func:`sweep`.
+Every key of ``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``,
+...; ``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one run folder
 ``<logdir>/<name>/<env>__<method>__<seed>`` (``sb3-toc train``'s name), followed by ``__<key>=<value>`` for the
 other grid keys with more than one value. ``resources`` (default ``{cpus: 1, gpus: 0}``) is what each run asks
 Ray for; PyTorch gets as many threads as CPUs (``torch.num_threads``, unless ``set`` gives it).
@@ -31,6 +31,17 @@ unfinished ones from their checkpoints (their ``metrics.csv`` and TensorBoard lo
 the rest. ``sb3-toc stop <logdir>/<name>`` (:func:`sb3_toc.lab.request_stop`) stops a sweep without losing steps:
 each running run writes its checkpoint at its next episode end and stops, and no run is started after it; the
 sweep reports them (:attr:`SweepResult.stopped`, :attr:`SweepResult.not_started`) and the same command goes on.
+
+``--done DIR`` (``sweep(..., done=DIR)``) also skips the runs already committed to the results folder ``DIR``, so
+that a machine without the sweep's folder goes on where the repository stands. A run is committed when
+``DIR/<run folder name>`` holds its ``config.json``, its ``metrics.csv`` and the ``evaluation.json`` of its final
+model (``"model": "final/model.zip"``): what ``results/collect_runs.py`` copies from a finished run (never its
+checkpoints). ``metrics.csv`` alone cannot tell, as its last row is the last finished episode, short of the total
+steps by the episode under way at the end. A ``config.json`` there of another configuration than the grid point's
+(compared as a resume compares them) is an error naming both folders, before any run starts. ``--dry-run`` lists
+the committed runs as skipped, and says what a folder of a run's name lacks; the progress counts committed runs
+as done and the report includes them (from ``DIR``).
+
 Everything (keys, values, every point's configuration, a changed file over existing run folders) is
 checked before the first run starts. At the end the sweep writes ``summary.csv`` / ``summary.md``
 (:mod:`sb3_toc.lab.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
@@ -44,16 +55,19 @@ import itertools
 import json
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_toc.lab.evaluation import EVALUATION_FILES
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
+    FINAL,
     METRICS_FILE,
+    MODEL_FILE,
     STATE_FILE,
     is_finished,
     read_json,
@@ -113,6 +127,39 @@ class SweepRun:
     def status(self, finished: bool) -> str:
         """:return: ``"finished"``, ``"resume at N"`` (the steps of its checkpoint) or ``"new"`` (no run folder)"""
         return "finished" if finished else f"resume at {self.steps_done():,}" if self.run_dir.exists() else "new"
+
+    def committed_in(self, done: Path) -> tuple[bool, str]:
+        """
+        Whether the run's files are committed to the results folder ``done`` (see the module docstring).
+
+        :param done: the results folder
+        :return: whether ``done/<name>`` holds this run's ``config.json``, ``metrics.csv`` and the ``evaluation.json``
+            of its final model, and if not, what it lacks (``""`` when there is no such folder)
+        :raises ValueError: if ``done/<name>`` holds a run of another configuration, or a damaged ``evaluation.json``
+        """
+        folder = done / self.name
+        if not folder.is_dir():
+            return False, ""
+        if not (folder / CONFIG_FILE).is_file():
+            return False, f"{folder} holds no {CONFIG_FILE}"
+        differing = TwoPhaseRun(self.spec, folder).config_differences()  # compared as a resume compares it
+        if differing:
+            raise ValueError(
+                f"{folder} holds a committed run of another configuration than the grid's {self.run_dir} (differing: "
+                f"{differing}): --done must be the results folder of this grid's runs, or the grid file changed since "
+                f"they were committed (give the sweep another name and another results folder)"
+            )
+        if not (folder / METRICS_FILE).is_file():
+            return False, f"{folder} holds no {METRICS_FILE}"
+        evaluation_file = folder / EVALUATION_FILES[True]
+        evaluation = read_json(evaluation_file) if evaluation_file.is_file() else {}
+        model = evaluation.get("model") if isinstance(evaluation, dict) else None
+        final = f"{FINAL}/{MODEL_FILE}"
+        if not model:
+            return False, f"{folder} holds no {EVALUATION_FILES[True]} (the files of a part-way run)"
+        if model != final:
+            return False, f"{evaluation_file} evaluates {model}, not {final}: the run had not finished when committed"
+        return True, f"committed in {folder}"
 
     def steps_done(self) -> int:
         """:return: the env steps the run folder holds (its latest checkpoint's; all of them when finished)"""
@@ -176,12 +223,14 @@ class Sweep:
 @dataclass
 class SweepResult:
     """
-    What a sweep did: the runs finished before, those it trained, those that failed (name -> error), those that
-    stopped on request (``sb3-toc stop``) and those it did not start because of that request.
+    What a sweep did: the runs finished before (in its folder), those committed to the results folder ``done`` (and
+    not finished in its folder), those it trained, those that failed (name -> error), those that stopped on request
+    (``sb3-toc stop``) and those it did not start because of that request.
     """
 
     folder: Path
     skipped: list[str] = field(default_factory=list)
+    committed: list[str] = field(default_factory=list)
     trained: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
     stopped: list[str] = field(default_factory=list)
@@ -351,9 +400,19 @@ def _duration(seconds: float) -> str:
     return f"{minutes // 60}h{minutes % 60:02d}m" if minutes >= 60 else f"{minutes}m"
 
 
-def _progress(sweep: Sweep, done: int, start_steps: int, start_time: float, width: int = 20) -> str:
+def _steps(sweep: Sweep, committed: Collection[str], logged: bool) -> int:
+    """:return: the env steps of the sweep's runs so far (a committed run's all; ``logged``: to the last episode)"""
+    return sum(
+        run.spec.total_steps if run.name in committed else run.steps_logged() if logged else run.steps_done()
+        for run in sweep.runs
+    )
+
+
+def _progress(
+    sweep: Sweep, done: int, committed: Collection[str], start_steps: int, start_time: float, width: int = 20
+) -> str:
     # Per episode rather than per checkpoint, so that the rate and the time left do not jump at each checkpoint.
-    steps = sum(run.steps_logged() for run in sweep.runs)
+    steps = _steps(sweep, committed, logged=True)
     rate = (steps - start_steps) / max(time.monotonic() - start_time, 1e-9)
     left = (sweep.total_steps - steps) / rate if rate > 0 else math.inf
     filled = int(width * steps / max(sweep.total_steps, 1))
@@ -370,6 +429,7 @@ def sweep(
     dry_run: bool = False,
     progress_interval: float = 60.0,
     print_fn: Callable[[str], None] = print,
+    done: str | Path | None = None,
 ) -> SweepResult:
     """
     Run a grid of two-phase runs on Ray (see the module docstring).
@@ -386,31 +446,49 @@ def sweep(
     :param dry_run: list the runs and their env steps, and return without training
     :param progress_interval: seconds between progress lines
     :param print_fn: where the lines go
+    :param done: a results folder: skip the runs committed there too (:meth:`SweepRun.committed_in`)
     :return: what was skipped, trained and failed
+    :raises FileNotFoundError: if ``done`` is not a folder
+    :raises ValueError: for a bad grid, or a run committed to ``done`` with another configuration (no run is started)
     :raises ConnectionError: if Ray cannot start a local node or reach ``address`` (no run is started)
     """
     if max_concurrent is not None and (isinstance(max_concurrent, bool) or max_concurrent < 1):
         raise ValueError(f"max_concurrent must be a positive integer or None, got {max_concurrent!r}")
+    done = None if done is None else Path(done)
+    if done is not None and not done.is_dir():
+        raise FileNotFoundError(
+            f"the results folder {done} (--done) is not a folder: give the folder the grid's finished runs are "
+            f"committed to (commit it with the grid's plan before the first run, so that it exists in every clone)"
+        )
     plan = load_sweep(grid)
     result = SweepResult(plan.folder)
     todo = []
     for run in plan.runs:
         finished = run.finished()
+        committed, why = run.committed_in(done) if done is not None else (False, "")
         if dry_run:
-            print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({run.status(finished)})")
+            status = run.status(finished)
+            if committed and not finished:
+                status = f"{why}: skipped"
+            elif why and not committed:
+                status += f"; not committed: {why}"
+            print_fn(f"{run.name}: {run.spec.total_steps:,} env steps ({status})")
         if finished:
             result.skipped.append(run.name)
+        elif committed:
+            result.committed.append(run.name)
         else:
             todo.append(run)
+    in_done = f"{len(result.committed)} committed in {done}, " if done is not None else ""
     print_fn(
         f"sweep {plan.name}: {len(plan.runs)} runs, {plan.total_steps:,} env steps in {plan.folder} "
-        f"({len(result.skipped)} finished, {len(todo)} to train)"
+        f"({len(result.skipped)} finished, {in_done}{len(todo)} to train)"
     )
     if dry_run:
         return result
     if todo:
         _run_on_ray(plan, todo, result, address, max_concurrent, progress_interval, print_fn)
-    _write_report(plan, print_fn)
+    _write_report(plan, [done / name for name in result.committed] if done is not None else [], print_fn)
     return result
 
 
@@ -441,9 +519,9 @@ def _run_on_ray(
             ) from error
     task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
     queue, pending = list(todo), {}
-    start_time, start_steps = time.monotonic(), sum(run.steps_done() for run in plan.runs)  # where runs resume
+    start_time, start_steps = time.monotonic(), _steps(plan, result.committed, logged=False)  # where runs resume
     started_at = time.time()  # a stop request counts from here
-    done = len(result.skipped)
+    done = len(result.skipped) + len(result.committed)
     try:
         while queue or pending:
             request = stop_request((plan.folder,), started_at) if queue else None
@@ -471,17 +549,17 @@ def _run_on_ray(
                 else:
                     result.trained.append(run.name)
                     print_fn(f"finished {run.name}: {steps:,} env steps")
-            print_fn(_progress(plan, done, start_steps, start_time))
+            print_fn(_progress(plan, done, result.committed, start_steps, start_time))
     finally:
         if started_ray:
             ray.shutdown()
 
 
-def _write_report(plan: Sweep, print_fn: Callable[[str], None]) -> None:
-    """The summary of the finished runs, and their learning curves when matplotlib is there."""
+def _write_report(plan: Sweep, committed: list[Path], print_fn: Callable[[str], None]) -> None:
+    """The summary of the finished and the committed runs, and their learning curves when matplotlib is there."""
     from sb3_toc.lab.report import report
 
-    finished = [run.run_dir for run in plan.runs if run.finished()]
+    finished = [run.run_dir for run in plan.runs if run.finished()] + committed
     if not finished:
         return
     csv_path, md_path = report(finished, out_dir=plan.folder)
