@@ -50,6 +50,10 @@ HOLD_STEPS = 200
 #: 0.98 N (the finger's weight on its joint); our contact sensor reads 0 there.
 FORCE_THRESHOLD = 1.0
 QUANTILES = (0.5, 0.9, 0.99)
+#: Steps of each finger command in the probe of its sign.
+FINGER_PROBE_STEPS = 6
+#: The bound both sides clip ``info``'s force readings to (N; the reference's ``haptics_upper_bound``).
+FORCE_BOUNDS = {"playing": 50.0, "pushing": 50.0, "opening": 50.0, "picking": 200.0}
 
 # ------------------------------------------------------------------------------------------------ reference side
 #: The keyword arguments the reference registers its ids with (``minitouch/env/__init__.py``), minus ``debug``.
@@ -93,6 +97,16 @@ class ReferenceSide:
         self.env = cls(debug=False, **REFERENCE_KWARGS[task])
         self.env.get_all_sides_image = lambda width, height: np.zeros((1, height, width), dtype=np.uint8)
         self.action_size = 5 if task == "opening" else 4
+        self.force_bound = FORCE_BOUNDS[task]
+        if task == "picking":  # record the folder of each shape it draws
+            draw = self.env._get_random_object
+
+            def recorded(num_objects: int) -> list[str]:
+                paths = draw(num_objects)
+                self._last_shape = int(os.path.basename(os.path.dirname(paths[0])))
+                return paths
+
+            self.env._get_random_object = recorded
 
     def seed(self, seed: int) -> None:
         random.seed(seed)
@@ -109,8 +123,14 @@ class ReferenceSide:
         self.env.reset()
 
     def step(self, action: np.ndarray) -> tuple[bool, dict]:
-        _, _, done, info = self.env.step(np.array(action, dtype=np.float64))  # it edits the array in place
-        return bool(done), self._reading(info)
+        state, _, done, info = self.env.step(np.array(action, dtype=np.float64))  # it edits the array in place
+        vector = state[1] if isinstance(state, tuple) and len(state) == 2 else state  # (image, vector)
+        # The vector the agent sees: finger positions (2), left and right forces (3 + 3), end effector (3).
+        return bool(done), {**self._reading(info), "observed_forces": np.asarray(vector[2:8], dtype=np.float64)}
+
+    def object_index(self) -> int | None:
+        """:return: the ``random_urdfs`` folder of the shape of the last reset (Pick-up), else ``None``."""
+        return getattr(self, "_last_shape", None)
 
     def _reading(self, info: dict) -> dict:
         env, p = self.env, self.p
@@ -129,12 +149,19 @@ class ReferenceSide:
             else:
                 success = False
             state = {"object_position": position, "success": bool(success)}
-        return {"forces": forces, "touching": touching, "hand": np.asarray(env.get_end_effector_pos()), **state}
+        hand = np.asarray(env.get_end_effector_pos())
+        return {
+            "forces": forces,
+            "touching": touching,
+            "hand": hand,
+            "finger": float(env.get_fingers_pos()[0]),
+            **state,
+        }
 
     def observe(self) -> dict:
         """:return: the reading of the state after a reset (its step has not run)."""
         env, p = self.env, self.p
-        reading = {"hand": np.asarray(env.get_end_effector_pos())}
+        reading = {"hand": np.asarray(env.get_end_effector_pos()), "finger": float(env.get_fingers_pos()[0])}
         if self.task == "opening":
             reading["door_angle"] = float(env._get_door_angle())
         else:
@@ -161,6 +188,7 @@ class OurSide:
         self.inner = self.env.unwrapped
         self.task = task
         self.action_size = self.env.action_space.shape[0]
+        self.force_bound = FORCE_BOUNDS[task]
         self._seed: int | None = None
 
     def seed(self, seed: int) -> None:
@@ -171,8 +199,13 @@ class OurSide:
         self._seed = None
 
     def step(self, action: np.ndarray) -> tuple[bool, dict]:
-        _, _, terminated, _, info = self.env.step(action.astype(np.float32))
-        return bool(terminated), self._reading(info)
+        observation, _, terminated, _, info = self.env.step(action.astype(np.float32))
+        observed = np.asarray(observation["touch"][5:11], dtype=np.float64)
+        return bool(terminated), {**self._reading(info), "observed_forces": observed}
+
+    def object_index(self) -> int | None:
+        """:return: the ``random_urdfs`` index of the shape of the last reset (Pick-up), else ``None``."""
+        return self.inner.task.object.object_index if self.task == "picking" else None
 
     def _reading(self, info: dict) -> dict:
         forces = np.asarray(info["force_torque"], dtype=np.float64)
@@ -180,7 +213,8 @@ class OurSide:
 
     def observe(self) -> dict:
         inner = self.inner
-        reading = {"hand": np.asarray(inner.robot.ee_position)}
+        # The left finger's joint position (m), as the reference's get_fingers_pos()[0].
+        reading = {"hand": np.asarray(inner.robot.ee_position), "finger": float(inner.robot.finger_openings[0]) * 0.04}
         if self.task == "opening":
             reading["door_angle"] = float(inner.task.door_angle(inner.sim))
         else:
@@ -203,11 +237,14 @@ def play(side, episodes: int, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     successes, steps_used, displacements, touch_variances = [], [], [], []
     readings, touching_steps, step_time, reset_time = [], 0, 0.0, 0.0
+    observed, shapes = [], []
     for episode in range(episodes):
         side.seed(seed + episode)
         start = time.perf_counter()
         side.reset()
         reset_time += time.perf_counter() - start
+        if side.object_index() is not None:
+            shapes.append(side.object_index())
         first = side.observe()
         forces, success, largest_angle = [], False, first.get("door_angle", 0.0)
         reading = first
@@ -217,6 +254,7 @@ def play(side, episodes: int, seed: int) -> dict:
             done, reading = side.step(action)
             step_time += time.perf_counter() - start
             forces.append(reading["forces"])
+            observed.append(reading["observed_forces"])
             touching_steps += int(reading["touching"])
             success = success or bool(reading["success"])
             largest_angle = max(largest_angle, reading.get("door_angle", 0.0))
@@ -232,6 +270,8 @@ def play(side, episodes: int, seed: int) -> dict:
         else:
             displacements.append(float(np.linalg.norm(reading["object_position"][:2] - first["object_position"][:2])))
     norms = np.concatenate(readings)
+    seen = np.stack(observed) if observed else np.zeros((0, 6))
+    seen_norms = np.maximum(np.linalg.norm(seen[:, :3], axis=1), np.linalg.norm(seen[:, 3:], axis=1))
     drifts = []
     for episode in range(5):
         side.seed(seed + 10_000 + episode)
@@ -242,6 +282,18 @@ def play(side, episodes: int, seed: int) -> dict:
             if done:
                 break
         drifts.append(float(np.linalg.norm(reading["hand"] - start)) * 100)
+    finger_moves = []
+    for probe in range(3):  # the finger command's sign: 6 steps of +1, then 6 of -1, the hand still
+        side.seed(seed + 20_000 + probe)
+        side.reset()
+        positions = []
+        for command in (1.0,) * FINGER_PROBE_STEPS + (-1.0,) * FINGER_PROBE_STEPS:
+            action = np.zeros(side.action_size)
+            action[3] = command
+            _, reading = side.step(action)
+            positions.append(reading["finger"])
+        # The left finger's joint position (m) after the +1 steps less that after the -1 steps: > 0, +1 opens.
+        finger_moves.append(positions[FINGER_PROBE_STEPS - 1] - positions[-1])
     total_steps = int(sum(steps_used))
     return {
         "episodes": episodes,
@@ -255,6 +307,11 @@ def play(side, episodes: int, seed: int) -> dict:
         "displacement_median": float(np.median(displacements)),
         "displacement_max": float(np.max(displacements)),
         "hold_drift_cm_median": float(np.median(drifts)),
+        "observed_force_quantiles": [float(np.quantile(seen_norms, q)) for q in QUANTILES] if len(seen) else [],
+        "observed_force_max": float(seen_norms.max()) if len(seen) else 0.0,
+        "observed_beyond_bound": float(np.mean(np.abs(seen).max(axis=1) > side.force_bound)) if len(seen) else 0.0,
+        "finger_moves_m": finger_moves,
+        "shapes": shapes,
         "steps_per_second": total_steps / step_time,
         "reset_ms": 1000 * reset_time / episodes,
     }
@@ -303,6 +360,19 @@ def table(sides: dict[str, dict]) -> str:
             f"{f['displacement_median']:.3f} / {f['displacement_max']:.3f}"
         ),
         "hand drift, 200 zero actions (cm, median of 5)": lambda f: f"{f['hold_drift_cm_median']:.3f}",
+        "observed force (N), what the agent sees: median / 90% / 99% / max": lambda f: (
+            _missing(f, "observed_force_max")
+            or " / ".join(f"{v:.2f}" for v in [*f["observed_force_quantiles"], f["observed_force_max"]])
+        ),
+        "steps observing a force beyond info's clip (50 N; Pick-up 200 N)": lambda f: (
+            _missing(f, "observed_beyond_bound") or f"{f['observed_beyond_bound']:.3f}"
+        ),
+        "a finger command of +1 (6 steps, then 6 of -1; left finger, mm)": lambda f: (
+            _missing(f, "finger_moves_m") or _finger_sign(f["finger_moves_m"])
+        ),
+        "shapes drawn: distinct / of them the reference's 100 (folders ending in 0)": lambda f: (
+            _missing(f, "shapes") or _shapes(f["shapes"])
+        ),
         "env steps/s": lambda f: f"{f['steps_per_second']:.0f}",
         "reset (ms)": lambda f: f"{f['reset_ms']:.1f}",
     }
@@ -321,6 +391,27 @@ def table(sides: dict[str, dict]) -> str:
                     f"[{low:.2f}, {high:.2f}]"
                 )
     return "\n".join(lines)
+
+
+def _missing(figures: dict, key: str) -> str:
+    """:return: ``"-"`` when a side's file predates a figure (``""`` when it has it)."""
+    return "" if key in figures else "-"
+
+
+def _finger_sign(moves: list[float]) -> str:
+    """:return: whether +1 opened or closed the fingers in every probe, and by how much (median, mm)."""
+    median = float(np.median(moves)) * 1000
+    agree = all(move > 0 for move in moves) or all(move < 0 for move in moves)
+    word = "opens" if median > 0 else "closes"
+    return f"{word} ({median:+.1f} mm{'' if agree else ', probes disagree'})"
+
+
+def _shapes(shapes: list[int]) -> str:
+    """:return: the distinct shapes drawn and how many of them are among the reference's Pick-up folders."""
+    if not shapes:
+        return "- (one object)"
+    distinct = set(shapes)
+    return f"{len(distinct)} / {sum(index % 10 == 0 for index in distinct)}"
 
 
 def _side_command(args: argparse.Namespace, side: str) -> list[str]:

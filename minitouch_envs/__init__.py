@@ -12,8 +12,11 @@ Versions: ``-v1`` (use these) moves each action's end-effector target from the l
 the hand. ``-v0`` moves it from the hand's measured position, which drifts the hand 5-8 cm per 200 steps of zero
 actions towards the task's centre; it is kept so that runs made with it (every result in ``results/archive/`` but the
 ``results/archive/downstream/*_v1*`` folders; each run's ``config.json`` names its id) can be reproduced. ``-v2`` is the
-reference MiniTouch's benchmark (:mod:`minitouch_envs.tasks.v2`), and ``MiniTouch/<Task>State-v2`` the same tasks
-with the scene as numbers in place of the camera (:class:`MiniTouchEnv`'s ``obs_mode="state"``).
+reference MiniTouch's benchmark (:mod:`minitouch_envs.tasks.v2`), and ``-v3`` the same with what the agent sees and
+does as in the reference: the touch observed unclipped, the discretised fingers' sign and Pick-up's 100 shapes
+(:mod:`minitouch_envs.tasks.v3`; ``-v2`` is kept so that its committed runs reproduce). ``MiniTouch/<Task>State-v2``
+and ``-v3`` are those tasks with the scene as numbers in place of the camera (:class:`MiniTouchEnv`'s
+``obs_mode="state"``).
 """
 
 from gymnasium.envs.registration import register
@@ -38,13 +41,21 @@ _NAMES = {"playing": "Playing", "pushing": "Pushing", "opening": "Opening", "pic
 _UNSEEN = ("playing", "pushing", "picking")
 
 #: The keyword arguments of each id version: the controller of v0 and v1 (:class:`~minitouch_envs.robot.Panda`'s
-#: ``controller``), and v2's world, the reference MiniTouch's (:mod:`minitouch_envs.tasks.v2`).
-VERSIONS = {"v0": {"controller": "measured"}, "v1": {"controller": "target"}, "v2": {"version": "v2"}}
+#: ``controller``), and v2's and v3's world, the reference MiniTouch's (:mod:`minitouch_envs.tasks.v2`, ``.v3``).
+VERSIONS = {
+    "v0": {"controller": "measured"},
+    "v1": {"controller": "target"},
+    "v2": {"version": "v2"},
+    "v3": {"version": "v3"},
+}
+#: The versions with state-observation ids (``MiniTouch/<Task>State-<version>``).
+STATE_VERSIONS = ("v2", "v3")
 #: Every registered id.
 ENV_IDS: list[str] = []
 #: The ids of the newest version (image observations).
 LATEST_IDS: list[str] = []
-#: The ids with state observations instead of the camera (``obs_mode="state"``), on v2: ``MiniTouch/<Task>State-v2``.
+#: The ids with state observations instead of the camera (``obs_mode="state"``), on v2 and v3:
+#: ``MiniTouch/<Task>State-v2``, ``MiniTouch/<Task>State-v3``.
 STATE_IDS: list[str] = []
 _LATEST = list(VERSIONS)[-1]
 
@@ -64,14 +75,24 @@ for _task, _name in _NAMES.items():
             ENV_IDS.append(_id)
             if _version == _LATEST:
                 LATEST_IDS.append(_id)
-        _state_id = f"MiniTouch/{_name}{_suffix}State-{_LATEST}"
-        register(
-            id=_state_id,
-            entry_point="minitouch_envs.env:MiniTouchEnv",
-            kwargs={"task": _task, **VERSIONS[_LATEST], **_extra, "obs_mode": "state"},
-            max_episode_steps=MAX_EPISODE_STEPS,
-        )
-        ENV_IDS.append(_state_id)
-        STATE_IDS.append(_state_id)
+        for _version in STATE_VERSIONS:
+            _state_id = f"MiniTouch/{_name}{_suffix}State-{_version}"
+            register(
+                id=_state_id,
+                entry_point="minitouch_envs.env:MiniTouchEnv",
+                kwargs={"task": _task, **VERSIONS[_version], **_extra, "obs_mode": "state"},
+                max_episode_steps=MAX_EPISODE_STEPS,
+            )
+            ENV_IDS.append(_state_id)
+            STATE_IDS.append(_state_id)
 
-__all__ = ["ENV_IDS", "LATEST_IDS", "MAX_EPISODE_STEPS", "STATE_IDS", "VERSIONS", "MiniTouchEnv", "__version__"]
+__all__ = [
+    "ENV_IDS",
+    "LATEST_IDS",
+    "MAX_EPISODE_STEPS",
+    "STATE_IDS",
+    "STATE_VERSIONS",
+    "VERSIONS",
+    "MiniTouchEnv",
+    "__version__",
+]

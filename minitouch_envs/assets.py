@@ -31,7 +31,10 @@ HULLS_FILE = ASSETS_DIR / "random_object_hulls.npz"
 BROKEN_OBJECTS = (168,)
 
 #: The accepted values of ``object_set``.
-OBJECT_SETS = ("cube", "train", "test", "all")
+OBJECT_SETS = ("cube", "train", "test", "all", "reference")
+#: The ways the shapes are split into a training and a test set (:func:`object_indices`): ``"v1"`` (the ``-v0`` to
+#: ``-v2`` ids) and ``"reference"`` (``-v3``: on the reference MiniTouch's folders).
+OBJECT_SPLITS = ("v1", "reference")
 
 
 def data_path() -> Path:
@@ -99,25 +102,39 @@ def lowpoly_panda_urdf(cache_dir: str | None = None) -> str:
     return str(target)
 
 
-def object_indices(object_set: str) -> list[int]:
+def object_indices(object_set: str, split: str = "v1") -> list[int]:
     """
     Indices of ``pybullet_data/random_urdfs`` objects in a set.
 
-    The split is deterministic and spread over the whole collection: object ``i`` is in the test set when
-    ``i % 5 == 4`` (200 objects: 004, 009, ..., 999) and in the train set otherwise (800 objects, of which
-    :data:`BROKEN_OBJECTS` are left out: 799 are used).
+    Both splits are deterministic and spread over the whole collection; :data:`BROKEN_OBJECTS` are left out of
+    every set.
 
-    :param object_set: ``"train"``, ``"test"`` or ``"all"``.
+    * ``split="v1"`` (the ``-v0`` to ``-v2`` ids): object ``i`` is in the test set when ``i % 5 == 4`` (200 objects:
+      004, 009, ..., 999) and in the train set otherwise (800, of which 799 are used).
+    * ``split="reference"`` (the ``-v3`` ids): defined on the reference MiniTouch's folders. Its Pick-up draws from
+      the 100 folders whose name ends in 0 (``grasp.py``, ``test=True``: ``"reference"`` here) and names the other
+      900 its training shapes; the paper's unseen-objects split has 800 and 200. So the test set is the reference's
+      100 and the 100 folders ending in 5 (``i % 5 == 0``: 000, 005, ..., 995), and the train set the 800 others
+      (799 used): a shape the reference evaluates on is never trained on.
+
+    :param object_set: ``"train"``, ``"test"``, ``"all"`` or ``"reference"`` (the reference's Pick-up shapes, the
+        folders ending in 0, whatever the split).
+    :param split: ``"v1"`` or ``"reference"``.
     :return: sorted object indices.
     """
+    if split not in OBJECT_SPLITS:
+        raise ValueError(f"split={split!r} is not known; accepted: {', '.join(map(repr, OBJECT_SPLITS))}")
     usable = [i for i in range(NUM_RANDOM_OBJECTS) if i not in BROKEN_OBJECTS]
+    in_test = (lambda i: i % 5 == 4) if split == "v1" else (lambda i: i % 5 == 0)
     if object_set == "train":
-        return [i for i in usable if i % 5 != 4]
+        return [i for i in usable if not in_test(i)]
     if object_set == "test":
-        return [i for i in usable if i % 5 == 4]
+        return [i for i in usable if in_test(i)]
     if object_set == "all":
         return usable
-    raise ValueError(f"object_set={object_set!r} has no random objects; accepted: 'train', 'test', 'all'")
+    if object_set == "reference":
+        return [i for i in usable if i % 10 == 0]
+    raise ValueError(f"object_set={object_set!r} has no random objects; accepted: 'train', 'test', 'all', 'reference'")
 
 
 def random_object_urdf(index: int) -> str:

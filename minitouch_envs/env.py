@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from minitouch_envs import assets
 from minitouch_envs.robot import (
     IK_EVERY,
     SETTLE_STEPS,
@@ -32,12 +33,22 @@ from minitouch_envs.tasks import TASKS, Task
 from minitouch_envs.tasks.base import TABLE_Z
 from minitouch_envs.tasks.v2 import FRICTION, TABLE_CENTRE, TABLE_HALF_EXTENTS, TASKS_V2, ReferenceTask
 from minitouch_envs.tasks.v2 import TABLE_RGBA as TABLE_RGBA_V2
+from minitouch_envs.tasks.v3 import TASKS_V3
 
 IMAGE_SIZE = 84
 #: Colours are chosen for contrast in grayscale: table mid grey, objects dark, Pushing target light, robot white.
 TABLE_RGBA = (0.5, 0.5, 0.5, 1.0)
-#: The worlds of the ids: ``"v1"`` (ids ``-v0`` and ``-v1``) and ``"v2"`` (the reference MiniTouch's).
-VERSIONS = ("v1", "v2")
+#: The worlds of the ids: ``"v1"`` (ids ``-v0`` and ``-v1``), ``"v2"`` (the reference MiniTouch's) and ``"v3"`` (v2
+#: with the reference's touch observation, finger sign and Pick-up shapes, :mod:`minitouch_envs.tasks.v3`).
+VERSIONS = ("v1", "v2", "v3")
+#: The bound of the touch space's force entries when the observation is not clipped to the task's (N): a guard
+#: against a simulation blow-up only, some 250 times the largest reading the reference's random actions gave (3.9 kN),
+#: finite so that the space can be sampled.
+UNCLIPPED_FORCE_BOUND = 1e6
+#: Where the reference loads ``pybullet_data``'s ``table/table.urdf`` (its top then lies where v2's table box does).
+REFERENCE_TABLE_BASE = (0.5, 0.0, -0.65)
+#: The task classes of each version.
+_VERSION_TASKS = {"v1": TASKS, "v2": TASKS_V2, "v3": TASKS_V3}
 #: What ``obs["image"]`` is replaced by: ``"image"`` (the camera) or ``"state"`` (the scene as numbers, no camera).
 OBS_MODES = ("image", "state")
 #: The hand's part of ``obs["state"]``: ``(name, low offset, high offset)``, the offsets from the hand's bounds.
@@ -65,26 +76,30 @@ class MiniTouchEnv(gym.Env):
     A MiniTouch task: a Franka Panda at a table, seen by a static grayscale camera, with touch sensing.
 
     Observation ``Dict(image=Box(0, 255, (1, 84, 84), uint8), touch=Box((11,), float32))``; ``touch`` is the
-    end-effector position (3), the two finger openings in 0..1 (2) and the left and the right finger's force
-    reading (3 + 3, N, clipped to the task's bound), read at the last physics step of the action, as the reference
-    does: the touch of the state the step ends in. The reading is the contact force on each finger in the hand frame
-    (``version="v1"``, or ``touch_sensor="contact"``), or the reaction force of each finger's joint
-    (``touch_sensor="joint"``, v2's default, the reference's sensor: 0.98 N in free air, the finger's weight).
+    end-effector position (3), the two finger openings in 0..1 (2) and the left and the right finger's force reading (3
+    + 3, N; clipped to the task's bound up to v2, unclipped on v3 as in the reference), read at the last physics step of
+    the action, as the reference does: the touch of the state the step ends in. The reading is the contact force on each
+    finger in the hand frame (``version="v1"``, or ``touch_sensor="contact"``), or the reaction force of each finger's
+    joint (``touch_sensor="joint"``, v2's default, the reference's sensor: 0.98 N in free air, the finger's weight).
 
-    Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive
-    opens); Opening adds a fifth element that turns the gripper about the vertical axis. Out-of-range values are
-    clipped; a wrong shape or a NaN raises ``ValueError``; ``step`` before the first ``reset`` raises
-    ``gymnasium.error.ResetNeeded``.
+    Action ``Box(-1, 1, (4,))``: end-effector offset (dx, dy, dz, times 6 cm) and the finger command (positive opens;
+    with Opening's discretised fingers on v3, positive closes, as in the reference); Opening adds a fifth element that
+    turns the gripper about the vertical axis. Out-of-range values are clipped; a wrong shape or a NaN raises
+    ``ValueError``; ``step`` before the first ``reset`` raises ``gymnasium.error.ResetNeeded``.
 
     Register ids are in :data:`minitouch_envs.ENV_IDS`; ``gym.make`` adds the 200-step time limit.
 
     ``version="v2"`` (the ``-v2`` ids) is the reference MiniTouch's benchmark, measured beside it
     (:mod:`minitouch_envs.tasks.v2`, :class:`~minitouch_envs.robot.SettlingPanda`): its world, objects, contact
-    physics, arm (each action settles for up to 100 physics steps), camera and touch sensor.
+    physics, arm (each action settles for up to 100 physics steps), camera and touch sensor. ``version="v3"`` (the
+    ``-v3`` ids) is v2 with what the agent sees and does as in the reference: the touch observed unclipped, the
+    discretised fingers' sign, Pick-up's 100 shapes (:mod:`minitouch_envs.tasks.v3`).
 
     :param task: ``"playing"``, ``"pushing"``, ``"opening"`` or ``"picking"``.
     :param object_set: ``"cube"`` (Playing, Pushing, Opening default), or shapes of ``pybullet_data/random_urdfs``:
-        ``"all"`` (Pick-up default), ``"train"`` (800) or ``"test"`` (200).
+        ``"all"`` (Pick-up's default up to v2), ``"reference"`` (the reference's Pick-up shapes, 100: v3's default),
+        ``"train"`` (800) or ``"test"`` (200), split as :func:`minitouch_envs.assets.object_indices` says per
+        version.
     :param render_mode: ``None``, ``"rgb_array"`` (a colour frame of ``render_size`` pixels from the observation
         camera) or ``"human"`` (the PyBullet GUI).
     :param render_size: edge of the ``rgb_array`` frame (pixels).
@@ -95,7 +110,8 @@ class MiniTouchEnv(gym.Env):
         so a zero action holds the hand; ``"measured"`` (the ``-v0`` ids, kept to reproduce runs made with them):
         each action moves from the hand's measured position, and the hand drifts under zero actions. See
         :class:`~minitouch_envs.robot.Panda`. v1 only (v2's arm settles at each action).
-    :param version: ``"v1"`` (the world of the ``-v0`` and ``-v1`` ids) or ``"v2"`` (the ``-v2`` ids).
+    :param version: ``"v1"`` (the world of the ``-v0`` and ``-v1`` ids), ``"v2"`` or ``"v3"`` (the ``-v2`` and
+        ``-v3`` ids).
     :param touch_sensor: v2: ``"joint"`` (the default) or ``"contact"``; v1 reads contacts only.
     :param ik_every: v2: physics steps between inverse kinematics solutions within an action (default 1, the
         reference's; 4 costs about half as much, with spurious force readings, ``results/parity``).
@@ -107,7 +123,10 @@ class MiniTouchEnv(gym.Env):
         ``yaw_control``, then the task's :meth:`~minitouch_envs.tasks.base.Task.object_state`: the object's
         position, orientation quaternion and linear and angular velocity (Playing, Pick-up), and the target's
         position (Pushing); the door's angle and angular velocity and the cabinet's position (Opening). Velocities
-        stand in for the motion a stack of frames would show. The ``*State-v2`` ids select it.
+        stand in for the motion a stack of frames would show. The ``*State-v2`` and ``*State-v3`` ids select it.
+    :param touch_clip: whether the observation's force readings are clipped to the task's bound (``info`` always
+        has them clipped); ``None``: the version's choice (clipped up to v2, unclipped on v3). Unclipped, those six
+        entries are bounded by :data:`UNCLIPPED_FORCE_BOUND` only.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -125,12 +144,15 @@ class MiniTouchEnv(gym.Env):
         ik_every: int = IK_EVERY,
         settle_tolerance: float = SETTLE_TOLERANCE,
         obs_mode: str = "image",
+        touch_clip: bool | None = None,
     ) -> None:
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode={obs_mode!r} is not known; accepted: {', '.join(map(repr, OBS_MODES))}")
         if version not in VERSIONS:
             raise ValueError(f"version={version!r} is not known; accepted: {', '.join(map(repr, VERSIONS))}")
-        tasks = TASKS if version == "v1" else TASKS_V2
+        if touch_clip is not None and not isinstance(touch_clip, bool):
+            raise ValueError(f"touch_clip={touch_clip!r} must be True, False or None (the version's choice)")
+        tasks = _VERSION_TASKS[version]
         if task not in tasks:
             raise ValueError(f"task={task!r} is not known; accepted: {', '.join(tasks)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -149,8 +171,9 @@ class MiniTouchEnv(gym.Env):
         self.touch_sensor = touch_sensor
         self.touch_window = touch_window
         if object_set is None:
-            object_set = "all" if task == "picking" else "cube"
+            object_set = tasks[task].default_object_set
         self.task: Task = tasks[task](object_set=object_set)
+        self.touch_clip = self.task.clip_observed_touch if touch_clip is None else touch_clip
         self.render_mode = render_mode
         self.render_size = int(render_size)
 
@@ -170,10 +193,16 @@ class MiniTouchEnv(gym.Env):
             self.table = self.sim.create_box(
                 TABLE_HALF_EXTENTS, TABLE_CENTRE, rgba=TABLE_RGBA_V2, lateral_friction=FRICTION
             )
-        self.sim.use_as_backdrop(self.table, self._view, self._projection)
+        if self.task.reference_look:
+            table = str(assets.data_path() / "table" / "table.urdf")  # the reference's table, as it loads it
+            self.sim.use_textured_backdrop(self.table, table, REFERENCE_TABLE_BASE, self._view, self._projection)
+        else:
+            self.sim.use_as_backdrop(self.table, self._view, self._projection)
         if isinstance(self.task, ReferenceTask):
             if controller != "target":
-                raise ValueError(f"controller={controller!r}: version 'v2' has the reference's settling arm only")
+                raise ValueError(
+                    f"controller={controller!r}: version {version!r} has the reference's settling arm only"
+                )
             self.robot: Panda = SettlingPanda(
                 self.sim,
                 finger_forces=self.task.finger_forces,
@@ -184,6 +213,7 @@ class MiniTouchEnv(gym.Env):
                 touch_sensor=touch_sensor,
                 ik_every=ik_every,
                 settle_tolerance=settle_tolerance,
+                positive_closes=self.task.positive_closes,
             )
         else:
             self.robot = Panda(
@@ -198,7 +228,7 @@ class MiniTouchEnv(gym.Env):
             self.robot.calibrate((self.task.hand_low + self.task.hand_high) / 2)
         self.task.build(self.sim)
 
-        bound = self.task.force_bound
+        bound = self.task.force_bound if self.touch_clip else UNCLIPPED_FORCE_BOUND
         low = np.concatenate([self.task.hand_low - 0.1, np.zeros(2), np.full(6, -bound)]).astype(np.float32)
         high = np.concatenate([self.task.hand_high + 0.1, np.ones(2), np.full(6, bound)]).astype(np.float32)
         touch_space = spaces.Box(low, high, dtype=np.float32)
@@ -266,7 +296,8 @@ class MiniTouchEnv(gym.Env):
 
     def _touch(self) -> np.ndarray:
         position, openings = self.robot.ee_position, self.robot.finger_openings
-        return np.concatenate([position, openings, self._force_reading()]).astype(np.float32)
+        forces = self._force_reading() if self.touch_clip else self._forces
+        return np.concatenate([position, openings, forces]).astype(np.float32)
 
     def _state_space(self) -> spaces.Box:
         """:return: the ``state`` space; sets :attr:`state_fields`, the names of its elements."""

@@ -355,7 +355,8 @@ class SettlingPanda(Panda):
     action therefore holds the hand (it drifts 0.01-0.02 cm in 200 steps, as the reference's). The fingers' joint
     target is the left finger's measured position plus ``action[3]`` times :data:`V2_FINGER_STEP`; with
     ``discrete_fingers`` the command latches the fingers open (above :data:`FINGER_LATCH`) or closed (below its
-    negative) and the target moves a full step that way every action. The ``turn`` changes the angle the task's
+    negative), or the other way round with ``positive_closes`` (the reference's sign, v3), and the target moves a
+    full step that way every action. The ``turn`` changes the angle the task's
     ``hand_euler`` turns the hand by, by up to ``max_turn_step`` within +-:data:`YAW_LIMIT`.
 
     The touch (``touch_sensor``) is read at the last physics step of the action: ``"joint"`` (the default, the
@@ -372,6 +373,8 @@ class SettlingPanda(Panda):
     :param touch_sensor: ``"joint"`` or ``"contact"``.
     :param ik_every: physics steps between inverse kinematics solutions (the reference: 1, every step).
     :param settle_tolerance: the distance to the target that ends an action (m; the reference: 1e-4).
+    :param positive_closes: with ``discrete_fingers``, a command above the latch closes the fingers (the
+        reference's sign) instead of opening them.
     """
 
     def __init__(
@@ -385,6 +388,7 @@ class SettlingPanda(Panda):
         touch_sensor: str = "joint",
         ik_every: int = IK_EVERY,
         settle_tolerance: float = SETTLE_TOLERANCE,
+        positive_closes: bool = False,
     ) -> None:
         check_touch_sensor(touch_sensor)
         if not 0.0 < settle_tolerance < MAX_MOVE:
@@ -406,6 +410,7 @@ class SettlingPanda(Panda):
         self.touch_sensor = touch_sensor
         self.ik_every = ik_every
         self.settle_tolerance = float(settle_tolerance)
+        self.positive_closes = bool(positive_closes)
         self.settle_steps = 0
         sim.enable_force_torque_sensors(self.body, FINGER_JOINTS)
 
@@ -464,9 +469,10 @@ class SettlingPanda(Panda):
         gripper = self.gripper
         command = float(action[3])
         if self.discrete_fingers:
-            if command > FINGER_LATCH:
+            opens = -command if self.positive_closes else command
+            if opens > FINGER_LATCH:
                 gripper.opening = 1.0
-            elif command < -FINGER_LATCH:
+            elif opens < -FINGER_LATCH:
                 gripper.opening = 0.0
             command = 1.0 if gripper.opening > 0.5 else -1.0
         finger = float(sim.joint_positions(self.body, FINGER_JOINTS[:1])[0])

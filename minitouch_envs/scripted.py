@@ -13,7 +13,10 @@ from minitouch_envs.tasks.v2 import EDGE_OFFSET, HANDLE_OFFSET, HANDLE_Z, door_p
 
 
 def _move(env: MiniTouchEnv, target: np.ndarray, fingers: float, yaw: float = 0.0, speed: float = 1.0) -> np.ndarray:
+    """:return: the action towards ``target``, ``fingers`` +1 to open and -1 to close (turned to v3's sign)."""
     delta = np.clip((np.asarray(target) - env.robot.ee_position) / MAX_MOVE, -speed, speed)
+    if getattr(env.robot, "positive_closes", False) and env.robot.discrete_fingers:
+        fingers = -fingers  # v3's discretised fingers: the reference's sign
     action = [*delta, fingers] + ([yaw] if env.task.yaw_control else [])
     return np.asarray(action, dtype=np.float32)
 
@@ -312,7 +315,7 @@ CONTROLLERS = {
 
 def controller_for(env: MiniTouchEnv) -> object:
     """:return: a new scripted controller for the task and version of ``env`` (the unwrapped environment)."""
-    controllers = {**CONTROLLERS, **V2_CONTROLLERS} if env.version == "v2" else CONTROLLERS
+    controllers = {**CONTROLLERS, **V2_CONTROLLERS} if env.version != "v1" else CONTROLLERS
     return controllers[env.task_name]()
 
 

@@ -57,6 +57,9 @@ class Simulator:
         # Bit-exact replays need a deterministic order of overlapping pairs.
         bc.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=solver_iterations)
         self._backdrop: np.ndarray | None = None
+        #: With :meth:`use_textured_backdrop`: the backdrop's URDF, pose and camera, and its frames by size.
+        self._textured: tuple[str, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+        self._textured_frames: dict[tuple[int, int], np.ndarray] = {}
 
     @property
     def client(self) -> BulletClient:
@@ -374,6 +377,64 @@ class Simulator:
         rgba = self.client.getVisualShapeData(body)[0][7]
         self.client.changeVisualShape(body, -1, rgbaColor=[*rgba[:3], 0.0])
 
+    def set_colour(self, body: int, rgba: Sequence[float], link: int = -1) -> None:
+        """Give every visual shape of a body's link (-1: the base) the colour ``rgba``."""
+        self.client.changeVisualShape(body, link, rgbaColor=list(rgba))
+
+    def use_textured_backdrop(
+        self,
+        body: int,
+        urdf: str,
+        position: Sequence[float],
+        view: Sequence[float],
+        projection: Sequence[float],
+    ) -> None:
+        """
+        Show a textured model (the reference's table) in place of a flat body, as the image background.
+
+        The model is rendered alone, once per image size, in a scratch DIRECT client of its own (so it never
+        enters this world's physics or its body ids), for the camera ``view`` / ``projection``; every pixel that
+        nothing else covers shows that frame. ``body``'s visual shape is hidden; it still collides as before.
+        Frames of another camera would not see the model: call this with the one camera :meth:`render` is given.
+        Skipped in the GUI, which shows ``body`` as it is.
+
+        :param body: the flat body the model stands for (it keeps its collision shape).
+        :param urdf: the model's URDF (its visual shapes and textures are what is drawn).
+        :param position: the model's base position.
+        """
+        if self.gui:
+            return
+        self._textured = (urdf, tuple(position), tuple(view), tuple(projection))
+        self._textured_frames = {}
+        self._backdrop = None
+        rgba = self.client.getVisualShapeData(body)[0][7]
+        self.client.changeVisualShape(body, -1, rgbaColor=[*rgba[:3], 0.0])
+
+    def _textured_frame(self, width: int, height: int) -> np.ndarray:
+        """:return: the textured backdrop's RGB frame at this size (rendered once, in a scratch client)."""
+        key = (width, height)
+        if key not in self._textured_frames:
+            assert self._textured is not None
+            urdf, position, view, projection = self._textured
+            with quiet_output():
+                scratch = BulletClient(connection_mode=p.DIRECT)
+            try:
+                scratch.loadURDF(urdf, basePosition=list(position), useFixedBase=True)
+                _, _, pixels, _, _ = scratch.getCameraImage(
+                    width,
+                    height,
+                    viewMatrix=view,
+                    projectionMatrix=projection,
+                    renderer=p.ER_TINY_RENDERER,
+                    flags=p.ER_NO_SEGMENTATION_MASK,
+                    shadow=0,
+                )
+            finally:
+                scratch.disconnect()
+            frame = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+            self._textured_frames[key] = frame
+        return self._textured_frames[key]
+
     def render(
         self, width: int, height: int, view: Sequence[float], projection: Sequence[float], gray: bool = False
     ) -> np.ndarray:
@@ -395,6 +456,10 @@ class Simulator:
         if self._backdrop is not None:
             rgb = rgb.copy()
             rgb[np.asarray(depth).reshape(height, width) >= 1.0] = self._backdrop
+        elif self._textured is not None:
+            empty = np.asarray(depth).reshape(height, width) >= 1.0
+            rgb = rgb.copy()
+            rgb[empty] = self._textured_frame(width, height)[empty]
         if not gray:
             return rgb
         return np.clip(rgb.astype(np.float32) @ _GRAY_WEIGHTS + 0.5, 0, 255).astype(np.uint8)

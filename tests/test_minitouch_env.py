@@ -19,20 +19,26 @@ BASE_IDS = ["MiniTouch/Playing-v1", "MiniTouch/Pushing-v1", "MiniTouch/Opening-v
 
 
 def test_env_ids_registered():
-    assert {env_id.replace("-v1", "-v2") for env_id in BASE_IDS} <= set(minitouch_envs.LATEST_IDS)
+    assert {env_id.replace("-v1", "-v3") for env_id in BASE_IDS} <= set(minitouch_envs.LATEST_IDS)
     for version, kwargs in minitouch_envs.VERSIONS.items():
         for name in ("Playing", "Pushing", "Picking"):
             for variant in ("", "Unseen", "UnseenTest"):
                 env_id = f"MiniTouch/{name}{variant}-{version}"
                 assert env_id in minitouch_envs.ENV_IDS
                 assert {key: gym.spec(env_id).kwargs[key] for key in kwargs} == kwargs
-    assert len(minitouch_envs.ENV_IDS) - len(minitouch_envs.STATE_IDS) == 3 * len(minitouch_envs.LATEST_IDS) == 30
+    assert len(minitouch_envs.ENV_IDS) - len(minitouch_envs.STATE_IDS) == 4 * len(minitouch_envs.LATEST_IDS) == 40
     for env_id in minitouch_envs.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps == 200
 
 
 @pytest.mark.parametrize(
-    "env_id", [*minitouch_envs.LATEST_IDS, *BASE_IDS, *(env_id.replace("-v1", "-v0") for env_id in BASE_IDS)]
+    "env_id",
+    [
+        *minitouch_envs.LATEST_IDS,
+        *(env_id.replace("-v1", "-v2") for env_id in BASE_IDS),
+        *BASE_IDS,
+        *(env_id.replace("-v1", "-v0") for env_id in BASE_IDS),
+    ],
 )
 def test_checkers_pass(env_id):
     with warnings.catch_warnings():
@@ -296,7 +302,7 @@ def test_importing_and_making_an_env_prints_nothing():
     """PyBullet's build banner (stderr) and its "argv[0]=" at each connect (stdout) are silenced."""
     code = (
         "import gymnasium as gym, minitouch_envs\n"
-        "env = gym.make('MiniTouch/Playing-v2'); env.reset(seed=0); env.close()\n"
+        "env = gym.make('MiniTouch/Playing-v3'); env.reset(seed=0); env.close()\n"
         "print('done')"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -27,8 +27,8 @@ def _zero(env: gym.Env) -> np.ndarray:
     return np.zeros(env.action_space.shape, dtype=np.float32)
 
 
-def test_v2_ids_are_the_latest_and_name_their_version():
-    assert set(V2_IDS) <= set(minitouch_envs.LATEST_IDS)
+def test_v2_ids_name_their_version():
+    assert set(V2_IDS) <= set(minitouch_envs.ENV_IDS) and not set(V2_IDS) & set(minitouch_envs.LATEST_IDS)
     for name in ("Playing", "Pushing", "Picking"):
         for variant in ("", "Unseen", "UnseenTest"):
             assert gym.spec(f"MiniTouch/{name}{variant}-v2").kwargs["version"] == "v2"
@@ -193,8 +193,8 @@ def test_bad_arguments_name_the_value_and_what_is_accepted():
         gym.make("MiniTouch/Pushing-v1", touch_sensor="joint")
     with pytest.raises(ValueError, match="controller='measured': version 'v2'"):
         gym.make("MiniTouch/Pushing-v2", controller="measured")
-    with pytest.raises(ValueError, match="version='v3'"):
-        gym.make("MiniTouch/Pushing-v1", version="v3")
+    with pytest.raises(ValueError, match="version='v4'"):
+        gym.make("MiniTouch/Pushing-v1", version="v4")
     with pytest.raises(ValueError, match=r"ik_every=0"):
         gym.make("MiniTouch/Pushing-v2", ik_every=0)
     with pytest.raises(ValueError, match=r"settle_tolerance=0\.5"):

@@ -30,10 +30,10 @@ STATE_IDS = ["MiniTouch/PlayingState-v2", "MiniTouch/PushingState-v2", "MiniTouc
 
 def test_state_ids_registered() -> None:
     assert set(STATE_IDS) <= set(minitouch_envs.STATE_IDS) <= set(minitouch_envs.ENV_IDS)
-    assert len(minitouch_envs.STATE_IDS) == 10 and not set(minitouch_envs.STATE_IDS) & set(minitouch_envs.LATEST_IDS)
+    assert len(minitouch_envs.STATE_IDS) == 20 and not set(minitouch_envs.STATE_IDS) & set(minitouch_envs.LATEST_IDS)
     for env_id in minitouch_envs.STATE_IDS:
         kwargs = gym.spec(env_id).kwargs
-        assert (kwargs["obs_mode"], kwargs["version"]) == ("state", "v2")
+        assert (kwargs["obs_mode"], kwargs["version"]) == ("state", env_id[-2:])
         assert gym.spec(env_id).max_episode_steps == 200
     assert gym.spec("MiniTouch/PickingUnseenTestState-v2").kwargs["object_set"] == "test"
 

@@ -75,6 +75,18 @@ class Task(ABC):
     hand_roll_pitch: tuple[float, float] = (np.pi, 0.0)
     #: The arm's preferred joint angles for inverse kinematics.
     rest_pose: tuple[float, ...] = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, np.pi / 4)
+    #: Whether the observation's touch vector carries the force readings clipped to :attr:`force_bound` (``info``'s
+    #: ``force_torque`` always does); the ``-v3`` tasks observe them unclipped, as the reference does.
+    clip_observed_touch: bool = True
+    #: With :attr:`discrete_fingers`, whether a finger command above the latch closes the fingers (the reference's
+    #: sign, ``-v3``) rather than opening them (``-v0`` to ``-v2``).
+    positive_closes: bool = False
+    #: How the random shapes split into training and test sets (:data:`assets.OBJECT_SPLITS`).
+    object_split: str = "v1"
+    #: The object set when the env is made without one: the cube, or for Pick-up its shapes.
+    default_object_set: str = "cube"
+    #: Whether the frames take the reference's look (its textured table; ``-v3``) rather than flat colours.
+    reference_look: bool = False
 
     def __init__(self, object_set: str = "cube") -> None:
         if object_set not in assets.OBJECT_SETS:

@@ -23,7 +23,8 @@ class ObjectSlot:
     time it is drawn and kept, so a swap costs about 0.3-0.8 ms instead of a URDF load (about 2 ms).
 
     :param sim: the simulator.
-    :param object_set: ``"cube"``, ``"train"``, ``"test"`` or ``"all"`` (see :func:`assets.object_indices`).
+    :param object_set: ``"cube"``, ``"train"``, ``"test"``, ``"all"`` or ``"reference"`` (see
+        :func:`assets.object_indices`).
     :param cube_size: edge of the cube (m).
     :param mass: mass of the object (kg).
     :param rgba: colour of the object.
@@ -31,6 +32,7 @@ class ObjectSlot:
     :param table_z: height of the table top the object rests on (m).
     :param cube_dynamics: ``changeDynamics`` keywords of the cube.
     :param random_yaw: turn the object about z at random at each reset (else it keeps its model's orientation).
+    :param split: how the shapes split into training and test sets (:data:`assets.OBJECT_SPLITS`).
     """
 
     def __init__(
@@ -44,6 +46,7 @@ class ObjectSlot:
         table_z: float = TABLE_Z,
         cube_dynamics: dict[str, float] | None = None,
         random_yaw: bool = True,
+        split: str = "v1",
     ) -> None:
         self.sim = sim
         self.scale = scale
@@ -52,7 +55,7 @@ class ObjectSlot:
         self.object_set = object_set
         self.mass = mass
         self.rgba = rgba
-        self.indices = None if object_set == "cube" else assets.object_indices(object_set)
+        self.indices = None if object_set == "cube" else assets.object_indices(object_set, split)
         self.object_index: int | None = None
         self._shapes: dict[int, tuple[int, int]] = {}
         if self.indices is None:

@@ -25,9 +25,10 @@ class Picking(Task):
     discrete_fingers = True
     cube_size = 0.045
     lift_height = 0.05
+    default_object_set = "all"
 
     def build(self, sim: Simulator) -> None:
-        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.2)
+        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.2, split=self.object_split)
 
     @property
     def object_body(self) -> int:

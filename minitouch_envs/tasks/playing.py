@@ -18,7 +18,7 @@ class Playing(Task):
     cube_size = 0.055  # the reference's cube scaled by 1.1
 
     def build(self, sim: Simulator) -> None:
-        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.5)
+        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.5, split=self.object_split)
 
     @property
     def object_body(self) -> int:

@@ -25,7 +25,7 @@ class Pushing(Task):
     success_distance = 0.07
 
     def build(self, sim: Simulator) -> None:
-        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.5)
+        self.object = ObjectSlot(sim, self.object_set, self.cube_size, mass=0.5, split=self.object_split)
         half = self.cube_size / 2
         grey = (0.75, 0.75, 0.75, 1.0)
         self.target = sim.create_box([half] * 3, [0.55, 0.0, TABLE_Z + half], rgba=grey, collision=False)

@@ -85,7 +85,7 @@ class PlayingV2(ReferenceTask, Playing):
     cube_size = 0.055
 
     def build(self, sim: Simulator) -> None:
-        self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS)
+        self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS, split=self.object_split)
 
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         xy = rng.uniform(self.hand_low[:2] + 0.05, self.hand_high[:2] - 0.05)
@@ -107,11 +107,13 @@ class PushingV2(ReferenceTask, Pushing):
     hand_high = np.array([0.55, 0.25, 0.035])
     cube_size = 0.05
     success_distance = 0.077
+    #: The target's colour.
+    target_rgba = TARGET_RGBA
 
     def build(self, sim: Simulator) -> None:
-        self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS)
+        self.object = _object(sim, self.object_set, self.cube_size, CUBE_MASS, split=self.object_split)
         half = self.cube_size / 2
-        self.target = sim.create_box([half] * 3, [0.3, 0.0, SPAWN_Z], rgba=TARGET_RGBA, collision=False)
+        self.target = sim.create_box([half] * 3, [0.3, 0.0, SPAWN_Z], rgba=self.target_rgba, collision=False)
 
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         cube = rng.uniform([0.30, 0.00], [0.35, 0.05])
@@ -149,9 +151,12 @@ class PickingV2(ReferenceTask, Picking):
     object_scale = 0.8
     object_mass = 10.0
     lift_z = 0.075
+    default_object_set = "all"
 
     def build(self, sim: Simulator) -> None:
-        self.object = _object(sim, self.object_set, self.cube_size, self.object_mass, scale=self.object_scale)
+        self.object = _object(
+            sim, self.object_set, self.cube_size, self.object_mass, scale=self.object_scale, split=self.object_split
+        )
 
     def reset(self, sim: Simulator, rng: np.random.Generator) -> HandStart:
         self.object.reset(rng, rng.uniform([0.55, -0.15], [0.70, 0.15]))
@@ -238,7 +243,9 @@ def door_point(angle: float, offset: np.ndarray) -> np.ndarray:
     return HINGE_XY + np.array([cos * offset[0] - sin * offset[1], sin * offset[0] + cos * offset[1]])
 
 
-def _object(sim: Simulator, object_set: str, cube_size: float, mass: float, scale: float = 0.8) -> ObjectSlot:
+def _object(
+    sim: Simulator, object_set: str, cube_size: float, mass: float, scale: float = 0.8, split: str = "v1"
+) -> ObjectSlot:
     return ObjectSlot(
         sim,
         object_set,
@@ -249,6 +256,7 @@ def _object(sim: Simulator, object_set: str, cube_size: float, mass: float, scal
         table_z=TABLE_TOP,
         cube_dynamics=CUBE_DYNAMICS,
         random_yaw=False,
+        split=split,
     )
 
 
