@@ -1,6 +1,6 @@
 """Roll out a MiniTouch task and save what the agent sees.
 
-    python examples/minitouch_rollout.py --env MiniTouch/Pushing-v2 --out runs/pushing_rollout.png
+    python examples/minitouch_rollout.py --env MiniTouch/Pushing-v3 --out runs/pushing_rollout.png
 
 Writes a grid of the 84 x 84 grayscale observations (every ``--every``-th step) and prints, per step, whether
 the robot touched the object and the largest finger force it read.
@@ -20,7 +20,7 @@ from minitouch_envs.scripted import controller_for
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Pushing-v2", choices=minitouch_envs.ENV_IDS)
+    parser.add_argument("--env", default="MiniTouch/Pushing-v3", choices=minitouch_envs.ENV_IDS)
     parser.add_argument("--policy", default="scripted", choices=["scripted", "random"])
     parser.add_argument("--steps", type=int, default=48, help="largest number of steps (the episode may end first)")
     parser.add_argument("--every", type=int, default=2, help="keep every n-th observation in the picture")

@@ -1,13 +1,13 @@
 """A ToC exploration run on a MiniTouch task: a few minutes that learn, a table of early against late, a picture.
 
     python examples/toc_minitouch.py                       # Playing, 5,000 steps, about 2-3 minutes on 2 cores
-    python examples/toc_minitouch.py --env MiniTouch/OpeningState-v2   # state observations, the state preset
+    python examples/toc_minitouch.py --env MiniTouch/OpeningState-v3   # state observations, the state preset
     tensorboard --logdir runs
 
 SAC learns from the intrinsic reward alone (the paper's exploration phase); the task reward is kept in
 ``info["extrinsic_reward"]`` and never used. Networks, batch sizes and update ratios are the ``--preset``'s
 (``sb3_toc.lab.presets``: by default ``cpu`` for the image ids and ``state``, the paper's SAC table on MLPs, for
-the state-observation ids such as ``MiniTouch/OpeningState-v2``), with SAC and the curiosity module learning from
+the state-observation ids such as ``MiniTouch/OpeningState-v3``), with SAC and the curiosity module learning from
 step 500 so that a short run trains, and the stored intrinsic rewards refreshed every 1,000 steps. Besides SB3's
 and the curiosity module's TensorBoard logs (``curiosity/touch_loss``, ``curiosity/forward_loss``,
 ``curiosity/intrinsic_reward_mean``, ...), the run logs the paper's metrics per episode
@@ -170,7 +170,7 @@ def write_picture(path: Path, trace: Trace, episodes: list[dict[str, float]], he
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/Playing-v2", choices=minitouch_envs.ENV_IDS)
+    parser.add_argument("--env", default="MiniTouch/Playing-v3", choices=minitouch_envs.ENV_IDS)
     parser.add_argument("--method", default="toc", choices=list(METHODS))
     parser.add_argument("--steps", type=int, default=5000, help="environment steps (at least 8)")
     parser.add_argument("--seed", type=int, default=0)
@@ -192,7 +192,7 @@ def main() -> None:
         parser.error(
             f"--preset {preset} reads {reads}, but {args.env} observes {has}: use --preset "
             f"{'cpu or paper' if preset == 'state' else 'state'} with it, or a "
-            f"{'state-observation id (e.g. MiniTouch/OpeningState-v2)' if preset == 'state' else 'camera id'}"
+            f"{'state-observation id (e.g. MiniTouch/OpeningState-v3)' if preset == 'state' else 'camera id'}"
         )
 
     starts = min(500, args.steps // 4)

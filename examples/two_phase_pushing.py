@@ -3,7 +3,7 @@
     python examples/two_phase_pushing.py --explore-steps 3000 --total-steps 6000 --run-dir runs/pushing_toc
     tensorboard --logdir runs/pushing_toc/tb
 
-The same as ``sb3-toc train --env MiniTouch/Pushing-v2 --method toc ...`` through the Python API
+The same as ``sb3-toc train --env MiniTouch/Pushing-v3 --method toc ...`` through the Python API
 (:func:`sb3_toc.lab.explore_then_adapt`), with the ``cpu`` preset. At the switch the SAC model, its replay buffer
 and the curiosity state are saved to ``<run-dir>/switch``; the downstream phase reloads them, relabels every
 stored transition with its task reward and trains on it. The defaults take about 3 minutes on 2 cores; the run
@@ -31,7 +31,7 @@ def main() -> None:
     args = parser.parse_args()
 
     model = explore_then_adapt(
-        "MiniTouch/Pushing-v2",
+        "MiniTouch/Pushing-v3",
         args.run_dir,
         method=args.method,
         explore_steps=args.explore_steps,

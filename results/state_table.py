@@ -20,9 +20,13 @@ The metrics, from each run's ``metrics.csv`` (a run's score is its mean over the
 - **touch interaction**: ``touch_interaction`` over the exploration's episodes (the variance of each force/torque
   component over the episode, summed; the paper's definition).
 
+Below the table, per run, **the first exploration episode that opened the door** (reached the task's success; its
+number among the run's exploration episodes, and its env step), or that none did in how many episodes.
+
 Random actions: the share of 200 seeded random-action episodes that succeeded (with its Wilson interval) and their
-median touch interaction, measured on the image ids in ``results/parity/ours_v2.json`` (the same physics and touch
-as the state ids). The paper's numbers: image observations, 1M steps, 5 seeds, the reference MiniTouch.
+median touch interaction, measured on the image ids in ``results/parity/ours_<version>.json`` of the runs' env
+version (``ours_v2.json`` for ``-v2`` runs, ``ours_v3.json`` for ``-v3``; the same physics and touch as the state
+ids). The paper's numbers: image observations, 1M steps, 5 seeds, the reference MiniTouch.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from pathlib import Path
 from sb3_toc.lab.plotting import load_run
 from sb3_toc.lab.report import find_runs, summarize, wilson_interval
 
-PARITY = Path(__file__).resolve().parent / "parity" / "ours_v2.json"
+PARITY_FOLDER = Path(__file__).resolve().parent / "parity"
 
 #: (row label, phase, metric of metrics.csv, the paper's key)
 ROWS = (
@@ -79,9 +83,9 @@ def _cell(row: dict) -> str:
     return text
 
 
-def random_reference(task: str) -> dict[str, str]:
-    """:return: per paper key, the random-action figure of ``parity/ours_v2.json`` (``-`` where it has none)"""
-    figures = json.loads(PARITY.read_text())[task]
+def random_reference(task: str, version: str = "v2") -> dict[str, str]:
+    """:return: per paper key, the random-action figure of ``parity/ours_<version>.json`` (``-`` where it has none)"""
+    figures = json.loads((PARITY_FOLDER / f"ours_{version}.json").read_text())[task]
     low, high = wilson_interval(figures["successes"], figures["episodes"])
     success = f"{figures['successes']}/{figures['episodes']} [{low:.3f}, {high:.3f}]"
     return {
@@ -102,7 +106,10 @@ def state_table(run_dirs: list[str], task: str) -> str:
     rows = summarize(runs, metrics=("success", "steps_to_success", "episode_steps", "touch_interaction"))
     methods = list(dict.fromkeys(row["method"] for row in rows))
     envs = sorted({row["env"] for row in rows})
-    random, paper = random_reference(task), PAPER[task]
+    versions = sorted({env.rsplit("-", 1)[-1] for env in envs})
+    if len(versions) != 1:
+        raise ValueError(f"the runs are of several env versions ({versions}): make one table per version")
+    random, paper = random_reference(task, versions[0]), PAPER[task]
     header = ["metric", *methods, "random actions", "paper ToC / ToC-future / ICM"]
     lines = [
         f"{', '.join(envs)}: {len(runs)} runs; mean [95% bootstrap over seeds]; median; n runs; P(> SAC)",
@@ -116,7 +123,21 @@ def state_table(run_dirs: list[str], task: str) -> str:
             found = [row for row in rows if (row["phase"], row["metric"], row["method"]) == (phase, metric, method)]
             cells.append(_cell(found[0]) if found else "-")
         lines.append(f"| {label} | " + " | ".join([*cells, random[key], " / ".join(map(str, paper[key]))]) + " |")
+    lines += ["", "The first exploration episode that reached the task's success, per run:", ""]
+    for method in methods:
+        firsts = [first_success(run) for run in sorted(runs, key=lambda run: run.seed) if run.method == method]
+        lines.append(f"- {method}: " + "; ".join(firsts))
     return "\n".join(lines) + "\n"
+
+
+def first_success(run) -> str:
+    """:return: ``seed S: episode E (step T)`` of the run's first successful exploration episode, or that none was"""
+    episodes = run.phases.get("explore", {})
+    successes = episodes.get("success", [])
+    for index, success in enumerate(successes):
+        if success > 0:
+            return f"seed {run.seed}: episode {index + 1} (step {int(episodes['timestep'][index]):,})"
+    return f"seed {run.seed}: none in {len(successes)} episodes"
 
 
 def main(argv: list[str] | None = None) -> None:

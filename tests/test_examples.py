@@ -22,15 +22,15 @@ def _run(script: str, *args: str) -> str:
 
 def test_rollout_writes_a_png(tmp_path):
     out = tmp_path / "rollout.png"
-    stdout = _run("minitouch_rollout.py", "--env", "MiniTouch/Picking-v2", "--out", str(out))
+    stdout = _run("minitouch_rollout.py", "--env", "MiniTouch/Picking-v3", "--out", str(out))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "success True" in stdout
 
 
 def test_rollout_refuses_a_state_id_naming_its_camera_twin():
-    command = [sys.executable, str(ROOT / "examples" / "minitouch_rollout.py"), "--env", "MiniTouch/PushingState-v2"]
+    command = [sys.executable, str(ROOT / "examples" / "minitouch_rollout.py"), "--env", "MiniTouch/PushingState-v3"]
     result = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2 and "MiniTouch/Pushing-v2 has the same task with its camera" in result.stderr
+    assert result.returncode == 2 and "MiniTouch/Pushing-v3 has the same task with its camera" in result.stderr
 
 
 def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp_path):
@@ -60,19 +60,19 @@ def test_toc_run_learns_and_writes_tensorboard_scalars_a_table_and_a_picture(tmp
 
 
 def test_toc_run_on_a_state_id_takes_the_state_preset(tmp_path):
-    stdout = _run("toc_minitouch.py", "--env", "MiniTouch/OpeningState-v2", "--steps", "240", "--logdir", str(tmp_path))
+    stdout = _run("toc_minitouch.py", "--env", "MiniTouch/OpeningState-v3", "--steps", "240", "--logdir", str(tmp_path))
     # The state preset: one SAC and one curiosity update per env step from step 60 (a quarter of the run).
     assert "SAC updates: 180; curiosity updates: 180; episodes: 1" in stdout
     (run_dir,) = list(tmp_path.iterdir())
-    assert run_dir.name.startswith("OpeningState-v2__toc__0__")
+    assert run_dir.name.startswith("OpeningState-v3__toc__0__")
     assert len((run_dir / "metrics.csv").read_text().splitlines()) == 2  # header and one 200-step episode
 
 
 @pytest.mark.parametrize(
     ("env_id", "preset", "message"),
     [
-        ("MiniTouch/OpeningState-v2", "cpu", "--preset cpu reads images, but MiniTouch/OpeningState-v2 observes"),
-        ("MiniTouch/Opening-v2", "state", "--preset state reads the state vector, but MiniTouch/Opening-v2"),
+        ("MiniTouch/OpeningState-v3", "cpu", "--preset cpu reads images, but MiniTouch/OpeningState-v3 observes"),
+        ("MiniTouch/Opening-v3", "state", "--preset state reads the state vector, but MiniTouch/Opening-v3"),
     ],
 )
 def test_toc_run_refuses_a_preset_that_cannot_read_the_env(env_id, preset, message):
@@ -100,7 +100,7 @@ def test_custom_env_trains_curiosity_on_a_gymnasium_env(tmp_path):
     assert updates == 800 - 500
 
 
-@pytest.mark.parametrize(("env_id", "steps"), [("Pendulum-v1", 300), ("MiniTouch/Playing-v2", 250)])
+@pytest.mark.parametrize(("env_id", "steps"), [("Pendulum-v1", 300), ("MiniTouch/Playing-v3", 250)])
 def test_rl_zoo3_trains_sac_with_curiosity_from_the_yaml_example(tmp_path, env_id, steps):
     """examples/zoo/sac_curiosity.yml, shrunk, through `python -m rl_zoo3.train` (skipped without rl-zoo3)."""
     pytest.importorskip("rl_zoo3")

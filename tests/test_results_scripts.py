@@ -374,6 +374,21 @@ def test_state_table_of_the_pilot_is_the_committed_one_and_reads_the_runs():
     assert rows["episode steps (downstream successes)"][0] == "- (n 0)"  # SAC had no downstream success
     assert rows["exploration success"][2] == "0/200 [0.000, 0.019]"  # random actions on Opening-v2
     assert rows["touch interaction (exploration, N^2)"][3].rstrip(" |") == "600.1 / 288.0 / 43.6"
+    # The first exploration episode that opened the door: ToC's 149th (of 257), SAC none of its 250.
+    assert "- toc: seed 0: episode 149 (step 29,754)" in table.splitlines()
+    assert "- sac: seed 0: none in 250 episodes" in table.splitlines()
+
+
+def test_state_table_refuses_runs_of_two_env_versions(tmp_path):
+    state_table = _script("state_table")
+    pilot = ROOT / "results" / "state" / "pilot"
+    for name in ("OpeningState-v2__sac__0", "OpeningState-v2__toc__0"):
+        shutil.copytree(pilot / name, tmp_path / name)
+    config = json.loads((tmp_path / "OpeningState-v2__toc__0" / "config.json").read_text())
+    config["env"] = "MiniTouch/OpeningState-v3"
+    (tmp_path / "OpeningState-v2__toc__0" / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="several env versions"):
+        state_table.state_table([str(tmp_path)], "opening")
 
 
 def test_state_progress_counts_the_pilots_successes_per_phase():
@@ -667,3 +682,33 @@ def test_collect_state_grid_collects_a_finished_run_and_keeps_the_rows_of_runs_w
     capsys.readouterr()
     collector.main([str(grid), str(out)])  # a second collection finds nothing to do and writes nothing
     assert "nothing to collect" in capsys.readouterr().out
+
+
+def test_run_rates_reads_episode_ends_from_tensorboard_and_projects_a_length(tmp_path):
+    from torch.utils.tensorboard import SummaryWriter
+
+    rates = _script("run_rates")
+    run = tmp_path / "OpeningState-v3__toc__0"
+    writer = SummaryWriter(str(run / "tb"))
+    for index in range(11):  # explore: an episode of 200 steps every 10 s (20 steps/s), adapt: every 5 s (40/s)
+        writer.add_scalar("explore/episode_steps", 200, global_step=1000 + 200 * index, walltime=100.0 + 10 * index)
+    for index in range(5):
+        writer.add_scalar("adapt/episode_steps", 200, global_step=3200 + 200 * index, walltime=210.0 + 5 * index)
+    writer.close()
+    ends = rates.episode_ends(run)
+    assert rates.phase_rate(*ends["explore"]) == pytest.approx(20.0)
+    assert rates.phase_rate(*ends["adapt"]) == pytest.approx(40.0)
+    assert rates.block_rates(*ends["explore"], block=1000) == [(1000, 2000, 20.0), (2000, 3000, 20.0)]
+    text = rates.report([str(run)], block=1000, project=(6000, 2400))
+    assert "projection: 6,000 + 2,400 steps in 6 min at these rates" in text  # 300 s + 60 s
+    explore_only = tmp_path / "OpeningState-v3__toc__1"
+    writer = SummaryWriter(str(explore_only / "tb"))
+    for index in range(3):
+        writer.add_scalar("explore/episode_steps", 200, global_step=1000 + 200 * index, walltime=10.0 * index)
+    writer.close()
+    assert "projection: no measured rate for adapt" in rates.report([str(explore_only)], 1000, (6000, 2400))
+    assert "projection: 6,000 + 0 steps in 5 min" in rates.report([str(explore_only)], 1000, (6000, 0))
+    with pytest.raises(FileNotFoundError, match="no TensorBoard logs"):
+        rates.episode_ends(tmp_path / "missing")
+    with pytest.raises(ValueError, match="block=0"):
+        rates.block_rates(*ends["explore"], block=0)

@@ -1,7 +1,7 @@
 # rl-zoo3 hyper-parameters for SAC with curiosity (sb3_toc), run with:
 #
 #   python -m rl_zoo3.train --algo sac --env Pendulum-v1 --conf-file examples/zoo/sac_curiosity.yml -f runs/zoo
-#   python -m rl_zoo3.train --algo sac --env MiniTouch/Playing-v2 --gym-packages minitouch_envs \
+#   python -m rl_zoo3.train --algo sac --env MiniTouch/Playing-v3 --gym-packages minitouch_envs \
 #       --conf-file examples/zoo/sac_curiosity.yml -f runs/zoo
 #
 # CuriosityWrapper builds the curiosity module from its name (curiosity: rnd) on each env's spaces, and
@@ -25,7 +25,7 @@ Pendulum-v1:
 
 # ToC on MiniTouch Playing: exploration on the intrinsic reward alone, light encoders (as the cpu preset); the same
 # for the older Playing-v1 (the alias below).
-MiniTouch/Playing-v2: &playing
+MiniTouch/Playing-v3: &playing
   n_timesteps: 5000
   policy: MultiInputPolicy
   buffer_size: 20000
