@@ -10,7 +10,8 @@ evaluation is ``sb3-toc evaluate RUN --episodes N --device cpu --out RUN/evaluat
 seeded from 1,000,000), the one every table in ``results/archive/downstream/`` reads. With ``--sampled`` each run also
 gets ``evaluation_stochastic.json``: the same episodes with actions sampled from the policy (``--stochastic``). Copied:
 ``config.json``, ``metrics.csv``, ``evaluation.json`` and, where the run has them, ``evaluation_stochastic.json``,
-``versions.jsonl`` (the code that trained it) and ``branch.json``; and each phase's heat maps
+``versions.jsonl`` (the code that trained it) and ``branch.json`` (their ``run_dir`` and ``source`` as folder names,
+not a machine's paths); and each phase's heat maps
 (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB instead
 of 214 kB), which ``results/heatmap_figures.py`` reads.
 """
@@ -18,6 +19,7 @@ of 214 kB), which ``results/heatmap_figures.py`` reads.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 from pathlib import Path
 
@@ -70,6 +72,7 @@ def collect(runs: Path, out: Path, episodes: int, sampled: bool = False) -> list
         for name in FILES:
             if (run / name).is_file():
                 shutil.copyfile(run / name, target / name)
+                _relative_paths(target / name, run)
             elif name in REQUIRED:
                 raise SystemExit(f"{run / name} is missing")
         for name in map(heatmap_file, PHASES):
@@ -78,6 +81,23 @@ def collect(runs: Path, out: Path, episodes: int, sampled: bool = False) -> list
         collected.append(run.name)
         print(f"{run.name}: copied to {target}")
     return collected
+
+
+#: The path-valued keys of the copied JSON files: where the run was, on the machine that trained it.
+PATH_KEYS = ("run_dir", "source")
+
+
+def _relative_paths(copied: Path, run: Path) -> None:
+    """Name the run (and a branch's source) in a copied JSON file by its folder's name, not a machine's path."""
+    if copied.suffix != ".json":
+        return
+    data = read_json(copied)
+    if not isinstance(data, dict) or not any(isinstance(data.get(key), str) for key in PATH_KEYS):
+        return
+    for key in PATH_KEYS:
+        if isinstance(data.get(key), str):
+            data[key] = Path(data[key]).name
+    copied.write_text(json.dumps(data, indent=2) + "\n")
 
 
 def parse_args() -> argparse.Namespace:

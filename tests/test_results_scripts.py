@@ -116,6 +116,10 @@ def test_collect_runs_evaluates_both_ways_and_copies_small_files(tmp_path: Path)
     copied = out / "Playing-v1__toc__0"
     assert not (copied / "evaluation_stochastic.json").exists()
     assert json.loads((copied / "evaluation.json").read_text())["deterministic"] is True
+    # The run is named by its folder, not by the path of the machine that trained it.
+    assert str(tmp_path) in (runs / "Playing-v1__toc__0" / "evaluation.json").read_text()
+    assert json.loads((copied / "evaluation.json").read_text())["run_dir"] == "Playing-v1__toc__0"
+    assert str(tmp_path) not in (copied / "evaluation.json").read_text()
     # Again with sampled actions: the deterministic evaluation is kept, the sampled one added and copied.
     before = (copied / "evaluation.json").read_text()
     assert collect_runs.collect(runs, out, episodes=1, sampled=True) == ["Playing-v1__toc__0"]

@@ -5,7 +5,7 @@ Training presets: every hyper-parameter of an image SAC + curiosity run in one p
   replay buffer 1e6, two hidden layers of 128 with LeakyReLU, discount 0.99) and its encoder (four
   convolutions, 256 features) for both SAC and the curiosity module; one gradient step per env step.
   Meant for CUDA: on a 2-core CPU it runs at a few env steps per second (see the README).
-* ``"state"``: the paper's SAC table exactly, for state observations (MiniTouch's ``*State-v2`` ids, whose
+* ``"state"``: the paper's SAC table exactly, for state observations (MiniTouch's ``*State-v3`` ids, whose
   ``state`` key stands for the image): ``"paper"`` with SAC reading ``state`` alone (``policy.input="state"``,
   through :func:`~sb3_toc.sac.policies.symlog` into the paper's two hidden layers of 128 with LeakyReLU, so no
   convolution anywhere) and the curiosity module's vision encoder an MLP on ``state``
@@ -513,7 +513,7 @@ def make_sac(
         if "state" not in env.observation_space.spaces:
             raise ValueError(
                 f"policy.input='state' but the observation has no 'state' key ({list(env.observation_space.spaces)}):"
-                f" use a state env (e.g. MiniTouch/OpeningState-v2) or policy.input='image' / 'image+touch'"
+                f" use a state env (e.g. MiniTouch/OpeningState-v3) or policy.input='image' / 'image+touch'"
             )
         extractor_kwargs["keys"] = ["state"]
     if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
