@@ -210,6 +210,20 @@ def steps() -> list[Step]:
             (PYTHON, "results/state_table.py", "results/state/pilot", "--out", "results/state/pilot/table.md"),
             ("results/state/pilot/table.md",),
         ),
+        Step("opening v3 report", _report("results/opening_v3"), ("results/opening_v3/summary.md",)),
+        Step(
+            "opening v3 table",
+            (
+                PYTHON,
+                "results/state_table.py",
+                "results/opening_v3",
+                "--task",
+                "opening",
+                "--out",
+                "results/opening_v3/table.md",
+            ),
+            ("results/opening_v3/table.md",),
+        ),
         Step("state grid report", _report("results/state/opening"), ("results/state/opening/summary.md",)),
         Step(
             "state grid table",
