@@ -124,6 +124,9 @@ class Panda:
         self.finger_force = float(finger_force)
         self.hand_roll_pitch = hand_roll_pitch
         self.discrete_fingers = discrete_fingers
+        #: With ``discrete_fingers``: whether a command above the latch closes the fingers (v3's
+        #: :class:`SettlingPanda`; v0 and v1 open them).
+        self.positive_closes = False
         self.yaw_control = yaw_control
         self.action_size = 5 if yaw_control else 4
         self.gripper = GripperCommand()

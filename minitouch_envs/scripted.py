@@ -15,7 +15,7 @@ from minitouch_envs.tasks.v2 import EDGE_OFFSET, HANDLE_OFFSET, HANDLE_Z, door_p
 def _move(env: MiniTouchEnv, target: np.ndarray, fingers: float, yaw: float = 0.0, speed: float = 1.0) -> np.ndarray:
     """:return: the action towards ``target``, ``fingers`` +1 to open and -1 to close (turned to v3's sign)."""
     delta = np.clip((np.asarray(target) - env.robot.ee_position) / MAX_MOVE, -speed, speed)
-    if getattr(env.robot, "positive_closes", False) and env.robot.discrete_fingers:
+    if env.robot.positive_closes and env.robot.discrete_fingers:
         fingers = -fingers  # v3's discretised fingers: the reference's sign
     action = [*delta, fingers] + ([yaw] if env.task.yaw_control else [])
     return np.asarray(action, dtype=np.float32)

@@ -374,8 +374,7 @@ class Simulator:
         if np.any(colours != colours[0]):
             raise ValueError(f"body {body} does not render in one uniform colour; it cannot be a backdrop")
         self._backdrop = colours[0].copy()
-        rgba = self.client.getVisualShapeData(body)[0][7]
-        self.client.changeVisualShape(body, -1, rgbaColor=[*rgba[:3], 0.0])
+        self._hide(body)
 
     def set_colour(self, body: int, rgba: Sequence[float], link: int = -1) -> None:
         """Give every visual shape of a body's link (-1: the base) the colour ``rgba``."""
@@ -407,6 +406,10 @@ class Simulator:
         self._textured = (urdf, tuple(position), tuple(view), tuple(projection))
         self._textured_frames = {}
         self._backdrop = None
+        self._hide(body)
+
+    def _hide(self, body: int) -> None:
+        """Make a body's visual shape transparent: the renderer skips it (its collision shape stays)."""
         rgba = self.client.getVisualShapeData(body)[0][7]
         self.client.changeVisualShape(body, -1, rgbaColor=[*rgba[:3], 0.0])
 
@@ -420,19 +423,9 @@ class Simulator:
                 scratch = BulletClient(connection_mode=p.DIRECT)
             try:
                 scratch.loadURDF(urdf, basePosition=list(position), useFixedBase=True)
-                _, _, pixels, _, _ = scratch.getCameraImage(
-                    width,
-                    height,
-                    viewMatrix=view,
-                    projectionMatrix=projection,
-                    renderer=p.ER_TINY_RENDERER,
-                    flags=p.ER_NO_SEGMENTATION_MASK,
-                    shadow=0,
-                )
+                self._textured_frames[key] = _camera_image(scratch, width, height, view, projection)[0].copy()
             finally:
                 scratch.disconnect()
-            frame = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
-            self._textured_frames[key] = frame
         return self._textured_frames[key]
 
     def render(
@@ -443,23 +436,28 @@ class Simulator:
 
         :return: ``(height, width, 3)`` RGB or ``(height, width)`` grayscale ``uint8`` image.
         """
-        _, _, pixels, depth, _ = self.client.getCameraImage(
-            width,
-            height,
-            viewMatrix=view,
-            projectionMatrix=projection,
-            renderer=p.ER_TINY_RENDERER,
-            flags=p.ER_NO_SEGMENTATION_MASK,
-            shadow=0,
-        )
-        rgb = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
-        if self._backdrop is not None:
+        rgb, depth = _camera_image(self.client, width, height, view, projection)
+        if self._backdrop is not None or self._textured is not None:
+            empty = depth >= 1.0  # pixels nothing was drawn on: the backdrop's
             rgb = rgb.copy()
-            rgb[np.asarray(depth).reshape(height, width) >= 1.0] = self._backdrop
-        elif self._textured is not None:
-            empty = np.asarray(depth).reshape(height, width) >= 1.0
-            rgb = rgb.copy()
-            rgb[empty] = self._textured_frame(width, height)[empty]
+            rgb[empty] = self._backdrop if self._backdrop is not None else self._textured_frame(width, height)[empty]
         if not gray:
             return rgb
         return np.clip(rgb.astype(np.float32) @ _GRAY_WEIGHTS + 0.5, 0, 255).astype(np.uint8)
+
+
+def _camera_image(
+    client: BulletClient, width: int, height: int, view: Sequence[float], projection: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:return: a TinyRenderer frame's ``(height, width, 3)`` RGB (a view of PyBullet's buffer) and its depth"""
+    _, _, pixels, depth, _ = client.getCameraImage(
+        width,
+        height,
+        viewMatrix=view,
+        projectionMatrix=projection,
+        renderer=p.ER_TINY_RENDERER,
+        flags=p.ER_NO_SEGMENTATION_MASK,
+        shadow=0,
+    )
+    rgb = np.asarray(pixels, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+    return rgb, np.asarray(depth).reshape(height, width)
