@@ -33,6 +33,8 @@ module made with the same ``make_curiosity`` arguments.
 
 from __future__ import annotations
 
+import contextlib
+import os
 from typing import Any
 
 import numpy as np
@@ -417,7 +419,9 @@ class CuriosityCallback(BaseCallback):
         ledger (aligned with the replay buffer as it is now: save the buffer at the same time; a ledger
         loaded but not yet applied by ``learn()`` is written back as loaded) and the update counters.
 
-        :param path: the companion file, by convention ``<model_path>_curiosity.pt``
+        :param path: the companion file, by convention ``<model_path>_curiosity.pt`` (written into ``<path>.partial``,
+            then renamed: a failed write leaves what was at ``path``)
+        :raises OSError: naming the file, if it cannot be written (a full disk, a missing folder)
         """
         rewards = self._pending_rewards_state if self.rewards is None else self.rewards.state_dict(self.replay_buffer)
         checkpoint = {
@@ -429,7 +433,15 @@ class CuriosityCallback(BaseCallback):
             "n_updates": self.n_updates,
             "last_refresh_timestep": self.last_refresh_timestep,
         }
-        th.save(checkpoint, path)
+        partial = f"{path}.partial"
+        try:
+            th.save(checkpoint, partial)
+            os.replace(partial, path)
+        except (OSError, RuntimeError) as error:  # torch reports a full disk as a RuntimeError of its zip writer
+            with contextlib.suppress(OSError):
+                os.remove(partial)
+            reason = (str(error).strip().splitlines() or [type(error).__name__])[-1][:200]
+            raise OSError(f"{path} could not be written ({reason}): free some disk space or save elsewhere") from error
 
     def load(self, path: str) -> None:
         """
@@ -438,11 +450,23 @@ class CuriosityCallback(BaseCallback):
         buffer is the one saved with them.
 
         :param path: the companion file
-        :raises ValueError: if the file is from another format version or another method
+        :raises ValueError: if the file is not a curiosity checkpoint (garbled, cut short), or is from another format
+            version or another method, naming the file
         """
         if self.curiosity is None:
             raise ValueError("load() needs the module to load into: make the callback with CuriosityCallback(module)")
-        checkpoint = th.load(path, map_location=self.curiosity.device, weights_only=True)
+        try:
+            checkpoint = th.load(path, map_location=self.curiosity.device, weights_only=True)
+        except FileNotFoundError:
+            raise
+        except Exception as error:  # a garbled or cut file: torch's zip reader, pickle, or a decode error
+            reason = (str(error).strip().splitlines() or [""])[0][:200]
+            raise ValueError(
+                f"{path} is not a curiosity checkpoint ({type(error).__name__}: {reason}): give the file "
+                f"CuriosityCallback.save wrote"
+            ) from error
+        if not isinstance(checkpoint, dict):
+            raise ValueError(f"{path} holds a {type(checkpoint).__name__}, not a curiosity checkpoint")
         if checkpoint.get("format_version") != CHECKPOINT_FORMAT_VERSION:
             raise ValueError(
                 f"{path} has curiosity checkpoint format {checkpoint.get('format_version')!r}, "

@@ -5,8 +5,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 import struct
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +31,19 @@ RUNS = {
 }
 
 
+def write_final_model(folder: Path) -> None:
+    """What marks a finished run: final/model.zip, a whole zip archive with SB3's ``data`` member."""
+    (folder / "final").mkdir(parents=True)
+    with zipfile.ZipFile(folder / "final" / "model.zip", "w") as archive:
+        archive.writestr("data", "{}")
+
+
 def write_run(folder: Path, method: str, seed: int, env: str = ENV) -> Path:
-    """A run folder like the training command writes: config.json and a metrics.csv with both phases."""
+    """A finished run folder like the training command writes: config.json, a metrics.csv with both phases, and
+    final/model.zip."""
     explore, adapt = RUNS[(method, seed)]
     folder.mkdir(parents=True)
+    write_final_model(folder)
     (folder / "config.json").write_text(json.dumps({"method": method, "seed": seed, "env": env, "steps": 40}))
     with (folder / "metrics.csv").open("w", newline="") as file:
         writer = csv.DictWriter(file, CSV_COLUMNS, restval="nan")
@@ -137,7 +148,11 @@ def test_plot_runs_without_matplotlib_says_how_to_install(
 def test_missing_files_raise(run_dirs: list[Path], tmp_path: Path) -> None:
     (run_dirs[0] / "metrics.csv").unlink()
     with pytest.raises(FileNotFoundError, match=r"toc_0 has no metrics\.csv"):
-        learning_curves(run_dirs)
+        load_run(run_dirs[0])
+    # Among other runs, a run not started (config.json alone) is left out, and named.
+    with pytest.warns(UserWarning, match=r"left out .*toc_0 \(no metrics\.csv: a run not started\)"):
+        curves = learning_curves(run_dirs, metrics=["success"], bins=2)
+    assert [curve.seeds for curve in curves[:2]] == [[1], [0, 1]]
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(FileNotFoundError, match=r"has no config\.json"):
@@ -165,10 +180,7 @@ def test_bad_arguments_raise(run_dirs: list[Path], tmp_path: Path) -> None:
         learning_curves(run_dirs, bins=0)
     with pytest.raises(ValueError, match=r"phase 'test'; phases found: \['explore', 'adapt'\]"):
         learning_curves(run_dirs, phase="test")
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    for name in ("config.json", "metrics.csv"):
-        (copy / name).write_bytes((run_dirs[0] / name).read_bytes())
+    copy = shutil.copytree(run_dirs[0], tmp_path / "copy")
     with pytest.raises(ValueError, match="are both env"):
         learning_curves([run_dirs[0], copy])
 

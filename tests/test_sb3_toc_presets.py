@@ -139,10 +139,21 @@ def test_paper_preset_builds_the_paper_networks_and_learns() -> None:
         ({"sac.ent_coef": "automatic"}, r"'auto' or 'auto_<positive number>'"),
         ({"sac.ent_coef": "auto_-1"}, r"sac\.ent_coef='auto_-1'"),
         ({"callback.learning_rate": "fast"}, r"callback\.learning_rate='fast'"),
-        ({"callback.refresh_freq": 0}, r"callback\.refresh_freq=0: accepted is an integer in \[1, inf\) or null"),
-        ({"policy.cnn_channels": [16, 32, 64, 128, 256]}, r"a list of 1 to 4 positive integers"),
+        ({"callback.refresh_freq": 0}, r"callback\.refresh_freq=0: accepted is an integer in \[1, 1e\+10\] or null"),
+        # Every value has a bound: beyond it a typo, or a run no machine holds.
+        (
+            {"sac.buffer_size": 99999999999999},
+            r"sac\.buffer_size=99999999999999: accepted is an integer in \[1, 1e\+09\]",
+        ),
+        ({"policy.cnn_channels": [16, 99999999]}, r"accepted is a list of 1 to 4 integers in \[1, 4096\]"),
+        ({"policy.net_arch": [128, 10**6]}, r"accepted is a list of 1 to 100 integers in \[1, 65536\]"),
+        ({"sac.learning_rate": 2.0}, r"sac\.learning_rate=2\.0: accepted is a number in \(0, 1\]"),
+        ({"sac.gradient_steps": 10**6}, r"accepted is an integer in \[1, 10000\]"),
+        ({"torch.num_threads": 10**5}, r"accepted is an integer in \[1, 1024\] or null"),
+        ({"curiosity.intrinsic_coef": 1e300}, r"accepted is a number in \[-1e\+06, 1e\+06\]"),
+        ({"policy.cnn_channels": [16, 32, 64, 128, 256]}, r"a list of 1 to 4 integers in \[1, 4096\]"),
         ({"policy.net_arch": [128, -1]}, r"policy\.net_arch"),
-        ({"adapt.ent_coef": "fixed"}, r"adapt\.ent_coef='fixed': accepted is a positive number or 'auto'"),
+        ({"adapt.ent_coef": "fixed"}, r"adapt\.ent_coef='fixed': accepted is a number in \(0, 1e\+06\] or 'auto'"),
         ({"adapt.learning_rate": 0}, r"adapt\.learning_rate=0"),
         ({"torch.num_threads": 0}, r"torch\.num_threads=0"),
     ],
@@ -240,7 +251,9 @@ def test_the_reward_normaliser_is_a_curiosity_setting() -> None:
 def test_the_settings_groups_check_their_own_values() -> None:
     with pytest.raises(ValueError, match=r"bad configuration value sac\.batch_size=0: accepted is an integer in \[1"):
         dataclasses.replace(CPU_PRESET.sac, batch_size=0)
-    with pytest.raises(ValueError, match=r"bad configuration value adapt\.ent_coef='x': accepted is a positive number"):
+    with pytest.raises(
+        ValueError, match=r"bad configuration value adapt\.ent_coef='x': accepted is a number in \(0, 1e\+06\]"
+    ):
         dataclasses.replace(PAPER_PRESET.adapt, ent_coef="x")
     config = preset_config("cpu")
     config["sac"]["nonsense"] = 1

@@ -12,6 +12,7 @@ import torch as th
 
 import sb3_toc
 from sb3_toc.lab.provenance import VERSIONS_FILE, code_version, git_commit, read_versions, record_version
+from sb3_toc.lab.run_folder import RunFolderError
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 
@@ -59,9 +60,11 @@ def test_record_and_read_versions(tmp_path) -> None:
     second = record_version(tmp_path, "resume", 5000)
     assert read_versions(tmp_path) == [first, second]
     assert (second["event"], second["num_timesteps"]) == ("resume", 5000) and second["time"].endswith("+00:00")
+    assert len(first["sha256"]) == 64
     with (tmp_path / VERSIONS_FILE).open("a") as file:
-        file.write(json.dumps(first)[:20])  # a line cut short by a kill
-    assert read_versions(tmp_path) == [first, second]
+        file.write(json.dumps(first)[:20])  # a line cut short (a kill while it was written, or a truncated file)
+    with pytest.raises(RunFolderError, match=r"versions\.jsonl line 3 is cut short \(no line end: a kill"):
+        read_versions(tmp_path)  # refused, never read as a record without it
 
 
 @pytest.mark.parametrize(

@@ -11,9 +11,11 @@ import zipfile
 import pytest
 
 from sb3_toc.lab import run_folder
+from sb3_toc.lab.episode_metrics import CSV_COLUMNS, METRIC_NAMES
 from sb3_toc.lab.run_folder import (
     RunFolderError,
     RunLock,
+    check_metrics,
     copy_checkpoint,
     count_rows,
     final_model,
@@ -22,12 +24,20 @@ from sb3_toc.lab.run_folder import (
     load_file,
     read_json,
     rewind_metrics,
+    state_checksum,
     verify_checkpoint,
     write_checkpoint,
     write_text_atomic,
 )
 
 STATE = {"phase": "explore", "num_timesteps": 40, "metrics_rows": 2}
+HEADER = ",".join(CSV_COLUMNS)
+
+
+def row(step: int) -> str:
+    """:return: a metrics row of episode ``step`` (every metric 0, steps_to_success empty)"""
+    metrics = ["" if name == "steps_to_success" else "0" for name in METRIC_NAMES]
+    return ",".join(["explore", str(step), str(step), "0", *metrics])
 
 
 def write_files(folder) -> None:
@@ -44,7 +54,8 @@ def test_write_checkpoint_records_state_and_sizes_and_replaces_the_folder(tmp_pa
     sums = {name: hashlib.sha256(data).hexdigest() for name, data in (("curiosity.pt", b"c"), ("model.zip", b"model"),
             ("replay_buffer.pkl", b"buffer!"))}  # fmt: skip
     files = {"curiosity.pt": 1, "model.zip": 5, "replay_buffer.pkl": 7}
-    assert state == {**STATE, "num_timesteps": 80, "files": files, "sha256": sums}
+    content = {**STATE, "num_timesteps": 80, "files": files, "sha256": sums}
+    assert state == {**content, "state_sha256": state_checksum(content)}
     assert sorted(path.name for path in tmp_path.iterdir()) == ["checkpoint"]
     assert verify_checkpoint(folder, uses_curiosity=True) == state
 
@@ -87,9 +98,28 @@ def test_find_checkpoint_ignores_an_incomplete_partial_and_refuses_a_foreign_fol
 def test_verify_checkpoint_refuses_inconsistent_states(tmp_path, state, uses_curiosity, match) -> None:
     write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
     recorded = read_json(tmp_path / "checkpoint" / "state.json")
-    (tmp_path / "checkpoint" / "state.json").write_text(json.dumps({**recorded, **state}))
+    changed = {**recorded, **state}
+    changed["state_sha256"] = state_checksum(changed)  # consistent with itself: only the other checks can see it
+    (tmp_path / "checkpoint" / "state.json").write_text(json.dumps(changed))
     with pytest.raises(RunFolderError, match=match):
         verify_checkpoint(tmp_path / "checkpoint", uses_curiosity)
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda state: {**state, "metrics_rows": 1}, "does not match its own 'state_sha256'"),
+        (lambda state: {**state, "num_timesteps": 39}, "does not match its own 'state_sha256'"),
+        (lambda state: {key: value for key, value in state.items() if key != "sha256"}, "has no 'sha256'"),
+        (lambda state: {key: value for key, value in state.items() if key != "state_sha256"}, "has no 'state_sha256'"),
+    ],
+)
+def test_a_hand_edited_state_is_refused(tmp_path, edit, match) -> None:
+    write_checkpoint(tmp_path / "checkpoint", write_files, STATE)
+    path = tmp_path / "checkpoint" / "state.json"
+    path.write_text(json.dumps(edit(read_json(path))))
+    with pytest.raises(RunFolderError, match=match):
+        verify_checkpoint(tmp_path / "checkpoint", uses_curiosity=True)
 
 
 def test_verify_checkpoint_refuses_a_missing_file(tmp_path) -> None:
@@ -99,14 +129,17 @@ def test_verify_checkpoint_refuses_a_missing_file(tmp_path) -> None:
         verify_checkpoint(tmp_path / "checkpoint", uses_curiosity=True)
 
 
+H, R1, R2, R3 = HEADER, row(1), row(2), row(3)
+
+
 @pytest.mark.parametrize(
     ("text", "rows", "kept", "dropped"),
     [
-        ("phase,t\n1\n2\n3\n", 3, "phase,t\n1\n2\n3\n", 0),
-        ("phase,t\n1\n2\n3\n", 1, "phase,t\n1\n", 2),
-        ("phase,t\n1\n2\n3", 2, "phase,t\n1\n2\n", 1),  # a row cut short by a kill
-        ("phase,t\n1\n2,", 1, "phase,t\n1\n", 1),
-        ("phase,t\n1\n", 0, "phase,t\n", 1),
+        (f"{H}\n{R1}\n{R2}\n{R3}\n", 3, f"{H}\n{R1}\n{R2}\n{R3}\n", 0),
+        (f"{H}\n{R1}\n{R2}\n{R3}\n", 1, f"{H}\n{R1}\n", 2),
+        (f"{H}\n{R1}\n{R2}\n{R3}", 2, f"{H}\n{R1}\n{R2}\n", 1),  # a row cut short by a kill
+        (f"{H}\n{R1}\n{R2[:-3]}", 1, f"{H}\n{R1}\n", 1),
+        (f"{H}\n{R1}\n", 0, f"{H}\n", 1),
         ("pha", 0, "", 1),  # a header cut short
     ],
 )
@@ -120,18 +153,48 @@ def test_rewind_metrics(tmp_path, text, rows, kept, dropped) -> None:
 
 def test_rewind_metrics_refuses_a_file_shorter_than_the_checkpoint(tmp_path) -> None:
     path = tmp_path / "metrics.csv"
-    path.write_text("phase,t\n1\n")
+    path.write_text(f"{H}\n{R1}\n")
     with pytest.raises(RunFolderError, match="holds 1 complete rows but the checkpoint counted 3"):
         rewind_metrics(path, 3)
     path.write_bytes(b"\x80\xff\n\x01\n\x02\n")  # garbage with enough lines
     with pytest.raises(RunFolderError, match=r"metrics\.csv is not a text CSV file"):
         rewind_metrics(path, 2)
     path.write_text("1,2\n3,4\n")
-    with pytest.raises(RunFolderError, match="does not start with the metrics header"):
+    with pytest.raises(RunFolderError, match=r"line 1 has the columns \['1', '2'\], not the metrics columns"):
         rewind_metrics(path, 1)
     with pytest.raises(RunFolderError, match="is missing"):
         rewind_metrics(tmp_path / "none.csv", 1)
     assert rewind_metrics(tmp_path / "none.csv", 0) == 0
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (R2.replace("explore,2,2,0,0", "explore,2,2,0,abc", 1), r"line 3: success='abc' is not a finite number"),
+        (R2.replace("explore,2,2,0,0", "explore,2,2,0,inf", 1), r"line 3: success='inf' is not a finite number"),
+        (R2.replace("explore,2,2,0,0", "explore,2,2,0,-inf", 1), r"line 3: success='-inf' is not a finite number"),
+        (R2.replace("explore,2,2", "explore,2.5,2", 1), r"line 3: timestep='2\.5' is not a whole number"),
+        (R2 + ",1", r"line 3 has \d+ cells where the header has"),
+    ],
+)
+def test_a_resume_refuses_kept_rows_that_are_not_metrics_and_writes_nothing(tmp_path, bad, match) -> None:
+    path = tmp_path / "metrics.csv"
+    text = f"{H}\n{R1}\n{bad}\n{R3}\n"
+    path.write_text(text)
+    with pytest.raises(RunFolderError, match=match):
+        check_metrics(path, 2)
+    with pytest.raises(RunFolderError, match=match):
+        rewind_metrics(path, 2)
+    assert path.read_text() == text  # refused before anything was written
+    assert rewind_metrics(path, 1) == 2  # the bad row is among those dropped: no refusal
+    assert path.read_text() == f"{H}\n{R1}\n"
+
+
+def test_nan_and_empty_metric_cells_are_kept(tmp_path) -> None:
+    path = tmp_path / "metrics.csv"
+    text = f"{H}\n{R1.replace('explore,1,1,0,0,', 'explore,1,1,0,nan,', 1)}\n{R2}\n"
+    path.write_text(text)
+    assert rewind_metrics(path, 2) == 0 and path.read_text() == text
 
 
 def test_is_finished_reads_the_final_model_only(tmp_path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 
 import pytest
@@ -17,16 +18,33 @@ from sb3_toc.lab.cli import main
 from sb3_toc.lab.sweep import sweep
 
 
-def request_stop_at(monkeypatch, step: int) -> None:
-    """Make the stop request (in the run folder) when training reaches ``step``, as another process would."""
+def request_stop_at(monkeypatch, step: int, above: int = 0) -> None:
+    """
+    Make the stop request when training reaches ``step``, as another process would: in the run folder, or in the
+    folder ``above`` levels up (1: a sweep's folder).
+    """
     on_step = phases.PhaseCheckpointCallback._on_step
 
     def requesting(self):
         if self.num_timesteps == step:
-            request_stop(self.run.run_dir)
+            request_stop(self.run.run_dir.parents[above - 1] if above else self.run.run_dir)
         return on_step(self)
 
     monkeypatch.setattr(phases.PhaseCheckpointCallback, "_on_step", requesting)
+
+
+def request_when(path, folder) -> threading.Thread:
+    """Make the stop request in ``folder`` as soon as ``path`` exists (a run has started), from another thread."""
+
+    def wait_and_request() -> None:
+        deadline = time.monotonic() + 600  # a busy machine's Ray can take minutes to start a worker
+        while not path.exists() and time.monotonic() < deadline:
+            time.sleep(0.002)
+        request_stop(folder)
+
+    thread = threading.Thread(target=wait_and_request, daemon=True)
+    thread.start()
+    return thread
 
 
 @pytest.mark.parametrize(("request_at", "stops_at", "phase"), [(25, 30, "explore"), (70, 70, "adapt")])
@@ -52,28 +70,24 @@ def test_a_stop_request_checkpoints_at_the_episode_end_and_resumes_to_the_uninte
         assert th.equal(state_of(model)[name], value), name
 
 
-def test_a_request_made_before_training_started_is_ignored(tmp_path) -> None:
+def test_a_request_made_before_training_started_is_ignored_whatever_its_time(tmp_path) -> None:
     run = touch_run(tmp_path / "run")
     run.run_dir.mkdir()
-    stale = request_stop(run.run_dir)
-    past = time.time() - 60
-    os.utime(stale, (past, past))
+    stale = run.run_dir / "STOP"
+    stale.write_text("stop requested 2026-01-01T00:00:00+00:00 0123456789abcdef\n")  # an earlier request's file
+    future = time.time() + 3_600  # dated ahead: a clock ahead, or a shared file system's
+    os.utime(stale, (future, future))
     assert run.train().num_timesteps == 100
 
 
 def test_a_request_in_the_folder_above_stops_the_run_there(tmp_path, monkeypatch) -> None:
     run = touch_run(tmp_path / "sweep" / "run")
-    run.run_dir.mkdir(parents=True)
-    future_request(tmp_path / "sweep")
-    with pytest.raises(RunStopped) as stopped:
-        run.train()
+    with monkeypatch.context() as patch:
+        request_stop_at(patch, 5, above=1)
+        with pytest.raises(RunStopped) as stopped:
+            run.train()
     assert stopped.value.num_timesteps == 10 and stopped.value.exact
-
-
-def future_request(folder) -> None:
-    """A request dated an hour ahead: "made after" whatever starts now, so seen at once."""
-    future = time.time() + 3_600
-    os.utime(request_stop(folder), (future, future))
+    assert (tmp_path / "sweep" / "STOP").is_file() and not (run.run_dir / "STOP").exists()
 
 
 def test_a_sweep_reports_stopped_runs_starts_none_after_a_request_and_goes_on_when_run_again(
@@ -83,40 +97,40 @@ def test_a_sweep_reports_stopped_runs_starts_none_after_a_request_and_goes_on_wh
     grid = tiny_grid(tmp_path, grid={"method": ["toc"], "seed": [0, 1]})
     folder = tmp_path / "sweeps" / "tiny"
     first, second = (folder / f"TouchImage-v0__toc__{seed}" for seed in (0, 1))
-    first.mkdir(parents=True)
-    future_request(first)  # the first run's own request: it stops at its first episode end (20-step episodes)
+    # The sweep's request, made once the first run has started: it stops there, the second is not started.
+    request = request_when(first / "config.json", folder)
     lines: list[str] = []
     result = sweep(grid, max_concurrent=1, progress_interval=5, print_fn=lines.append)
-    assert (result.stopped, result.trained, result.not_started) == ([first.name], [second.name], [])
+    request.join()
+    assert (result.stopped, result.trained, result.not_started) == ([first.name], [], [second.name])
     assert not result.ok and not result.failed
-    assert f"stopped {first.name} at step 20 (on request; its checkpoint holds every step)" in lines
-    assert json.loads((first / "checkpoint" / "state.json").read_text())["num_timesteps"] == 20
-    (first / "STOP").unlink()
-    future_request(folder)  # the sweep's request: no run is started
-    result = sweep(grid, max_concurrent=1, progress_interval=5, print_fn=lines.append)
-    assert (result.stopped, result.trained, result.not_started) == ([], [], [first.name])
+    stopped_at = json.loads((first / "checkpoint" / "state.json").read_text())["num_timesteps"]
+    assert stopped_at % 20 == 0 and 0 < stopped_at < 100  # at an episode end (20-step episodes)
+    assert f"stopped {first.name} at step {stopped_at} (on request; its checkpoint holds every step)" in lines
     assert any(line.startswith("stop requested (") and line.endswith("1 run(s) not started") for line in lines)
-    (folder / "STOP").unlink()
+    # Run again, the request left in place: it was made before, so it asks nothing of the new sweep.
     result = sweep(grid, max_concurrent=1, progress_interval=5, print_fn=lines.append)
-    assert result.ok and result.trained == [first.name] and result.skipped == [second.name]
+    assert result.ok and sorted(result.trained) == [first.name, second.name]
 
 
 def test_the_stop_command_makes_the_request_and_refuses_a_missing_folder(tmp_path, capsys) -> None:
+    (tmp_path / "config.json").write_text("{}")  # a run folder
     assert main(["stop", str(tmp_path)]) == 0
-    assert (tmp_path / "STOP").is_file() and str(tmp_path / "STOP") in capsys.readouterr().out
+    assert (tmp_path / "STOP").read_text().startswith("stop requested ")
+    assert str(tmp_path / "STOP") in capsys.readouterr().out
     with pytest.raises(SystemExit) as error:
         main(["stop", str(tmp_path / "missing")])
     assert error.value.code == 2
     assert "is not a folder: give a run folder" in capsys.readouterr().err
 
 
-def test_train_on_the_command_line_reports_a_stop_and_exits_0(tmp_path, capsys) -> None:
+def test_train_on_the_command_line_reports_a_stop_and_exits_0(tmp_path, capsys, monkeypatch) -> None:
     logdir = tmp_path / "runs"
-    logdir.mkdir()
-    future_request(logdir)
     settings = [f"--set={key}={json.dumps(value)}" for key, value in TINY_SET.items()]
     argv = ["train", "--env", "sb3_toc/TouchImage-v0", "--env-module", "sb3_toc.envs", "--method", "sac"]
     argv += ["--explore-steps", "60", "--total-steps", "100", "--logdir", str(logdir), "--no-progress-bar", *settings]
-    assert main(argv) == 0
+    with monkeypatch.context() as patch:
+        request_stop_at(patch, 5, above=1)  # `sb3-toc stop runs` while it trains
+        assert main(argv) == 0
     out = capsys.readouterr().out
     assert "stopped at step 10 (explore)" in out and "go on with the same command and --resume" in out

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_sb3_toc_plotting import write_final_model
 
 from sb3_toc.lab import TwoPhaseRun
 from sb3_toc.lab.cli import main
@@ -334,6 +335,7 @@ def test_statistics_match_a_hand_computation() -> None:
 
 def write_run(folder: Path, method: str, seed: int, steps: list[float], **config) -> Path:
     folder.mkdir(parents=True)
+    write_final_model(folder)  # a finished run: the report counts no other
     (folder / "config.json").write_text(json.dumps({"env": "E-v0", "method": method, "seed": seed, **config}))
     with (folder / "metrics.csv").open("w", newline="") as file:
         writer = csv.writer(file)

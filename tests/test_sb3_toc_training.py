@@ -435,8 +435,8 @@ def truncate(path) -> None:
 
 
 def set_phase_adapt(path) -> None:
-    state = json.loads(path.read_text())
-    path.write_text(json.dumps({**state, "phase": "adapt"}))
+    state = {**json.loads(path.read_text()), "phase": "adapt"}
+    path.write_text(json.dumps({**state, "state_sha256": run_folder.state_checksum(state)}))
 
 
 @pytest.mark.parametrize(
@@ -671,7 +671,8 @@ def rewrite_state(checkpoint, **changes) -> None:
     state = json.loads(path.read_text())
     state["files"] = {name: (checkpoint / name).stat().st_size for name in state["files"]}
     state["sha256"] = {name: file_sha256(checkpoint / name) for name in state["files"]}
-    path.write_text(json.dumps({**state, **changes}))
+    state = {**state, **changes}
+    path.write_text(json.dumps({**state, "state_sha256": run_folder.state_checksum(state)}))
 
 
 def garble_in_place(path) -> None:

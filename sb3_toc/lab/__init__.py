@@ -2,13 +2,15 @@
 The experiment framework above the plugin: everything that turns ``sb3_toc``'s curiosity into the paper's
 experiments. The plugin (``sb3_toc`` without ``lab``) never imports it.
 
-- what a run is (:mod:`~sb3_toc.lab.spec`) and its settings (:mod:`~sb3_toc.lab.presets`);
+- what a run is (:mod:`~sb3_toc.lab.spec`), its settings (:mod:`~sb3_toc.lab.presets`) and the memory it will
+  allocate (:mod:`~sb3_toc.lab.memory`);
 - the two phases (:mod:`~sb3_toc.lab.phases`), the run folder's files and checkpoints
   (:mod:`~sb3_toc.lab.run_folder`), branches of a run's downstream phase (:mod:`~sb3_toc.lab.branch`),
   where a run came from (:mod:`~sb3_toc.lab.provenance`);
 - the paper's metrics per episode (:mod:`~sb3_toc.lab.episode_metrics`), heat maps
   (:mod:`~sb3_toc.lab.heatmaps`) and the callback that logs both (:mod:`~sb3_toc.lab.metrics_callback`);
-- evaluating a run (:mod:`~sb3_toc.lab.evaluation`), grids of runs (:mod:`~sb3_toc.lab.sweep`), reports and
+- evaluating a run (:mod:`~sb3_toc.lab.evaluation`), grids of runs (:mod:`~sb3_toc.lab.sweep`; their files
+  :mod:`~sb3_toc.lab.grid_file` and what they ask Ray for :mod:`~sb3_toc.lab.resources`), reports and
   learning curves over run folders (:mod:`~sb3_toc.lab.report`, :mod:`~sb3_toc.lab.plotting`: matplotlib to
   draw), videos (:mod:`~sb3_toc.lab.video`, imported on its own: it needs imageio), and the ``sb3-toc``
   command line (:mod:`~sb3_toc.lab.cli`).

@@ -26,13 +26,14 @@ from typing import Any
 
 from sb3_toc.lab.evaluation import load_run_spec
 from sb3_toc.lab.phases import TwoPhaseRun
-from sb3_toc.lab.provenance import VERSIONS_FILE
+from sb3_toc.lab.provenance import VERSIONS_FILE, read_versions
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
     FINAL,
     METRICS_FILE,
     SWITCH,
+    check_metrics,
     copy_checkpoint,
     is_complete,
     rewind_metrics,
@@ -118,9 +119,36 @@ def branch_run(
         raise FileExistsError(f"{run_dir} already exists: choose another folder, or pass resume to go on with it")
     run.validate()
     state = verify_checkpoint(source / SWITCH, run.uses_curiosity)  # sizes and checksums, before anything is made
+    check_metrics(source / METRICS_FILE, int(state["metrics_rows"]))  # the rows the branch copies
+    read_versions(source)  # the record the branch's file begins with
     partial = run_dir.with_name(run_dir.name + ".partial")
     if partial.exists():
         shutil.rmtree(partial)  # left by a branch killed while it was being made
+    try:
+        _make_branch(source, partial, spec, state, overrides, run.config)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)  # a full disk, a kill: no half-made copy left
+        raise
+    partial.rename(run_dir)
+    try:
+        return _train_from_switch(run)
+    except Exception:
+        if not any((run_dir / name).exists() for name in (CHECKPOINT, FINAL)):
+            # Nothing trained yet (the switch did not load, the env failed, ...): leave no half-made branch, so
+            # that the same command can be run again once the cause is fixed.
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+
+
+def _make_branch(
+    source: Path,
+    partial: Path,
+    spec: RunSpec,
+    state: Mapping[str, Any],
+    overrides: Mapping[str, Any],
+    config: Mapping[str, Any],
+) -> None:
+    """Fill ``partial`` with the branch's files: the source's switch, metrics to the switch, provenance, events."""
     partial.mkdir(parents=True)
     copy_checkpoint(source / SWITCH, partial / SWITCH)
     shutil.copyfile(source / METRICS_FILE, partial / METRICS_FILE)
@@ -142,16 +170,7 @@ def branch_run(
         )
         + "\n"
     )
-    (partial / CONFIG_FILE).write_text(json.dumps(run.config, indent=2, sort_keys=True))
-    partial.rename(run_dir)
-    try:
-        return _train_from_switch(run)
-    except Exception:
-        if not any((run_dir / name).exists() for name in (CHECKPOINT, FINAL)):
-            # Nothing trained yet (the switch did not load, the env failed, ...): leave no half-made branch, so
-            # that the same command can be run again once the cause is fixed.
-            shutil.rmtree(run_dir, ignore_errors=True)
-        raise
+    (partial / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
 
 
 def _train_from_switch(run: TwoPhaseRun) -> SharedEncoderSAC:

@@ -24,6 +24,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,12 @@ KEEP_HELP = (
     "keep checkpoint/ once the run has finished (the default); --no-keep-checkpoint removes it then: it holds the "
     "final model again and the last replay buffer (its filled slots: 0.7 GB once the cpu preset's 100k are filled), "
     "which nothing reads once final/ exists"
+)
+
+#: The help of ``--include-unfinished`` (report and plot).
+UNFINISHED_HELP = (
+    "also count the part-way runs (no whole final/model.zip; in a results folder, no evaluation.json of it and rows "
+    "short of the total steps), marked as such; by default they are left out, each named in a warning"
 )
 
 
@@ -145,9 +152,10 @@ def _parser() -> argparse.ArgumentParser:
         default="std",
         help="the band around each mean: one std across seeds, or the 95%% bootstrap interval of the mean",
     )
+    plot.add_argument("--include-unfinished", action="store_true", help=UNFINISHED_HELP)
 
     sweep = commands.add_parser("sweep", help="a grid of runs from a YAML file, on Ray (the sweep extra)")
-    sweep.add_argument("grid", help="the grid file (see sb3_toc.lab.sweep)")
+    sweep.add_argument("grid", help="the grid file: YAML, or JSON for a .json file (see sb3_toc.lab.sweep)")
     sweep.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     sweep.add_argument("--max-concurrent", type=int, default=None, help="at most this many runs at a time")
     sweep.add_argument(
@@ -161,9 +169,16 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--dry-run",
         action="store_true",
-        help="list the runs and their env steps (and, with --done, which are committed and skipped), train nothing",
+        help="list the runs and their env steps (and, with --done, which are committed and skipped), check that this "
+        "machine has the resources each run asks for (with --address, the sweep checks the cluster's nodes as it "
+        "starts), train nothing",
     )
-    sweep.add_argument("--progress-interval", type=float, default=60.0, help="seconds between progress lines")
+    sweep.add_argument(
+        "--progress-interval",
+        type=float,
+        default=60.0,
+        help="seconds between progress lines, from 1 to 86400 (a day; default 60)",
+    )
 
     report = commands.add_parser("report", help="mean, median, IQM with 95%% CIs and P(improvement) over SAC")
     report.add_argument("run_dirs", nargs="+", help="run folders or folders of run folders (a sweep)")
@@ -176,6 +191,7 @@ def _parser() -> argparse.ArgumentParser:
         default=True,
         help="also draw learning_curves.png: each metric per method with its 95%% bootstrap band (needs matplotlib)",
     )
+    report.add_argument("--include-unfinished", action="store_true", help=UNFINISHED_HELP)
 
     stop = commands.add_parser(
         "stop",
@@ -295,7 +311,15 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     from sb3_toc.lab.plotting import plot_runs
 
-    print(f"wrote {plot_runs(args.run_dirs, args.out, metrics=args.metrics, bins=args.bins, band=args.band)}")
+    path = plot_runs(
+        args.run_dirs,
+        args.out,
+        metrics=args.metrics,
+        bins=args.bins,
+        band=args.band,
+        include_unfinished=args.include_unfinished,
+    )
+    print(f"wrote {path}")
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -322,14 +346,19 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> None:
+    from sb3_toc.lab.plotting import LeftOutRunWarning
     from sb3_toc.lab.report import REPORT_METRICS, report, report_figure
 
     metrics = REPORT_METRICS if args.metrics is None else args.metrics
-    for path in report(args.run_dirs, out_dir=args.out, metrics=metrics, reps=args.reps):
+    unfinished = args.include_unfinished
+    for path in report(args.run_dirs, out_dir=args.out, metrics=metrics, reps=args.reps, include_unfinished=unfinished):
         print(f"wrote {path}")
     if args.figure:
         try:
-            print(f"wrote {report_figure(args.run_dirs, out_dir=args.out, metrics=metrics)}")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", LeftOutRunWarning)  # the same folders the table named
+                figure = report_figure(args.run_dirs, out_dir=args.out, metrics=metrics, include_unfinished=unfinished)
+            print(f"wrote {figure}")
         except ImportError:
             print('no learning curves: matplotlib is not installed (pip install -e ".[plots]")')
 

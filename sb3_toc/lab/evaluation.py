@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,7 @@ from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
     MODEL_FILE,
+    RunFolderError,
     final_model,
     load_file,
     read_json,
@@ -79,7 +81,23 @@ def load_run_spec(run_dir: str | Path) -> RunSpec:
     if not config_file.exists():
         raise FileNotFoundError(f"{config_file} does not exist: is {run_dir} a run folder of sb3-toc train?")
     saved = read_json(config_file)
-    return RunSpec(**{key: value for key, value in saved.items() if key != "resolved"})
+    if not isinstance(saved, dict):
+        raise RunFolderError(f"{config_file} must hold a JSON object, got {type(saved).__name__}: restore it")
+    known = {item.name for item in fields(RunSpec)}
+    unknown = sorted(set(saved) - known - {"resolved"})
+    if unknown:
+        raise RunFolderError(
+            f"{config_file} holds keys a run definition does not have ({unknown}; it has {sorted(known)}): written by "
+            f"another version of sb3-toc, or edited; restore it"
+        )
+    try:
+        spec = RunSpec(**{key: value for key, value in saved.items() if key != "resolved"})
+        spec.check()
+        return spec
+    except (TypeError, ValueError) as error:
+        raise RunFolderError(
+            f"{config_file} is not a run definition this version reads ({error}): restore it"
+        ) from error
 
 
 def evaluate_run(

@@ -48,7 +48,6 @@ with a seed derived from those and the checkpoint's step.
 from __future__ import annotations
 
 import json
-import time
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -64,6 +63,7 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
 from sb3_toc.lab import exact_resume
+from sb3_toc.lab.memory import check_memory, process_memory, run_memory
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.presets import (
     Config,
@@ -75,7 +75,7 @@ from sb3_toc.lab.presets import (
     with_added_keys,
     wrapper_kwargs,
 )
-from sb3_toc.lab.provenance import record_version
+from sb3_toc.lab.provenance import read_versions, record_version
 from sb3_toc.lab.run_folder import (
     BUFFER_FILE,
     CONFIG_FILE,
@@ -87,12 +87,12 @@ from sb3_toc.lab.run_folder import (
     SWITCH,
     RunFolder,
     RunFolderError,
+    StopRequests,
     final_model,
     heatmap_file,
     load_file,
     read_json,
     save_model_atomic,
-    stop_request,
     verify_checkpoint,
 )
 from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed
@@ -197,7 +197,7 @@ class PhaseCheckpointCallback(BaseCallback):
             self._longest_episode = max(self._longest_episode or 0, self._episode_length)
             self._episode_length = 0
         if self._stop is None:
-            request = stop_request((self.run.run_dir, self.run.run_dir.parent), self.run.started_at)
+            request = self.run.stop_requests.pending()
             if request is not None:
                 self._stop = (request, self.num_timesteps)
         return True
@@ -260,8 +260,10 @@ class TwoPhaseRun:
         self._spaces: tuple[gym.Space, gym.Space] | None = None
         # A resumed segment's random_state.json and its path, put back when learn() starts.
         self._pending_random_state: tuple[dict[str, Any], Path] | None = None
-        #: When this process started training the run: a stop request counts from then on.
-        self.started_at = time.time()
+        #: Whether training has begun in this process (a fresh start that fails before it removes what it wrote).
+        self._trained = False
+        #: The stop requests made since this process started training the run.
+        self.stop_requests = StopRequests((self.run_dir, self.run_dir.parent))
 
     # -- the run: train (or resume), then explore, switch, adapt -----------------------------------
 
@@ -274,27 +276,40 @@ class TwoPhaseRun:
         had written to ``metrics.csv`` (and their TensorBoard events) are dropped, so that the metrics stay
         one timeline.
 
+        A fresh start that fails before its first step (e.g. a network too large to allocate) removes the files it
+        wrote, with a warning: the corrected command is not refused for a folder that "already holds a run".
+
         :raises FileExistsError: if the run folder already holds a run and ``resume`` is false
         :raises FileNotFoundError: if ``resume`` and the run folder holds no run
         :raises ValueError: for a bad argument, if resuming a run folder whose configuration differs from this
             run's, or (:class:`~sb3_toc.lab.run_folder.RunFolderError`) a damaged file in the run folder
         :raises RunStopped: if a stop was requested (``sb3-toc stop``) while it trained, once its checkpoint is written
         """
-        self.started_at = time.time()
+        self.stop_requests = StopRequests((self.run_dir, self.run_dir.parent))
         apply_torch_settings(self.resolved)
         self.validate()
         if resume and not self.folder.holds_run():
             raise FileNotFoundError(f"nothing to resume: {self.path(CONFIG_FILE)} does not exist")
         if not resume:
             self.folder.refuse_fresh_start()
+        existed = self.run_dir.exists()
         with self.folder.lock():
             if resume:
                 return self._resume()
             self.folder.refuse_fresh_start()  # again, now that no other process can write the folder
-            self.folder.write_config(self.config)
-            record_version(self.run_dir, "start", 0)
-            self.explore()
-            return self.adapt()
+            try:
+                self.folder.write_config(self.config)
+                record_version(self.run_dir, "start", 0)
+                self.explore()
+                return self.adapt()
+            except Exception as error:
+                if not self._trained and self.folder.remove_failed_start(remove_folder=not existed):
+                    warnings.warn(
+                        f"the start of {self.run_dir} failed before its first step ({type(error).__name__}): the files "
+                        f"it wrote are removed, so that the same or a corrected command can start it again",
+                        stacklevel=2,
+                    )
+                raise
 
     def _resume(self) -> SharedEncoderSAC:
         differing = self.config_differences()
@@ -312,6 +327,8 @@ class TwoPhaseRun:
             )
             self.drop_checkpoint()  # a run killed between its final model and the removal
             return self.model
+        self.folder.check_writable(point.state)  # reading only: a refusal from here on has written nothing
+        read_versions(self.run_dir)  # the record the resume appends to, refused if damaged
         if point.stage == "start":
             self.folder.rewind(None)
             record_version(self.run_dir, "resume", 0)
@@ -522,6 +539,7 @@ class TwoPhaseRun:
 
         :raises ValueError: for an env that cannot be made or curiosity arguments the method refuses
         """
+        before = process_memory()
         try:
             probe = self.env_fn()
         except TypeError as error:  # gym.make with a keyword argument the env does not take
@@ -529,6 +547,7 @@ class TwoPhaseRun:
                 f"the env {self.spec.env!r} could not be made with env_kwargs {self.spec.env_kwargs} ({error}): "
                 f"pass only the arguments its constructor or gym.make accepts"
             ) from error
+        env_bytes = max(process_memory() - before, 0)
         try:
             self._spaces = (probe.observation_space, probe.action_space)
         finally:
@@ -539,9 +558,24 @@ class TwoPhaseRun:
                 f"train SAC, which needs continuous (Box) actions"
             )
         self._check_inputs(self._spaces[0])
+        self._check_memory(env_bytes)
         if self.uses_curiosity:
             with th.random.fork_rng(devices=[]):
                 self._make_curiosity()
+
+    def _check_memory(self, env_bytes: int) -> None:
+        """:raises ValueError: if the run would allocate more memory than the machine has (:mod:`sb3_toc.lab.memory`)"""
+        assert self._spaces is not None
+        spaces = self._spaces
+        curiosity = None
+        if self.uses_curiosity:
+
+            def curiosity() -> CuriosityModule:
+                return make_curiosity(self.spec.method, *spaces, **curiosity_kwargs(self.resolved))
+
+        with th.random.fork_rng(devices=[]):
+            memory = run_memory(*spaces, self.resolved, self.spec.total_steps, self.spec.n_envs, env_bytes, curiosity)
+        check_memory(memory, self.spec.total_steps, self.spec.n_envs)
 
     def _check_inputs(self, space: gym.Space) -> None:
         """:raises ValueError: if the preset reads a key the env's ``Dict`` observation lacks, naming what to use"""
@@ -646,6 +680,7 @@ class TwoPhaseRun:
             [*callbacks, self.metrics_callback, PhaseCheckpointCallback(self, phase, self.checkpoint_freq)]
         )
         steps = until - self.model.num_timesteps
+        self._trained = True  # from here a failed start leaves its files: its steps' metrics, a resume "from the start"
         if steps > 0:
             try:
                 self.model.learn(steps, callback=everything, reset_num_timesteps=False, progress_bar=self.progress_bar)

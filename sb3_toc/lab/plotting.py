@@ -4,13 +4,20 @@ Learning curves of runs written with :class:`~sb3_toc.lab.MetricsCallback`.
 A run folder holds ``config.json`` (a JSON object with at least ``"method"`` (str), ``"seed"``
 (int) and ``"env"`` (str)) and ``metrics.csv`` (one row per episode, columns
 :data:`~sb3_toc.lab.CSV_COLUMNS`, rows of several phases allowed). Runs of the same env and
-method are the seeds of one curve (tables with confidence intervals: `results/summarize.py`).
+method are the seeds of one curve (tables with confidence intervals: :mod:`sb3_toc.lab.report`).
 
 .. code-block:: python
 
     from sb3_toc.lab.plotting import learning_curves, plot_runs
 
     plot_runs(["runs/toc_0", "runs/toc_1", "runs/icm_0", "runs/icm_1"], "curves.png", metrics=["success"])
+
+Only finished runs are drawn (:func:`read_runs`, :func:`part_way_reason`): a folder holding a run that is part-way,
+or one not started (no ``metrics.csv``), is left out with a warning naming it and why; ``include_unfinished=True``
+(``--include-unfinished``) draws the part-way runs too, and the legend says how many of a line's seeds are part-way.
+A cell of a metric holds a finite number, or ``nan`` or nothing for an episode without that value (what
+:class:`~sb3_toc.lab.MetricsCallback` writes); any other cell (``inf``, text) is an error naming its file, line and
+column. A last line without its line end is a row cut short by a kill, dropped with a warning.
 
 Across seeds, the standard deviation is the population one (``ddof=0``: 0 for a single seed).
 Episodes whose metric is NaN (e.g. ``steps_to_success`` of a failed episode) are left out of the means.
@@ -30,9 +37,34 @@ from typing import Any
 import numpy as np
 
 from sb3_toc.lab.episode_metrics import METRIC_NAMES
-from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
+from sb3_toc.lab.run_folder import (
+    CHECKPOINT,
+    CONFIG_FILE,
+    FINAL,
+    METRICS_FILE,
+    MODEL_FILE,
+    OLD_SUFFIX,
+    PARTIAL_SUFFIX,
+    RUN_FILES,
+    is_finished,
+    read_json,
+)
 
 _CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
+#: The evaluation of a run's final model, which ``results/collect_runs.py`` copies with its small files: the mark of
+#: a finished run in a folder without the model (``EVALUATION_FILES[True]`` of :mod:`sb3_toc.lab.evaluation`, which
+#: is not imported here: it imports :mod:`sb3_toc.lab.report`, and SB3 with it).
+EVALUATION_FILE = "evaluation.json"
+#: What a folder that a run trains in holds besides its small files (never copied into ``results/``).
+TRAINING_FILES = (
+    *(name for name in RUN_FILES if name != METRICS_FILE),
+    CHECKPOINT + PARTIAL_SUFFIX,
+    CHECKPOINT + OLD_SUFFIX,
+)
+
+
+class LeftOutRunWarning(UserWarning):
+    """A run folder that a report or a plot leaves out (:func:`read_runs`), named with the reason."""
 
 
 @dataclass
@@ -48,6 +80,7 @@ class Run:
         metric of :data:`~sb3_toc.lab.METRIC_NAMES` as float arrays over the phase's episodes
         (NaN where the CSV has no value)
     :param config: the whole ``config.json`` (the run's other settings, e.g. for ablation labels)
+    :param part_way: why the run is part-way (:func:`part_way_reason`); ``""`` for a finished run
     """
 
     path: Path
@@ -56,18 +89,39 @@ class Run:
     env: str
     phases: dict[str, dict[str, np.ndarray]]
     config: dict[str, Any] = field(default_factory=dict)
+    part_way: str = ""
 
 
 def _float(text: str | None) -> float:
+    """:return: the number of a cell; NaN for none (no column, an empty cell or ``nan``)"""
     return math.nan if text is None or text == "" else float(text)
+
+
+def _check_number(path: Path, line: int, column: str, text: str) -> None:
+    """
+    :raises ValueError: naming the file, line, column and cell, for a cell that is not a number, is infinite, or
+        (``timestep``) has no value
+    """
+    try:
+        value = _float(text)
+    except ValueError:
+        raise ValueError(f"{path} line {line}: {column}={text!r} is not a number") from None
+    if math.isinf(value) or (column == "timestep" and math.isnan(value)):
+        what = "the env step the episode ended at" if column == "timestep" else "a finite number, or nan for none"
+        raise ValueError(
+            f"{path} line {line}: {column}={text!r} is not {what}: restore the file from the run (MetricsCallback "
+            f"writes no other value)"
+        )
 
 
 def _read_metrics(path: Path) -> dict[str, list[dict[str, str]]]:
     """
-    :return: the rows of a ``metrics.csv`` per phase, as ``{column: text}``
+    :return: the rows of a ``metrics.csv`` per phase, as ``{column: text}``; a last line without its line end (a
+        run killed while writing it: every row written whole ends with one) is dropped with a warning, wherever in
+        the row the cut fell (a resume drops it too)
     :raises ValueError: naming the file and the line, for a file that is not text, a row with another number of
-        cells than the header (but the last line of a run killed while writing it, which is dropped with a warning:
-        a resume drops it too) or a metric cell that is not a number
+        cells than the header, or a metric cell that is neither a finite number nor empty or ``nan``
+        (:func:`_check_number`)
     """
     try:
         text = path.read_text()
@@ -80,25 +134,24 @@ def _read_metrics(path: Path) -> dict[str, list[dict[str, str]]]:
     if header is None or missing:
         raise ValueError(f"{path} lacks the columns {missing or ['phase', 'timestep']}: write it with MetricsCallback")
     numeric = {"timestep", *METRIC_NAMES}
+    whole = len(lines) if text.endswith("\n") else len(lines) - 1  # the lines written to their end
     rows: dict[str, list[dict[str, str]]] = {}
     for cells in reader:
         line = reader.line_num
+        if line > whole:
+            warnings.warn(
+                f"{path}: dropped its last line {line}, cut short (no line end: a run killed while writing it)",
+                stacklevel=3,
+            )
+            break
         if len(cells) != len(header):
-            if line == len(lines) and not text.endswith("\n"):
-                warnings.warn(
-                    f"{path}: dropped its last line {line}, cut short (a run killed while writing it)", stacklevel=3
-                )
-                break
             raise ValueError(
                 f"{path} line {line} has {len(cells)} cells where the header has {len(header)} (cut short or "
                 f"garbled): restore the file, or resume the run to rewind it"
             )
         row = dict(zip(header, cells))
-        for column in numeric & row.keys():
-            try:
-                _float(row[column])
-            except ValueError:
-                raise ValueError(f"{path} line {line}: {column}={row[column]!r} is not a number") from None
+        for column in (name for name in header if name in numeric):
+            _check_number(path, line, column, row[column])
         rows.setdefault(row["phase"], []).append(row)
     return rows
 
@@ -108,9 +161,10 @@ def load_run(run_dir: str | Path) -> Run:
     Read a run folder.
 
     :param run_dir: a folder holding ``config.json`` and ``metrics.csv``
-    :return: the run
+    :return: the run, with :attr:`Run.part_way` saying whether it is finished
     :raises FileNotFoundError: if a file is missing
-    :raises ValueError: if ``config.json`` lacks a setting or ``metrics.csv`` lacks a column
+    :raises ValueError: if ``config.json`` lacks a setting, ``metrics.csv`` lacks a column or holds a bad cell, or
+        ``evaluation.json`` cannot be read
     """
     path = Path(run_dir)
     for name in (CONFIG_FILE, METRICS_FILE):
@@ -139,14 +193,90 @@ def load_run(run_dir: str | Path) -> Run:
         }
         for phase, phase_rows in rows.items()
     }
-    return Run(path, config["method"], config["seed"], config["env"], phases, config)
+    reason = part_way_reason(path, config, phases)
+    return Run(path, config["method"], config["seed"], config["env"], phases, config, reason)
 
 
-def _load_runs(run_dirs: Sequence[str | Path], phase: str | None) -> tuple[list[Run], list[str]]:
-    """:return: the runs, checked to be distinct, and the phases to report (``[phase]`` or all, in order)"""
+def part_way_reason(run_dir: Path, config: dict[str, Any], phases: dict[str, dict[str, np.ndarray]]) -> str:
+    """
+    Whether a run folder holds a finished run, as a sweep tells it, also for the copy of a run's small files in
+    ``results/`` (``config.json``, ``metrics.csv``, ...: never a model nor a checkpoint). Finished is:
+
+    - a whole ``final/model.zip`` (:func:`~sb3_toc.lab.is_finished`: what a sweep skips as finished);
+    - else, in a folder without the files of training (:data:`TRAINING_FILES`: a copy), an ``evaluation.json`` of
+      ``final/model.zip`` (what ``sb3-toc sweep --done`` counts as a committed run);
+    - else, in such a copy without ``evaluation.json`` (committed before ``results/collect_runs.py`` copied it), rows
+      that reach the run's ``total_steps``: its last episode ended at most ``n_envs`` times its longest episode
+      before them. Only the episodes under way when training stopped are missing, as from every finished run.
+
+    :param run_dir: the run folder
+    :param config: its ``config.json``
+    :param phases: its episodes (:attr:`Run.phases`)
+    :return: ``""`` for a finished run, else why it is part-way
+    :raises ValueError: if ``evaluation.json`` cannot be read
+    """
+    if is_finished(run_dir):
+        return ""
+    final = f"{FINAL}/{MODEL_FILE}"
+    if (run_dir / final).exists():
+        return f"its {final} is not a whole zip archive (cut short or garbled): a part-way run"
+    training = [name for name in TRAINING_FILES if (run_dir / name).exists()]
+    if training:
+        return f"no {final} beside its {', '.join(training)}: a part-way run"
+    if (run_dir / EVALUATION_FILE).is_file():
+        evaluation = read_json(run_dir / EVALUATION_FILE)
+        model = evaluation.get("model") if isinstance(evaluation, dict) else None
+        if model == final:
+            return ""
+        return f"its {EVALUATION_FILE} evaluates {model}, not {final}: the run had not finished when evaluated"
+    total, n_envs = config.get("total_steps"), config.get("n_envs", 1)
+    if not all(isinstance(value, int) and not isinstance(value, bool) for value in (total, n_envs)):
+        return f"no {final}, no {EVALUATION_FILE} and no total_steps in {CONFIG_FILE}: cannot tell that it finished"
+    timesteps = np.concatenate([np.array([]), *(columns["timestep"] for columns in phases.values())])
+    lengths = np.concatenate([np.array([]), *(columns["episode_steps"] for columns in phases.values())])
+    last = int(np.max(timesteps, initial=0))
+    longest = float(np.max(lengths[np.isfinite(lengths)], initial=0))
+    if total - last <= n_envs * longest:
+        return ""
+    return f"no {final} nor {EVALUATION_FILE}, and its episodes end at step {last:,} of {total:,}: a part-way run"
+
+
+def read_runs(run_dirs: Sequence[str | Path], include_unfinished: bool = False) -> list[Run]:
+    """
+    The runs a report or a plot counts: the finished ones (:func:`part_way_reason`). Every folder left out is named
+    in a :class:`LeftOutRunWarning` with the reason: a part-way run, and a run not started (no ``metrics.csv``:
+    nothing to count).
+
+    :param run_dirs: run folders
+    :param include_unfinished: count the part-way runs too (their :attr:`Run.part_way` says why they are)
+    :return: the runs counted, in order
+    :raises ValueError: if every folder is left out, naming them
+    """
+    runs, left_out = [], []
+    for run_dir in map(Path, run_dirs):
+        if (run_dir / CONFIG_FILE).is_file() and not (run_dir / METRICS_FILE).is_file():
+            left_out.append(f"{run_dir} (no {METRICS_FILE}: a run not started)")
+            continue
+        run = load_run(run_dir)
+        if run.part_way and not include_unfinished:
+            left_out.append(f"{run_dir} ({run.part_way})")
+        else:
+            runs.append(run)
+    flag = "include_unfinished=True (--include-unfinished) counts the part-way runs, marked as such"
+    if not runs:
+        raise ValueError(f"no finished run to count, every folder was left out: {'; '.join(left_out)}. {flag}")
+    for each in left_out:
+        warnings.warn(f"left out {each}; {flag}", LeftOutRunWarning, stacklevel=2)
+    return runs
+
+
+def _load_runs(
+    run_dirs: Sequence[str | Path], phase: str | None, include_unfinished: bool = False
+) -> tuple[list[Run], list[str]]:
+    """:return: the runs (:func:`read_runs`), checked to be distinct, and the phases to report (``[phase]`` or all)"""
     if isinstance(run_dirs, (str, Path)) or len(run_dirs) == 0:
         raise ValueError(f"run_dirs must be a non-empty list of run folders, got {run_dirs!r}")
-    runs = [load_run(run_dir) for run_dir in run_dirs]
+    runs = read_runs(run_dirs, include_unfinished)
     seen: dict[tuple[str, str, int], Path] = {}
     for run in runs:
         key = (run.env, run.method, run.seed)
@@ -210,6 +340,7 @@ class Curve:
     :param low: per bin, the 2.5th percentile of the bootstrap distribution of ``mean`` over the seeds (the run means
         resampled with replacement; NaN where fewer than two seeds have a value)
     :param high: the 97.5th percentile of that distribution
+    :param part_way: how many of the runs averaged are part-way (counted with ``include_unfinished``)
     """
 
     phase: str
@@ -222,6 +353,7 @@ class Curve:
     std: np.ndarray
     low: np.ndarray
     high: np.ndarray
+    part_way: int = 0
 
 
 #: Bootstrap resamples of each bin's interval, and their seed (fixed, so that the same runs draw the same bands).
@@ -246,7 +378,11 @@ def _bootstrap_band(per_run: np.ndarray, rng: np.random.Generator) -> tuple[np.n
 
 
 def learning_curves(
-    run_dirs: Sequence[str | Path], metrics: Sequence[str] | None = None, bins: int = 20, phase: str | None = None
+    run_dirs: Sequence[str | Path],
+    metrics: Sequence[str] | None = None,
+    bins: int = 20,
+    phase: str | None = None,
+    include_unfinished: bool = False,
 ) -> list[Curve]:
     """
     The curves :func:`plot_runs` draws. Each run's episodes of a phase are binned by ``timestep``
@@ -261,11 +397,12 @@ def learning_curves(
         episode of the reported phases has
     :param bins: number of timestep bins
     :param phase: the phase to report; ``None``: every phase found
+    :param include_unfinished: average the part-way runs too (:func:`read_runs`; by default they are left out)
     :return: the curves, by phase, then metric (in the order given), then (env, method) in order
         of first appearance
     """
     _check_curve_arguments(metrics, bins)
-    runs, phases = _load_runs(run_dirs, phase)
+    runs, phases = _load_runs(run_dirs, phase, include_unfinished)
     return _curves(runs, phases, metrics, bins)
 
 
@@ -287,9 +424,14 @@ def _present_metrics(runs: list[Run], phases: list[str]) -> list[str]:
     ]
 
 
-def present_metrics(run_dirs: Sequence[str | Path], phase: str | None = None) -> list[str]:
-    """:return: the metrics some episode of the runs (of ``phase``; ``None``: any phase) has a value for"""
-    return _present_metrics(*_load_runs(run_dirs, phase))
+def present_metrics(
+    run_dirs: Sequence[str | Path], phase: str | None = None, include_unfinished: bool = False
+) -> list[str]:
+    """
+    :return: the metrics some episode of the runs (of ``phase``; ``None``: any phase) has a value for, of the runs
+        :func:`read_runs` counts
+    """
+    return _present_metrics(*_load_runs(run_dirs, phase, include_unfinished))
 
 
 def _curves(runs: list[Run], phases: list[str], metrics: Sequence[str] | None, bins: int) -> list[Curve]:
@@ -316,7 +458,8 @@ def _curves(runs: list[Run], phases: list[str], metrics: Sequence[str] | None, b
                 low, high = _bootstrap_band(per_run, np.random.default_rng(BAND_SEED))
                 seeds = sorted(run.seed for run in group)
                 steps = (edges[:-1] + edges[1:]) / 2
-                curves.append(Curve(name, env, method, metric, seeds, steps, mean, std, low, high))
+                part_way = sum(bool(run.part_way) for run in group)
+                curves.append(Curve(name, env, method, metric, seeds, steps, mean, std, low, high, part_way))
     return curves
 
 
@@ -335,6 +478,7 @@ def plot_runs(
     bins: int = 20,
     phase: str | None = None,
     band: str = "std",
+    include_unfinished: bool = False,
 ) -> Path:
     """
     Draw learning curves like the paper's figures (the :func:`learning_curves`): one subplot per
@@ -350,6 +494,8 @@ def plot_runs(
     :param phase: the phase to draw; ``None``: every phase found
     :param band: ``"std"``: ± one std across seeds; ``"bootstrap"``: the 95% percentile-bootstrap interval of the
         mean across seeds (none for a single seed)
+    :param include_unfinished: draw the part-way runs too (:func:`read_runs`), the legend saying how many of each
+        line's seeds are part-way; by default they are left out
     :return: the path of the PNG
     :raises ValueError: for an unknown ``band``
     """
@@ -364,7 +510,7 @@ def plot_runs(
         ) from error
     wanted = None if metrics is None or list(metrics) == ["all"] else metrics
     _check_curve_arguments(wanted, bins)
-    runs, phases_found = _load_runs(run_dirs, phase)
+    runs, phases_found = _load_runs(run_dirs, phase, include_unfinished)
     if metrics is None:  # the paper's four that the runs have, else every metric they have
         present = _present_metrics(runs, phases_found)
         wanted = [metric for metric in PAPER_METRICS if metric in present] or None
@@ -391,6 +537,8 @@ def plot_runs(
         method = f"{curve.method} ({curve.env})" if several_envs else curve.method
         n_seeds = len(curve.seeds)
         label = f"{method}, {n_seeds} seed{'s' * (n_seeds > 1)}"
+        if curve.part_way:
+            label += f", {curve.part_way} part-way"
         (line,) = ax.plot(curve.steps, curve.mean, marker="o", markersize=3, label=label)
         low, high = (curve.mean - curve.std, curve.mean + curve.std) if band == "std" else (curve.low, curve.high)
         ax.fill_between(curve.steps, low, high, color=line.get_color(), alpha=0.25, linewidth=0)

@@ -78,6 +78,18 @@ Config = dict[str, dict[str, Any]]
 POLICY_INPUTS = ("image", "state", "image+touch")
 
 
+#: The bounds of the settings: beyond them a value is a typo, or a run no machine of this field holds (the memory a
+#: run allocates is checked too, against the machine's, before anything is written: ``sb3_toc.lab.memory``).
+MAX_STEPS = 10**10
+MAX_BUFFER = 10**9
+MAX_BATCH = 10**6
+MAX_WIDTH = 65_536
+MAX_CHANNELS = 4_096
+MAX_SCALE = 1e6
+MAX_GRADIENT_STEPS = 10_000
+MAX_THREADS = 1_024
+
+
 def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:
     kind = "an integer" if integer else "a number"
     interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high == math.inf else ']'}"
@@ -92,19 +104,19 @@ def _number(low: float, high: float = math.inf, low_open: bool = True, integer: 
     return check
 
 
-def _sizes(low: int = 1, high: int = 1_000) -> Callable[[Any], str]:
+def _sizes(low: int = 1, high: int = 100, largest: int = MAX_WIDTH) -> Callable[[Any], str]:
     def check(value: Any) -> str:
-        accepted = f"a list of {low} to {high} positive integers"
+        accepted = f"a list of {low} to {high} integers in [1, {largest}]"
         if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
             return accepted
-        ok = all(isinstance(size, int) and not isinstance(size, bool) and size >= 1 for size in value)
+        ok = all(isinstance(size, int) and not isinstance(size, bool) and 1 <= size <= largest for size in value)
         return "" if ok else accepted
 
     return check
 
 
 def _ent_coef(value: Any) -> str:
-    accepted = "a positive number, 'auto' or 'auto_<positive number>'"
+    accepted = f"a number in (0, {MAX_SCALE:g}], 'auto' or 'auto_<positive number>'"
     if isinstance(value, str):
         if value == "auto":
             return ""
@@ -113,19 +125,22 @@ def _ent_coef(value: Any) -> str:
             return "" if head == "auto" and 0 < float(initial) < math.inf else accepted
         except ValueError:
             return accepted
-    return "" if not _number(0.0)(value) else accepted
+    return "" if not _SCALE(value) else accepted
 
 
 def _or_none(check: Callable[[Any], str]) -> Callable[[Any], str]:
     return lambda value: "" if value is None else (check(value) and f"{check(value)} or null")
 
 
-_POSITIVE = _number(0.0)
-_POSITIVE_INT = _number(1, low_open=False, integer=True)
-_COUNT = _number(0, low_open=False, integer=True)
+_RATE = _number(0.0, 1.0)  # a learning rate
+_SCALE = _number(0.0, MAX_SCALE)  # a positive factor
+_STEPS = _number(1, MAX_STEPS, low_open=False, integer=True)  # env steps between two things
+_COUNT = _number(0, MAX_STEPS, low_open=False, integer=True)  # env steps before something
+_BATCH = _number(1, MAX_BATCH, low_open=False, integer=True)
+_WIDTH = _number(1, MAX_WIDTH, low_open=False, integer=True)
 _UNIT = _number(0.0, 1.0)
-_CNN = _sizes(1, 4)
-_FINITE = _number(-math.inf, math.inf)
+_CNN = _sizes(1, 4, MAX_CHANNELS)
+_COEF = _number(-MAX_SCALE, MAX_SCALE, low_open=False)
 
 
 def _normalizer(value: Any) -> str:
@@ -142,7 +157,7 @@ def _KEY(value: Any) -> str:
 
 
 def _adapt_ent_coef(value: Any) -> str:
-    return "" if value == "auto" else _POSITIVE(value) and "a positive number or 'auto'"
+    return "" if value == "auto" else _SCALE(value) and f"a number in (0, {MAX_SCALE:g}] or 'auto'"
 
 
 def _accepts(check: Callable[[Any], str], **kwargs: Any) -> Any:
@@ -172,16 +187,16 @@ class SACSettings(_Group):
 
     group: ClassVar[str] = "sac"
 
-    learning_rate: float = _accepts(_POSITIVE)
-    buffer_size: int = _accepts(_POSITIVE_INT)
-    batch_size: int = _accepts(_POSITIVE_INT)
+    learning_rate: float = _accepts(_RATE)
+    buffer_size: int = _accepts(_number(1, MAX_BUFFER, low_open=False, integer=True))
+    batch_size: int = _accepts(_BATCH)
     learning_starts: int = _accepts(_COUNT)
-    train_freq: int = _accepts(_POSITIVE_INT)
-    gradient_steps: int = _accepts(_POSITIVE_INT)
+    train_freq: int = _accepts(_STEPS)
+    gradient_steps: int = _accepts(_number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True))
     gamma: float = _accepts(_number(0.0, 1.0, low_open=False))
     tau: float = _accepts(_UNIT)
     ent_coef: float | str = _accepts(_ent_coef)
-    reward_scale: float = _accepts(_POSITIVE)
+    reward_scale: float = _accepts(_SCALE)
 
 
 @dataclass(frozen=True)
@@ -192,7 +207,7 @@ class PolicySettings(_Group):
 
     net_arch: tuple[int, ...] = _accepts(_sizes())
     cnn_channels: tuple[int, ...] = _accepts(_CNN)
-    cnn_output_dim: int = _accepts(_POSITIVE_INT)
+    cnn_output_dim: int = _accepts(_WIDTH)
     input: str = _accepts(lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}")
 
 
@@ -206,14 +221,14 @@ class CuriositySettings(_Group):
 
     group: ClassVar[str] = "curiosity"
 
-    features_dim: int = _accepts(_POSITIVE_INT)
+    features_dim: int = _accepts(_WIDTH)
     hidden_dims: tuple[int, ...] = _accepts(_sizes())
     cnn_channels: tuple[int, ...] = _accepts(_CNN)
     vision_key: str = _accepts(_KEY)
     touch_key: str = _accepts(_KEY)
     reward_mode: str = _accepts(lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}")
-    extrinsic_coef: float = _accepts(_FINITE)
-    intrinsic_coef: float = _accepts(_FINITE)
+    extrinsic_coef: float = _accepts(_COEF)
+    intrinsic_coef: float = _accepts(_COEF)
     normalize_reward: bool | str = _accepts(_normalizer, default=True)
     features: str | None = _accepts(_features, default=None)
     forward_weight: float | None = _accepts(_or_none(_number(0.0, 1.0, low_open=False)), default=None)
@@ -225,13 +240,13 @@ class CallbackSettings(_Group):
 
     group: ClassVar[str] = "callback"
 
-    learning_rate: float = _accepts(_POSITIVE)
-    batch_size: int = _accepts(_POSITIVE_INT)
-    train_freq: int = _accepts(_POSITIVE_INT)
-    gradient_steps: int = _accepts(_COUNT)
+    learning_rate: float = _accepts(_RATE)
+    batch_size: int = _accepts(_BATCH)
+    train_freq: int = _accepts(_STEPS)
+    gradient_steps: int = _accepts(_number(0, MAX_GRADIENT_STEPS, low_open=False, integer=True))
     learning_starts: int = _accepts(_COUNT)
-    refresh_freq: int | None = _accepts(_or_none(_POSITIVE_INT))
-    refresh_batch_size: int = _accepts(_POSITIVE_INT)
+    refresh_freq: int | None = _accepts(_or_none(_STEPS))
+    refresh_batch_size: int = _accepts(_BATCH)
     episodic: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false")
 
 
@@ -242,7 +257,7 @@ class AdaptSettings(_Group):
     group: ClassVar[str] = "adapt"
 
     ent_coef: float | str = _accepts(_adapt_ent_coef)
-    learning_rate: float = _accepts(_POSITIVE)
+    learning_rate: float = _accepts(_RATE)
 
 
 @dataclass(frozen=True)
@@ -254,7 +269,7 @@ class TorchSettings(_Group):
 
     group: ClassVar[str] = "torch"
 
-    num_threads: int | None = _accepts(_or_none(_POSITIVE_INT))
+    num_threads: int | None = _accepts(_or_none(_number(1, MAX_THREADS, low_open=False, integer=True)))
     bf16: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false", default=False)
 
 
@@ -485,6 +500,37 @@ def image_keys(space: spaces.Dict) -> list[str]:
     ]
 
 
+def features_extractor_kwargs(observation_space: spaces.Space, config: Config) -> dict[str, Any]:
+    """
+    :param observation_space: what SAC observes
+    :param config: a resolved configuration
+    :return: the arguments of SAC's :class:`~sb3_toc.sac.ImageTouchExtractor` (``policy.input``'s keys)
+    :raises ValueError: if the observation lacks what ``policy.input`` reads
+    """
+    policy = config["policy"]
+    extractor_kwargs: dict[str, Any] = {
+        "cnn_channels": tuple(policy["cnn_channels"]),
+        "cnn_output_dim": int(policy["cnn_output_dim"]),
+        "bf16": bool(config["torch"]["bf16"]),
+    }
+    if policy["input"] == "state" and isinstance(observation_space, spaces.Dict):
+        if "state" not in observation_space.spaces:
+            raise ValueError(
+                f"policy.input='state' but the observation has no 'state' key ({list(observation_space.spaces)}):"
+                f" use a state env (e.g. MiniTouch/OpeningState-v3) or policy.input='image' / 'image+touch'"
+            )
+        extractor_kwargs["keys"] = ["state"]
+    if policy["input"] == "image" and isinstance(observation_space, spaces.Dict):
+        images = image_keys(observation_space)
+        if not images:
+            raise ValueError(
+                f"policy.input='image' but the observation has no image key ({list(observation_space.spaces)}): "
+                f"set policy.input='image+touch' to read every key"
+            )
+        extractor_kwargs["keys"] = images
+    return extractor_kwargs
+
+
 def make_sac(
     env: VecEnv,
     config: Config,
@@ -504,26 +550,7 @@ def make_sac(
     :return: the SAC model
     """
     policy = config["policy"]
-    extractor_kwargs: dict[str, Any] = {
-        "cnn_channels": tuple(policy["cnn_channels"]),
-        "cnn_output_dim": int(policy["cnn_output_dim"]),
-        "bf16": bool(config["torch"]["bf16"]),
-    }
-    if policy["input"] == "state" and isinstance(env.observation_space, spaces.Dict):
-        if "state" not in env.observation_space.spaces:
-            raise ValueError(
-                f"policy.input='state' but the observation has no 'state' key ({list(env.observation_space.spaces)}):"
-                f" use a state env (e.g. MiniTouch/OpeningState-v3) or policy.input='image' / 'image+touch'"
-            )
-        extractor_kwargs["keys"] = ["state"]
-    if policy["input"] == "image" and isinstance(env.observation_space, spaces.Dict):
-        images = image_keys(env.observation_space)
-        if not images:
-            raise ValueError(
-                f"policy.input='image' but the observation has no image key ({list(env.observation_space.spaces)}): "
-                f"set policy.input='image+touch' to read every key"
-            )
-        extractor_kwargs["keys"] = images
+    extractor_kwargs = features_extractor_kwargs(env.observation_space, config)
     policy_kwargs = {"net_arch": list(policy["net_arch"]), "activation_fn": nn.LeakyReLU}
     policy_kwargs["features_extractor_kwargs"] = extractor_kwargs
     buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else CompactReplayBuffer

@@ -7,12 +7,17 @@ name two commits says so (a branch's file begins with its source's lines). A lin
 ``resume``; a finished run that is only loaded writes none), the UTC time,
 the step the process went on from, and :func:`code_version`: sb3_toc's version, the git commit of the checkout it
 was imported from (with ``dirty`` when tracked files differ from that commit; ``null`` outside a git checkout),
-Python's and the main packages' versions.
+Python's and the main packages' versions, and ``sha256``, the checksum of the rest of the line.
+
+The file is checked like a checkpoint (:func:`read_versions`): a line cut short, not JSON, without its checksum or
+not matching it is refused, naming the file and the line, so that a resume never appends to (or a branch copies) a
+record that no longer says which code trained the run.
 """
 
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
 import platform
 import subprocess
@@ -20,7 +25,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-VERSIONS_FILE = "versions.jsonl"
+from sb3_toc.lab.run_folder import VERSIONS_FILE, RunFolderError
+
+#: The key of a line that holds the SHA-256 of the rest of it.
+CHECKSUM = "sha256"
 EVENTS = ("start", "resume")
 #: The distributions whose versions a line records.
 PACKAGES = ("stable-baselines3", "gymnasium", "torch", "pybullet", "numpy")
@@ -83,24 +91,53 @@ def record_version(run_dir: str | Path, event: str, num_timesteps: int) -> dict[
         "num_timesteps": int(num_timesteps),
         **code_version(),
     }
+    line[CHECKSUM] = line_checksum(line)
     with (Path(run_dir) / VERSIONS_FILE).open("a") as file:
         file.write(json.dumps(line, sort_keys=True) + "\n")
     return line
 
 
+def line_checksum(line: dict[str, Any]) -> str:
+    """:return: the SHA-256 of a line's content (all of it but :data:`CHECKSUM`)"""
+    content = {key: value for key, value in line.items() if key != CHECKSUM}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
 def read_versions(run_dir: str | Path) -> list[dict[str, Any]]:
     """
     :param run_dir: a run folder
-    :return: its ``versions.jsonl`` lines in order (``[]`` for a folder made before the file existed); a line cut
-        short by a kill is skipped
+    :return: its ``versions.jsonl`` lines in order (``[]`` for a folder without the file)
+    :raises RunFolderError: naming the file and the line, for a file that is not a text file of whole lines, or a
+        line that is not a JSON object with the keys a line has and a checksum that matches it
     """
     path = Path(run_dir) / VERSIONS_FILE
     if not path.exists():
         return []
+    remedy = "restore it from a copy, or remove it (the record of which code trained the run is then lost)"
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except IsADirectoryError:
+        raise RunFolderError(f"{path} is a folder, not the run's provenance file: remove it") from None
+    except OSError as error:
+        raise RunFolderError(f"{path} cannot be read ({error}): {remedy}") from error
+    except UnicodeDecodeError as error:
+        raise RunFolderError(f"{path} is not a text file ({error}): {remedy}") from error
+    if text and not text.endswith("\n"):
+        raise RunFolderError(
+            f"{path} line {text.count(chr(10)) + 1} is cut short (no line end: a kill while it was written, or a "
+            f"truncated file): {remedy}"
+        )
     lines = []
-    for text in path.read_text().splitlines():
+    for number, content in enumerate(text.splitlines(), 1):
+        where = f"{path} line {number}"
         try:
-            lines.append(json.loads(text))
-        except json.JSONDecodeError:
-            continue
+            line = json.loads(content)
+        except json.JSONDecodeError as error:
+            raise RunFolderError(f"{where} is not a JSON line ({error.msg}): {remedy}") from None
+        if not isinstance(line, dict) or line.get("event") not in EVENTS or CHECKSUM not in line:
+            missing = "a JSON object" if not isinstance(line, dict) else f"an 'event' in {EVENTS} and its {CHECKSUM!r}"
+            raise RunFolderError(f"{where} is not a provenance line of this version (it lacks {missing}): {remedy}")
+        if line[CHECKSUM] != line_checksum(line):
+            raise RunFolderError(f"{where} does not match its {CHECKSUM!r} (changed after it was written): {remedy}")
+        lines.append(line)
     return lines

@@ -12,6 +12,15 @@ percentile bootstraps over the seeds (``reps`` resamples; rliable's stratified b
 task, and rliable itself is not used: its ``arch`` dependency fails to import with current pandas), computed with
 SciPy. A run without a finite score for a metric (``steps_to_success`` when no episode succeeded) is left out of
 that metric; ``n`` says how many runs count.
+
+Only finished runs count (:func:`~sb3_toc.lab.plotting.read_runs`): a whole ``final/model.zip``, or in the copy of a
+run's small files in ``results/`` the ``evaluation.json`` of its final model or rows that reach its total steps
+(:func:`~sb3_toc.lab.plotting.part_way_reason`), the runs a sweep's own summary counts. A part-way run, and a run
+not started, is left out with a warning naming its folder and why; ``include_unfinished=True``
+(``--include-unfinished``) counts the part-way runs as seeds, and the table then says how many of each group's runs
+are part-way (a ``part_way`` column in ``summary.csv``, the method marked in ``summary.md``). A metric cell that is
+not a finite number (``inf``, text) is an error naming its file, line and column; ``nan`` or an empty cell is an
+episode without that value.
 """
 
 from __future__ import annotations
@@ -28,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from sb3_toc.lab.episode_metrics import METRIC_NAMES
-from sb3_toc.lab.plotting import Run, load_run, plot_runs, present_metrics
-from sb3_toc.lab.run_folder import CONFIG_FILE, METRICS_FILE
+from sb3_toc.lab.plotting import LeftOutRunWarning, Run, plot_runs, present_metrics, read_runs
+from sb3_toc.lab.run_folder import CONFIG_FILE
 
 #: The metrics reported by default (those of the paper and the returns).
 REPORT_METRICS: tuple[str, ...] = (
@@ -242,13 +251,16 @@ def summarize(
     :param metrics: names of :data:`~sb3_toc.lab.METRIC_NAMES`
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
-    :return: one row per (phase, env, method, ablation) and metric: ``n``, ``seeds``, each statistic with its
-        ``_low`` / ``_high`` bounds, and ``p_improvement_over_sac`` (NaN for SAC itself or without SAC runs)
+    :return: one row per (phase, env, method, ablation) and metric: ``n``, ``seeds``, ``part_way`` (how many of
+        the group's runs are part-way: only when some run is, :attr:`~sb3_toc.lab.plotting.Run.part_way`), each
+        statistic with its ``_low`` / ``_high`` bounds, and ``p_improvement_over_sac`` (NaN for SAC itself or without
+        SAC runs)
     """
     unknown = sorted(set(metrics) - set(METRIC_NAMES))
     if unknown:
         raise ValueError(f"unknown metrics {unknown}; accepted: {list(METRIC_NAMES)}")
     labels = ablation_labels(runs)
+    any_part_way = any(run.part_way for run in runs)
     groups: dict[tuple[str, str, str, str], list[Run]] = {}
     for run, label in zip(runs, labels):
         for phase in run.phases:
@@ -274,6 +286,8 @@ def summarize(
                 "n": len(scores),
                 "seeds": " ".join(map(str, seeds)),
             }
+            if any_part_way:
+                row["part_way"] = sum(bool(run.part_way) for run in members)
             found = estimates(scores, reps, seed) if len(scores) else {}
             for name in STATISTICS:
                 point, low, high = found.get(name, (math.nan, math.nan, math.nan))
@@ -346,6 +360,12 @@ def write_summary(table: list[dict[str, Any]], out_dir: str | Path) -> tuple[Pat
             "and a P(better than SAC) between single runs is one comparison (0, 0.5 or 1), not a probability.",
             "",
         ]
+    if any(row.get("part_way") for row in table):
+        lines += [
+            "**Part-way runs counted** (include_unfinished): a method marked *(k of n part-way)* counts k runs that",
+            "had not finished (no final model, or episodes that end before the run's total steps) as seeds.",
+            "",
+        ]
     for phase in dict.fromkeys(row["phase"] for row in table):
         lines += [
             f"## {phase}",
@@ -355,7 +375,10 @@ def write_summary(table: list[dict[str, Any]], out_dir: str | Path) -> tuple[Pat
         lines.append("| --- | --- | --- | --- | ---: | --- | --- | --- | ---: |")
         for row in (row for row in table if row["phase"] == phase):
             p = row["p_improvement_over_sac"]
-            cells = [row["env"], row["method"], row["ablation"] or "-", row["metric"], str(row["n"])]
+            method = row["method"]
+            if row.get("part_way"):
+                method += f" *({row['part_way']} of {len(row['seeds'].split())} part-way)*"
+            cells = [row["env"], method, row["ablation"] or "-", row["metric"], str(row["n"])]
             cells += [_cell(row, name) for name in STATISTICS] + ["-" if not math.isfinite(p) else f"{p:.2f}"]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
@@ -369,18 +392,21 @@ def report(
     metrics: Sequence[str] = REPORT_METRICS,
     reps: int = 2000,
     seed: int = 0,
+    include_unfinished: bool = False,
 ) -> tuple[Path, Path]:
     """
-    Write ``summary.csv`` and ``summary.md`` for the runs under ``paths``.
+    Write ``summary.csv`` and ``summary.md`` for the finished runs under ``paths`` (see the module docstring).
 
     :param paths: run folders or folders of run folders
     :param out_dir: where to write (default: the first path, e.g. the sweep folder)
     :param metrics: the metrics to report
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
+    :param include_unfinished: count the part-way runs too, marked as such in the table
     :return: the two files
+    :raises ValueError: if no run is left to count (naming the folders left out and why)
     """
-    runs = [load_run(path) for path in find_runs(paths) if (path / METRICS_FILE).is_file()]  # skip unstarted runs
+    runs = read_runs(find_runs(paths), include_unfinished)  # warns of each folder left out
     table = summarize(runs, metrics, reps, seed)
     few = few_run_groups(table)
     if few:
@@ -397,20 +423,28 @@ FIGURE_FILE = "learning_curves.png"
 
 
 def report_figure(
-    paths: Sequence[str | Path], out_dir: str | Path | None = None, metrics: Sequence[str] = REPORT_METRICS
+    paths: Sequence[str | Path],
+    out_dir: str | Path | None = None,
+    metrics: Sequence[str] = REPORT_METRICS,
+    include_unfinished: bool = False,
 ) -> Path:
     """
     Draw the learning curves of the reported metrics (those some episode has), one line per method with the 95%
     percentile-bootstrap interval of the mean across seeds as its band (:func:`~sb3_toc.lab.plotting.plot_runs`),
     into ``learning_curves.png``. A method with one seed gets no band, and the label says how many seeds each has.
+    The runs drawn are those :func:`report` counts.
 
     :param paths: run folders or folders of run folders
     :param out_dir: where to write (default: the first path)
     :param metrics: the metrics to draw
+    :param include_unfinished: draw the part-way runs too, the legend saying how many a line has
     :return: the PNG
     :raises ImportError: without matplotlib
     """
-    runs = [path for path in find_runs(paths) if (path / METRICS_FILE).is_file()]
-    present = present_metrics(runs)
+    runs = find_runs(paths)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LeftOutRunWarning)  # plot_runs names them, reading the same folders
+        present = present_metrics(runs, include_unfinished=include_unfinished)
     chosen = [metric for metric in metrics if metric in present] or ["all"]
-    return plot_runs(runs, Path(out_dir if out_dir is not None else paths[0]) / FIGURE_FILE, chosen, band="bootstrap")
+    out = Path(out_dir if out_dir is not None else paths[0]) / FIGURE_FILE
+    return plot_runs(runs, out, chosen, band="bootstrap", include_unfinished=include_unfinished)

@@ -13,23 +13,31 @@ The files of a run folder (see :mod:`sb3_toc.lab`) and what keeps them trustwort
 - :func:`rewind_metrics` cuts ``metrics.csv`` back to the rows of the checkpoint a run resumes from,
   so that the steps after it, which the resumed run trains again, are not counted twice (and a row
   cut short by a kill is dropped).
-- :class:`RunLock` holds an exclusive lock on ``<run_dir>/.lock`` while a process trains the run.
+- :class:`RunLock` holds an exclusive OS lock on the run folder while a process trains the run.
 - :class:`RunFolder` puts these together for one run folder: its paths, checkpoints, lock, where a resume goes on
   (:meth:`RunFolder.resume_point`) and the rewind it needs.
 """
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import datetime
 import hashlib
+import io
 import json
+import math
 import os
 import shutil
+import uuid
 import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
+
+from sb3_toc.lab.episode_metrics import CSV_COLUMNS, CSV_INDEX_COLUMNS
 
 try:
     import fcntl
@@ -44,17 +52,24 @@ STATE_FILE = "state.json"
 #: The random generators' states and the env's last reset, for an exact resume (``sb3_toc.lab.exact_resume``).
 RANDOM_STATE_FILE = "random_state.json"
 METRICS_FILE = "metrics.csv"
+#: Which code trained the run (:mod:`sb3_toc.lab.provenance`).
+VERSIONS_FILE = "versions.jsonl"
+#: The run's TensorBoard folder.
+TENSORBOARD = "tb"
 LOCK_FILE = ".lock"
+#: The key of ``state.json`` that holds the SHA-256 of the rest of it (:func:`state_checksum`).
+STATE_CHECKSUM = "state_sha256"
 CHECKPOINT = "checkpoint"
 SWITCH = "switch"
 FINAL = "final"
 PARTIAL_SUFFIX = ".partial"
 OLD_SUFFIX = ".old"
 #: Asks the runs of a folder to stop at their next episode end (``sb3-toc stop``): in a run folder, or in the folder
-#: holding a sweep's run folders. Only a request made after a run's process started training counts.
+#: holding a sweep's run folders. Only a request made after a run's process started training counts
+#: (:class:`StopRequests`).
 STOP_FILE = "STOP"
 #: Files of a run folder besides ``config.json``: a folder holding one of them holds a run.
-RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, FINAL, "tb")
+RUN_FILES = (METRICS_FILE, CHECKPOINT, SWITCH, FINAL, TENSORBOARD)
 
 T = TypeVar("T")
 
@@ -65,36 +80,66 @@ class RunFolderError(ValueError):
 
 class RunLock:
     """
-    An exclusive, non-blocking lock on ``<run_dir>/.lock`` (``fcntl.flock``; released when the process
-    ends, however it ends). Used as a context manager.
+    An exclusive, non-blocking lock on the run folder itself (``fcntl.flock`` on the folder, opened read-only;
+    released when the process ends, however it ends). The folder is what the lock guards and what stays while a run
+    trains in it: no file can be deleted to let a second trainer in, as one could while the lock was a ``.lock``
+    file. Where a file system refuses locks on folders (some network file systems), the lock falls back to
+    ``<run_dir>/.lock``, checked to be the file still at that path once it is held. Used as a context manager.
 
     :param run_dir: the run folder (created if needed)
     :raises RunFolderError: on entering, if another process holds the lock
     """
 
     def __init__(self, run_dir: Path) -> None:
-        self.path = Path(run_dir) / LOCK_FILE
-        self._file: Any = None
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK_FILE  # the fallback's file
+        self._fd: int | None = None
 
     def __enter__(self) -> RunLock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("a")
-        if fcntl is not None:
-            try:
-                fcntl.flock(self._file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                self._file.close()
-                self._file = None
-                raise RunFolderError(
-                    f"{self.path.parent} is being trained by another process (it holds {self.path}): wait for it to "
-                    f"end, or stop it, before starting or resuming this run"
-                ) from None
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if fcntl is None:  # pragma: no cover - Windows
+            return self
+        fd = os.open(self.run_dir, os.O_RDONLY)
+        try:
+            self._flock(fd)
+        except BlockingIOError:
+            os.close(fd)
+            raise self._held() from None
+        except OSError:  # the file system locks no folders: lock the fallback file
+            os.close(fd)
+            fd = self._lock_file()
+        self._fd = fd
         return self
 
+    def _flock(self, fd: int) -> None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+    def _lock_file(self) -> int:
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                self._flock(fd)
+            except BlockingIOError:
+                os.close(fd)
+                raise self._held() from None
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                return fd
+            os.close(fd)  # the file was replaced or removed while it was locked: lock the one there now
+
+    def _held(self) -> RunFolderError:
+        return RunFolderError(
+            f"{self.run_dir} is being trained by another process (it holds the folder's lock): wait for it to end, or "
+            f"stop it, before starting or resuming this run"
+        )
+
     def __exit__(self, *exc_info: object) -> None:
-        if self._file is not None:
-            self._file.close()  # closing releases the flock
-            self._file = None
+        if self._fd is not None:
+            os.close(self._fd)  # closing releases the flock
+            self._fd = None
 
 
 def read_json(path: Path) -> Any:
@@ -175,8 +220,18 @@ def copy_checkpoint(source: Path, destination: Path) -> None:
                 _link_or_copy(path, partial / path.name)
 
     state = read_json(source / STATE_FILE)
-    kept = {key: value for key, value in state.items() if key not in ("files", "sha256")}
+    kept = {key: value for key, value in state.items() if key not in ("files", "sha256", STATE_CHECKSUM)}
     write_checkpoint(destination, link_files, kept)
+
+
+def holds_runs(folder: Path) -> bool:
+    """:return: whether ``folder`` is a run folder (its ``config.json``) or holds one (a sweep's folder)"""
+    if (folder / CONFIG_FILE).is_file():
+        return True
+    try:
+        return any((child / CONFIG_FILE).is_file() for child in folder.iterdir())
+    except OSError:
+        return False
 
 
 def request_stop(folder: str | Path) -> Path:
@@ -184,29 +239,58 @@ def request_stop(folder: str | Path) -> Path:
     Ask the runs training in a run folder, or in the run folders of a sweep's folder, to stop: each writes a
     checkpoint at its next episode end and stops (``RunStopped``); a sweep starts no more runs.
 
+    The request is what ``STOP`` holds: a new token (random, with the time it was made, for a reader) each time, so a
+    run tells a request made after it started from one that was there before by the file's content, never by its
+    modification time against this machine's clock (:class:`StopRequests`).
+
     :param folder: a run folder or a sweep's folder
-    :return: the request's file (``<folder>/STOP``, made or touched now)
+    :return: the request's file (``<folder>/STOP``, written now)
     :raises FileNotFoundError: if ``folder`` is not a folder
+    :raises ValueError: if it neither is a run folder nor holds one (nothing is written)
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder} is not a folder: give a run folder or the folder of a sweep's run folders")
+    if not holds_runs(folder):
+        raise ValueError(
+            f"{folder} holds no run (no {CONFIG_FILE} in it or in its folders): give a run folder or the folder of a "
+            f"sweep's run folders; nothing was written"
+        )
     path = folder / STOP_FILE
-    path.touch()
-    os.utime(path)  # a request already there counts again, from now
+    made = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    write_text_atomic(path, f"stop requested {made} {uuid.uuid4().hex}\n")
     return path
 
 
-def stop_request(folders: tuple[Path, ...], since: float) -> Path | None:
-    """:return: the first ``STOP`` file of ``folders`` made or touched at or after ``since`` (a time.time()), if any"""
-    for folder in folders:
-        path = folder / STOP_FILE
-        try:
-            if path.stat().st_mtime >= since:
-                return path
-        except OSError:
-            continue
-    return None
+def _stop_token(path: Path) -> bytes | None:
+    """:return: what a ``STOP`` file holds (its request), ``None`` if there is none"""
+    try:
+        with path.open("rb") as file:
+            return file.read(4096)
+    except OSError:  # none, or not a file
+        return None
+
+
+class StopRequests:
+    """
+    The stop requests (:func:`request_stop`) made for some folders after this object was made: a ``STOP`` file that
+    was not there then, or that holds another request than it held then. A file left by an earlier request (or a
+    request made before a run started) is not one, whatever its time.
+
+    :param folders: the folders whose ``STOP`` files count (a run folder and the sweep's folder above it)
+    """
+
+    def __init__(self, folders: tuple[Path, ...]) -> None:
+        self.folders = tuple(Path(folder) for folder in folders)
+        self._before = {folder: _stop_token(folder / STOP_FILE) for folder in self.folders}
+
+    def pending(self) -> Path | None:
+        """:return: the first ``STOP`` file holding a request made since, if any"""
+        for folder in self.folders:
+            token = _stop_token(folder / STOP_FILE)
+            if token is not None and token != self._before[folder]:
+                return folder / STOP_FILE
+        return None
 
 
 def final_model(run_dir: str | Path) -> Path:
@@ -303,8 +387,18 @@ def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
     counters = [state.get(key) for key in ("num_timesteps", "metrics_rows")] if isinstance(state, dict) else []
     if phase not in ("explore", "adapt") or not all(isinstance(value, int) and value >= 0 for value in counters):
         raise RunFolderError(f"{path} is not a checkpoint state of this version ({state!r}): {remedy}")
+    for key in (STATE_CHECKSUM, "sha256", "files"):
+        if key not in state:
+            raise RunFolderError(
+                f"{path} has no {key!r} (edited, or written by a version of sb3-toc before {key!r} was recorded): "
+                f"its files cannot be checked; {remedy}"
+            )
+    if state[STATE_CHECKSUM] != state_checksum(state):
+        raise RunFolderError(
+            f"{path} does not match its own {STATE_CHECKSUM!r} (changed after it was written): {remedy}"
+        )
     expected = {MODEL_FILE, BUFFER_FILE} | ({CURIOSITY_FILE} if phase == "explore" and uses_curiosity else set())
-    files: dict[str, int] = state.get("files", {})
+    files: dict[str, int] = state["files"]
     if phase == "adapt" and CURIOSITY_FILE in files:
         raise RunFolderError(
             f"{path} says phase 'adapt' but the checkpoint holds the curiosity state of an exploration checkpoint: "
@@ -321,8 +415,10 @@ def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
                 f"{file} has {file.stat().st_size} bytes where {files[name]} were written (truncated or replaced): "
                 f"{remedy}"
             )
-    # Checkpoints written before the checksums were recorded have sizes only.
-    for name, digest in sorted(state.get("sha256", {}).items()):
+    digests: dict[str, str] = state["sha256"]
+    if set(digests) != set(files):
+        raise RunFolderError(f"{path} lists other files in 'sha256' than in 'files': {remedy}")
+    for name, digest in sorted(digests.items()):
         if file_sha256(folder / name) != digest:
             raise RunFolderError(
                 f"{folder / name} does not match the SHA-256 recorded in {path} (changed after it was written): "
@@ -340,22 +436,19 @@ def count_rows(path: Path) -> int:
     return max(lines - 1, 0)
 
 
-def rewind_metrics(path: Path, rows: int) -> int:
+def _kept_metrics(path: Path, rows: int) -> tuple[list[bytes], int, bool]:
     """
-    Keep the header and the first ``rows`` rows of a metrics CSV (one row per line), dropping the rows
-    written after the checkpoint a run resumes from and any row cut short by a kill.
-
-    :param path: the CSV file
-    :param rows: the number of rows to keep
-    :return: the number of rows dropped
-    :raises RunFolderError: if the file holds fewer complete rows than ``rows``
+    :return: the complete lines of a metrics CSV, how many of them a rewind to ``rows`` rows keeps (the header
+        and the rows, checked: :func:`check_metrics_text`) and whether a last line was cut short, reading only
+    :raises RunFolderError: if the file holds fewer complete rows than ``rows`` or a kept line is not a metrics row
     """
     if not path.exists():
         if rows:
             raise RunFolderError(f"{path} is missing but the checkpoint counted {rows} rows in it: restore it")
-        return 0
-    lines = path.read_bytes().split(b"\n")
-    complete = lines[:-1]  # the text after the last newline is empty or a row cut short
+        return [], 0, False
+    if not path.is_file():
+        raise RunFolderError(f"{path} is not a file: remove it (and resume from the start) or restore the file")
+    *complete, tail = path.read_bytes().split(b"\n")  # the text after the last newline is empty or a row cut short
     kept = rows + 1 if complete or rows else 0  # the header and the rows; an empty file keeps nothing
     if len(complete) < kept:
         raise RunFolderError(
@@ -365,14 +458,80 @@ def rewind_metrics(path: Path, rows: int) -> int:
         text = b"\n".join(complete[:kept]).decode("utf-8")
     except UnicodeDecodeError as error:
         raise RunFolderError(f"{path} is not a text CSV file ({error}): restore it") from error
-    if kept and not text.startswith("phase,"):
-        raise RunFolderError(f"{path} does not start with the metrics header (phase,timestep,...): restore it")
-    dropped = len(complete) - kept + (1 if lines[-1] else 0)
+    if kept:
+        check_metrics_text(path, text)
+    return complete, kept, bool(tail)
+
+
+def check_metrics(path: Path, rows: int) -> None:
+    """
+    Check, reading only, that a rewind of ``path`` to ``rows`` rows (:func:`rewind_metrics`) would succeed.
+
+    :raises RunFolderError: naming the file, and the line where a kept line is not a metrics row
+    """
+    _kept_metrics(path, rows)
+
+
+def rewind_metrics(path: Path, rows: int) -> int:
+    """
+    Keep the header and the first ``rows`` rows of a metrics CSV (one row per line), dropping the rows
+    written after the checkpoint a run resumes from and any row cut short by a kill. The rows kept are checked
+    first (:func:`check_metrics_text`): a refusal writes nothing.
+
+    :param path: the CSV file
+    :param rows: the number of rows to keep
+    :return: the number of rows dropped
+    :raises RunFolderError: if the file holds fewer complete rows than ``rows``, or a kept line is not a metrics row
+    """
+    complete, kept, cut = _kept_metrics(path, rows)
+    dropped = len(complete) - kept + cut
     if dropped:
         temporary = path.with_name(path.name + PARTIAL_SUFFIX)
         temporary.write_bytes(b"".join(line + b"\n" for line in complete[:kept]))
         os.replace(temporary, path)
     return dropped
+
+
+def check_metrics_text(path: Path, text: str) -> None:
+    """
+    Check the complete rows of a ``metrics.csv`` that a resume keeps: the header is the metrics columns
+    (:data:`~sb3_toc.lab.episode_metrics.CSV_COLUMNS`), each row has their number of cells, its step, episode and env
+    are whole numbers and each metric is a finite number or empty/``nan`` (no value, e.g. ``steps_to_success`` of a
+    failed episode).
+
+    :param path: the file, for the messages
+    :param text: its header and the rows kept, one per line
+    :raises RunFolderError: naming the file, the line and the cell
+    """
+    header, *rows = csv.reader(io.StringIO(text, newline=""))
+    if tuple(header) != CSV_COLUMNS:
+        raise RunFolderError(
+            f"{path} line 1 has the columns {header}, not the metrics columns {list(CSV_COLUMNS)}: restore the file"
+        )
+    counters = CSV_INDEX_COLUMNS[1:]
+    for line, cells in enumerate(rows, 2):
+        if len(cells) != len(CSV_COLUMNS):
+            raise RunFolderError(
+                f"{path} line {line} has {len(cells)} cells where the header has {len(CSV_COLUMNS)}: restore the file"
+            )
+        for column, cell in zip(CSV_COLUMNS, cells):
+            if column == "phase":
+                good, kind = bool(cell), "a phase name"
+            elif column in counters:
+                good, kind = cell.isdigit(), "a whole number"
+            else:
+                good, kind = _is_metric(cell), "a finite number or empty"
+            if not good:
+                raise RunFolderError(f"{path} line {line}: {column}={cell!r} is not {kind}: restore the file")
+
+
+def _is_metric(cell: str) -> bool:
+    if cell in ("", "nan"):
+        return True
+    try:
+        return math.isfinite(float(cell))
+    except ValueError:
+        return False
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
@@ -393,8 +552,14 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         raise
 
 
+def state_checksum(state: dict[str, Any]) -> str:
+    """:return: the SHA-256 of a checkpoint state's content (all of it but :data:`STATE_CHECKSUM` itself)"""
+    content = {key: value for key, value in state.items() if key != STATE_CHECKSUM}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
 def _write_state(folder: Path, state: dict[str, Any]) -> None:
-    _write_synced(folder / STATE_FILE, json.dumps(state))
+    _write_synced(folder / STATE_FILE, json.dumps({**state, STATE_CHECKSUM: state_checksum(state)}))
 
 
 def _write_synced(path: Path, text: str) -> None:
@@ -471,6 +636,30 @@ class RunFolder:
                 f"folder or empty this one"
             )
 
+    def remove_failed_start(self, remove_folder: bool) -> bool:
+        """
+        After a fresh start failed before training began (a network or buffer too large to allocate, an env that
+        cannot be made): if it wrote no checkpoint, remove the files it wrote, so that the folder does not block the
+        corrected command ("already holds a run").
+
+        :param remove_folder: the start made the folder: remove it too if nothing else is in it
+        :return: whether the files were removed (``False``: a checkpoint was written; the run can be resumed)
+        """
+        if any(
+            is_complete(self.path(name + suffix))
+            for name in (CHECKPOINT, SWITCH)
+            for suffix in ("", PARTIAL_SUFFIX, OLD_SUFFIX)
+        ):
+            return False
+        for name in (CONFIG_FILE, VERSIONS_FILE, METRICS_FILE, *(heatmap_file(phase) for phase in PHASES), LOCK_FILE):
+            self.path(name).unlink(missing_ok=True)
+        for name in (TENSORBOARD, CHECKPOINT, CHECKPOINT + PARTIAL_SUFFIX, CHECKPOINT + OLD_SUFFIX):
+            shutil.rmtree(self.path(name), ignore_errors=True)
+        if remove_folder:
+            with contextlib.suppress(OSError):  # not empty: the user's files stay
+                self.run_dir.rmdir()
+        return True
+
     def write_config(self, config: dict[str, Any]) -> None:
         """Write ``config.json`` (atomically)."""
         write_text_atomic(self.path(CONFIG_FILE), json.dumps(config, indent=2, sort_keys=True))
@@ -542,6 +731,23 @@ class RunFolder:
         if is_complete(switch) and read_json(switch / STATE_FILE) == dict(state):
             return
         copy_checkpoint(checkpoint, switch)
+
+    def check_writable(self, state: dict[str, Any] | None) -> None:
+        """
+        Check, reading only, what a resume from ``state`` (``None``: from the start) goes on writing: ``metrics.csv``
+        and its rows to keep (:func:`check_metrics`), the heat maps, ``versions.jsonl`` and the TensorBoard folder, so
+        that a resume refused for one of them has written nothing.
+
+        :raises RunFolderError: naming the file to fix
+        """
+        for name in (METRICS_FILE, VERSIONS_FILE, *(heatmap_file(phase) for phase in PHASES)):
+            path = self.path(name)
+            if path.exists() and not path.is_file():
+                raise RunFolderError(f"{path} is not a file but a run writes it: remove it, or restore the file")
+        tensorboard = self.path(TENSORBOARD)
+        if tensorboard.exists() and not tensorboard.is_dir():
+            raise RunFolderError(f"{tensorboard} is not a folder but a run writes TensorBoard events in it: remove it")
+        check_metrics(self.path(METRICS_FILE), 0 if state is None else int(state["metrics_rows"]))
 
     def rewind(self, checkpoint: Path | None, state: dict[str, Any] | None = None) -> None:
         """

@@ -18,13 +18,15 @@ import numpy as np
 import torch as th
 
 from sb3_toc.curiosity import METHODS, CuriosityModule
-from sb3_toc.lab.presets import resolve_config
+from sb3_toc.lab.presets import MAX_STEPS, resolve_config
 
 #: ``method`` values: plain SAC or one of the curiosity methods.
 TRAIN_METHODS = ("sac", *METHODS)
 #: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
 ADAPT_SEED_OFFSET = 10_000
 _MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
+#: The most envs a run steps together (a ``DummyVecEnv``, in one process).
+MAX_ENVS = 1_024
 
 
 #: The module that registers the MiniTouch ids, imported by default for them (and only for them).
@@ -158,6 +160,11 @@ class RunSpec:
         except gym.error.Error as error:
             hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
             raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error
+        except TypeError as error:  # a keyword argument the env does not take
+            raise ValueError(
+                f"the env {self.env!r} could not be made with env_kwargs {self.env_kwargs} ({error}): pass only the "
+                f"arguments its constructor or gym.make accepts"
+            ) from error
 
     def check(self) -> None:
         """:raises ValueError: for a bad value, naming it and what is accepted"""
@@ -167,13 +174,15 @@ class RunSpec:
         for name, value in {**integers, "seed": self.seed}.items():
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
-        if not 0 <= self.explore_steps <= self.total_steps or self.total_steps < 1:
+        if not 0 <= self.explore_steps <= self.total_steps or not 1 <= self.total_steps <= MAX_STEPS:
             raise ValueError(
-                f"need 0 <= explore_steps <= total_steps and total_steps >= 1, got explore_steps={self.explore_steps}, "
-                f"total_steps={self.total_steps}"
+                f"need 0 <= explore_steps <= total_steps and 1 <= total_steps <= {MAX_STEPS:.0e}, got "
+                f"explore_steps={self.explore_steps}, total_steps={self.total_steps}"
             )
-        if self.n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
+        if not 1 <= self.n_envs <= MAX_ENVS:
+            raise ValueError(
+                f"n_envs must be an integer in [1, {MAX_ENVS}] (envs stepped in one process), got {self.n_envs}"
+            )
         if not 0 <= self.seed <= _MAX_SEED:
             raise ValueError(f"seed must be an integer in [0, {_MAX_SEED}], got {self.seed}")
         if not isinstance(self.env_kwargs, dict):

@@ -21,8 +21,12 @@ Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a clus
 Every key of ``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``,
 ...; ``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one run folder
 ``<logdir>/<name>/<env>__<method>__<seed>`` (``sb3-toc train``'s name), followed by ``__<key>=<value>`` for the
-other grid keys with more than one value. ``resources`` (default ``{cpus: 1, gpus: 0}``) is what each run asks
-Ray for; PyTorch gets as many threads as CPUs (``torch.num_threads``, unless ``set`` gives it).
+other grid keys with more than one value. A grid file is YAML, or JSON when its name ends in ``.json``; an error in
+it is one line naming the file, and the line and column where the reader tells them (:mod:`sb3_toc.lab.grid_file`).
+
+``resources`` (default ``{cpus: 1, gpus: 0}``) is what each run asks Ray for: ``cpus``, ``gpus``, ``memory`` (bytes)
+and custom resources by name; PyTorch gets as many threads as CPUs (``torch.num_threads``, unless ``set`` gives it).
+Runs that no node can hold are refused before any run starts (:mod:`sb3_toc.lab.resources`).
 
 Each run is one Ray task, retried from its checkpoint when its worker dies (``max_retries``, default 3: a killed
 process, a lost node); a run that raises (a bad value found late, a NaN) is reported and not retried, and the
@@ -42,8 +46,9 @@ steps by the episode under way at the end. A ``config.json`` there of another co
 the committed runs as skipped, and says what a folder of a run's name lacks; the progress counts committed runs
 as done and the report includes them (from ``DIR``).
 
-Everything (keys, values, every point's configuration, a changed file over existing run folders) is
-checked before the first run starts. At the end the sweep writes ``summary.csv`` / ``summary.md``
+Everything (keys, values, every point's configuration, a changed file over existing run folders, the resources
+against the nodes) is checked before the first run starts. A progress line comes every ``--progress-interval``
+seconds (a second to a day; a minute by default). At the end the sweep writes ``summary.csv`` / ``summary.md``
 (:mod:`sb3_toc.lab.report`) and ``learning_curves.png`` (with matplotlib) into its folder.
 
 Needs the ``sweep`` extra (``pip install -e ".[sweep]"``: ray, pyyaml, rliable).
@@ -61,7 +66,9 @@ from pathlib import Path
 from typing import Any
 
 from sb3_toc.lab.evaluation import EVALUATION_FILES
+from sb3_toc.lab.grid_file import grid_file_location, read_grid_file
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
+from sb3_toc.lab.resources import check_resources, cluster_nodes, cluster_words, dry_run_resources, run_resources
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
@@ -69,9 +76,9 @@ from sb3_toc.lab.run_folder import (
     METRICS_FILE,
     MODEL_FILE,
     STATE_FILE,
+    StopRequests,
     is_finished,
     read_json,
-    stop_request,
 )
 from sb3_toc.lab.spec import RunSpec, default_env_module, env_module_option, option_suffix, run_name
 
@@ -96,7 +103,8 @@ RUN_OPTIONS = (
 #: The sweep's own keys.
 SWEEP_OPTIONS = ("name", "logdir", "grid", "resources", "max_retries")
 _REQUIRED = ("env", "explore_steps", "total_steps")
-_RESOURCES = {"cpus": 1.0, "gpus": 0.0}
+#: The accepted seconds between progress lines (``--progress-interval``): from a second to a day.
+PROGRESS_INTERVALS = (1.0, 86_400.0)
 
 
 @dataclass
@@ -205,7 +213,10 @@ def last_logged_step(metrics_file: Path, tail_bytes: int = 8192) -> int:
 
 @dataclass
 class Sweep:
-    """A parsed grid file: the sweep's folder, its runs and what each asks Ray for."""
+    """
+    A parsed grid file: the sweep's folder, its runs and what each asks Ray for (``memory`` in bytes, and the custom
+    resources of the nodes by name).
+    """
 
     name: str
     folder: Path
@@ -213,11 +224,28 @@ class Sweep:
     cpus: float = 1.0
     gpus: float = 0.0
     max_retries: int = 3
+    memory: float = 0.0
+    custom_resources: dict[str, float] = field(default_factory=dict)
 
     @property
     def total_steps(self) -> int:
         """:return: the env steps of all runs"""
         return sum(run.spec.total_steps for run in self.runs)
+
+    @property
+    def resources(self) -> dict[str, float]:
+        """:return: what each run asks for, by the grid file's names (``cpus``, ``gpus``, ``memory``, custom ones)"""
+        return {"cpus": self.cpus, "gpus": self.gpus, "memory": self.memory, **self.custom_resources}
+
+    def task_options(self) -> dict[str, Any]:
+        """:return: the options of ``ray.remote`` for one run: its resources and retries"""
+        return {
+            "num_cpus": self.cpus,
+            "num_gpus": self.gpus,
+            "memory": int(self.memory) or None,
+            "resources": dict(self.custom_resources) or None,
+            "max_retries": self.max_retries,
+        }
 
 
 @dataclass
@@ -240,20 +268,6 @@ class SweepResult:
     def ok(self) -> bool:
         """:return: whether every run is finished"""
         return not (self.failed or self.stopped or self.not_started)
-
-
-def _read_grid_file(source: str | Path) -> dict[str, Any]:
-    try:
-        import yaml
-    except ImportError as error:
-        raise ImportError('sweeps read YAML with pyyaml: pip install -e ".[sweep]"') from error
-    path = Path(source)
-    if not path.is_file():
-        raise FileNotFoundError(f"grid file {path} does not exist")
-    loaded = yaml.safe_load(path.read_text())
-    if not isinstance(loaded, dict):
-        raise ValueError(f"{path} must hold a mapping of sweep options (name, logdir, grid, ...), got {loaded!r}")
-    return loaded
 
 
 def _check_keys(where: str, keys: Any, accepted: tuple[str, ...]) -> None:
@@ -285,30 +299,33 @@ def _grid_axes(grid: Any) -> list[tuple[str, list[Any]]]:
 
 def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
     """
-    Read and check a grid (a YAML file or its mapping); every point's probe env and curiosity module are built,
-    as ``sb3-toc train`` builds them before it writes anything.
+    Read and check a grid (a YAML file, a JSON one, or its mapping); every point's probe env and curiosity module are
+    built, as ``sb3-toc train`` builds them before it writes anything.
 
     :param source: the grid file or mapping
     :return: the sweep
-    :raises ValueError: naming the key, value or grid point at fault
+    :raises ValueError: naming the key, value or grid point at fault, and the grid file (with the line and column of
+        a syntax error or of a key given twice)
     """
+    if isinstance(source, Mapping):
+        return _plan(dict(source))
+    path = Path(source)
+    grid_file = read_grid_file(path)
+    try:
+        return _plan(grid_file)
+    except ValueError as error:
+        raise ValueError(f"{grid_file_location(path)}: {error}") from error
 
-    grid_file = dict(source) if isinstance(source, Mapping) else _read_grid_file(source)
+
+def _plan(grid_file: dict[str, Any]) -> Sweep:
+    """:return: the sweep a grid file's mapping defines (see :func:`load_sweep`)"""
     _check_keys("sweep", grid_file, SWEEP_OPTIONS + RUN_OPTIONS)
     name = grid_file.get("name")
     if not isinstance(name, str) or not name or any(sep in name for sep in ("/", "\\")) or name in (".", ".."):
         raise ValueError(f"name must be a folder name (no '/'), got {name!r}")
     folder = Path(grid_file.get("logdir", "runs/sweeps")) / name
-    resources = grid_file.get("resources", {})
-    if not isinstance(resources, dict):
-        raise ValueError(f"resources must be a mapping such as {{cpus: 1, gpus: 0.25}}, got {resources!r}")
-    _check_keys("resources", resources, tuple(_RESOURCES))
-    cpus, gpus = (resources.get(key, default) for key, default in _RESOURCES.items())
-    for key, value in (("cpus", cpus), ("gpus", gpus)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
-            raise ValueError(f"resources.{key} must be a non-negative number, got {value!r}")
-    if cpus <= 0:
-        raise ValueError(f"resources.cpus must be positive (a run needs a CPU), got {cpus!r}")
+    resources = run_resources(grid_file.get("resources", {}))
+    cpus = resources.pop("cpus")
     max_retries = grid_file.get("max_retries", 3)
     if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
         raise ValueError(f"max_retries must be a non-negative integer, got {max_retries!r}")
@@ -370,7 +387,8 @@ def load_sweep(source: str | Path | Mapping[str, Any]) -> Sweep:
     names = [run.name for run in runs]
     if len(set(names)) != len(names):
         raise ValueError(f"grid points share a run folder name: {sorted({n for n in names if names.count(n) > 1})}")
-    return Sweep(name, folder, runs, float(cpus), float(gpus), max_retries)
+    gpus, memory = resources.pop("gpus"), resources.pop("memory")
+    return Sweep(name, folder, runs, cpus, gpus, max_retries, memory, resources)
 
 
 def _check_existing(run: SweepRun, trainer: TwoPhaseRun) -> None:
@@ -439,19 +457,33 @@ def sweep(
         result = sb3_toc.lab.sweep("results/archive/playing.yaml", max_concurrent=2)
         assert result.ok
 
-    :param grid: the grid file (YAML) or its mapping
+    :param grid: the grid file (YAML, or JSON for a ``.json`` file) or its mapping
     :param address: a Ray cluster's address (``ray start --head`` prints it; ``"auto"``: the cluster this machine
-        belongs to); ``None``: a local Ray with this machine's CPUs
+        belongs to); ``None``: a local Ray with this machine's CPUs (or the cluster of ``RAY_ADDRESS``, as for Ray)
     :param max_concurrent: at most this many runs at a time (``None``: as many as Ray's resources allow)
-    :param dry_run: list the runs and their env steps, and return without training
-    :param progress_interval: seconds between progress lines
+    :param dry_run: list the runs and their env steps, check the resources each run asks for against this machine
+        (a local Ray's) or the Ray this process is connected to (given an ``address``, the sweep checks that cluster's
+        nodes as it starts), and return without training
+    :param progress_interval: seconds between progress lines, within :data:`PROGRESS_INTERVALS` (a second to a day)
     :param print_fn: where the lines go
     :param done: a results folder: skip the runs committed there too (:meth:`SweepRun.committed_in`)
     :return: what was skipped, trained and failed
     :raises FileNotFoundError: if ``done`` is not a folder
-    :raises ValueError: for a bad grid, or a run committed to ``done`` with another configuration (no run is started)
+    :raises ValueError: for a bad grid or ``progress_interval``, a run committed to ``done`` with another
+        configuration, or resources that no node has (:func:`~sb3_toc.lab.resources.check_resources`; no run is
+        started)
     :raises ConnectionError: if Ray cannot start a local node or reach ``address`` (no run is started)
     """
+    shortest, longest = PROGRESS_INTERVALS
+    if (
+        isinstance(progress_interval, bool)
+        or not isinstance(progress_interval, (int, float))
+        or not shortest <= progress_interval <= longest
+    ):
+        raise ValueError(
+            f"progress_interval (--progress-interval) must be a number of seconds from {shortest:g} to {longest:g} "
+            f"(a day), got {progress_interval!r}"
+        )
     if max_concurrent is not None and (isinstance(max_concurrent, bool) or max_concurrent < 1):
         raise ValueError(f"max_concurrent must be a positive integer or None, got {max_concurrent!r}")
     done = None if done is None else Path(done)
@@ -485,6 +517,8 @@ def sweep(
         f"({len(result.skipped)} finished, {in_done}{len(todo)} to train)"
     )
     if dry_run:
+        if todo:
+            print_fn(dry_run_resources(plan.resources, address))
         return result
     if todo:
         _run_on_ray(plan, todo, result, address, max_concurrent, progress_interval, print_fn)
@@ -505,7 +539,6 @@ def _run_on_ray(
         import ray
     except ImportError as error:
         raise ImportError('sweeps run on Ray: pip install -e ".[sweep]"') from error
-    plan.folder.mkdir(parents=True, exist_ok=True)
     started_ray = not ray.is_initialized()
     if started_ray:
         try:
@@ -517,14 +550,16 @@ def _run_on_ray(
                 "local node can time out at startup: run the same command again, or start a node once with "
                 "`ray start --head` and pass --address auto"
             ) from error
-    task = ray.remote(num_cpus=plan.cpus, num_gpus=plan.gpus, max_retries=plan.max_retries)(_train_run)
-    queue, pending = list(todo), {}
-    start_time, start_steps = time.monotonic(), _steps(plan, result.committed, logged=False)  # where runs resume
-    started_at = time.time()  # a stop request counts from here
-    done = len(result.skipped) + len(result.committed)
     try:
+        check_resources(plan.resources, cluster_nodes(ray), cluster_words(address, connected=not started_ray))
+        plan.folder.mkdir(parents=True, exist_ok=True)
+        task = ray.remote(**plan.task_options())(_train_run)
+        queue, pending = list(todo), {}
+        start_time, start_steps = time.monotonic(), _steps(plan, result.committed, logged=False)  # where runs resume
+        stop_requests = StopRequests((plan.folder,))  # the requests made from here on
+        done = len(result.skipped) + len(result.committed)
         while queue or pending:
-            request = stop_request((plan.folder,), started_at) if queue else None
+            request = stop_requests.pending() if queue else None
             if request is not None:
                 result.not_started.extend(run.name for run in queue)
                 print_fn(f"stop requested ({request}): {len(queue)} run(s) not started")
