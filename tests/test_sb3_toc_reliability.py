@@ -22,7 +22,7 @@ from sb3_toc.envs import TouchImageEnv
 from sb3_toc.lab import TwoPhaseRun, branch_run, evaluate_run, request_stop
 from sb3_toc.lab.cli import main
 from sb3_toc.lab.evaluation import load_run_spec
-from sb3_toc.lab.memory import RunMemory, check_memory, run_memory, slot_bytes
+from sb3_toc.lab.memory import RunMemory, check_memory, gigabytes, run_memory, slot_bytes
 from sb3_toc.lab.presets import resolve_config
 from sb3_toc.lab.provenance import read_versions
 from sb3_toc.lab.run_folder import RunFolderError, RunLock, StopRequests
@@ -50,10 +50,14 @@ def test_the_memory_estimate_counts_the_buffer_the_networks_and_the_envs() -> No
     assert wider.networks > memory.networks > 0
 
 
+def test_sizes_read_in_their_unit() -> None:
+    assert [gigabytes(size) for size in (6.47e12, 7.1e9, 1.44e6, 2e3)] == ["6.47 TB", "7.1 GB", "1.44 MB", "0.002 MB"]
+
+
 def test_check_memory_refuses_in_one_line_naming_the_setting() -> None:
     fits = RunMemory(buffer_capacity=10**9, buffer_filled=10**6, networks=10**6, envs=10**6)
     check_memory(fits, 1_000, 1, machine=(10**8, 2 * 10**9))
-    with pytest.raises(ValueError, match=r"^sac\.buffer_size allocates 1 GB .* more than this machine's 0\.5 GB"):
+    with pytest.raises(ValueError, match=r"^sac\.buffer_size allocates 1 GB .* more than this machine's 500 MB"):
         check_memory(fits, 1_000, 1, machine=(10**8, 5 * 10**8))
     envs = RunMemory(buffer_capacity=10, buffer_filled=10, networks=10, envs=3 * 10**9)
     with pytest.raises(

@@ -57,8 +57,11 @@ class RunMemory:
 
 
 def gigabytes(size: float) -> str:
-    """:return: a size in bytes as GB, e.g. ``"7.1 GB"``"""
-    return f"{size / 1e9:.3g} GB"
+    """:return: a size in bytes in the unit that reads best, e.g. ``"7.1 GB"``, ``"6.47 TB"``, ``"1.44 MB"``"""
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size / 1e6:.3g} MB"
 
 
 def space_bytes(space: spaces.Space) -> int:
