@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -44,7 +45,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
 
-from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer
+from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer, check_wrapped_module
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.optim import adam_step, zero_grad
@@ -149,6 +150,7 @@ class CuriosityCallback(BaseCallback):
         non_negative = {"gradient_steps": gradient_steps, "learning_starts": learning_starts}
         check_arguments(curiosity, episodic, learning_rate, positive, non_negative)
         self.curiosity = curiosity
+        self._module_given = curiosity is not None  # else the wrapper's, taken when training starts
         self.learning_rate = learning_rate
         self.batch_size = batch_size
         self.train_freq = train_freq
@@ -187,6 +189,8 @@ class CuriosityCallback(BaseCallback):
             if not wrapped[0]:
                 raise ValueError("CuriosityCallback made without a module needs envs wrapped in CuriosityWrapper")
             self.curiosity = self.training_env.get_attr("curiosity", indices=[0])[0]
+        elif self._module_given:
+            check_wrapped_module(self.curiosity, self.training_env)
         wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
         if any(wrapped):  # the wrappers stop warning that nothing adds the curiosity reward
             self.training_env.env_method("attach_callback", indices=[i for i, flag in enumerate(wrapped) if flag])
@@ -229,11 +233,37 @@ class CuriosityCallback(BaseCallback):
             self._pending_optimizer_state = None
 
     def _on_training_start(self) -> None:
+        self._check_it_trains(int(self.locals.get("total_timesteps", self.num_timesteps)))
         # learn(reset_num_timesteps=True) restarts the timestep count, and resets the envs: their episodes restart.
         self.last_refresh_timestep = min(self.last_refresh_timestep, self.num_timesteps)
         if self.num_timesteps != self._last_timestep:
             self._returns.restart()
         self._last_timestep = self.num_timesteps
+
+    def _check_it_trains(self, total_timesteps: int) -> None:
+        """
+        At ``learn()``'s start: refuse a module that can never train (``learning_starts`` beyond what the replay
+        buffer holds), warn about one that will not train in this ``learn()`` (``learning_starts`` beyond the
+        transitions it will have), each in one line: the rewards would come from an untrained network.
+        """
+        remaining = max(total_timesteps - self.num_timesteps, 0)
+        if self.on_policy:
+            available, where = self._rollout.collected + remaining, "collected"
+        else:
+            capacity = self.replay_buffer.buffer_size * self.replay_buffer.n_envs
+            if self.learning_starts > capacity:
+                raise ValueError(
+                    f"CuriosityCallback(learning_starts={self.learning_starts}) can never train: the replay buffer "
+                    f"holds at most {capacity} transitions (buffer_size); lower learning_starts or enlarge the buffer"
+                )
+            available, where = min(self._stored_transitions() + remaining, capacity), "stored"
+        if self.learning_starts > available:
+            warnings.warn(
+                f"CuriosityCallback(learning_starts={self.learning_starts}) will not train in this learn(): by its end "
+                f"{available} transitions are {where}, so the curiosity rewards come from an untrained module; lower "
+                f"learning_starts or train longer",
+                stacklevel=2,
+            )
 
     def _on_rollout_start(self) -> None:
         if self.on_policy:

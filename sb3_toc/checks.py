@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_toc.curiosity.base import CuriosityModule
@@ -98,4 +99,34 @@ def check_on_policy(model: BaseAlgorithm, episodic: bool | None) -> None:
             f"episodic=False (a non-episodic intrinsic return) is for off-policy models; "
             f"{type(model).__name__}'s returns and advantages are computed within episodes: pass "
             f"episodic=True or leave it None"
+        )
+
+
+def check_wrapped_module(curiosity: CuriosityModule, training_env: VecEnv) -> None:
+    """
+    Warn, in one line, when a callback given its module trains another than the one its envs'
+    :class:`~sb3_toc.CuriosityWrapper` holds (in-process envs: another object; envs in subprocesses, whose modules are
+    copies: another method): the callback rewards with its own, and the wrappers' module, which a user may read,
+    stays untrained.
+    """
+    indices = [index for index, flag in enumerate(training_env.env_is_wrapped(CuriosityWrapper)) if flag]
+    if not indices:
+        return
+    base = training_env
+    while isinstance(base, VecEnvWrapper):
+        base = base.venv
+    if isinstance(base, DummyVecEnv):
+        modules = training_env.get_attr("curiosity", indices)
+        others = [index for index, module in zip(indices, modules) if module is not curiosity]
+        what = "another module"
+    else:
+        methods = training_env.get_attr("curiosity_method", indices)
+        others = [index for index, method in zip(indices, methods) if method != curiosity.name]
+        what = f"a module of another method than {curiosity.name!r}"
+    if others:
+        warnings.warn(
+            f"the CuriosityCallback trains and rewards with its own module, not the one its envs' CuriosityWrapper "
+            f"holds (envs {others} hold {what}, which stays untrained): give the callback the wrapper's module, or "
+            f"none (CuriosityCallback() takes the wrapper's)",
+            stacklevel=3,
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -477,3 +478,49 @@ def test_episode_returns_of_both_rewards_are_logged_wherever_monitor_sits() -> N
     assert logged["curiosity/ep_task_return_mean"] < 0  # PointEnv's reward is -||(x, y)||
     assert logged["curiosity/ep_trained_return_mean"] > 0  # the intrinsic rewards
     assert logged["rollout/ep_rew_mean"] == 0  # Monitor sits outside the wrapper: it sees 0 * the task reward
+
+
+def test_a_module_that_can_never_train_is_refused_at_learns_start() -> None:
+    model, curiosity, _ = build_sac("rnd", None, env_class=PointEnv)  # a buffer of 500 transitions
+    with pytest.raises(ValueError, match=r"learning_starts=600\) can never train: the replay buffer holds at most 500"):
+        model.learn(10, callback=CuriosityCallback(curiosity, **{**CALLBACK_TINY, "learning_starts": 600}))
+    assert model.num_timesteps == 0
+
+
+def model_and_module(algorithm: str) -> tuple[Any, CuriosityModule]:
+    """A SAC (a buffer of 10,000) or PPO model on PointEnv, wrapped with an RND module."""
+    if algorithm == "sac":
+        model, curiosity, _ = build_sac("rnd", None, env_class=PointEnv, buffer_size=10_000)
+        return model, curiosity
+    probe = PointEnv()
+    curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    env = make_vec_env(lambda: CuriosityWrapper(PointEnv(), curiosity), n_envs=1, seed=0)
+    return PPO("MlpPolicy", env, n_steps=32, batch_size=16, policy_kwargs={"net_arch": [16]}), curiosity
+
+
+@pytest.mark.parametrize("algorithm", ["sac", "ppo"])
+def test_a_module_that_will_not_train_in_this_learn_is_named_in_one_warning(algorithm) -> None:
+    model, curiosity = model_and_module(algorithm)
+    callback = CuriosityCallback(curiosity, **{**CALLBACK_TINY, "learning_starts": 5_000})
+    with pytest.warns(UserWarning, match=r"learning_starts=5000\) will not train in this learn\(\)") as caught:
+        model.learn(64, callback=callback)
+    (warning,) = [item for item in caught if "will not train" in str(item.message)]
+    assert "\n" not in str(warning.message) and callback.n_updates == 0
+    model, curiosity = model_and_module(algorithm)
+    callback = CuriosityCallback(curiosity, **CALLBACK_TINY)  # learning_starts=16: it trains
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*will not train")
+        model.learn(64, callback=callback)
+    assert callback.n_updates > 0
+
+
+def test_a_callback_given_another_module_than_its_wrappers_says_so() -> None:
+    model, curiosity, _ = build_sac("rnd", None, env_class=PointEnv, n_envs=2)
+    probe = PointEnv()
+    other = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
+    with pytest.warns(UserWarning, match=r"not the one its envs' CuriosityWrapper holds \(envs \[0, 1\] hold another"):
+        model.learn(10, callback=CuriosityCallback(other, **CALLBACK_TINY))
+    model, curiosity, _ = build_sac("rnd", None, env_class=PointEnv, n_envs=2)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*CuriosityWrapper holds")
+        model.learn(40, callback=CuriosityCallback(curiosity, **CALLBACK_TINY))  # its own: nothing to say

@@ -17,14 +17,16 @@ The paper's two-phase training: :func:`explore_then_adapt`.
 The run folder::
 
     config.json          the resolved configuration (also in TensorBoard as text)
-    versions.jsonl       the code that trained it: a line per start and resume (sb3_toc.lab.provenance)
+    versions.jsonl       the code that trained it: a line per start and resume, each with its checksum
     tb/                  TensorBoard logs (train/, curiosity/, explore/, adapt/ tags)
     metrics.csv          one row per finished episode, both phases (see sb3_toc.lab)
     heatmaps_<phase>.npz object and hand x-y histograms, early and late in each phase
     checkpoint/          the latest checkpoint (model, replay buffer, curiosity state, heat maps, state.json)
     switch/              the checkpoint at the end of exploration (hard links)
     final/model.zip      the model at the end of training
-    .lock                held by the process training the run
+    STOP                 a stop request (sb3-toc stop), if one was made
+
+The process training the run holds an OS lock on the folder itself (``RunLock``).
 
 A finished run's ``checkpoint/`` is its final model again plus the replay buffer at the end (its filled slots only:
 0.7 GB per run once the cpu preset's 100k slots are filled), which nothing reads once ``final/model.zip`` exists
