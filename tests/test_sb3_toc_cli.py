@@ -118,7 +118,7 @@ def test_bad_arguments_exit_with_a_message(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as bad:
         main([*TRAIN, "--logdir", str(tmp_path), "--set", "sac.batchsize=3"])
     assert bad.value.code == 2
-    assert "unknown configuration key 'sac.batchsize'" in capsys.readouterr().err
+    assert "unknown configuration key 'sac.batchsize': did you mean 'sac.batch_size'" in capsys.readouterr().err
     with pytest.raises(ValueError, match=r"group\.key=value"):
         parse_overrides(["sac.batch_size"])
 
@@ -166,7 +166,9 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, capsys, chang
     with pytest.raises(SystemExit) as refused:
         main(arguments)
     assert refused.value.code == 2
-    assert message in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert message in captured.err
+    assert "run folder:" not in captured.out  # named only once the run passed its checks
     assert not (tmp_path / "logs").exists()
     assert not (tmp_path / "escaped").exists()
 

@@ -3,18 +3,19 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
 
 .. code-block:: text
 
-    sb3-toc train --env MiniTouch/Pushing-v1 --method toc --explore-steps 50000 --total-steps 100000 \\
+    sb3-toc train --env MiniTouch/Pushing-v3 --method toc --explore-steps 50000 --total-steps 100000 \\
         --seed 0 --logdir runs/
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
-    sb3-toc evaluate runs/Pushing-v1__toc__0 --episodes 20 [--video pushing.gif]
-    sb3-toc plot runs/Playing-v1__* --out playing.png
+    sb3-toc evaluate runs/Pushing-v3__toc__0 --episodes 20 [--video pushing.gif]
+    sb3-toc plot runs/Playing-v3__* --out playing.png
     sb3-toc sweep results/archive/playing.yaml [--address ADDRESS] [--max-concurrent N] [--done DIR] [--dry-run]
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
 ``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
 name; see :mod:`sb3_toc.lab` for its contents). Every value of the preset can be changed with
 ``--set group.key=value`` (``--set sac.batch_size=128 --set adapt.ent_coef=auto``; values are read as
-JSON, else kept as strings); ``sb3-toc presets`` prints them.
+JSON, else kept as strings); ``sb3-toc presets`` prints them. A missing optional package is named with the extra
+that installs it (:data:`MODULE_EXTRAS`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ import math
 import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
@@ -37,6 +39,22 @@ from sb3_toc.lab.presets import PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
 from sb3_toc.lab.run_folder import request_stop, write_text_atomic
 from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, env_module_option, run_name
+from sb3_toc.version import __version__
+
+#: The packages the commands import only when they need them: module -> (the package that pip installs, the extra of
+#: setup.cfg that brings it; ``""``: a requirement of sb3-toc itself). An ``ImportError`` of one names the install.
+MODULE_EXTRAS: Mapping[str, tuple[str, str]] = MappingProxyType(
+    {
+        "matplotlib": ("matplotlib", "plots"),
+        "imageio": ("imageio", "video"),
+        "ray": ("ray", "sweep"),
+        "yaml": ("pyyaml", "sweep"),
+        "rl_zoo3": ("rl_zoo3", "zoo"),
+        "pybullet": ("pybullet", "minitouch"),
+        "pybullet_data": ("pybullet", "minitouch"),
+        "scipy": ("scipy", ""),
+    }
+)
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -66,6 +84,15 @@ KEEP_HELP = (
     "which nothing reads once final/ exists"
 )
 
+#: The help of ``--set`` (train).
+SET_HELP = (
+    "change a value of the preset (repeatable; the value is read as JSON, else as a string; sb3-toc presets prints "
+    "the keys), e.g. --set sac.batch_size=128"
+)
+#: The help of ``--no-progress-bar`` and ``--verbose`` (train and branch).
+NO_PROGRESS_HELP = "do not show SB3's progress bar"
+VERBOSE_HELP = "SB3's verbosity: 0 quiet (the default), 1 its training log, 2 debug"
+
 #: The help of ``--include-unfinished`` (report and plot).
 UNFINISHED_HELP = (
     "also count the part-way runs (no whole final/model.zip; in a results folder, no evaluation.json of it and rows "
@@ -75,14 +102,25 @@ UNFINISHED_HELP = (
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-toc", description="Touch-based curiosity for Stable-Baselines3.")
+    parser.add_argument("--version", action="version", version=f"sb3-toc {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
     train = commands.add_parser("train", help="two-phase training: explore with curiosity, then adapt to the task")
-    train.add_argument("--env", required=True, help="Gymnasium env id, e.g. MiniTouch/Pushing-v1")
-    train.add_argument("--method", default="toc", choices=TRAIN_METHODS)
+    train.add_argument(
+        "--env",
+        required=True,
+        help="Gymnasium env id, e.g. MiniTouch/Opening-v3 (camera) or MiniTouch/OpeningState-v3 (state vector)",
+    )
+    train.add_argument(
+        "--method",
+        default="toc",
+        choices=TRAIN_METHODS,
+        help="the exploration phase's curiosity: toc (touch-based; toc-pure and toc-future its variants), the "
+        "baselines icm, rnd and disagreement, or sac for none (both phases on the task reward)",
+    )
     train.add_argument("--explore-steps", type=int, required=True, help="env steps of the exploration phase")
     train.add_argument("--total-steps", type=int, required=True, help="env steps of both phases")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--seed", type=int, default=0, help="seed of the model and the envs (default 0)")
     train.add_argument("--logdir", default="runs", help="folder of the run folders")
     train.add_argument("--run-name", default=None, help="run folder name (default <env>__<method>__<seed>)")
     train.add_argument(
@@ -91,10 +129,16 @@ def _parser() -> argparse.ArgumentParser:
         choices=list(PRESETS),
         help="the settings (sb3-toc presets NAME prints them): cpu and paper read images, state a state vector",
     )
-    train.add_argument("--set", dest="overrides", action="append", default=[], metavar="GROUP.KEY=VALUE")
-    train.add_argument("--features", default=None, choices=FEATURE_TYPES)
+    train.add_argument("--set", dest="overrides", action="append", default=[], metavar="GROUP.KEY=VALUE", help=SET_HELP)
+    train.add_argument(
+        "--features",
+        default=None,
+        choices=FEATURE_TYPES,
+        help="the curiosity encoder: learned by the method's objective, frozen random, or trained by inverse dynamics "
+        "(default: the method's)",
+    )
     train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")
-    train.add_argument("--n-envs", type=int, default=1)
+    train.add_argument("--n-envs", type=int, default=1, help="envs stepped together in one process (default 1)")
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     train.add_argument("--checkpoint-freq", type=int, default=10_000, help=CHECKPOINT_HELP)
     train.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
@@ -111,14 +155,21 @@ def _parser() -> argparse.ArgumentParser:
         help="module (a name, or a .py file) imported first to register the env (default: minitouch_envs for "
         "MiniTouch/ ids, else none)",
     )
-    train.add_argument("--no-progress-bar", action="store_true")
-    train.add_argument("-v", "--verbose", type=int, default=0)
+    train.add_argument("--no-progress-bar", action="store_true", help=NO_PROGRESS_HELP)
+    train.add_argument("-v", "--verbose", type=int, default=0, help=VERBOSE_HELP)
 
     branch = commands.add_parser(
         "branch", help="train a run's downstream phase again from its switch, with other adapt.* settings"
     )
     branch.add_argument("source", help="a run folder whose exploration has finished")
-    branch.add_argument("--set", dest="overrides", action="append", default=[], metavar="adapt.KEY=VALUE")
+    branch.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="adapt.KEY=VALUE",
+        help="change a downstream setting (repeatable; sb3-toc presets prints them), e.g. --set adapt.ent_coef=auto",
+    )
     branch.add_argument("--total-steps", type=int, default=None, help="env steps of both phases (default: source's)")
     branch.add_argument("--logdir", default=None, help="folder of the new run folder (default: the source's)")
     branch.add_argument("--run-name", default=None, help="folder name (default <source>__<key>=<value>...)")
@@ -126,21 +177,21 @@ def _parser() -> argparse.ArgumentParser:
     branch.add_argument("--checkpoint-freq", type=int, default=10_000, help=CHECKPOINT_HELP)
     branch.add_argument("--keep-checkpoint", action=argparse.BooleanOptionalAction, default=True, help=KEEP_HELP)
     branch.add_argument("--resume", action="store_true", help="go on with the branch made earlier in that folder")
-    branch.add_argument("--no-progress-bar", action="store_true")
-    branch.add_argument("-v", "--verbose", type=int, default=0)
+    branch.add_argument("--no-progress-bar", action="store_true", help=NO_PROGRESS_HELP)
+    branch.add_argument("-v", "--verbose", type=int, default=0, help=VERBOSE_HELP)
 
     evaluate = commands.add_parser("evaluate", help="evaluate a run's policy (its mean action; --stochastic samples)")
-    evaluate.add_argument("run_dir")
-    evaluate.add_argument("--episodes", type=int, default=10)
+    evaluate.add_argument("run_dir", help="a run folder (its final model, else its latest checkpoint)")
+    evaluate.add_argument("--episodes", type=int, default=10, help="evaluation episodes (default 10)")
     evaluate.add_argument("--seed", type=int, default=FIRST_EPISODE_SEED, help="seed of the first evaluation episode")
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
-    evaluate.add_argument("--device", default="auto")
+    evaluate.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     evaluate.add_argument("--video", default=None, help="also record episodes to this .gif (or .mp4) file")
     evaluate.add_argument("--video-episodes", type=int, default=1, help="episodes in the video")
     evaluate.add_argument("--out", default=None, help="also write the figures to this JSON file")
 
     plot = commands.add_parser("plot", help="mean and a band across seeds per method over training steps")
-    plot.add_argument("run_dirs", nargs="+")
+    plot.add_argument("run_dirs", nargs="+", help="run folders or folders of run folders (a sweep)")
     plot.add_argument("--out", required=True, help="PNG file to write")
     plot.add_argument(
         "--metrics", nargs="+", default=None, help="metrics to plot, or 'all' (default: the paper's four)"
@@ -201,7 +252,7 @@ def _parser() -> argparse.ArgumentParser:
     stop.add_argument("folders", nargs="+", type=Path, help="run folders, or the folders holding a sweep's runs")
 
     presets = commands.add_parser("presets", help="print the presets' values")
-    presets.add_argument("name", nargs="?", choices=list(PRESETS))
+    presets.add_argument("name", nargs="?", choices=list(PRESETS), help="the preset to print (default: all)")
     return parser
 
 
@@ -232,7 +283,13 @@ def _train(args: argparse.Namespace) -> None:
         verbose=args.verbose,
         keep_checkpoint=args.keep_checkpoint,
     )
-    print(f"run folder: {run_dir}")
+    # The checks that need the env, and the folder's, before the folder is named: a refused run prints no folder it
+    # never makes. train() checks again (about 0.1 s: the env's modules are imported by then).
+    run.validate()
+    if not args.resume:
+        run.folder.refuse_fresh_start()
+    if not args.resume or run.folder.holds_run():  # else train() refuses: nothing to resume
+        print(f"run folder: {run_dir}")
     try:
         model = run.train(resume=args.resume)
     except RunStopped as stopped:
@@ -371,6 +428,24 @@ def _presets(args: argparse.Namespace) -> None:
                 print(f"{group}.{key} = {json.dumps(value)}")
 
 
+def missing_package_message(error: ImportError) -> str:
+    """
+    :param error: an ``ImportError`` a command raised (or one raised from it, e.g. with the name of what needs it)
+    :return: for a package of :data:`MODULE_EXTRAS` that is not installed, the import's error with the package and
+        the ``pip install`` that brings it; else the error's message as it is
+    """
+    cause: BaseException | None = error
+    while cause is not None:
+        module = (getattr(cause, "name", None) or "").partition(".")[0]
+        if isinstance(cause, ModuleNotFoundError) and module in MODULE_EXTRAS:
+            package, extra = MODULE_EXTRAS[module]
+            if not extra:
+                return f"{cause}: {package} is a requirement of sb3-toc; install it with pip install -e ."
+            return f'{cause}: {package} comes with the {extra} extra; install it with pip install -e ".[{extra}]"'
+        cause = cause.__cause__
+    return str(error)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """
     Run the command line.
@@ -394,7 +469,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     try:
         status = commands[args.command](args)
-    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as error:  # ImportError: a missing extra
+    except ImportError as error:  # a missing extra
+        parser.exit(2, f"sb3-toc {args.command}: error: {missing_package_message(error)}\n")
+    except (ValueError, FileExistsError, FileNotFoundError) as error:
         parser.exit(2, f"sb3-toc {args.command}: error: {error}\n")
     except FloatingPointError as error:
         parser.exit(1, f"sb3-toc {args.command}: training stopped: {error}\n")

@@ -48,6 +48,7 @@ what SAC reads (:data:`POLICY_INPUTS`).
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -470,7 +471,10 @@ def resolve_config(name: str, overrides: Mapping[str, Any] | None = None) -> Con
         group, _, key = dotted.partition(".")
         if group not in config or key not in config[group]:
             accepted = [f"{g}.{k}" for g, values in config.items() for k in values]
-            raise ValueError(f"unknown configuration key {dotted!r}: accepted are {accepted}")
+            near = [repr(name) for name in difflib.get_close_matches(dotted, accepted)]
+            guess = " or ".join([", ".join(near[:-1]), near[-1]] if len(near) > 1 else near)
+            hint = f"did you mean {guess}? (accepted are {accepted})" if near else f"accepted are {accepted}"
+            raise ValueError(f"unknown configuration key {dotted!r}: {hint}")
         config[group][key] = value
     check_config(config)
     return config
