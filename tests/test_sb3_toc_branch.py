@@ -163,7 +163,8 @@ def test_command_line_branch(source, tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["branch", str(source), "--set", "sac.tau=0.1", "--logdir", str(logdir)])
     assert exit_info.value.code == 2
-    assert "only the downstream settings" in capsys.readouterr().err
+    refused = capsys.readouterr()
+    assert "only the downstream settings" in refused.err and "run folder:" not in refused.out  # no folder named
 
 
 def test_a_branch_without_keep_checkpoint_keeps_its_switch_and_final_model(source, tmp_path, capsys) -> None:

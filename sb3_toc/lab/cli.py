@@ -32,7 +32,7 @@ from types import MappingProxyType
 from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
-from sb3_toc.lab.branch import branch_name, branch_run
+from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
 from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
 from sb3_toc.lab.presets import PRESETS, resolve_config
@@ -304,6 +304,7 @@ def _branch(args: argparse.Namespace) -> None:
     name = branch_name(source, overrides, args.total_steps) if args.run_name is None else args.run_name
     _check_folder_name(name)
     run_dir = Path(args.logdir if args.logdir is not None else source.parent) / name
+    branch_spec(source, overrides, args.total_steps)  # the source and the changes, checked before the folder is named
     print(f"run folder: {run_dir}")
     try:
         model = branch_run(
