@@ -71,7 +71,7 @@ def test_plot_without_matplotlib_names_the_plots_extra(tmp_path: Path, monkeypat
     run_dir = write_run(tmp_path / "toc_0", "toc", 0)
     hide(monkeypatch, "matplotlib")
     _, err = refused(["plot", str(run_dir), "--out", str(tmp_path / "plot.png")], capsys)
-    assert "matplotlib" in err and 'pip install -e ".[plots]"' in err
+    assert "matplotlib" in err and "[plots]" in err  # the plots extra, in the error plot_runs raises itself
     assert not (tmp_path / "plot.png").exists()
 
 

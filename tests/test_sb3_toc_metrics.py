@@ -398,8 +398,8 @@ def test_metrics_after_the_curiosity_callback_read_the_stored_rewards_and_before
         curiosity = make_curiosity("rnd", probe.observation_space, probe.action_space, features_dim=8)
         env = make_vec_env(lambda: PointEnv(max_steps=10), wrapper_class=CuriosityWrapper,
                            wrapper_kwargs={"curiosity": curiosity})  # fmt: skip
-        model = SAC("MlpPolicy", env, learning_starts=1_000, buffer_size=100, policy_kwargs={"net_arch": [8]}, seed=0)
-        return model, CuriosityCallback(curiosity, learning_starts=1_000, refresh_freq=None)
+        model = SAC("MlpPolicy", env, learning_starts=1_000, buffer_size=1_000, policy_kwargs={"net_arch": [8]}, seed=0)
+        return model, CuriosityCallback(curiosity, learning_starts=1_000, refresh_freq=None)  # the module never trains
 
     model, curiosity_callback = setup()
     metrics = MetricsCallback("explore", csv_path=str(tmp_path / "metrics.csv"), heatmap_steps=None)

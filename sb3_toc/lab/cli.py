@@ -433,8 +433,10 @@ def missing_package_message(error: ImportError) -> str:
     """
     :param error: an ``ImportError`` a command raised (or one raised from it, e.g. with the name of what needs it)
     :return: for a package of :data:`MODULE_EXTRAS` that is not installed, the import's error with the package and
-        the ``pip install`` that brings it; else the error's message as it is
+        the ``pip install`` that brings it; else (or if it names one already) the error's message as it is
     """
+    if "pip install" in str(error):  # it says already what to install (e.g. the sweep's own message)
+        return str(error)
     cause: BaseException | None = error
     while cause is not None:
         module = (getattr(cause, "name", None) or "").partition(".")[0]
