@@ -8,11 +8,10 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import subprocess
-import sys
 
 import pytest
 import torch as th
+from test_sb3_toc_run_folder import lock_held_elsewhere
 from test_sb3_toc_training import Killed, kill_at_step, tiny_spec
 
 import sb3_toc.callback as callback_module
@@ -336,22 +335,13 @@ def test_stop_refuses_a_folder_that_holds_no_run(tmp_path, capsys) -> None:
 
 
 def test_no_file_deletion_lets_a_second_trainer_in(tmp_path) -> None:
-    holder = (
-        "import sys, time\nfrom sb3_toc.lab.run_folder import RunLock\n"
-        "with RunLock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(30)"
-    )
-    process = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)
-    try:
-        assert process.stdout.readline().strip() == "held"
+    with lock_held_elsewhere(tmp_path):
         for path in tmp_path.iterdir():  # whatever files there are, deleted
             path.unlink()
         with pytest.raises(RunFolderError, match="being trained by another process"), RunLock(tmp_path):
             pass
         with pytest.raises(RunFolderError, match="being trained by another process"):
             TwoPhaseRun(tiny_spec("sac", explore=20, total=40), tmp_path).train(resume=False)
-    finally:
-        process.kill()
-        process.wait()
     with RunLock(tmp_path):  # released with its process
         pass
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import subprocess
 import sys
 import zipfile
+from collections.abc import Iterator
 
 import pytest
 
@@ -252,18 +254,25 @@ def test_read_json_and_load_file_name_the_file(tmp_path) -> None:
         load_file(tmp_path / "buffer.pkl", explode, "redo")
 
 
-def test_run_lock_excludes_another_process(tmp_path) -> None:
+@contextlib.contextmanager
+def lock_held_elsewhere(folder) -> Iterator[None]:
+    """Hold ``folder``'s RunLock in another process while the block runs; kill that process after it."""
     holder = (
         "import sys, time\nfrom sb3_toc.lab.run_folder import RunLock\n"
         "with RunLock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(30)"
     )
-    process = subprocess.Popen([sys.executable, "-c", holder, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, "-c", holder, str(folder)], stdout=subprocess.PIPE, text=True)
     try:
         assert process.stdout.readline().strip() == "held"
-        with pytest.raises(RunFolderError, match="being trained by another process"), RunLock(tmp_path):
-            pass
+        yield
     finally:
         process.kill()
         process.wait()
+
+
+def test_run_lock_excludes_another_process(tmp_path) -> None:
+    with lock_held_elsewhere(tmp_path):
+        with pytest.raises(RunFolderError, match="being trained by another process"), RunLock(tmp_path):
+            pass
     with RunLock(tmp_path):  # released when its holder died
         pass

@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 import pytest
-from test_sb3_toc_sweep import tiny_grid
+from test_sb3_toc_sweep import local_ray, tiny_grid  # noqa: F401 (local_ray: the sweep tests' Ray fixture)
 
 from sb3_toc.lab.cli import main
 from sb3_toc.lab.sweep import PROGRESS_INTERVALS, load_sweep, sweep
@@ -278,16 +278,12 @@ def test_misnamed_or_bad_resources_are_refused(tmp_path, resources, match) -> No
         load_sweep(tiny_grid(tmp_path, resources=resources))
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
-    yield ray
-    ray.shutdown()
-
-
 @pytest.mark.parametrize("dry_run", [True, False])
-def test_resources_are_checked_against_the_ray_this_process_is_connected_to(tmp_path, local_ray, dry_run) -> None:
+def test_resources_are_checked_against_the_ray_this_process_is_connected_to(
+    tmp_path,
+    local_ray,  # noqa: F811
+    dry_run,
+) -> None:
     grid = tiny_grid(tmp_path, resources={"cpus": 3})
     message = r"cpus=3 \(the largest node has cpus=2\), which no node of the Ray cluster this process is connected to"
     with pytest.raises(ValueError, match=message):

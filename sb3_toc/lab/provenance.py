@@ -17,7 +17,6 @@ record that no longer says which code trained the run.
 from __future__ import annotations
 
 import datetime
-import hashlib
 import json
 import platform
 import subprocess
@@ -25,7 +24,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from sb3_toc.lab.run_folder import VERSIONS_FILE, RunFolderError
+from sb3_toc.lab.run_folder import VERSIONS_FILE, RunFolderError, record_checksum
 
 #: The key of a line that holds the SHA-256 of the rest of it.
 CHECKSUM = "sha256"
@@ -99,8 +98,7 @@ def record_version(run_dir: str | Path, event: str, num_timesteps: int) -> dict[
 
 def line_checksum(line: dict[str, Any]) -> str:
     """:return: the SHA-256 of a line's content (all of it but :data:`CHECKSUM`)"""
-    content = {key: value for key, value in line.items() if key != CHECKSUM}
-    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+    return record_checksum(line, CHECKSUM)
 
 
 def read_versions(run_dir: str | Path) -> list[dict[str, Any]]:

@@ -552,10 +552,15 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         raise
 
 
+def record_checksum(record: dict[str, Any], key: str) -> str:
+    """:return: the SHA-256 of a JSON record's content: all of it but ``key``, the entry that holds the checksum"""
+    content = {name: value for name, value in record.items() if name != key}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
 def state_checksum(state: dict[str, Any]) -> str:
     """:return: the SHA-256 of a checkpoint state's content (all of it but :data:`STATE_CHECKSUM` itself)"""
-    content = {key: value for key, value in state.items() if key != STATE_CHECKSUM}
-    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+    return record_checksum(state, STATE_CHECKSUM)
 
 
 def _write_state(folder: Path, state: dict[str, Any]) -> None:
