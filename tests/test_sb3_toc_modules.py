@@ -23,7 +23,14 @@ from sb3_toc.curiosity.features import LatentFeatures
 from sb3_toc.curiosity.normalizer import RunningMeanStd, apply_if_finite
 from sb3_toc.curiosity.toc import TOUCH_CLIP, TOUCH_NORM_MIN_COUNT
 from sb3_toc.envs import PointEnv, TouchImageEnv, touch_force
-from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS, ConvEncoder, MlpEncoder, make_encoder
+from sb3_toc.networks import (
+    LIGHT_CNN_CHANNELS,
+    PAPER_CNN_CHANNELS,
+    ConvEncoder,
+    MlpEncoder,
+    SmallConvEncoder,
+    make_encoder,
+)
 
 VISION_ONLY_COMBOS = [combo for combo in COMBOS if not METHODS[combo[0]].requires_touch]
 
@@ -411,11 +418,15 @@ def test_encoders_fit_the_space() -> None:
     th.testing.assert_close(encoder(batch), encoder.linear(encoder.cnn(th.ones(2, 1, 84, 84))))
     assert encoder(batch).shape == (2, 256)
     assert isinstance(make_encoder(spaces.Box(-1, 1, (4,))), MlpEncoder)
+    # Too small for the paper's four convolutions: the small encoder (tests/test_sb3_toc_encoders.py); the paper's
+    # encoder built by hand says why it does not fit, naming the convolutions given.
+    assert isinstance(make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8)), SmallConvEncoder)
     with pytest.raises(ValueError, match="at least 44 x 44"):
-        make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
-    # The message names the convolutions given, and fewer of them take smaller images.
+        ConvEncoder(spaces.Box(0, 255, (1, 36, 36), np.uint8))
     with pytest.raises(ValueError, match=r"kernels \(8, 4\) and strides \(4, 2\) \(2 convolutions\)"):
-        make_encoder(spaces.Box(0, 255, (1, 12, 12), np.uint8), cnn_channels=(4, 8))
+        ConvEncoder(spaces.Box(0, 255, (1, 12, 12), np.uint8), channels=(4, 8))
+    assert isinstance(make_encoder(spaces.Box(0, 255, (1, 12, 12), np.uint8), cnn_channels=(4, 8)), SmallConvEncoder)
+    # Widths a caller chose are kept where they fit, small images included.
     assert isinstance(make_encoder(spaces.Box(0, 255, (1, 36, 36), np.uint8), cnn_channels=(4, 8)), ConvEncoder)
 
 

@@ -44,6 +44,7 @@ images (against 1% for the layer norm of the raw features).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch as th
 import torch.nn.functional as F
@@ -81,6 +82,9 @@ class LatentFeatures(nn.Module):
     :param features_dim: size of ``z``
     :param hidden_dims: hidden widths of the inverse model and of a vector encoder
     :param cnn_channels: convolution widths of an image encoder
+    :param encoder_class: the encoder to build instead of the default one (a ``torch.nn.Module`` class called as
+        ``encoder_class(space, features_dim=features_dim, **encoder_kwargs)``: :func:`~sb3_toc.networks.make_encoder`)
+    :param encoder_kwargs: the keyword arguments of ``encoder_class``
     :param action_groups: for discrete actions, the sizes of their one-hot groups: the inverse model then
         classifies each group (cross-entropy) instead of regressing a continuous action (squared error)
     """
@@ -94,6 +98,8 @@ class LatentFeatures(nn.Module):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         action_groups: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
@@ -102,7 +108,9 @@ class LatentFeatures(nn.Module):
             raise ValueError(f"unknown feature type {features!r}: accepted are {FEATURE_TYPES}")
         self.features = features
         self.features_dim = features_dim
-        self.encoder = make_encoder(observation_space, features_dim, cnn_channels, hidden_dims)
+        self.encoder = make_encoder(
+            observation_space, features_dim, cnn_channels, hidden_dims, encoder_class, encoder_kwargs
+        )
         self.inverse_model: nn.Module | None = None
         if features == "random":
             self.encoder.requires_grad_(False)

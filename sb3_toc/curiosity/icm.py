@@ -6,9 +6,11 @@ latent forward model, in features learned by inverse dynamics (``"idf"``) or fro
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
 from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
@@ -31,6 +33,9 @@ class ICM(CuriosityModule):
     :param features_dim: size of the features
     :param hidden_dims: hidden widths of the forward and inverse models
     :param cnn_channels: widths of the four convolutions of an image encoder
+    :param encoder_class: the encoder to build instead of the default one (a ``torch.nn.Module`` class called as
+        ``encoder_class(space, features_dim=features_dim, **encoder_kwargs)``: :func:`~sb3_toc.networks.make_encoder`)
+    :param encoder_kwargs: the keyword arguments of ``encoder_class``
     :param normalize_reward: divide the reward by its running std
     :param intrinsic_scale: factor applied to the reward
     """
@@ -49,6 +54,8 @@ class ICM(CuriosityModule):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         normalize_reward: bool = True,
         intrinsic_scale: float = 1.0,
     ) -> None:
@@ -68,6 +75,8 @@ class ICM(CuriosityModule):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            encoder_class=encoder_class,
+            encoder_kwargs=encoder_kwargs,
             action_groups=self.action_groups,
         )
         self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)

@@ -7,6 +7,7 @@ is the reward, high on observations unlike those trained on.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -34,6 +35,9 @@ class RND(CuriosityModule):
     :param features_dim: output size of the target and predictor networks
     :param hidden_dims: hidden widths of the predictor head and of vector encoders
     :param cnn_channels: widths of the four convolutions of image encoders
+    :param encoder_class: the encoder to build instead of the default one (a ``torch.nn.Module`` class called as
+        ``encoder_class(space, features_dim=features_dim, **encoder_kwargs)``: :func:`~sb3_toc.networks.make_encoder`)
+    :param encoder_kwargs: the keyword arguments of ``encoder_class``
     :param obs_clip: clip range of the standardised observation
     :param normalize_reward: divide the reward by its running std
     :param intrinsic_scale: factor applied to the reward
@@ -51,6 +55,8 @@ class RND(CuriosityModule):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         obs_clip: float = 5.0,
         normalize_reward: bool = True,
         intrinsic_scale: float = 1.0,
@@ -71,10 +77,10 @@ class RND(CuriosityModule):
         # The networks see standardised float inputs, not uint8 images.
         standardised = spaces.Box(-obs_clip, obs_clip, shape, np.float32)
         self.obs_rms = RunningMeanStd(shape)
-        self.target = make_encoder(standardised, features_dim, cnn_channels, hidden_dims)
+        self.target = make_encoder(standardised, features_dim, cnn_channels, hidden_dims, encoder_class, encoder_kwargs)
         self.target.requires_grad_(False)
         self.predictor = nn.Sequential(
-            make_encoder(standardised, features_dim, cnn_channels, hidden_dims),
+            make_encoder(standardised, features_dim, cnn_channels, hidden_dims, encoder_class, encoder_kwargs),
             mlp(features_dim, features_dim, hidden_dims),
         )
 

@@ -18,9 +18,11 @@ How the touch target is chosen and standardised, and what the variants share: :m
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from torch import nn
 
 from sb3_toc.curiosity.base import TensorObs
 from sb3_toc.curiosity.features import squared_error
@@ -66,6 +68,9 @@ class ToC(TouchCuriosity):
     :param features_dim: size of ``z`` (256 in the paper)
     :param hidden_dims: hidden widths of the decoder and forward model (two layers of 128 in the paper)
     :param cnn_channels: widths of the four convolutions (the paper's by default)
+    :param encoder_class: the encoder to build instead of the default one (a ``torch.nn.Module`` class called as
+        ``encoder_class(space, features_dim=features_dim, **encoder_kwargs)``: :func:`~sb3_toc.networks.make_encoder`)
+    :param encoder_kwargs: the keyword arguments of ``encoder_class``
     :param normalize_reward: divide the reward by its running std
     :param intrinsic_scale: factor applied to the reward
     :param normalize_touch: predict the touch target standardised by running statistics (see the
@@ -88,6 +93,8 @@ class ToC(TouchCuriosity):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         normalize_reward: bool = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
@@ -103,6 +110,8 @@ class ToC(TouchCuriosity):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            encoder_class=encoder_class,
+            encoder_kwargs=encoder_kwargs,
             normalize_reward=normalize_reward,
             intrinsic_scale=intrinsic_scale,
             normalize_touch=normalize_touch,
@@ -166,6 +175,8 @@ class ToCFuture(TouchCuriosity):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         normalize_reward: bool = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
@@ -181,6 +192,8 @@ class ToCFuture(TouchCuriosity):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            encoder_class=encoder_class,
+            encoder_kwargs=encoder_kwargs,
             normalize_reward=normalize_reward,
             intrinsic_scale=intrinsic_scale,
             normalize_touch=normalize_touch,

@@ -29,10 +29,11 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch as th
 from gymnasium import spaces
+from torch import nn
 
 from sb3_toc.curiosity.base import REWARD_NORM_MIN_COUNT, CuriosityModule, TensorObs
 from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
@@ -120,6 +121,8 @@ class TouchCuriosity(CuriosityModule):
         features_dim: int = 256,
         hidden_dims: Sequence[int] = (128, 128),
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
+        encoder_class: type[nn.Module] | None = None,
+        encoder_kwargs: dict[str, Any] | None = None,
         normalize_reward: bool = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
@@ -161,6 +164,8 @@ class TouchCuriosity(CuriosityModule):
             features_dim=features_dim,
             hidden_dims=hidden_dims,
             cnn_channels=cnn_channels,
+            encoder_class=encoder_class,
+            encoder_kwargs=encoder_kwargs,
             action_groups=self.action_groups,
         )
         self.forward_model = (

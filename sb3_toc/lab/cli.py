@@ -52,6 +52,7 @@ MODULE_EXTRAS: Mapping[str, tuple[str, str]] = MappingProxyType(
         "rl_zoo3": ("rl_zoo3", "zoo"),
         "pybullet": ("pybullet", "minitouch"),
         "pybullet_data": ("pybullet", "minitouch"),
+        "minigrid": ("minigrid", "minigrid"),
         "scipy": ("scipy", ""),
     }
 )
