@@ -123,7 +123,9 @@ def test_a_named_encoder_is_built_with_the_space_features_dim_and_its_kwargs() -
 def test_a_named_encoder_that_does_not_fit_is_refused_before_training() -> None:
     with pytest.raises(ValueError, match=r"encoder Flat maps a batch of 2 observations .* to \(2, 147\).*\(2, 12\)"):
         make_encoder(image(3, 7, 7), 12, encoder_class=Flat)
-    with pytest.raises(ValueError, match=r"encoder Broken fails on a batch .*\(3, 7, 7\), uint8\) \(RuntimeError: no pixels"):
+    with pytest.raises(
+        ValueError, match=r"encoder Broken fails on a batch .*\(3, 7, 7\), uint8\) \(RuntimeError: no pixels"
+    ):
         make_encoder(image(3, 7, 7), 12, encoder_class=Broken)
     with pytest.raises(ValueError, match=r"image of shape \(3, 7, 7\) is too small"):  # its own refusal, as it is
         make_encoder(image(3, 7, 7), 12, encoder_class=ConvEncoder)

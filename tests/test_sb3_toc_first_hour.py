@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import configparser
+import json
+import math
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -164,3 +166,33 @@ def test_an_unknown_set_key_names_the_nearest_first(tmp_path: Path, capsys) -> N
     assert err.index("did you mean") < err.index("accepted are")
     _, err = refused([*PENDULUM, *STEPS, "--logdir", str(tmp_path), "--set", "zzz.qqq=1"], capsys)
     assert "did you mean" not in err and "accepted are ['sac.learning_rate'" in err
+
+
+# -- evaluate on an env without touch or success -----------------------------------------------------------------------
+
+
+def test_evaluate_on_an_env_without_success_or_touch_says_so(tmp_path: Path, capsys) -> None:
+    """Pendulum reports no success and gives no touch reading: no success rate, and a video of its camera alone."""
+    short = ["--env-kwargs", '{"max_episode_steps": 6}']
+    assert main([*PENDULUM, *STEPS, *short, "--logdir", str(tmp_path)]) == 0
+    run_dir = tmp_path / "Pendulum-v1__sac__0"
+    evaluation = tmp_path / "evaluation.json"
+    capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--episodes", "2", "--device", "cpu", "--out", str(evaluation)]) == 0
+    out = capsys.readouterr().out
+    assert "success_rate" not in out and "steps_to_success" not in out
+    assert "success: none of the env's steps reports one (no info['is_success']), so no success rate" in out
+    assert "mean_episode_steps: 6" in out and "mean_return: -" in out
+    written = json.loads(evaluation.read_text())
+    assert written["reports_success"] == 0.0 and math.isnan(written["success_rate"])
+    assert math.isnan(written["success_rate_low"]) and math.isnan(written["success_rate_high"])
+
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("pygame")  # Pendulum's rgb_array camera
+    video = tmp_path / "pendulum.gif"
+    assert main(["evaluate", str(run_dir), "--episodes", "1", "--device", "cpu", "--video", str(video)]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {video} (7 frames)" in out
+    assert "touch: the env gives no reading (info['force_torque']), so the video shows its camera alone" in out
+    frames = imageio.mimread(video)
+    assert len(frames) == 7 and frames[0].shape[:2] == (500, 500)  # Pendulum's own frame, no panel beside it

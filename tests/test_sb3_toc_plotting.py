@@ -206,6 +206,38 @@ def test_plot_runs_draws_either_band_and_refuses_others(run_dirs: list[Path], tm
         plot_runs(run_dirs, tmp_path / "x.png", band="iqr")
 
 
+def test_a_band_stays_within_the_values_its_metric_takes(run_dirs: list[Path], tmp_path: Path, monkeypatch) -> None:
+    """A rate's std band within [0, 1], a variance's above 0: the mean ± std of three seeds would leave them."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.axes import Axes
+
+    monkeypatch.setitem(RUNS, ("toc", 2), ([(0, NAN, 20.0), (0, NAN, 20.0), (0, NAN, 20.0), (0, NAN, 20.0)], [0, 0]))
+    third = write_run(tmp_path / "toc_2", "toc", 2)
+    drawn: list[tuple[Axes, np.ndarray, np.ndarray]] = []
+    fill_between = Axes.fill_between
+
+    def recorded(self, x, low, high, **kwargs):
+        drawn.append((self, np.asarray(low), np.asarray(high)))
+        return fill_between(self, x, low, high, **kwargs)
+
+    monkeypatch.setattr(Axes, "fill_between", recorded)
+    curves = learning_curves([*run_dirs, third], metrics=["success", "touch_interaction"], bins=4)
+    [success] = [c for c in curves if (c.phase, c.method, c.metric) == ("adapt", "toc", "success")]
+    [touch] = [c for c in curves if (c.phase, c.method, c.metric) == ("explore", "toc", "touch_interaction")]
+    assert np.nanmax(success.mean + success.std) > 1 and np.nanmin(touch.mean - touch.std) < 0  # unclipped
+    plot_runs([*run_dirs, third], tmp_path / "bands.png", metrics=["success", "touch_interaction"], bins=4)
+    bands = {(ax.get_title(), round(float(np.nanmax(high)), 6)): (low, high) for ax, low, high in drawn}
+    adapt_success = [band for (title, _), band in bands.items() if title == "adapt: success"]
+    explore_touch = [band for (title, _), band in bands.items() if title == "explore: touch_interaction"]
+    assert adapt_success and explore_touch
+    for low, high in adapt_success:
+        assert np.nanmin(low) >= 0 and np.nanmax(high) <= 1
+    assert any(np.nanmax(high) == 1 for _, high in adapt_success)  # toc's band reaches the bound, clipped there
+    for low, _ in explore_touch:
+        assert np.nanmin(low) >= 0
+    assert any(np.nanmin(low) == 0 for low, _ in explore_touch)
+
+
 def test_report_draws_its_learning_curves_unless_told_not_to(run_dirs: list[Path], tmp_path: Path, capsys) -> None:
     pytest.importorskip("matplotlib")
     from sb3_toc.lab.cli import main

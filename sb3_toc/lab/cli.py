@@ -340,8 +340,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     result = evaluate_run(
         args.run_dir, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic, device=args.device
     )
+    success_keys = ("success_rate", "success_rate_low", "success_rate_high", "mean_steps_to_success")
     for key, value in result.items():
+        if key == "reports_success" or (key in success_keys and not result["reports_success"]):
+            continue
         print(f"{key}: {'nan' if math.isnan(value) else f'{value:g}'}")
+    if not result["reports_success"]:
+        print("success: none of the env's steps reports one (no info['is_success']), so no success rate")
     if args.out:
         model = find_model(args.run_dir).relative_to(args.run_dir).as_posix()  # final/ or checkpoint/
         settings = {
@@ -353,9 +358,9 @@ def _evaluate(args: argparse.Namespace) -> None:
         }
         write_text_atomic(args.out, json.dumps({**settings, **result}, indent=2, allow_nan=True) + "\n")
     if args.video:
-        from sb3_toc.lab.video import record_video
+        from sb3_toc.lab.video import FORCE_KEY, record_video
 
-        frames = record_video(
+        frames, touch = record_video(
             args.run_dir,
             args.video,
             load_run_spec(args.run_dir).make_env,
@@ -365,6 +370,8 @@ def _evaluate(args: argparse.Namespace) -> None:
             device=args.device,
         )
         print(f"wrote {args.video} ({frames} frames)")
+        if not touch:
+            print(f"touch: the env gives no reading (info[{FORCE_KEY!r}]), so the video shows its camera alone")
 
 
 def _plot(args: argparse.Namespace) -> None:

@@ -67,6 +67,24 @@ METRIC_NAMES: tuple[str, ...] = (
     "reward_table_contact",
     "reward_free_motion",
 )
+#: The values each bounded metric can take (a rate in [0, 1]; counts, lengths, variances and distances from 0 up): a
+#: plot's band around a mean is drawn within them. The returns and the mean stored rewards take any sign.
+METRIC_BOUNDS: dict[str, tuple[float, float]] = {
+    "success": (0.0, 1.0),
+    **{
+        name: (0.0, math.inf)
+        for name in (
+            "episode_steps",
+            "steps_to_success",
+            "touch_interaction",
+            "object_movement",
+            "object_displacement_mm",
+            "touch_contacts",
+            "object_touch_interaction",
+            "table_contacts",
+        )
+    },
+}
 #: The CSV columns written before the metrics.
 CSV_INDEX_COLUMNS: tuple[str, ...] = ("phase", "timestep", "episode", "env")
 #: Every CSV column, in order.

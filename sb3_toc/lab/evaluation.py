@@ -119,7 +119,9 @@ def evaluate_run(
     :param env_fn: builds the env (``None``: from ``config.json``; needed for runs on a user's env function)
     :return: ``success_rate`` with its 95% Wilson interval (``success_rate_low``, ``success_rate_high``),
         ``mean_episode_steps`` (all episodes), ``mean_steps_to_success`` (the step of the
-        first success, over successful episodes; NaN if none), ``mean_return`` (task reward) and ``episodes``
+        first success, over successful episodes; NaN if none), ``mean_return`` (task reward), ``episodes`` and
+        ``reports_success`` (1.0 when some step's ``info`` held ``"is_success"``, else 0.0: an env that never says
+        whether it succeeded, such as Pendulum, has no success rate, and the four success figures are NaN)
     """
     if episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes}")
@@ -128,12 +130,14 @@ def evaluate_run(
     model = load_model(find_model(run_dir), device)
     env = make_env()
     successes, lengths, success_lengths, returns = [], [], [], []
+    reports_success = False
     try:
         for index in range(episodes):
             length, total, first_success = 0, 0.0, None
             for reward, info in episode_steps(model, env, seed + index, deterministic):
                 length += 1
                 total += reward
+                reports_success = reports_success or "is_success" in info
                 if first_success is None and info.get("is_success", False):
                     first_success = length
             successes.append(first_success is not None)
@@ -144,12 +148,14 @@ def evaluate_run(
     finally:
         env.close()
     low, high = wilson_interval(int(np.sum(successes)), episodes)
+    nan = float("nan")
     return {
         "episodes": float(episodes),
-        "success_rate": float(np.mean(successes)),
-        "success_rate_low": low,
-        "success_rate_high": high,
+        "success_rate": float(np.mean(successes)) if reports_success else nan,
+        "success_rate_low": low if reports_success else nan,
+        "success_rate_high": high if reports_success else nan,
         "mean_episode_steps": float(np.mean(lengths)),
-        "mean_steps_to_success": float(np.mean(success_lengths)) if success_lengths else float("nan"),
+        "mean_steps_to_success": float(np.mean(success_lengths)) if success_lengths else nan,
         "mean_return": float(np.mean(returns)),
+        "reports_success": float(reports_success),
     }

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_toc.lab.episode_metrics import METRIC_NAMES
+from sb3_toc.lab.episode_metrics import METRIC_BOUNDS, METRIC_NAMES
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
@@ -492,7 +492,8 @@ def plot_runs(
         :data:`PANELS_PER_ROW` panels a row: more metrics wrap onto further rows of the same phase.
     :param bins: number of timestep bins
     :param phase: the phase to draw; ``None``: every phase found
-    :param band: ``"std"``: ± one std across seeds; ``"bootstrap"``: the 95% percentile-bootstrap interval of the
+    :param band: (drawn within the values a metric can take, :data:`~sb3_toc.lab.episode_metrics.METRIC_BOUNDS`)
+        ``"std"``: ± one std across seeds; ``"bootstrap"``: the 95% percentile-bootstrap interval of the
         mean across seeds (none for a single seed)
     :param include_unfinished: draw the part-way runs too (:func:`read_runs`), the legend saying how many of each
         line's seeds are part-way; by default they are left out
@@ -541,6 +542,8 @@ def plot_runs(
             label += f", {curve.part_way} part-way"
         (line,) = ax.plot(curve.steps, curve.mean, marker="o", markersize=3, label=label)
         low, high = (curve.mean - curve.std, curve.mean + curve.std) if band == "std" else (curve.low, curve.high)
+        if curve.metric in METRIC_BOUNDS:  # a rate's band stays in [0, 1], a count's above 0
+            low, high = np.clip(low, *METRIC_BOUNDS[curve.metric]), np.clip(high, *METRIC_BOUNDS[curve.metric])
         ax.fill_between(curve.steps, low, high, color=line.get_color(), alpha=0.25, linewidth=0)
     for phase_name in phases:
         for metric in names:

@@ -1,7 +1,7 @@
 """
 Videos of a run's policy: :func:`record_video` renders episodes from the env's ``rgb_array`` camera with the
-touch reading drawn beside each frame, and writes them with imageio (``pip install -e ".[video]"``): a ``.gif``
-needs nothing more, an ``.mp4`` the ``imageio-ffmpeg`` plugin.
+touch reading drawn beside each frame (where the env gives one), and writes them with imageio
+(``pip install -e ".[video]"``): a ``.gif`` needs nothing more, an ``.mp4`` the ``imageio-ffmpeg`` plugin.
 
 .. code-block:: text
 
@@ -97,7 +97,7 @@ def record_video(
     device: str = "auto",
     fps: int = 10,
     force_scale: float = 50.0,
-) -> int:
+) -> tuple[int, bool]:
     """
     Record episodes of a run's policy (final model, else latest checkpoint) to a video file.
 
@@ -110,7 +110,9 @@ def record_video(
     :param device: where the policy runs
     :param fps: frames per second
     :param force_scale: the touch value drawn at full bar height (N): the panel's scale
-    :return: the number of frames written (the first frame of each episode plus one per step)
+    :return: the number of frames written (the first frame of each episode plus one per step), and whether the
+        touch panel is drawn beside them: it is when some step's ``info`` holds :data:`FORCE_KEY`; an env without a
+        touch reading gets its camera's frames alone
     :raises ValueError: for a bad argument, or an env that renders no ``rgb_array`` frame
     :raises ImportError: without imageio (``pip install -e ".[video]"``)
     """
@@ -122,29 +124,38 @@ def record_video(
         raise ImportError('videos need imageio: pip install -e ".[video]" (or pip install imageio)') from error
     model = load_model(find_model(run_dir), device)
     env = make_env(render_mode="rgb_array")
-    frames: list[np.ndarray] = []
+    images: list[np.ndarray] = []
+    readings: list[Any] = []
     try:
         for episode in range(episodes):
             observation, info = env.reset(seed=seed + episode)
-            frames.append(_frame(env, info, force_scale))
+            images.append(_camera(env))
+            readings.append(info.get(FORCE_KEY))
             done = False
             while not done:
                 action, _ = model.predict(observation, deterministic=deterministic)
                 observation, _, terminated, truncated, info = env.step(action)
-                frames.append(_frame(env, info, force_scale))
+                images.append(_camera(env))
+                readings.append(info.get(FORCE_KEY))
                 done = terminated or truncated
     finally:
         env.close()
+    touch = any(reading is not None for reading in readings)
+    frames = images
+    if touch:
+        frames = [
+            np.concatenate([image, touch_panel(reading, image.shape[0], force_scale)], axis=1)
+            for image, reading in zip(images, readings)
+        ]
     imageio.mimsave(str(path), frames, **_writer_options(Path(path), fps))
-    return len(frames)
+    return len(frames), touch
 
 
-def _frame(env: gym.Env, info: dict[str, Any], force_scale: float) -> np.ndarray:
+def _camera(env: gym.Env) -> np.ndarray:
     image = env.render()
     if not isinstance(image, np.ndarray) or image.ndim != 3:
         raise ValueError(f"the env rendered {type(image).__name__} for render_mode='rgb_array', not an image")
-    image = np.asarray(image[..., :3], dtype=np.uint8)
-    return np.concatenate([image, touch_panel(info.get(FORCE_KEY), image.shape[0], force_scale)], axis=1)
+    return np.asarray(image[..., :3], dtype=np.uint8)
 
 
 def _writer_options(path: Path, fps: int) -> dict[str, Any]:
