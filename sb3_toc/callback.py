@@ -45,8 +45,16 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
 
-from sb3_toc.checks import check_arguments, check_model, check_on_policy, check_replay_buffer, check_wrapped_module
+from sb3_toc.checks import (
+    check_arguments,
+    check_model,
+    check_on_policy,
+    check_replay_buffer,
+    check_two_value_heads,
+    check_wrapped_module,
+)
 from sb3_toc.curiosity.base import CuriosityModule
+from sb3_toc.intrinsic_value import DEFAULT_INTRINSIC_GAMMA, IntrinsicCritic
 from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.optim import adam_step, zero_grad
 from sb3_toc.replay.ledger import TRAINED_REWARD_KEY, RewardLedger, mix_rewards, reward_coefficients
@@ -88,7 +96,10 @@ class CuriosityCallback(BaseCallback):
     end of the rollout are those of the curiosity reward; at the end of each rollout the module trains on the
     rollout's transitions (``gradient_steps`` passes in shuffled minibatches of ``batch_size``, once
     ``learning_starts`` transitions have been collected). ``train_freq``, ``refresh_freq`` and the reward ledger
-    are off-policy only (a rollout's rewards are used once), and the intrinsic return is episodic.
+    are off-policy only (a rollout's rewards are used once). With ``two_value_heads`` (the default for RND), the
+    rollout buffer stores the env's own reward instead, and a second critic gives the advantages of a non-episodic
+    intrinsic return (:mod:`sb3_toc.intrinsic_value`): the policy follows ``extrinsic_coef * A_E + intrinsic_coef *
+    A_I``; without, the intrinsic return is episodic, mixed into the task's.
 
     .. code-block:: python
 
@@ -121,7 +132,12 @@ class CuriosityCallback(BaseCallback):
         ledger (:meth:`RewardLedger.relabel` restores it for the task reward). This holds while the trained reward
         has no task part: a step whose extrinsic weight is not 0 (``"extrinsic"`` or ``"mixed"`` mode) keeps its
         termination, and :meth:`set_reward_mode` restores the stored ones when it switches to such a mode.
-        ``True``: terminations stay terminations. Time limits are time-outs either way.
+        ``True``: terminations stay terminations. Time limits are time-outs either way. On-policy models: with two
+        value heads the intrinsic return is non-episodic (``None`` or ``False``), else episodic (``None`` or ``True``)
+    :param two_value_heads: on-policy models only: a second critic for a non-episodic intrinsic return beside the
+        model's for the task return (:mod:`sb3_toc.intrinsic_value`); ``None``: for RND (as its authors train PPO),
+        not for the other methods
+    :param intrinsic_gamma: the discount of that intrinsic return (RND's 0.99)
     :param verbose: verbosity level
     """
 
@@ -137,6 +153,8 @@ class CuriosityCallback(BaseCallback):
         refresh_batch_size: int = 256,
         reward_log_window: int = 1_000,
         episodic: bool | None = None,
+        two_value_heads: bool | None = None,
+        intrinsic_gamma: float = DEFAULT_INTRINSIC_GAMMA,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
@@ -149,6 +167,7 @@ class CuriosityCallback(BaseCallback):
         }
         non_negative = {"gradient_steps": gradient_steps, "learning_starts": learning_starts}
         check_arguments(curiosity, episodic, learning_rate, positive, non_negative)
+        check_two_value_heads(two_value_heads, intrinsic_gamma)
         self.curiosity = curiosity
         self._module_given = curiosity is not None  # else the wrapper's, taken when training starts
         self.learning_rate = learning_rate
@@ -165,6 +184,12 @@ class CuriosityCallback(BaseCallback):
         # On-policy models (PPO, A2C): the transitions of the rollout under way, which the module trains on at its end.
         self.on_policy = False
         self._rollout = RolloutTransitions()
+        #: As given (``None``: for RND); :attr:`critic` is made when an on-policy ``learn()`` starts with two heads.
+        self.two_value_heads_setting = two_value_heads
+        self.intrinsic_gamma = intrinsic_gamma
+        #: The critic of the non-episodic intrinsic return (on-policy models with two value heads), else ``None``.
+        self.critic: IntrinsicCritic | None = None
+        self._pending_critic_state: dict[str, Any] | None = None
         #: Per-slot rewards of the replay buffer (extrinsic ones included); set when training starts.
         self.rewards: RewardLedger | None = None
         self.n_updates = 0
@@ -197,6 +222,11 @@ class CuriosityCallback(BaseCallback):
         if isinstance(self.model, OnPolicyAlgorithm):
             self._init_on_policy()
             return
+        if self.two_value_heads_setting:
+            raise ValueError(
+                f"two_value_heads=True is for on-policy models (PPO, A2C); {type(self.model).__name__} bootstraps its "
+                f"one critic: for a non-episodic intrinsic return leave episodic=None (or False)"
+            )
         self.episodic = bool(self.episodic_setting)
         buffer = check_replay_buffer(self.model, self.episodic)
         check_model(self.model, self.curiosity, self.training_env)
@@ -216,11 +246,23 @@ class CuriosityCallback(BaseCallback):
 
     def _init_on_policy(self) -> None:
         """PPO, A2C: each step's reward is labelled before the rollout buffer stores it; the module trains later."""
-        check_on_policy(self.model, self.episodic_setting)
-        self.on_policy, self.episodic = True, True
+        two_heads = (
+            self.curiosity.name == "rnd" if self.two_value_heads_setting is None else self.two_value_heads_setting
+        )
+        check_on_policy(self.model, self.episodic_setting, two_heads)
+        self.on_policy, self.episodic = True, not two_heads
         check_model(self.model, self.curiosity, self.training_env)
         self._prepare_module()
         self._rollout.clear()
+        if not two_heads:
+            self.critic = None
+        elif self.critic is None or self.critic.model is not self.model:
+            self.critic = IntrinsicCritic(self.model, self.intrinsic_gamma)
+        if self.critic is not None:
+            self.critic.clear()
+            if self._pending_critic_state is not None:
+                self.critic.load_state_dict(self._pending_critic_state)
+                self._pending_critic_state = None
 
     def _prepare_module(self) -> None:
         """Move the module to the model's device; make its Adam optimizer once, with a loaded state if any."""
@@ -268,9 +310,14 @@ class CuriosityCallback(BaseCallback):
     def _on_rollout_start(self) -> None:
         if self.on_policy:
             self._rollout.clear()
+            if self.critic is not None:
+                self.critic.clear()
 
     def _on_rollout_end(self) -> None:
         if self.on_policy:
+            if self.critic is not None:  # the advantages first, from the rewards the rollout was labelled with
+                for name, value in self.critic.combine_and_train(self.model._last_obs).items():
+                    self.logger.record(f"curiosity/{name}", value)
             self._train_on_rollout()
 
     def _on_step(self) -> bool:
@@ -294,7 +341,8 @@ class CuriosityCallback(BaseCallback):
         """
         On-policy: make the reward about to be stored in the rollout buffer the mix of both (before SB3 adds the value
         bootstrap of a time-out and, at the rollout's end, computes returns and advantages from it), and keep the
-        transition for the module's training at the end of the rollout.
+        transition for the module's training at the end of the rollout. With two value heads the buffer stores the
+        env's reward, and the intrinsic critic keeps the intrinsic one with both weights.
         """
         infos, dones = self.locals["infos"], self.locals["dones"]
         extrinsic, extrinsic_coef, intrinsic_coef = step_rewards(infos)
@@ -303,9 +351,14 @@ class CuriosityCallback(BaseCallback):
         actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
         intrinsic = self._reward(observations, actions, next_observations, new=True)
         rewards: np.ndarray = self.locals["rewards"]
-        rewards[:] = mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
+        mixed = mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
+        if self.critic is None:
+            rewards[:] = mixed
+        else:
+            rewards[:] = extrinsic
+            self.critic.record(intrinsic, extrinsic_coef, intrinsic_coef)
         self._rollout.add(observations, actions, next_observations)
-        self._log_step(intrinsic, infos, rewards, dones)
+        self._log_step(intrinsic, infos, mixed, dones)
 
     def _train_on_rollout(self) -> None:
         """
@@ -462,6 +515,7 @@ class CuriosityCallback(BaseCallback):
             "rewards": rewards,
             "n_updates": self.n_updates,
             "last_refresh_timestep": self.last_refresh_timestep,
+            "intrinsic_critic": self._pending_critic_state if self.critic is None else self.critic.state_dict(),
         }
         partial = f"{path}.partial"
         try:
@@ -506,6 +560,7 @@ class CuriosityCallback(BaseCallback):
         self.n_updates = int(checkpoint["n_updates"])
         self.last_refresh_timestep = int(checkpoint["last_refresh_timestep"])
         self._pending_optimizer_state = checkpoint["optimizer"]
+        self._pending_critic_state = checkpoint.get("intrinsic_critic")  # absent from files before two value heads
         self._pending_rewards_state = checkpoint["rewards"]
         self._pending_rewards = (
             None if checkpoint["rewards"] is None else RewardLedger.from_state_dict(checkpoint["rewards"])

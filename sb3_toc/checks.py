@@ -92,14 +92,34 @@ def check_replay_buffer(model: BaseAlgorithm, episodic: bool) -> ReplayBuffer:
     return buffer
 
 
-def check_on_policy(model: BaseAlgorithm, episodic: bool | None) -> None:
-    """:raises ValueError: for ``episodic=False`` on an on-policy model, whose returns are computed within episodes"""
-    if episodic is False:
+def check_on_policy(model: BaseAlgorithm, episodic: bool | None, two_value_heads: bool) -> None:
+    """
+    :raises ValueError: for ``episodic=False`` on an on-policy model with one critic, whose returns are computed
+        within episodes, or ``episodic=True`` with two value heads, whose intrinsic return is non-episodic
+    """
+    if episodic is False and not two_value_heads:
         raise ValueError(
-            f"episodic=False (a non-episodic intrinsic return) is for off-policy models; "
-            f"{type(model).__name__}'s returns and advantages are computed within episodes: pass "
-            f"episodic=True or leave it None"
+            f"episodic=False (a non-episodic intrinsic return) on {type(model).__name__} needs two_value_heads=True "
+            f"(a critic of its own for it): with one critic the returns and advantages are computed within episodes; "
+            f"pass two_value_heads=True, or episodic=True or None"
         )
+    if episodic is True and two_value_heads:
+        raise ValueError(
+            "episodic=True with two value heads: their intrinsic return is non-episodic (RND's); pass "
+            "two_value_heads=False for an episodic intrinsic return mixed into the task's, or leave episodic None"
+        )
+
+
+def check_two_value_heads(two_value_heads: bool | None, intrinsic_gamma: float) -> None:
+    """:raises ValueError: for a ``two_value_heads`` that is not ``None`` or a bool, or a discount outside [0, 1)"""
+    if two_value_heads is not None and not isinstance(two_value_heads, bool):
+        raise ValueError(f"two_value_heads must be True, False or None (for RND), got {two_value_heads!r}")
+    if (
+        isinstance(intrinsic_gamma, bool)
+        or not isinstance(intrinsic_gamma, (int, float))
+        or not (0.0 <= intrinsic_gamma < 1.0)
+    ):
+        raise ValueError(f"intrinsic_gamma must be a number in [0, 1), got {intrinsic_gamma!r}")
 
 
 def check_wrapped_module(curiosity: CuriosityModule, training_env: VecEnv) -> None:

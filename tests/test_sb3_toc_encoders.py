@@ -178,5 +178,10 @@ def test_minigrid_image_observations_train_with_ppo_and_no_arguments_beyond_the_
     assert callback.n_updates >= 2
     after = [parameter for parameter in module.parameters() if parameter.requires_grad]
     assert any(not th.equal(old, new) for old, new in zip(before, after))
-    rewards = model.rollout_buffer.rewards
-    assert np.isfinite(rewards).all() and rewards.std() > 0
+    # The policy follows the curiosity: in the buffer's rewards (ICM: one return), or in the advantages of RND's
+    # non-episodic intrinsic critic (two value heads, its default), the buffer then holding the task's reward.
+    assert (callback.critic is not None) is (method == "rnd")
+    advantages = model.rollout_buffer.advantages
+    assert np.isfinite(advantages).all() and advantages.std() > 0
+    if method == "icm":
+        assert model.rollout_buffer.rewards.std() > 0

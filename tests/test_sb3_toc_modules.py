@@ -797,6 +797,19 @@ def test_near_constant_errors_are_large_rewards_by_std_and_unit_by_rms(normalize
     assert low < rewards.mean().item() < high
 
 
+def test_centred_rewards_have_mean_zero_and_unit_std(monkeypatch) -> None:
+    """The same near-constant errors, centred: the bonus for merely being there is gone."""
+    module = build("rnd", PointEnv(), normalize_reward="centred")
+    raw = th.full((256,), 5.0) + 0.01 * th.randn(256, generator=th.Generator().manual_seed(0))
+    monkeypatch.setattr(module, "_surprise", lambda *args: raw)
+    obs = th.zeros((256, *module.observation_space.shape))
+    rewards = module.intrinsic_reward(obs, th.zeros((256, 1)), obs, update_stats=True)
+    assert abs(rewards.mean().item()) < 1e-3 and 0.99 < rewards.std(unbiased=False).item() < 1.01
+    assert (rewards < 0).sum() > 50  # below-average surprise is now a cost
+
+
 def test_unknown_reward_normaliser_is_refused() -> None:
-    with pytest.raises(ValueError, match=r"normalize_reward must be one of \[True, 'std', 'rms', False\].*'median'"):
+    with pytest.raises(
+        ValueError, match=r"normalize_reward must be one of \[True, 'std', 'rms', 'centred', False\].*'median'"
+    ):
         build("rnd", PointEnv(), normalize_reward="median")

@@ -53,7 +53,8 @@ def test_the_curiosity_reward_is_what_reaches_ppos_returns_and_advantages(method
     env = make_vec_env(lambda: TouchImageEnv(max_steps=100), seed=0, wrapper_class=CuriosityWrapper,
                        wrapper_kwargs={"curiosity": module})  # fmt: skip
     model = PPO("MultiInputPolicy", env, **PPO_KWARGS)
-    model.learn(32, callback=CuriosityCallback(module, learning_starts=10**9))  # 2 rollouts, the module unchanged
+    # 2 rollouts, the module unchanged; one critic (RND's default is two: tests/test_sb3_toc_intrinsic_value.py)
+    model.learn(32, callback=CuriosityCallback(module, learning_starts=10**9, two_value_heads=False))
     reference_env = make_vec_env(lambda: RewardedBy(TouchImageEnv(max_steps=100), twin), seed=0)
     reference = PPO("MultiInputPolicy", reference_env, **PPO_KWARGS)
     reference.learn(32)
@@ -84,13 +85,15 @@ def test_the_module_trains_on_each_rollout_with_several_envs(algorithm) -> None:
     assert callback.rewards is None  # no replay ledger for on-policy
 
 
-def test_on_policy_refuses_a_non_episodic_curiosity() -> None:
+def test_on_policy_refuses_a_non_episodic_curiosity_with_one_critic() -> None:
     probe = TouchImageEnv()
     module = make_curiosity("rnd", probe.observation_space, probe.action_space, **TINY)
     env = make_vec_env(TouchImageEnv, wrapper_class=CuriosityWrapper, wrapper_kwargs={"curiosity": module})
     model = PPO("MultiInputPolicy", env, **PPO_KWARGS)
-    with pytest.raises(ValueError, match=r"episodic=False .* is for off-policy models; PPO's returns"):
-        model.learn(16, callback=CuriosityCallback(module, episodic=False))
+    with pytest.raises(ValueError, match=r"episodic=False .* on PPO needs two_value_heads=True"):
+        model.learn(16, callback=CuriosityCallback(module, episodic=False, two_value_heads=False))
+    with pytest.raises(ValueError, match=r"episodic=True with two value heads: their intrinsic return is non-episodic"):
+        model.learn(16, callback=CuriosityCallback(module, episodic=True))  # RND: two heads by default
 
 
 def test_ppo_with_discrete_actions() -> None:

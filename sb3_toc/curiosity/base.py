@@ -27,8 +27,9 @@ _SPACES = ("observation_space", "action_space")
 
 #: Samples seen before the running reward std is used (the reward is not scaled before that).
 REWARD_NORM_MIN_COUNT = 64
-#: ``normalize_reward``'s values: by the running std (``True`` is ``"std"``), by the running root mean square, or none.
-REWARD_NORMALIZERS = (True, "std", "rms", False)
+#: ``normalize_reward``'s values: by the running std (``True`` is ``"std"``), by the running root mean square, centred
+#: and by the running std, or none.
+REWARD_NORMALIZERS = (True, "std", "rms", "centred", False)
 
 
 def _observation_keys(observation_space: spaces.Space) -> list[str]:
@@ -88,7 +89,9 @@ class CuriosityModule(nn.Module, ABC):
         and the large-scale curiosity study's normaliser; not centred, so while the raw error is large against its
         spread, as an untrained module's on slowly changing observations is, the normalised reward is large too:
         hundreds per step); ``"rms"``: divide it by the running root mean square of the raw rewards instead, which
-        keeps the rewards' mean square at 1 whatever their spread; ``False``: the raw reward
+        keeps the rewards' mean square at 1 whatever their spread; ``"centred"``: subtract the running mean of the raw
+        rewards, then divide by their running std (mean 0, std 1: no survival bonus in an episodic return mixed with
+        the task's, where an always-positive reward pays for staying alive); ``False``: the raw reward
     :param intrinsic_scale: factor applied to the (normalised) reward (called ``reward_scale`` before 0.2.0, a name
         that now means only SAC's critic-target scale; :func:`~sb3_toc.make_curiosity` still reads it, with a warning)
     """
@@ -376,6 +379,8 @@ class CuriosityModule(nn.Module, ABC):
             self.reward_rms.update(raw)
         if self.normalize_reward == "rms":
             raw = raw / self.reward_rms.rms_as(raw.dtype)
+        elif self.normalize_reward == "centred":
+            raw = (raw - self.reward_rms.mean_as(raw.dtype)) / self.reward_rms.std_as(raw.dtype)
         elif self.normalize_reward:
             raw = raw / self.reward_rms.std_as(raw.dtype)
         return raw * self.intrinsic_scale

@@ -59,7 +59,7 @@ class Disagreement(CuriosityModule):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         encoder_class: type[nn.Module] | None = None,
         encoder_kwargs: dict[str, Any] | None = None,
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         intrinsic_scale: float = 1.0,
     ) -> None:
         super().__init__(

@@ -58,7 +58,7 @@ class RND(CuriosityModule):
         encoder_class: type[nn.Module] | None = None,
         encoder_kwargs: dict[str, Any] | None = None,
         obs_clip: float = 5.0,
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         intrinsic_scale: float = 1.0,
     ) -> None:
         super().__init__(

@@ -95,7 +95,7 @@ class ToC(TouchCuriosity):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         encoder_class: type[nn.Module] | None = None,
         encoder_kwargs: dict[str, Any] | None = None,
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
@@ -177,7 +177,7 @@ class ToCFuture(TouchCuriosity):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         encoder_class: type[nn.Module] | None = None,
         encoder_kwargs: dict[str, Any] | None = None,
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:

@@ -123,7 +123,7 @@ class TouchCuriosity(CuriosityModule):
         cnn_channels: Sequence[int] = PAPER_CNN_CHANNELS,
         encoder_class: type[nn.Module] | None = None,
         encoder_kwargs: dict[str, Any] | None = None,
-        normalize_reward: bool = True,
+        normalize_reward: bool | str = True,
         intrinsic_scale: float = 1.0,
         normalize_touch: bool = True,
     ) -> None:
