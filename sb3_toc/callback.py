@@ -267,7 +267,7 @@ class CuriosityCallback(BaseCallback):
     def _prepare_module(self) -> None:
         """Move the module to the model's device; make its Adam optimizer once, with a loaded state if any."""
         self.curiosity.to(self.model.device)
-        if self.optimizer is None:
+        if self.optimizer is None and self.curiosity.trains:
             trainable = [parameter for parameter in self.curiosity.parameters() if parameter.requires_grad]
             self.optimizer = th.optim.Adam(trainable, lr=self.learning_rate, **fused_adam_kwargs(th.optim.Adam))
         if self._pending_optimizer_state is not None:
@@ -288,6 +288,8 @@ class CuriosityCallback(BaseCallback):
         buffer holds), warn about one that will not train in this ``learn()`` (``learning_starts`` beyond the
         transitions it will have), each in one line: the rewards would come from an untrained network.
         """
+        if not self.curiosity.trains:
+            return
         remaining = max(total_timesteps - self.num_timesteps, 0)
         if self.on_policy:
             available, where = self._rollout.collected + remaining, "collected"
@@ -326,15 +328,20 @@ class CuriosityCallback(BaseCallback):
             return True
         # Counted from the model's step, not this learn() call's: a run resumed from a checkpoint keeps the schedule.
         env_steps = self.num_timesteps // self.training_env.num_envs
-        if env_steps % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
+        due = env_steps % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1)
+        if due and self.curiosity.trains:
             self.train()
         self._label_new_transitions()
-        if self.refresh_freq is not None and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:
+        if self._refreshes() and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:
             self.refresh_rewards()
         return True
 
+    def _refreshes(self) -> bool:
+        """:return: whether the stored rewards are refreshed: off-policy, ``refresh_freq`` set, a refreshable module"""
+        return self.refresh_freq is not None and not self.on_policy and self.curiosity.refreshable
+
     def _on_training_end(self) -> None:
-        if self.refresh_freq is not None and not self.on_policy:
+        if self._refreshes():
             self.refresh_rewards()
 
     def _label_rollout_step(self) -> None:
@@ -358,6 +365,7 @@ class CuriosityCallback(BaseCallback):
             rewards[:] = extrinsic
             self.critic.record(intrinsic, extrinsic_coef, intrinsic_coef)
         self._rollout.add(observations, actions, next_observations)
+        self.curiosity.episode_ends(dones)
         self._log_step(intrinsic, infos, mixed, dones)
 
     def _train_on_rollout(self) -> None:
@@ -367,6 +375,8 @@ class CuriosityCallback(BaseCallback):
         """
         transitions = self._rollout.take()
         if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
+            return
+        if not self.curiosity.trains:
             return
         assert self.optimizer is not None
         history: dict[str, list[float]] = {}
@@ -411,6 +421,7 @@ class CuriosityCallback(BaseCallback):
         rewards[:] = self.rewards.record(
             self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
         )
+        self.curiosity.episode_ends(dones)
         self._log_step(intrinsic, infos, rewards, dones)
 
     def _log_step(
@@ -432,6 +443,8 @@ class CuriosityCallback(BaseCallback):
 
     def train(self) -> None:
         """Run ``gradient_steps`` Adam updates of the module on minibatches of the replay buffer, and log the losses."""
+        if not self.curiosity.trains:  # RE3: nothing to train
+            return
         assert self.optimizer is not None, "the callback is not initialised: pass it to model.learn()"
         history: dict[str, list[float]] = {}
         for _ in range(self.gradient_steps):
@@ -484,8 +497,17 @@ class CuriosityCallback(BaseCallback):
         self.rewards.relabel(self.replay_buffer, *weights)
 
     def refresh_rewards(self) -> None:
-        """Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer."""
+        """
+        Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer.
+
+        :raises ValueError: for a module whose rewards cannot be recomputed (``refreshable`` False: E3B's episodic one)
+        """
         assert self.rewards is not None, "the callback is not initialised: pass it to model.learn()"
+        if not self.curiosity.refreshable:
+            raise ValueError(
+                f"{self.curiosity.name}'s rewards depend on the episode they were collected in, not on the transition "
+                f"alone: they are kept as labelled and cannot be refreshed"
+            )
         buffer = self.replay_buffer
         batch_inds, env_inds = stored_slots(buffer)
         for start in range(0, len(batch_inds), self.refresh_batch_size):

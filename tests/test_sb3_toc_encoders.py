@@ -151,7 +151,7 @@ def test_every_method_takes_an_encoder(method: str) -> None:
     action = th.as_tensor(env.action_space.sample()[None])
     losses = module.compute_loss(batch[0], action, batch[1])
     assert th.isfinite(losses["loss"])
-    assert th.isfinite(module.intrinsic_reward(batch[0], action, batch[1])).all()
+    assert th.isfinite(module.intrinsic_reward(batch[0], action, batch[1], update_stats=True)).all()
 
 
 # -- MiniGrid's image view ---------------------------------------------------------------------------------------------

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from curiosity_cases import COMBOS, TINY, TOUCH_METHODS
+from curiosity_cases import COMBOS, TINY, TOUCH_METHODS, TRAINED_COMBOS
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.env_util import make_vec_env
@@ -32,7 +32,7 @@ from sb3_toc.networks import (
     make_encoder,
 )
 
-VISION_ONLY_COMBOS = [combo for combo in COMBOS if not METHODS[combo[0]].requires_touch]
+VISION_ONLY_COMBOS = [combo for combo in TRAINED_COMBOS if not METHODS[combo[0]].requires_touch]
 
 
 def collect_transitions(env: gym.Env, n_transitions: int, seed: int = 0) -> tuple[Any, th.Tensor, Any]:
@@ -71,7 +71,10 @@ def build(method: str, env: gym.Env, features: str | None = None, seed: int = 0,
 
 
 def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int, lr: float = 1e-3) -> list[float]:
-    optimizer = th.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr)
+    parameters = [p for p in module.parameters() if p.requires_grad]
+    if not parameters:  # RE3: nothing to train, the statistics only
+        return [module.compute_loss(*data)["loss"].item() for _ in range(steps)]
+    optimizer = th.optim.Adam(parameters, lr=lr)
     history = []
     for _ in range(steps):
         losses = module.compute_loss(*data)
@@ -87,7 +90,7 @@ def train(module: CuriosityModule, data: tuple[Any, th.Tensor, Any], steps: int,
 SLOW_FORWARD_COMBOS = {("toc", "random"), ("icm", "random"), ("disagreement", "random")}
 
 
-@pytest.mark.parametrize(("method", "features"), COMBOS)
+@pytest.mark.parametrize(("method", "features"), TRAINED_COMBOS)
 def test_loss_falls_on_images(method: str, features: str | None, touch_data: tuple) -> None:
     module = build(method, TouchImageEnv(), features)
     history = train(module, touch_data, steps=300 if (method, features) in SLOW_FORWARD_COMBOS else 150)
@@ -255,15 +258,18 @@ def test_state_dict_restores_identical_rewards(method: str, features: str | None
     env = TouchImageEnv()
     trained = build(method, env, features, seed=0)
     train(trained, touch_data, steps=3)
-    expected = trained.intrinsic_reward(*touch_data, update_stats=True)
+    trained.intrinsic_reward(*touch_data, update_stats=True)  # the statistics (RE3's memory, E3B's ellipses) too
+    expected = trained.intrinsic_reward(*touch_data)
     fresh = build(method, env, features, seed=1)
-    assert not th.allclose(fresh.intrinsic_reward(*touch_data), expected)
+    other = copy.deepcopy(fresh)
+    other.intrinsic_reward(*touch_data, update_stats=True)
+    assert not th.allclose(other.intrinsic_reward(*touch_data), expected)
     fresh.load_state_dict(trained.state_dict())
     th.testing.assert_close(fresh.intrinsic_reward(*touch_data), expected)
     # Weights and every running statistic (reward, observation, touch, features) are restored.
     th.testing.assert_close(fresh.state_dict(), trained.state_dict())
     feature_counts = [value.item() for key, value in trained.state_dict().items() if key.endswith("feature_rms.count")]
-    assert feature_counts == ([] if method == "rnd" else [3 * 256])
+    assert feature_counts == ([] if method in ("rnd", "re3") else [3 * 256])
 
 
 def test_load_rejects_another_method() -> None:
@@ -287,8 +293,8 @@ def test_nan_observation_raises(method: str, touch_data: tuple, point_data: tupl
         poisoned = [observations.clone(), next_observations.clone()]
         for obs in poisoned:
             obs[0, 0] = float("nan")
-    with pytest.raises(FloatingPointError, match="NaN or inf"):
-        module.intrinsic_reward(poisoned[0], actions, poisoned[1])
+    with pytest.raises(FloatingPointError, match="NaN or inf"):  # E3B's bonus: of new transitions
+        module.intrinsic_reward(poisoned[0], actions, poisoned[1], update_stats=not METHODS[method].refreshable)
     with pytest.raises(FloatingPointError, match="non-finite curiosity loss"):
         module.compute_loss(poisoned[0], actions, poisoned[1])
 
@@ -374,11 +380,14 @@ def test_every_method_trains_with_dqn_on_discrete_actions(method: str) -> None:
     callback = CuriosityCallback(curiosity, learning_starts=30, batch_size=16)
     before = [parameter.detach().clone() for parameter in curiosity.parameters() if parameter.requires_grad]
     model.learn(60, callback=callback)
-    assert callback.n_updates == 30  # from the 31st step on: 30 transitions stored
+    trains = METHODS[method].trains  # RE3 has nothing to train
+    assert callback.n_updates == (30 if trains else 0)  # from the 31st step on: 30 transitions stored
     after = [parameter for parameter in curiosity.parameters() if parameter.requires_grad]
-    assert any(not th.equal(old, new) for old, new in zip(before, after))
+    assert any(not th.equal(old, new) for old, new in zip(before, after)) is trains
     rewards = model.replay_buffer.rewards[:60, 0]
     assert np.isfinite(rewards).all() and rewards.std() > 0  # the intrinsic rewards were stored
+    if not METHODS[method].refreshable:
+        return  # E3B's bonus is of new transitions only
     batch = model.replay_buffer.sample(8)
     stored = curiosity.intrinsic_reward(batch.observations, batch.actions, batch.next_observations)
     assert stored.shape == (8,) and th.isfinite(stored).all()
@@ -453,7 +462,8 @@ def test_channel_last_images_are_read_as_sb3_transposes_them(method: str) -> Non
     assert module.observation_space == last.observation_space  # what CuriosityWrapper checks the env against
     assert module.model_observation_space == first.observation_space  # what the SB3 model sees (transposed)
     for (name, value), other in zip(reference.state_dict().items(), module.state_dict().values()):
-        assert th.equal(value, other), name  # the same networks: built on the channel-first image
+        if isinstance(value, th.Tensor):  # E3B's extra state (the envs' ellipses) is None before any transition
+            assert th.equal(value, other), name  # the same networks: built on the channel-first image
     # SAC with the channel-last env: SB3 transposes it, the callback accepts the module, and the module rewards
     # the model's (channel-first) observations exactly as the channel-first module does.
     env = make_vec_env(lambda: channel_last(TouchImageEnv()), wrapper_class=CuriosityWrapper,
@@ -462,9 +472,11 @@ def test_channel_last_images_are_read_as_sb3_transposes_them(method: str) -> Non
     assert model.observation_space == first.observation_space
     callback = CuriosityCallback(module, learning_starts=30, batch_size=16)
     model.learn(40, callback=callback)
-    assert callback.n_updates > 0
-    batch = model.replay_buffer.sample(8)
+    assert (callback.n_updates > 0) is METHODS[method].trains
     reference.load_state_dict(module.state_dict())
+    if not METHODS[method].refreshable:
+        return  # E3B's bonus is of new transitions only
+    batch = model.replay_buffer.sample(8)
     args = (batch.observations, batch.actions, batch.next_observations)
     th.testing.assert_close(module.intrinsic_reward(*args), reference.intrinsic_reward(*args))
 

@@ -153,8 +153,9 @@ def test_every_method_learns_on_state(method: str) -> None:
     model, callback = make_sac(env, config, seed=0, device="cpu"), make_curiosity_callback(curiosity, config)
     before = [p.detach().clone() for p in curiosity.parameters()]
     model.learn(70, callback=callback)
-    assert model._n_updates == 30 and callback.n_updates == 30
-    assert any(not th.equal(old, new) for old, new in zip(before, curiosity.parameters()))
+    trains = METHODS[method].trains  # RE3 has nothing to train
+    assert model._n_updates == 30 and callback.n_updates == (30 if trains else 0)
+    assert any(not th.equal(old, new) for old, new in zip(before, curiosity.parameters())) is trains
     rewards = model.replay_buffer.rewards[:70, 0]
     assert np.isfinite(rewards).all() and rewards.std() > 0
     env.close()

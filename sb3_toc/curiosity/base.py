@@ -102,6 +102,11 @@ class CuriosityModule(nn.Module, ABC):
     requires_touch: ClassVar[bool] = False
     #: Feature types the method accepts (see :mod:`sb3_toc.curiosity.features`), the default first.
     feature_types: ClassVar[tuple[str, ...]] = ()
+    #: Whether the module has weights to train (RE3's frozen encoder has none: the callback then makes no optimizer).
+    trains: ClassVar[bool] = True
+    #: Whether a stored transition's reward can be recomputed from the transition alone (E3B's episodic bonus
+    #: cannot: the callback then keeps the rewards as labelled and does not refresh them).
+    refreshable: ClassVar[bool] = True
     #: Every subclass that names itself (``name`` in its own body), by name, in the order defined: the built-in
     #: methods and any a user adds. Read to word errors; :data:`sb3_toc.METHODS` is the built-in registry.
     defined: ClassVar[dict[str, type[CuriosityModule]]] = {}
@@ -260,6 +265,14 @@ class CuriosityModule(nn.Module, ABC):
         :param observations: batch of ``s_t``
         :param actions: batch of ``a_t``
         :param next_observations: batch of ``s_{t+1}``
+        """
+
+    def episode_ends(self, dones: np.ndarray) -> None:
+        """
+        Called by :class:`~sb3_toc.CuriosityCallback` after each step's new transitions were rewarded, with one flag per
+        env: whose episode ended at this step. For episodic bonuses (E3B); nothing to do by default.
+
+        :param dones: per env, whether its episode ended
         """
 
     def _training_features(self, next_observations: TensorObs) -> th.Tensor | None:

@@ -11,13 +11,15 @@ from gymnasium import spaces
 
 from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.curiosity.disagreement import Disagreement
+from sb3_toc.curiosity.e3b import E3B
 from sb3_toc.curiosity.icm import ICM
+from sb3_toc.curiosity.re3 import RE3
 from sb3_toc.curiosity.rnd import RND
 from sb3_toc.curiosity.toc import ToC, ToCFuture, ToCPure
 
 #: The curiosity methods by name (read-only).
 METHODS: Mapping[str, type[CuriosityModule]] = MappingProxyType(
-    {module.name: module for module in (ToC, ToCPure, ToCFuture, ICM, RND, Disagreement)}
+    {module.name: module for module in (ToC, ToCPure, ToCFuture, ICM, RND, Disagreement, RE3, E3B)}
 )
 
 
@@ -36,7 +38,7 @@ def make_curiosity(
         curiosity = make_curiosity("toc", env.observation_space, env.action_space, forward_weight=0.5)
 
     :param method: one of :data:`METHODS`: ``"toc"``, ``"toc-pure"``, ``"toc-future"``, ``"icm"``,
-        ``"rnd"``, ``"disagreement"``
+        ``"rnd"``, ``"disagreement"``, ``"re3"``, ``"e3b"``
     :param observation_space: the env's observation space
     :param action_space: the env's action space
     :param features: ``"learned"``, ``"random"`` or ``"idf"`` for the methods that take it
