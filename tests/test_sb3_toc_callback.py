@@ -93,11 +93,16 @@ def test_learn_trains_the_module_and_leaves_fresh_rewards(method: str, features:
     model.learn(40 * n_envs, callback=callback, log_interval=1)
     buffer = model.replay_buffer
     assert buffer.size() == 40
-    # One update per env step once 16 transitions are stored.
-    assert callback.n_updates == sum(1 for step in range(40) if step * n_envs >= 16)
-    expected, slots = module_rewards(model, curiosity)
-    # After learn() the stored rewards are exactly the current module's (intrinsic mode).
-    np.testing.assert_allclose(buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+    # One update per env step once 16 transitions are stored (RE3: nothing to train).
+    updates = sum(1 for step in range(40) if step * n_envs >= 16)
+    assert callback.n_updates == (updates if curiosity.trains else 0)
+    if curiosity.refreshable:
+        expected, slots = module_rewards(model, curiosity)
+        # After learn() the stored rewards are exactly the current module's (intrinsic mode).
+        np.testing.assert_allclose(buffer.rewards[slots], expected, rtol=1e-5, atol=1e-6)
+    else:  # E3B: each reward as labelled when its step happened, the intrinsic rewards the ledger holds
+        slots = (np.arange(40)[:, None].repeat(n_envs, 1), np.arange(n_envs)[None, :].repeat(40, 0))
+        np.testing.assert_array_equal(buffer.rewards[slots], callback.rewards.intrinsic[slots])
     # The env's own reward is the square's x position after the step, kept aside for relabelling.
     assert callback.rewards is not None
     np.testing.assert_allclose(
@@ -105,7 +110,7 @@ def test_learn_trains_the_module_and_leaves_fresh_rewards(method: str, features:
     )
     logged = {key: value for dump in writer.dumps for key, value in dump.items()}  # the latest value of each key
     loss_names = set(curiosity.compute_loss(*_first_batch(model, curiosity)))
-    assert {f"curiosity/{name}" for name in loss_names} <= set(logged)
+    assert ({f"curiosity/{name}" for name in loss_names} <= set(logged)) is curiosity.trains  # RE3 logs no loss
     assert logged["curiosity/intrinsic_reward_std"] > 0
     assert logged["curiosity/intrinsic_reward_mean"] > 0
 
