@@ -716,3 +716,40 @@ def test_run_rates_reads_episode_ends_from_tensorboard_and_projects_a_length(tmp
         rates.episode_ends(tmp_path / "missing")
     with pytest.raises(ValueError, match="block=0"):
         rates.block_rates(*ends["explore"], block=0)
+
+
+def _minigrid_script(name: str):
+    spec = importlib.util.spec_from_file_location(f"minigrid_{name}", ROOT / "results" / "minigrid" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_minigrid_run_and_table_scripts(tmp_path: Path, capsys):
+    """A short run of each configuration on MiniGrid's small empty room, then the table made from the folders."""
+    pytest.importorskip("minigrid")
+    train = _minigrid_script("train")
+    for config in train.CONFIGS:
+        run_dir = train.train(config, 0, 1024, tmp_path, env_id="MiniGrid-Empty-5x5-v0", eval_episodes=2)
+        assert run_dir.name == f"Empty-5x5-v0__{config}__0"
+        saved = json.loads((run_dir / "config.json").read_text())
+        assert saved["config"] == config and saved["ppo"] == train.PPO_SETTINGS and saved["code"]["sb3_toc"]
+        with (run_dir / "metrics.csv").open(newline="") as file:
+            rows = list(csv.DictReader(file))
+        assert rows and all(int(row["episode_steps"]) <= 100 for row in rows)  # Empty-5x5 ends at 100 steps
+        intrinsic = [float(row["intrinsic_return"]) for row in rows]
+        assert all(math.isnan(value) for value in intrinsic) is (config == "ppo")
+        evaluation = json.loads((run_dir / "evaluation.json").read_text())
+        assert evaluation["episodes"] == 2 and 0.0 <= evaluation["success_rate"] <= 1.0
+    with pytest.raises(ValueError, match="already exists"):
+        train.train("ppo", 0, 1024, tmp_path, env_id="MiniGrid-Empty-5x5-v0", eval_episodes=2)
+    (tmp_path / "cut__ppo__1").mkdir()
+    (tmp_path / "cut__ppo__1" / "config.json").write_text("{}")
+    _minigrid_script("table").main([str(tmp_path)])
+    table = (tmp_path / "table.md").read_text()
+    assert "| ppo | 1 | eval_success |" in table and "| rnd_two_heads | 1 | eval_success |" in table
+    assert "| ppo | 0 of 1 | late_intrinsic_per_step | nan | nan | nan |" in table  # PPO alone has no curiosity
+    assert "Left out, not finished (no evaluation.json): cut__ppo__1." in table
+    with (tmp_path / "runs.csv").open(newline="") as file:
+        assert [row["config"] for row in csv.DictReader(file)] == list(train.CONFIGS)
