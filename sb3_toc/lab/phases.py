@@ -62,9 +62,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 
+import sb3_toc.lab.exact_resume as exact_resume
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
-from sb3_toc.lab import exact_resume
 from sb3_toc.lab.memory import check_memory, process_memory, run_memory
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.presets import (
