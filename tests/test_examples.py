@@ -151,3 +151,35 @@ def test_the_readmes_python_snippet_runs(tmp_path, monkeypatch):
     assert namespace["curiosity"].vision_key == "state"
     rewards = model.replay_buffer.rewards[:60, 0]
     assert np.isfinite(rewards).all() and rewards.std() > 0  # the callback added the curiosity reward
+
+
+@pytest.mark.parametrize(
+    ("algo", "env_id", "packages"), [("ppo", "MiniGrid-DoorKey-5x5-v0", "minigrid"), ("dqn", "MountainCar-v0", None)]
+)
+def test_rl_zoo3_trains_ppo_and_dqn_with_curiosity_from_the_yaml_examples(tmp_path, algo, env_id, packages):
+    """examples/zoo/ppo_curiosity.yml and dqn_curiosity.yml, shrunk, through `python -m rl_zoo3.train`."""
+    pytest.importorskip("rl_zoo3")
+    yaml = pytest.importorskip("yaml")
+    if packages:
+        pytest.importorskip(packages)
+    config = yaml.safe_load((ROOT / "examples" / "zoo" / f"{algo}_curiosity.yml").read_text())
+    hyperparams = config[env_id]
+    callback = hyperparams["callback"][0]["sb3_toc.CuriosityCallback"]
+    if algo == "ppo":
+        hyperparams.update(n_timesteps=512, n_envs=2, n_steps=64, batch_size=64)
+        callback.update(learning_starts=128, batch_size=64)
+    else:
+        hyperparams.update(n_timesteps=300, learning_starts=100, train_freq=4, gradient_steps=1)
+        callback.update(learning_starts=100, batch_size=16)
+        hyperparams["policy_kwargs"] = "dict(net_arch=[32, 32])"
+    conf = tmp_path / "zoo.yml"
+    conf.write_text(yaml.safe_dump({env_id: hyperparams}))
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "--conf-file", str(conf)]
+    command += ["-f", str(tmp_path / "logs"), "--eval-freq", "-1", "--seed", "0", "--log-interval", "1"]
+    if packages:
+        command += ["--gym-packages", packages]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "intrinsic_reward_mean" in result.stdout  # the callback labelled transitions with its module
+    if algo == "ppo":  # RND on PPO: two value heads by default, the intrinsic critic logs its loss
+        assert "intrinsic_value_loss" in result.stdout
