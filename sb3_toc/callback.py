@@ -33,23 +33,20 @@ module made with the same ``make_curiosity`` arguments.
 
 from __future__ import annotations
 
-import contextlib
-import os
 import warnings
 from typing import Any
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
 
+from sb3_toc.callback_file import read_checkpoint, write_checkpoint
+from sb3_toc.callback_replay import ReplayCuriosity
+from sb3_toc.callback_rollouts import RolloutCuriosity
 from sb3_toc.checks import (
     check_arguments,
-    check_model,
-    check_on_policy,
-    check_replay_buffer,
     check_two_value_heads,
     check_wrapped_module,
 )
@@ -57,23 +54,17 @@ from sb3_toc.curiosity.base import CuriosityModule
 from sb3_toc.intrinsic_value import DEFAULT_INTRINSIC_GAMMA, IntrinsicCritic
 from sb3_toc.networks import fused_adam_kwargs
 from sb3_toc.optim import adam_step, zero_grad
-from sb3_toc.replay.ledger import TRAINED_REWARD_KEY, RewardLedger, mix_rewards, reward_coefficients
-from sb3_toc.replay.slots import NumpyObs, read_transitions, stored_slots
+from sb3_toc.replay.ledger import TRAINED_REWARD_KEY, RewardLedger
+from sb3_toc.replay.slots import NumpyObs
 from sb3_toc.steps import (
     EpisodeReturns,
     RecentValues,
     RolloutTransitions,
-    copy_obs,
     mark_trained_rewards,
-    step_rewards,
-    true_next_observations,
-    true_terminations,
 )
 from sb3_toc.wrapper import CuriosityWrapper
 
 __all__ = ["TRAINED_REWARD_KEY", "CuriosityCallback", "load_reward_ledger"]
-
-CHECKPOINT_FORMAT_VERSION = 1
 
 
 def load_reward_ledger(path: str) -> RewardLedger | None:
@@ -84,7 +75,7 @@ def load_reward_ledger(path: str) -> RewardLedger | None:
     return RewardLedger.from_file(path)
 
 
-class CuriosityCallback(BaseCallback):
+class CuriosityCallback(RolloutCuriosity, ReplayCuriosity, BaseCallback):
     """
     Train a curiosity module on minibatches of the model's replay buffer (Adam) and make the
     rewards stored in it the module's intrinsic rewards (see the module docstring for the
@@ -203,11 +194,6 @@ class CuriosityCallback(BaseCallback):
         self._returns = EpisodeReturns()
         self._last_timestep: int | None = None  # where the last step was, to see when learn() reset the envs
 
-    @property
-    def replay_buffer(self) -> ReplayBuffer:
-        """:return: the model's replay buffer"""
-        return self.model.replay_buffer  # type: ignore[attr-defined]
-
     def _init_callback(self) -> None:
         if self.curiosity is None:
             wrapped = self.training_env.env_is_wrapped(CuriosityWrapper)
@@ -227,42 +213,7 @@ class CuriosityCallback(BaseCallback):
                 f"two_value_heads=True is for on-policy models (PPO, A2C); {type(self.model).__name__} bootstraps its "
                 f"one critic: for a non-episodic intrinsic return leave episodic=None (or False)"
             )
-        self.episodic = bool(self.episodic_setting)
-        buffer = check_replay_buffer(self.model, self.episodic)
-        check_model(self.model, self.curiosity, self.training_env)
-        self._prepare_module()
-        if self._pending_rewards is not None:
-            self._pending_rewards.check_aligned(buffer)
-            self.rewards, self._pending_rewards, self._pending_rewards_state = self._pending_rewards, None, None
-        elif self.rewards is None or self._buffer_id != id(buffer):
-            if buffer.size() > 0:
-                raise ValueError(
-                    f"the replay buffer already holds {buffer.size() * buffer.n_envs} transitions whose rewards "
-                    f"this callback did not label: load the curiosity state saved with it (callback.load)"
-                )
-            self.rewards = RewardLedger(buffer.buffer_size, buffer.n_envs)
-        self.rewards.episodic = self.episodic  # the callback's setting decides the rule, whatever a loaded file said
-        self._buffer_id = id(buffer)
-
-    def _init_on_policy(self) -> None:
-        """PPO, A2C: each step's reward is labelled before the rollout buffer stores it; the module trains later."""
-        two_heads = (
-            self.curiosity.name == "rnd" if self.two_value_heads_setting is None else self.two_value_heads_setting
-        )
-        check_on_policy(self.model, self.episodic_setting, two_heads)
-        self.on_policy, self.episodic = True, not two_heads
-        check_model(self.model, self.curiosity, self.training_env)
-        self._prepare_module()
-        self._rollout.clear()
-        if not two_heads:
-            self.critic = None
-        elif self.critic is None or self.critic.model is not self.model:
-            self.critic = IntrinsicCritic(self.model, self.intrinsic_gamma)
-        if self.critic is not None:
-            self.critic.clear()
-            if self._pending_critic_state is not None:
-                self.critic.load_state_dict(self._pending_critic_state)
-                self._pending_critic_state = None
+        self._init_replay()
 
     def _prepare_module(self) -> None:
         """Move the module to the model's device; make its Adam optimizer once, with a loaded state if any."""
@@ -309,19 +260,6 @@ class CuriosityCallback(BaseCallback):
                 stacklevel=2,
             )
 
-    def _on_rollout_start(self) -> None:
-        if self.on_policy:
-            self._rollout.clear()
-            if self.critic is not None:
-                self.critic.clear()
-
-    def _on_rollout_end(self) -> None:
-        if self.on_policy:
-            if self.critic is not None:  # the advantages first, from the rewards the rollout was labelled with
-                for name, value in self.critic.combine_and_train(self.model._last_obs).items():
-                    self.logger.record(f"curiosity/{name}", value)
-            self._train_on_rollout()
-
     def _on_step(self) -> bool:
         if self.on_policy:
             self._label_rollout_step()
@@ -336,60 +274,9 @@ class CuriosityCallback(BaseCallback):
             self.refresh_rewards()
         return True
 
-    def _refreshes(self) -> bool:
-        """:return: whether the stored rewards are refreshed: off-policy, ``refresh_freq`` set, a refreshable module"""
-        return self.refresh_freq is not None and not self.on_policy and self.curiosity.refreshable
-
     def _on_training_end(self) -> None:
         if self._refreshes():
             self.refresh_rewards()
-
-    def _label_rollout_step(self) -> None:
-        """
-        On-policy: make the reward about to be stored in the rollout buffer the mix of both (before SB3 adds the value
-        bootstrap of a time-out and, at the rollout's end, computes returns and advantages from it), and keep the
-        transition for the module's training at the end of the rollout. With two value heads the buffer stores the
-        env's reward, and the intrinsic critic keeps the intrinsic one with both weights.
-        """
-        infos, dones = self.locals["infos"], self.locals["dones"]
-        extrinsic, extrinsic_coef, intrinsic_coef = step_rewards(infos)
-        next_observations = true_next_observations(self.locals["new_obs"], dones, infos)
-        observations = copy_obs(self.model._last_obs)  # s_t: SB3 moves _last_obs on after storing the step
-        actions = np.array(self.locals["clipped_actions"])  # what the envs carried out
-        intrinsic = self._reward(observations, actions, next_observations, new=True)
-        rewards: np.ndarray = self.locals["rewards"]
-        mixed = mix_rewards(extrinsic, intrinsic, extrinsic_coef, intrinsic_coef)
-        if self.critic is None:
-            rewards[:] = mixed
-        else:
-            rewards[:] = extrinsic
-            self.critic.record(intrinsic, extrinsic_coef, intrinsic_coef)
-        self._rollout.add(observations, actions, next_observations)
-        self.curiosity.episode_ends(dones)
-        self._log_step(intrinsic, infos, mixed, dones)
-
-    def _train_on_rollout(self) -> None:
-        """
-        On-policy: ``gradient_steps`` passes over the rollout's transitions in shuffled minibatches of ``batch_size``
-        (once ``learning_starts`` transitions have been collected in all), and log the losses.
-        """
-        transitions = self._rollout.take()
-        if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
-            return
-        if not self.curiosity.trains:
-            return
-        assert self.optimizer is not None
-        history: dict[str, list[float]] = {}
-        batches = self._rollout.minibatches(
-            transitions, self.curiosity.device, self.gradient_steps, self.batch_size, seed=int(self.n_updates)
-        )
-        for batch in batches:
-            self._update(*batch, history)
-            self.n_updates += 1
-        self._log_losses(history)
-
-    def _stored_transitions(self) -> int:
-        return self.replay_buffer.size() * self.replay_buffer.n_envs
 
     def _reward(
         self, observations: NumpyObs, actions: np.ndarray, next_observations: NumpyObs, new: bool
@@ -403,26 +290,6 @@ class CuriosityCallback(BaseCallback):
             update_stats=new,
         )
         return rewards.cpu().numpy()
-
-    def _label_new_transitions(self) -> None:
-        """Make the reward about to be stored for each env's new transition include its intrinsic reward."""
-        infos, dones = self.locals["infos"], self.locals["dones"]
-        extrinsic, extrinsic_coef, intrinsic_coef = step_rewards(infos)
-        next_observations = true_next_observations(self.locals["new_obs"], dones, infos)
-        # s_t: SB3 moves ``_last_obs`` on to ``new_obs`` only when it stores the transition, after this callback.
-        observations = self.model._last_obs
-        intrinsic = self._reward(observations, self.locals["buffer_actions"], next_observations, new=True)  # type: ignore[arg-type]
-        terminated = true_terminations(dones, infos)
-        assert self.rewards is not None
-        # The ledger's one termination rule: SB3 stores a step marked "TimeLimit.truncated" as a time-out.
-        for index in np.flatnonzero(self.rewards.stores_as_timeout(terminated, extrinsic_coef)):
-            infos[index]["TimeLimit.truncated"] = True
-        rewards: np.ndarray = self.locals["rewards"]
-        rewards[:] = self.rewards.record(
-            self.replay_buffer, extrinsic, intrinsic, extrinsic_coef, intrinsic_coef, terminated
-        )
-        self.curiosity.episode_ends(dones)
-        self._log_step(intrinsic, infos, rewards, dones)
 
     def _log_step(
         self, intrinsic: np.ndarray, infos: list[dict[str, Any]], trained: np.ndarray, dones: np.ndarray
@@ -471,53 +338,6 @@ class CuriosityCallback(BaseCallback):
         for name, values in history.items():
             self.logger.record(f"curiosity/{name}", float(np.mean(values)))
 
-    def set_reward_mode(self, reward_mode: str, extrinsic_coef: float = 1.0, intrinsic_coef: float = 1.0) -> None:
-        """
-        Switch what SAC trains on, for the transitions to come and the stored ones: every env's
-        :meth:`CuriosityWrapper.set_reward_mode <sb3_toc.CuriosityWrapper.set_reward_mode>`, then
-        :meth:`RewardLedger.relabel <sb3_toc.RewardLedger.relabel>` of the replay buffer with the mode's weights.
-        Terminations follow the one rule of a non-episodic callback (``episodic=False``): a reward with a task part
-        (``"extrinsic"``, or ``"mixed"`` with ``extrinsic_coef`` other than 0) keeps the true terminations, restored in
-        the stored transitions, while an intrinsic-only one stores them as time-outs (the two-phase run's switch,
-        ``sb3_toc.lab``, relabels the same way). E.g. the downstream phase in one's own loop:
-
-        .. code-block:: python
-
-            callback.set_reward_mode("extrinsic")
-            model.learn(50_000, callback=callback, reset_num_timesteps=False)
-
-        :param reward_mode: ``"intrinsic"``, ``"extrinsic"`` or ``"mixed"``
-        :param extrinsic_coef: weight of the env's reward in ``"mixed"`` mode
-        :param intrinsic_coef: weight of the intrinsic reward in ``"mixed"`` mode
-        :raises ValueError: for an unknown mode or a weight that is not finite (nothing is changed)
-        """
-        assert self.rewards is not None, "the callback is not initialised: pass it to model.learn() first"
-        weights = reward_coefficients(reward_mode, extrinsic_coef, intrinsic_coef)
-        self.training_env.env_method("set_reward_mode", reward_mode, extrinsic_coef, intrinsic_coef)
-        self.rewards.relabel(self.replay_buffer, *weights)
-
-    def refresh_rewards(self) -> None:
-        """
-        Recompute the intrinsic reward of every stored transition with the current module and rewrite the buffer.
-
-        :raises ValueError: for a module whose rewards cannot be recomputed (``refreshable`` False: E3B's episodic one)
-        """
-        assert self.rewards is not None, "the callback is not initialised: pass it to model.learn()"
-        if not self.curiosity.refreshable:
-            raise ValueError(
-                f"{self.curiosity.name}'s rewards depend on the episode they were collected in, not on the transition "
-                f"alone: they are kept as labelled and cannot be refreshed"
-            )
-        buffer = self.replay_buffer
-        batch_inds, env_inds = stored_slots(buffer)
-        for start in range(0, len(batch_inds), self.refresh_batch_size):
-            chunk = slice(start, start + self.refresh_batch_size)
-            transitions = read_transitions(buffer, batch_inds[chunk], env_inds[chunk])
-            self.rewards.rewrite_intrinsic(
-                buffer, batch_inds[chunk], env_inds[chunk], self._reward(*transitions, new=False)
-            )
-        self.last_refresh_timestep = self.num_timesteps
-
     def save(self, path: str) -> None:
         """
         Write the curiosity state: the module's weights and normalisers, the optimizer, the reward
@@ -530,7 +350,6 @@ class CuriosityCallback(BaseCallback):
         """
         rewards = self._pending_rewards_state if self.rewards is None else self.rewards.state_dict(self.replay_buffer)
         checkpoint = {
-            "format_version": CHECKPOINT_FORMAT_VERSION,
             "method": self.curiosity.name,
             "curiosity": self.curiosity.state_dict(),
             "optimizer": None if self.optimizer is None else self.optimizer.state_dict(),
@@ -539,15 +358,7 @@ class CuriosityCallback(BaseCallback):
             "last_refresh_timestep": self.last_refresh_timestep,
             "intrinsic_critic": self._pending_critic_state if self.critic is None else self.critic.state_dict(),
         }
-        partial = f"{path}.partial"
-        try:
-            th.save(checkpoint, partial)
-            os.replace(partial, path)
-        except (OSError, RuntimeError) as error:  # torch reports a full disk as a RuntimeError of its zip writer
-            with contextlib.suppress(OSError):
-                os.remove(partial)
-            reason = (str(error).strip().splitlines() or [type(error).__name__])[-1][:200]
-            raise OSError(f"{path} could not be written ({reason}): free some disk space or save elsewhere") from error
+        write_checkpoint(checkpoint, path)
 
     def load(self, path: str) -> None:
         """
@@ -561,23 +372,7 @@ class CuriosityCallback(BaseCallback):
         """
         if self.curiosity is None:
             raise ValueError("load() needs the module to load into: make the callback with CuriosityCallback(module)")
-        try:
-            checkpoint = th.load(path, map_location=self.curiosity.device, weights_only=True)
-        except FileNotFoundError:
-            raise
-        except Exception as error:  # a garbled or cut file: torch's zip reader, pickle, or a decode error
-            reason = (str(error).strip().splitlines() or [""])[0][:200]
-            raise ValueError(
-                f"{path} is not a curiosity checkpoint ({type(error).__name__}: {reason}): give the file "
-                f"CuriosityCallback.save wrote"
-            ) from error
-        if not isinstance(checkpoint, dict):
-            raise ValueError(f"{path} holds a {type(checkpoint).__name__}, not a curiosity checkpoint")
-        if checkpoint.get("format_version") != CHECKPOINT_FORMAT_VERSION:
-            raise ValueError(
-                f"{path} has curiosity checkpoint format {checkpoint.get('format_version')!r}, "
-                f"this version reads {CHECKPOINT_FORMAT_VERSION}"
-            )
+        checkpoint = read_checkpoint(path, self.curiosity.device)
         self.curiosity.load_checkpoint_state(checkpoint["method"], checkpoint["curiosity"])
         self.n_updates = int(checkpoint["n_updates"])
         self.last_refresh_timestep = int(checkpoint["last_refresh_timestep"])
