@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import subprocess
 import sys
 import zipfile
@@ -14,6 +15,7 @@ import pytest
 
 from sb3_toc.lab import run_folder
 from sb3_toc.lab.episode_metrics import CSV_COLUMNS, METRIC_NAMES
+from sb3_toc.lab.plotting import load_run
 from sb3_toc.lab.run_folder import (
     RunFolderError,
     RunLock,
@@ -192,11 +194,15 @@ def test_a_resume_refuses_kept_rows_that_are_not_metrics_and_writes_nothing(tmp_
     assert path.read_text() == f"{H}\n{R1}\n"
 
 
-def test_nan_and_empty_metric_cells_are_kept(tmp_path) -> None:
+@pytest.mark.parametrize("nan", ["nan", "NaN", ""])
+def test_nan_and_empty_metric_cells_are_kept(tmp_path, nan: str) -> None:
+    """Every spelling of no value the plots and reports read (plotting.load_run) is kept by a resume too."""
     path = tmp_path / "metrics.csv"
-    text = f"{H}\n{R1.replace('explore,1,1,0,0,', 'explore,1,1,0,nan,', 1)}\n{R2}\n"
+    text = f"{H}\n{R1.replace('explore,1,1,0,0,', f'explore,1,1,0,{nan},', 1)}\n{R2}\n"
     path.write_text(text)
     assert rewind_metrics(path, 2) == 0 and path.read_text() == text
+    (tmp_path / "config.json").write_text(json.dumps({"method": "toc", "seed": 0, "env": "E", "steps": 2}))
+    assert math.isnan(load_run(tmp_path).phases["explore"]["success"][0])  # and the plots read it as no value
 
 
 def test_is_finished_reads_the_final_model_only(tmp_path) -> None:

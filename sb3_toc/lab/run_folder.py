@@ -526,12 +526,15 @@ def check_metrics_text(path: Path, text: str) -> None:
 
 
 def _is_metric(cell: str) -> bool:
-    if cell in ("", "nan"):
+    """:return: whether a cell is a finite number, or no value (empty or NaN, in any spelling float() reads), as the
+    plots and reports read it (:func:`sb3_toc.lab.plotting.load_run`)"""
+    if cell == "":
         return True
     try:
-        return math.isfinite(float(cell))
+        value = float(cell)
     except ValueError:
         return False
+    return math.isfinite(value) or math.isnan(value)
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
