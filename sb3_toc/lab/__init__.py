@@ -18,7 +18,7 @@ experiments. The plugin (``sb3_toc`` without ``lab``) never imports it.
 
 from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
 from sb3_toc.lab.episode_metrics import CSV_COLUMNS, CSV_INDEX_COLUMNS, METRIC_NAMES, EpisodeMetrics, InfoKeys
-from sb3_toc.lab.evaluation import EVALUATION_FILES, evaluate_run, find_model, load_run_spec
+from sb3_toc.lab.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.heatmaps import HEATMAP_NAMES, PositionHeatmap, heatmap_image
 from sb3_toc.lab.metrics_callback import MetricsCallback
 from sb3_toc.lab.phases import (
@@ -30,7 +30,7 @@ from sb3_toc.lab.phases import (
     set_adapt_hyperparameters,
 )
 from sb3_toc.lab.presets import PRESETS
-from sb3_toc.lab.run_folder import PHASES, RunFolder, heatmap_file, is_finished, request_stop
+from sb3_toc.lab.run_folder import EVALUATION_FILES, PHASES, RunFolder, heatmap_file, is_finished, request_stop
 from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, TRAIN_METHODS, RunSpec, check_device, run_config
 from sb3_toc.lab.sweep import sweep
 

@@ -20,13 +20,9 @@ from sb3_toc.lab.run_folder import (
     load_file,
     read_json,
 )
+from sb3_toc.lab.run_folder import EVALUATION_FILES as EVALUATION_FILES  # where it lived before: still importable
 from sb3_toc.lab.spec import RunSpec, check_device
 from sb3_toc.sac.algorithm import SharedEncoderSAC
-
-#: The file a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
-#: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).
-EVALUATION_FILES = {True: "evaluation.json", False: "evaluation_stochastic.json"}
-
 
 #: The seed of the first evaluation episode (episode ``i`` is reset with ``FIRST_EPISODE_SEED + i``): seeds the
 #: training's episodes do not use.

@@ -40,21 +40,21 @@ from sb3_toc.lab.episode_metrics import METRIC_BOUNDS, METRIC_NAMES
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
+    EVALUATION_FILES,
     FINAL,
     METRICS_FILE,
     MODEL_FILE,
     OLD_SUFFIX,
     PARTIAL_SUFFIX,
     RUN_FILES,
+    evaluated_model,
     is_finished,
-    read_json,
 )
 
 _CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
 #: The evaluation of a run's final model, which ``results/collect_runs.py`` copies with its small files: the mark of
-#: a finished run in a folder without the model (``EVALUATION_FILES[True]`` of :mod:`sb3_toc.lab.evaluation`, which
-#: is not imported here: it imports :mod:`sb3_toc.lab.report`, and SB3 with it).
-EVALUATION_FILE = "evaluation.json"
+#: a finished run in a folder without the model.
+EVALUATION_FILE = EVALUATION_FILES[True]
 #: What a folder that a run trains in holds besides its small files (never copied into ``results/``).
 TRAINING_FILES = (
     *(name for name in RUN_FILES if name != METRICS_FILE),
@@ -224,8 +224,7 @@ def part_way_reason(run_dir: Path, config: dict[str, Any], phases: dict[str, dic
     if training:
         return f"no {final} beside its {', '.join(training)}: a part-way run"
     if (run_dir / EVALUATION_FILE).is_file():
-        evaluation = read_json(run_dir / EVALUATION_FILE)
-        model = evaluation.get("model") if isinstance(evaluation, dict) else None
+        model = evaluated_model(run_dir)
         if model == final:
             return ""
         return f"its {EVALUATION_FILE} evaluates {model}, not {final}: the run had not finished when evaluated"

@@ -57,6 +57,9 @@ VERSIONS_FILE = "versions.jsonl"
 #: The run's TensorBoard folder.
 TENSORBOARD = "tb"
 LOCK_FILE = ".lock"
+#: The files a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
+#: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).
+EVALUATION_FILES = {True: "evaluation.json", False: "evaluation_stochastic.json"}
 #: The key of ``state.json`` that holds the SHA-256 of the rest of it (:func:`state_checksum`).
 STATE_CHECKSUM = "state_sha256"
 CHECKPOINT = "checkpoint"
@@ -535,6 +538,21 @@ def _is_metric(cell: str) -> bool:
     except ValueError:
         return False
     return math.isfinite(value) or math.isnan(value)
+
+
+def evaluated_model(folder: Path) -> str | None:
+    """
+    :param folder: a run folder, or the copy of its small files in ``results/``
+    :return: the model its ``evaluation.json`` evaluated (``final/model.zip`` once the run had finished; what tells a
+        finished run in a copy without the model), ``None`` without the file or a model named in it
+    :raises RunFolderError: if the file cannot be read
+    """
+    path = folder / EVALUATION_FILES[True]
+    if not path.is_file():
+        return None
+    evaluation = read_json(path)
+    model = evaluation.get("model") if isinstance(evaluation, dict) else None
+    return model if isinstance(model, str) and model else None
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

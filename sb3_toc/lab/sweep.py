@@ -65,18 +65,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sb3_toc.lab.evaluation import EVALUATION_FILES
 from sb3_toc.lab.grid_file import grid_file_location, read_grid_file
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
 from sb3_toc.lab.resources import check_resources, cluster_nodes, cluster_words, dry_run_resources, run_resources
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
     CONFIG_FILE,
+    EVALUATION_FILES,
     FINAL,
     METRICS_FILE,
     MODEL_FILE,
     STATE_FILE,
     StopRequests,
+    evaluated_model,
     is_finished,
     read_json,
 )
@@ -160,8 +161,7 @@ class SweepRun:
         if not (folder / METRICS_FILE).is_file():
             return False, f"{folder} holds no {METRICS_FILE}"
         evaluation_file = folder / EVALUATION_FILES[True]
-        evaluation = read_json(evaluation_file) if evaluation_file.is_file() else {}
-        model = evaluation.get("model") if isinstance(evaluation, dict) else None
+        model = evaluated_model(folder)
         final = f"{FINAL}/{MODEL_FILE}"
         if not model:
             return False, f"{folder} holds no {EVALUATION_FILES[True]} (the files of a part-way run)"
