@@ -1,6 +1,6 @@
 """
 sb3_toc: Touch-based Curiosity (ToC) and the curiosity baselines it is compared with (ICM, RND,
-Disagreement, ToC-Pure, ToC-future) as a Stable-Baselines3 plugin.
+Disagreement, ToC-Pure, ToC-future), and RE3 and E3B, as a Stable-Baselines3 plugin.
 
 .. code-block:: python
 
