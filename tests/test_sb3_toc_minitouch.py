@@ -46,9 +46,14 @@ def test_learn_on_minitouch(method: str) -> None:
     )
     callback = CuriosityCallback(curiosity, batch_size=16, learning_starts=16, refresh_freq=20)
     model.learn(40, callback=callback)
-    assert callback.n_updates > 0
+    assert (callback.n_updates > 0) is curiosity.trains  # RE3 has nothing to train
     buffer = model.replay_buffer
     slots = stored_slots(buffer)
+    if not curiosity.refreshable:  # E3B: each reward as labelled at its step, the ledger's intrinsic reward
+        np.testing.assert_array_equal(buffer.rewards[slots], callback.rewards.intrinsic[slots])
+        assert np.max(np.abs(buffer.rewards[slots])) > 1e-3
+        env.close()
+        return
     observations, actions, next_observations = read_transitions(buffer, *slots)
     expected = curiosity.intrinsic_reward(
         {k: th.as_tensor(v) for k, v in observations.items()},
