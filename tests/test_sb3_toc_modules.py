@@ -322,7 +322,8 @@ def test_missing_vision_key_lists_the_observation_keys() -> None:
 @pytest.mark.parametrize("method", TOUCH_METHODS)
 def test_touch_methods_need_a_touch_signal(method: str) -> None:
     box = PointEnv()
-    with pytest.raises(ValueError, match=r"needs a touch signal.*keys are \[\].*method \(disagreement, e3b, icm, re3, rnd\)"):
+    vision_only = r"method \(disagreement, e3b, icm, re3, rnd\)"
+    with pytest.raises(ValueError, match=r"needs a touch signal.*keys are \[\].*" + vision_only):
         make_curiosity(method, box.observation_space, box.action_space)
     image_only = spaces.Dict({"image": TouchImageEnv().observation_space["image"]})
     with pytest.raises(ValueError, match=r"touch_key 'touch'.*keys are \['image'\]"):
