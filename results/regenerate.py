@@ -37,6 +37,7 @@ The steps (``--list`` prints each command):
   ``state/pilot/table.md`` (the paper's four metrics beside random actions and the paper's numbers), and of the
   grid's finished runs, ``sb3-toc report results/state/opening`` -> ``state/opening/summary.md`` and
   ``state/opening/table.md``;
+- ``minigrid``: ``minigrid/table.py results/minigrid`` -> ``minigrid/table.md``, ``minigrid/runs.csv``;
 - ``intrinsic_scale``: ``intrinsic_scale.py --summarize`` of both CSV files: the tables of ``results/README.md``;
 - ``classic_control``: ``classic_control/run.py --table`` of its three folders: the tables of its README.
 
@@ -223,6 +224,11 @@ def steps() -> list[Step]:
                 "results/opening_v3/table.md",
             ),
             ("results/opening_v3/table.md",),
+        ),
+        Step(
+            "minigrid table",
+            (PYTHON, "results/minigrid/table.py", "results/minigrid"),
+            ("results/minigrid/table.md", "results/minigrid/runs.csv"),
         ),
         Step("state grid report", _report("results/state/opening"), ("results/state/opening/summary.md",)),
         Step(
