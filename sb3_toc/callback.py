@@ -266,9 +266,8 @@ class CuriosityCallback(RolloutCuriosity, ReplayCuriosity, BaseCallback):
             return True
         # Counted from the model's step, not this learn() call's: a run resumed from a checkpoint keeps the schedule.
         env_steps = self.num_timesteps // self.training_env.num_envs
-        due = env_steps % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1)
-        if due and self.curiosity.trains:
-            self.train()
+        if env_steps % self.train_freq == 0 and self._stored_transitions() >= max(self.learning_starts, 1):
+            self.train()  # nothing for a module that trains nothing (RE3)
         self._label_new_transitions()
         if self._refreshes() and self.num_timesteps - self.last_refresh_timestep >= self.refresh_freq:
             self.refresh_rewards()

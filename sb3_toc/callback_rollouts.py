@@ -91,9 +91,8 @@ class RolloutCuriosity:
         (once ``learning_starts`` transitions have been collected in all), and log the losses.
         """
         transitions = self._rollout.take()
-        if transitions is None or self._rollout.collected < self.learning_starts or self.gradient_steps == 0:
-            return
-        if not self.curiosity.trains:
+        too_few = self._rollout.collected < self.learning_starts
+        if transitions is None or too_few or self.gradient_steps == 0 or not self.curiosity.trains:
             return
         assert self.optimizer is not None
         history: dict[str, list[float]] = {}

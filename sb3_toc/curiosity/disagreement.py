@@ -14,12 +14,11 @@ from gymnasium import spaces
 from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
-from sb3_toc.curiosity.features import ForwardModel, LatentFeatures, normalize_features
-from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatureModule, LatentFeatures, normalize_features
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 
-class Disagreement(CuriosityModule):
+class Disagreement(LatentFeatureModule, CuriosityModule):
     """
     Disagreement: ``ensemble_size`` forward models ``fdm_k(phi(s_t), a_t)``, each trained to predict
     ``phi(s_{t+1})`` from its own initialisation; reward: the variance across the ensemble,
@@ -87,15 +86,6 @@ class Disagreement(CuriosityModule):
         self.forward_models = nn.ModuleList(
             ForwardModel(features_dim, self.action_dim, hidden_dims) for _ in range(ensemble_size)
         )
-
-    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
-        return self.features.encode(self.vision(next_observations))
-
-    def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
-    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        assert next_features is not None
-        return self.features.training_batches(next_features)
 
     def _predict(self, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """:return: the ensemble's predictions ``(ensemble_size, B, features_dim)``"""

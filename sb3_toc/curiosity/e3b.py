@@ -16,15 +16,14 @@ from gymnasium import spaces
 from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
-from sb3_toc.curiosity.features import LatentFeatures
-from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.features import LatentFeatureModule, LatentFeatures
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 #: The ridge of the episode's covariance, ``C_0 = ridge * I`` (the paper's lambda = 0.1).
 DEFAULT_RIDGE = 0.1
 
 
-class E3B(CuriosityModule):
+class E3B(LatentFeatureModule, CuriosityModule):
     """
     E3B: reward ``phi(x')^T C_t^-1 phi(x')`` for a new transition of env ``i``, ``C_t`` the ridge plus the outer
     products of the features of the next observations that env's episode has had so far; then ``C`` takes ``phi(x')``
@@ -151,15 +150,6 @@ class E3B(CuriosityModule):
                 f"got a batch of {len(phi)} (its stored rewards are not recomputed: refreshable is False)"
             )
         return (phi * th.einsum("nij,nj->ni", inverse, phi)).sum(dim=-1)
-
-    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
-        return self.features.encode(self.vision(next_observations))
-
-    def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
-    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        assert next_features is not None
-        return self.features.training_batches(next_features)
 
     def _losses(
         self,

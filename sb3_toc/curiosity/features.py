@@ -187,6 +187,26 @@ class LatentFeatures(nn.Module):
         return th.stack(losses).sum()
 
 
+class LatentFeatureModule:
+    """
+    What a curiosity module whose latent features are a :class:`LatentFeatures` (its ``features``) fits its statistics
+    with: the raw encoder output of a training batch's next observations, computed once, and the feature statistics
+    fitted to it (a mixin before :class:`~sb3_toc.curiosity.base.CuriosityModule`; ICM, Disagreement, E3B and the
+    touch methods, which add their touch statistics).
+    """
+
+    features: LatentFeatures
+
+    def _training_features(self, next_observations: Any) -> th.Tensor:
+        return self.features.encode(self.vision(next_observations))  # type: ignore[attr-defined]
+
+    def _training_batches(
+        self, observations: Any, next_observations: Any, next_features: th.Tensor | None
+    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
+        assert next_features is not None
+        return self.features.training_batches(next_features)
+
+
 def normalize_features(z: th.Tensor) -> th.Tensor:
     """
     :param z: standardised features ``(B, D)``

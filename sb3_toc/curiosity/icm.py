@@ -13,12 +13,11 @@ from gymnasium import spaces
 from torch import nn
 
 from sb3_toc.curiosity.base import CuriosityModule, TensorObs
-from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
-from sb3_toc.curiosity.normalizer import RunningMeanStd
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatureModule, LatentFeatures
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
 
-class ICM(CuriosityModule):
+class ICM(LatentFeatureModule, CuriosityModule):
     """
     ICM: reward ``||fdm(phi(s_t), a_t) - phi(s_{t+1})||^2`` (per-sample mean over the features).
     The forward model reads detached features; ``"idf"`` features are trained by the inverse model
@@ -80,15 +79,6 @@ class ICM(CuriosityModule):
             action_groups=self.action_groups,
         )
         self.forward_model = ForwardModel(features_dim, self.action_dim, hidden_dims)
-
-    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
-        return self.features.encode(self.vision(next_observations))
-
-    def _training_batches(
-        self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
-    ) -> list[tuple[RunningMeanStd, th.Tensor]]:
-        assert next_features is not None
-        return self.features.training_batches(next_features)
 
     def _losses(
         self,

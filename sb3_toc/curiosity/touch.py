@@ -36,7 +36,7 @@ from gymnasium import spaces
 from torch import nn
 
 from sb3_toc.curiosity.base import REWARD_NORM_MIN_COUNT, CuriosityModule, TensorObs
-from sb3_toc.curiosity.features import ForwardModel, LatentFeatures
+from sb3_toc.curiosity.features import ForwardModel, LatentFeatureModule, LatentFeatures
 from sb3_toc.curiosity.normalizer import RunningMeanStd
 from sb3_toc.networks import PAPER_CNN_CHANNELS
 
@@ -96,7 +96,7 @@ def resolve_touch_target(touch_target: slice | Sequence[int], touch_dim: int) ->
     return [index % touch_dim for index in indices]
 
 
-class TouchCuriosity(CuriosityModule):
+class TouchCuriosity(LatentFeatureModule, CuriosityModule):
     """
     What ToC and ToC-future share: the visual features, the touch target, the visual forward term
     and the weighting of the two terms. Subclasses define the touch term (:meth:`_touch_error`).
@@ -193,15 +193,11 @@ class TouchCuriosity(CuriosityModule):
         """
         return standardize_touch(self.raw_touch_target(observations), self.touch_rms)
 
-    def _training_features(self, next_observations: TensorObs) -> th.Tensor:
-        return self.features.encode(self.vision(next_observations))
-
     def _training_batches(
         self, observations: TensorObs, next_observations: TensorObs, next_features: th.Tensor | None
     ) -> list[tuple[RunningMeanStd, th.Tensor]]:
         """The feature statistics, and each touch statistic with the raw readings it is kept over."""
-        assert next_features is not None
-        batches = self.features.training_batches(next_features)
+        batches = super()._training_batches(observations, next_observations, next_features)
         if self.touch_rms is not None:
             batches.append((self.touch_rms, self.raw_touch_target(next_observations)))
         return batches
