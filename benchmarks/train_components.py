@@ -39,11 +39,8 @@ from train_throughput import WARMUP_TRAIN_STEPS, toc_env  # this folder's benchm
 
 import minitouch_envs  # noqa: F401  (registers the envs)
 from sb3_toc.callback import CuriosityCallback
-from sb3_toc.lab.presets import (
-    apply_torch_settings,
-    make_sac,
-    resolve_config,
-)
+from sb3_toc.lab.builders import make_sac
+from sb3_toc.lab.presets import apply_torch_settings, resolve_config
 from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 

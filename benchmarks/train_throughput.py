@@ -4,7 +4,7 @@
         [--steps 2000] [--paper-steps 200] [--state-env MiniTouch/OpeningState-v2] [--state-steps 1000]
         [--baseline] [--overlap] [--bf16] [--threads N] [--repeats N]
 
-For each preset, both runs use :func:`sb3_toc.lab.presets.make_sac` (``SharedEncoderSAC``, frame-once replay
+For each preset, both runs use :func:`sb3_toc.lab.builders.make_sac` (``SharedEncoderSAC``, frame-once replay
 buffer); SAC + ToC adds the ToC module and its callback with the preset's sizes and update ratio. Each run
 first collects the preset's ``learning_starts`` steps and trains for 200 more (untimed warm-up), then times
 ``--steps`` env steps of ``learn()``: collection, SAC updates, curiosity updates and reward labelling. The
@@ -53,13 +53,8 @@ from sb3_toc import (
     ImageTouchExtractor,
     make_curiosity,
 )
-from sb3_toc.lab.presets import (
-    apply_torch_settings,
-    curiosity_kwargs,
-    make_curiosity_callback,
-    make_sac,
-    resolve_config,
-)
+from sb3_toc.lab.builders import curiosity_kwargs, make_curiosity_callback, make_sac
+from sb3_toc.lab.presets import apply_torch_settings, resolve_config
 from sb3_toc.networks import set_bf16
 
 WARMUP_TRAIN_STEPS = 200

@@ -30,7 +30,8 @@ from train_throughput import toc_env
 
 import minitouch_envs  # noqa: F401  (registers the envs)
 from sb3_toc import networks
-from sb3_toc.lab.presets import apply_torch_settings, make_sac, resolve_config
+from sb3_toc.lab.builders import make_sac
+from sb3_toc.lab.presets import apply_torch_settings, resolve_config
 from sb3_toc.networks import set_bf16
 
 

@@ -39,13 +39,8 @@ from stable_baselines3.common.utils import set_random_seed
 import minitouch_envs
 from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
 from sb3_toc.lab import MetricsCallback
-from sb3_toc.lab.presets import (
-    apply_torch_settings,
-    curiosity_kwargs,
-    make_curiosity_callback,
-    make_sac,
-    resolve_config,
-)
+from sb3_toc.lab.builders import curiosity_kwargs, make_curiosity_callback, make_sac
+from sb3_toc.lab.presets import apply_torch_settings, resolve_config
 
 #: The curiosity losses traced over the run (those the method logs).
 LOSSES = ("touch_loss", "forward_loss", "inverse_loss", "loss")

@@ -15,7 +15,8 @@ from test_sb3_toc_sac import losses_of_one_update  # one update of two models on
 
 from sb3_toc import SharedEncoderSAC, make_curiosity
 from sb3_toc.envs import TouchImageEnv
-from sb3_toc.lab.presets import ADDED_KEYS, make_sac, resolve_config, with_added_keys
+from sb3_toc.lab.builders import make_sac
+from sb3_toc.lab.presets import ADDED_KEYS, resolve_config, with_added_keys
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS, ConvEncoder, set_bf16
 
 #: The tolerance the ConvEncoder docstring states: a SAC update's (and a curiosity update's) losses in bfloat16 are

@@ -157,7 +157,10 @@ def test_python_m_sb3_toc_presets() -> None:
         (["--set", "adapt.learning_rate=0"], "adapt.learning_rate=0"),
         (["--checkpoint-freq", "0"], "checkpoint_freq must be a positive integer"),
         (["--run-name", "../../escaped"], "--run-name must be a folder name inside --logdir"),
-        (["--env", "CartPole-v1", "--method", "sac"], "has a Discrete action space: the two-phase runs train SAC"),
+        (
+            ["--env", "CartPole-v1", "--method", "sac"],
+            "Discrete action space, but SAC takes Box actions: use --algo ppo",
+        ),
         (["--env-kwargs", '{"bogus": 1}'], "could not be made with env_kwargs {'bogus': 1}"),
     ],
 )

@@ -12,15 +12,13 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_toc import CompactReplayBuffer, FrameOnceDictReplayBuffer, SharedEncoderSAC, make_curiosity
 from sb3_toc.envs import PointEnv
+from sb3_toc.lab.builders import curiosity_kwargs, make_curiosity_callback, make_sac
 from sb3_toc.lab.presets import (
     CPU_PRESET,
     PAPER_PRESET,
     PRESETS,
     apply_torch_settings,
     check_config,
-    curiosity_kwargs,
-    make_curiosity_callback,
-    make_sac,
     preset_config,
     resolve_config,
 )

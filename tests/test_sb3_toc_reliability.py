@@ -104,14 +104,14 @@ def test_a_start_that_crashes_before_its_first_step_leaves_no_folder_in_the_way(
         def out_of_memory(*args, **kwargs):
             raise RuntimeError("DefaultCPUAllocator: not enough memory")
 
-        patch.setattr(phases, "make_sac", out_of_memory)
+        patch.setattr(phases, "make_model", out_of_memory)
         with pytest.warns(UserWarning, match="failed before its first step"), pytest.raises(RuntimeError):
             TwoPhaseRun(tiny_spec("sac", explore=20, total=40), tmp_path / "run").train()
     assert not (tmp_path / "run").exists()
     (tmp_path / "kept").mkdir()
     (tmp_path / "kept" / "notes.txt").write_text("the user's")
     with monkeypatch.context() as patch:
-        patch.setattr(phases, "make_sac", out_of_memory)
+        patch.setattr(phases, "make_model", out_of_memory)
         with pytest.warns(UserWarning), pytest.raises(RuntimeError):
             TwoPhaseRun(tiny_spec("sac", explore=20, total=40), tmp_path / "kept").train()
     assert sorted(path.name for path in (tmp_path / "kept").iterdir()) == ["notes.txt"]  # only what the start wrote

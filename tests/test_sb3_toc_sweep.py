@@ -175,7 +175,10 @@ def test_a_failing_run_is_reported_and_the_others_finish(tmp_path, local_ray, ca
         ({"grid": {"seed": []}}, "grid.seed must be a non-empty list"),
         ({"grid": {"seeds": [0]}}, r"unknown grid key\(s\) \['seeds'\]"),
         ({"grid": {"method": ["toc", "toc"]}}, "lists a value twice"),
-        ({"grid": {"method": ["toc", "ppo"]}}, r"grid point \(method='ppo'\) would be refused.*unknown method 'ppo'"),
+        (
+            {"grid": {"method": ["toc", "ppo"]}},
+            r"grid point \(method='ppo'\) would be refused.*'ppo' is plain PPO, but the run's algo is 'sac'",
+        ),
         ({"grid": {"seed": [0, -1]}}, r"grid point \(seed=-1\) would be refused.*seed must be an integer"),
         ({"grid": {"set": {"sac.batch_size": [64, 0]}}}, r"set.sac.batch_size=0\) would be refused.*sac.batch_size"),
         ({"grid": {"set": {"sac.bath_size": [64]}}}, r"unknown configuration key 'sac.bath_size'"),

@@ -14,15 +14,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import minitouch_envs
 from sb3_toc import METHODS, CuriosityWrapper, make_curiosity
-from sb3_toc.lab.presets import (
-    PAPER_PRESET,
-    STATE_PRESET,
-    curiosity_kwargs,
-    make_curiosity_callback,
-    make_sac,
-    preset_config,
-    resolve_config,
-)
+from sb3_toc.lab.builders import curiosity_kwargs, make_curiosity_callback, make_sac
+from sb3_toc.lab.presets import PAPER_PRESET, STATE_PRESET, preset_config, resolve_config
 
 STATE_IDS = ["MiniTouch/PlayingState-v2", "MiniTouch/PushingState-v2", "MiniTouch/OpeningState-v2",
              "MiniTouch/PickingState-v2"]  # fmt: skip

@@ -2,8 +2,9 @@
 The experiment framework above the plugin: everything that turns ``sb3_toc``'s curiosity into the paper's
 experiments. The plugin (``sb3_toc`` without ``lab``) never imports it.
 
-- what a run is (:mod:`~sb3_toc.lab.spec`), its settings (:mod:`~sb3_toc.lab.presets`) and the memory it will
-  allocate (:mod:`~sb3_toc.lab.memory`);
+- what a run is (:mod:`~sb3_toc.lab.spec`), the algorithm it trains (:mod:`~sb3_toc.lab.algorithms`), its settings
+  (:mod:`~sb3_toc.lab.presets`, checked as :mod:`~sb3_toc.lab.settings` declares), what they build
+  (:mod:`~sb3_toc.lab.builders`) and the memory it will allocate (:mod:`~sb3_toc.lab.memory`);
 - the two phases (:mod:`~sb3_toc.lab.phases`), the run folder's files and checkpoints
   (:mod:`~sb3_toc.lab.run_folder`), branches of a run's downstream phase (:mod:`~sb3_toc.lab.branch`),
   where a run came from (:mod:`~sb3_toc.lab.provenance`);

@@ -24,6 +24,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from stable_baselines3.common.base_class import BaseAlgorithm
+
 from sb3_toc.lab.evaluation import load_run_spec
 from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.lab.provenance import VERSIONS_FILE, read_versions
@@ -40,7 +42,6 @@ from sb3_toc.lab.run_folder import (
     verify_checkpoint,
 )
 from sb3_toc.lab.spec import RunSpec, option_suffix
-from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 #: The file of a branch that names its source run and the switch it started from.
 BRANCH_FILE = "branch.json"
@@ -91,7 +92,7 @@ def branch_run(
     total_steps: int | None = None,
     resume: bool = False,
     **run_kwargs: Any,
-) -> SharedEncoderSAC:
+) -> BaseAlgorithm:
     """
     Make ``run_dir`` a branch of ``source`` at its switch and train its downstream phase (see the module docstring).
 
@@ -118,7 +119,9 @@ def branch_run(
     if run_dir.exists():
         raise FileExistsError(f"{run_dir} already exists: choose another folder, or pass resume to go on with it")
     run.validate()
-    state = verify_checkpoint(source / SWITCH, run.uses_curiosity)  # sizes and checksums, before anything is made
+    state = verify_checkpoint(
+        source / SWITCH, run.uses_curiosity, run.replay_buffer
+    )  # sizes and checksums, before anything is made
     check_metrics(source / METRICS_FILE, int(state["metrics_rows"]))  # the rows the branch copies
     read_versions(source)  # the record the branch's file begins with
     partial = run_dir.with_name(run_dir.name + ".partial")
@@ -173,7 +176,7 @@ def _make_branch(
     (partial / CONFIG_FILE).write_text(json.dumps(config, indent=2, sort_keys=True))
 
 
-def _train_from_switch(run: TwoPhaseRun) -> SharedEncoderSAC:
+def _train_from_switch(run: TwoPhaseRun) -> BaseAlgorithm:
     with warnings.catch_warnings():
         # Starting the downstream phase from switch/ is what a branch is for, not a lost checkpoint.
         warnings.filterwarnings("ignore", message=".*has no checkpoint: resuming the downstream phase from")

@@ -6,16 +6,18 @@ The ``sb3-toc`` command line (also ``python -m sb3_toc``).
     sb3-toc train --env MiniTouch/Pushing-v3 --method toc --explore-steps 50000 --total-steps 100000 \\
         --seed 0 --logdir runs/
     sb3-toc train ... --resume                 # go on from the run's latest checkpoint
+    sb3-toc train --algo ppo --method rnd --env MiniGrid-DoorKey-8x8-v0 --env-module minigrid \\
+        --env-wrapper minigrid.wrappers:ImgObsWrapper --explore-steps 102400 --total-steps 204800
     sb3-toc evaluate runs/Pushing-v3__toc__0 --episodes 20 [--video pushing.gif]
     sb3-toc plot runs/Playing-v3__* --out playing.png
     sb3-toc sweep results/archive/playing.yaml [--address ADDRESS] [--max-concurrent N] [--done DIR] [--dry-run]
     sb3-toc report runs/sweeps/playing          # summary.csv and summary.md (IQM, 95% CIs, P(improvement))
 
-``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``--run-name`` to choose another
-name; see :mod:`sb3_toc.lab` for its contents). Every value of the preset can be changed with
-``--set group.key=value`` (``--set sac.batch_size=128 --set adapt.ent_coef=auto``; values are read as
-JSON, else kept as strings); ``sb3-toc presets`` prints them. A missing optional package is named with the extra
-that installs it (:data:`MODULE_EXTRAS`).
+``train`` writes the run to ``<logdir>/<env>__<method>__<seed>`` (``<env>__<algo>-<method>__<seed>`` with another
+``--algo`` than SAC; ``--run-name`` to choose another name; see :mod:`sb3_toc.lab` for its contents). Every value of
+the preset can be changed with ``--set group.key=value`` (``--set sac.batch_size=128 --set adapt.ent_coef=auto``;
+values are read as JSON, else kept as strings); ``sb3-toc presets [--algo ALGO]`` prints them. A missing optional
+package is named with the extra that installs it (:data:`MODULE_EXTRAS`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from types import MappingProxyType
 from typing import Any
 
 from sb3_toc.curiosity import FEATURE_TYPES
+from sb3_toc.lab.algorithms import algorithm_names
 from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
 from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
@@ -50,6 +53,7 @@ MODULE_EXTRAS: Mapping[str, tuple[str, str]] = MappingProxyType(
         "ray": ("ray", "sweep"),
         "yaml": ("pyyaml", "sweep"),
         "rl_zoo3": ("rl_zoo3", "zoo"),
+        "sb3_contrib": ("sb3-contrib", "contrib"),
         "pybullet": ("pybullet", "minitouch"),
         "pybullet_data": ("pybullet", "minitouch"),
         "minigrid": ("minigrid", "minigrid"),
@@ -113,17 +117,29 @@ def _parser() -> argparse.ArgumentParser:
         help="Gymnasium env id, e.g. MiniTouch/Opening-v3 (camera) or MiniTouch/OpeningState-v3 (state vector)",
     )
     train.add_argument(
+        "--algo",
+        default="sac",
+        choices=algorithm_names(),
+        help="the RL algorithm (default sac, the paper's); td3 and sac take continuous actions, dqn and qrdqn "
+        "discrete ones, ppo and a2c either (on-policy: no replay buffer; the downstream phase keeps the policy)",
+    )
+    train.add_argument(
         "--method",
         default="toc",
-        choices=TRAIN_METHODS,
+        choices=[*dict.fromkeys([*TRAIN_METHODS, *algorithm_names()])],
         help="the exploration phase's curiosity: toc (touch-based; toc-pure and toc-future its variants), the "
-        "baselines icm, rnd and disagreement, or sac for none (both phases on the task reward)",
+        "baselines icm, rnd, disagreement, re3 and e3b, or the algorithm's own name (sac, ppo, ...) for none (both "
+        "phases on the task reward)",
     )
     train.add_argument("--explore-steps", type=int, required=True, help="env steps of the exploration phase")
     train.add_argument("--total-steps", type=int, required=True, help="env steps of both phases")
     train.add_argument("--seed", type=int, default=0, help="seed of the model and the envs (default 0)")
     train.add_argument("--logdir", default="runs", help="folder of the run folders")
-    train.add_argument("--run-name", default=None, help="run folder name (default <env>__<method>__<seed>)")
+    train.add_argument(
+        "--run-name",
+        default=None,
+        help="run folder name (default <env>__<method>__<seed>, <env>__<algo>-<method>__... for another algo than sac)",
+    )
     train.add_argument(
         "--preset",
         default="cpu",
@@ -155,6 +171,15 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="module (a name, or a .py file) imported first to register the env (default: minitouch_envs for "
         "MiniTouch/ ids, else none)",
+    )
+    train.add_argument(
+        "--env-wrapper",
+        dest="env_wrappers",
+        action="append",
+        default=[],
+        metavar="MODULE:CLASS",
+        help="a Gymnasium wrapper applied to the env (repeatable, in order), e.g. minigrid.wrappers:ImgObsWrapper for "
+        "MiniGrid's image alone",
     )
     train.add_argument("--no-progress-bar", action="store_true", help=NO_PROGRESS_HELP)
     train.add_argument("-v", "--verbose", type=int, default=0, help=VERBOSE_HELP)
@@ -254,6 +279,9 @@ def _parser() -> argparse.ArgumentParser:
 
     presets = commands.add_parser("presets", help="print the presets' values")
     presets.add_argument("name", nargs="?", choices=list(PRESETS), help="the preset to print (default: all)")
+    presets.add_argument(
+        "--algo", default="sac", choices=algorithm_names(), help="the algorithm whose settings to print (default sac)"
+    )
     return parser
 
 
@@ -271,8 +299,10 @@ def _train(args: argparse.Namespace) -> None:
         n_envs=args.n_envs,
         env_kwargs=args.env_kwargs,
         env_module=env_module_option(default_env_module(args.env) if args.env_module is None else args.env_module),
+        algo=args.algo,
+        env_wrappers=list(args.env_wrappers),
     )
-    name = run_name(args.env, args.method, args.seed) if args.run_name is None else args.run_name
+    name = run_name(args.env, args.method, args.seed, args.algo) if args.run_name is None else args.run_name
     _check_folder_name(name)
     run_dir = Path(args.logdir) / name
     run = TwoPhaseRun(
@@ -431,8 +461,8 @@ def _report(args: argparse.Namespace) -> None:
 
 def _presets(args: argparse.Namespace) -> None:
     for name in [args.name] if args.name else list(PRESETS):
-        print(f"[{name}]")
-        for group, values in resolve_config(name).items():
+        print(f"[{name}] (algo {args.algo})")
+        for group, values in resolve_config(name, algo=args.algo).items():
             for key, value in values.items():
                 print(f"{group}.{key} = {json.dumps(value)}")
 

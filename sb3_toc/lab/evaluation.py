@@ -9,7 +9,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_toc.lab.algorithms import algorithm
 from sb3_toc.lab.report import wilson_interval
 from sb3_toc.lab.run_folder import (
     CHECKPOINT,
@@ -22,24 +24,32 @@ from sb3_toc.lab.run_folder import (
 )
 from sb3_toc.lab.run_folder import EVALUATION_FILES as EVALUATION_FILES  # where it lived before: still importable
 from sb3_toc.lab.spec import RunSpec, check_device
-from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 #: The seed of the first evaluation episode (episode ``i`` is reset with ``FIRST_EPISODE_SEED + i``): seeds the
 #: training's episodes do not use.
 FIRST_EPISODE_SEED = 1_000_000
 
 
-def load_model(path: str | Path, device: str = "auto") -> SharedEncoderSAC:
+def load_model(path: str | Path, device: str = "auto", algo: str = "sac") -> BaseAlgorithm:
     """
     :param path: a saved model (``final/model.zip``, ``switch/model.zip``, ...)
     :param device: where the policy runs
+    :param algo: the run's algorithm (:func:`run_algo`)
     :return: the model
     :raises RunFolderError: if the file is damaged
     """
-    return load_file(path, lambda file: SharedEncoderSAC.load(file, device=device), "the run's model is damaged")
+    cls = algorithm(algo).cls
+    return load_file(path, lambda file: cls.load(file, device=device), "the run's model is damaged")
 
 
-def episode_steps(model: SharedEncoderSAC, env: gym.Env, seed: int, deterministic: bool) -> Iterator[tuple[float, Any]]:
+def run_algo(run_dir: str | Path) -> str:
+    """:return: the algorithm a run folder's ``config.json`` names (``"sac"`` for one written before it named one)"""
+    config_file = Path(run_dir) / CONFIG_FILE
+    saved = read_json(config_file) if config_file.exists() else {}
+    return str(saved.get("algo", "sac")) if isinstance(saved, dict) else "sac"
+
+
+def episode_steps(model: BaseAlgorithm, env: gym.Env, seed: int, deterministic: bool) -> Iterator[tuple[float, Any]]:
     """
     Play one episode of ``model``'s policy, reset with ``seed``.
 
@@ -123,7 +133,7 @@ def evaluate_run(
         raise ValueError(f"episodes must be a positive integer, got {episodes}")
     check_device(device)
     make_env = env_fn or load_run_spec(run_dir).make_env
-    model = load_model(find_model(run_dir), device)
+    model = load_model(find_model(run_dir), device, run_algo(run_dir))
     env = make_env()
     successes, lengths, success_lengths, returns = [], [], [], []
     reports_success = False

@@ -25,7 +25,9 @@ from stable_baselines3.common.preprocessing import is_image_space, is_image_spac
 from stable_baselines3.common.vec_env import VecTransposeImage
 from torch import nn
 
-from sb3_toc.lab.presets import Config, features_extractor_kwargs, image_keys
+from sb3_toc.lab.algorithms import ALGORITHMS
+from sb3_toc.lab.builders import features_extractor_kwargs, image_keys
+from sb3_toc.lab.presets import Config
 
 #: Bytes per replay slot besides the observations and the action: reward, done and timeout (float32) and the
 #: frame-once buffer's flag, with room for the curiosity callback's reward ledger (two float64 per slot).
@@ -43,12 +45,14 @@ class RunMemory:
     :param buffer_filled: the part of them the run fills (at most ``total_steps`` slots)
     :param networks: SAC's and the curiosity module's networks, their training state and their target copies
     :param envs: the envs stepped together (each as much as the probe env took)
+    :param algo: the algorithm, whose group holds the buffer's size (on-policy: its rollout buffer's ``n_steps``)
     """
 
     buffer_capacity: int
     buffer_filled: int
     networks: int
     envs: int
+    algo: str = "sac"
 
     @property
     def needed(self) -> int:
@@ -110,10 +114,15 @@ def _as_sb3_sees_it(space: spaces.Space) -> spaces.Space:
     return space
 
 
-def sac_parameters(observation_space: spaces.Space, action_space: spaces.Space, config: Config) -> tuple[int, int]:
+def sac_parameters(
+    observation_space: spaces.Space, action_space: spaces.Space, config: Config, algo: str = "sac"
+) -> tuple[int, int]:
     """
+    :param algo: the algorithm (:func:`~sb3_toc.lab.builders.make_model`'s networks)
     :return: the parameters SAC trains (its shared encoder, the actor's head and the twin critics) and those of its
-        target copies (encoder and critics), for the networks :func:`~sb3_toc.lab.presets.make_sac` builds
+        target copies (encoder and critics), for the networks :func:`~sb3_toc.lab.builders.make_sac` builds; for another
+        algorithm, its networks' (TD3: an encoder each for the actor and the critics, and their targets; PPO, A2C:
+        one encoder, the actor and the critic; DQN, QR-DQN: the Q-network and its target)
     """
     from sb3_toc.sac import ImageTouchExtractor
 
@@ -127,10 +136,20 @@ def sac_parameters(observation_space: spaces.Space, action_space: spaces.Space, 
         return module
 
     encoder = parameter_count(extractor)
-    actions = int(np.prod(action_space.shape or (1,)))
+    discrete = isinstance(action_space, spaces.Discrete)
+    actions = int(action_space.n) if discrete else int(np.prod(action_space.shape or (1,)))  # type: ignore[attr-defined]
     hidden = [int(size) for size in config["policy"]["net_arch"]]
-    actor = _mlp_count([features["dim"], *hidden]) + 2 * _mlp_count([hidden[-1], actions])
+    if algo in ("dqn", "qrdqn"):
+        quantiles = 200 if algo == "qrdqn" else 1  # QR-DQN's default n_quantiles
+        q_network = encoder + _mlp_count([features["dim"], *hidden, actions * quantiles])
+        return q_network, q_network
+    if algo in ("ppo", "a2c"):
+        return encoder + _mlp_count([features["dim"], *hidden, actions]) + _mlp_count([features["dim"], *hidden, 1]), 0
     critics = 2 * _mlp_count([features["dim"] + actions, *hidden, 1])
+    if algo == "td3":
+        actor = encoder + _mlp_count([features["dim"], *hidden, actions])
+        return actor + encoder + critics, actor + encoder + critics
+    actor = _mlp_count([features["dim"], *hidden]) + 2 * _mlp_count([hidden[-1], actions])
     return encoder + actor + critics, encoder + critics
 
 
@@ -154,13 +173,17 @@ def run_memory(
     :return: the estimate
     """
     slot = slot_bytes(observation_space, action_space)
-    capacity = int(config["sac"]["buffer_size"])
-    trained, targets = sac_parameters(observation_space, action_space, config)
+    algo = next(group for group in config if group in ALGORITHMS)
+    # An on-policy algorithm's rollout buffer holds n_steps x n_envs transitions (one observation each).
+    on_policy = "n_steps" in config[algo]
+    capacity = int(config[algo]["n_steps"]) * n_envs if on_policy else int(config[algo]["buffer_size"])
+    trained, targets = sac_parameters(observation_space, action_space, config, algo)
     if curiosity is not None:
         trained += parameter_count(curiosity)
     return RunMemory(
+        algo=algo,
         buffer_capacity=capacity * slot,
-        buffer_filled=min(capacity, total_steps) * slot,
+        buffer_filled=capacity * slot if on_policy else min(capacity, total_steps) * slot,
         networks=trained * TRAINED_PARAMETER_BYTES + targets * 4,
         envs=n_envs * env_bytes,
     )
@@ -212,13 +235,17 @@ def check_memory(
     available, largest = machine_memory() if machine is None else machine
     if largest is not None and memory.buffer_capacity > largest:
         raise ValueError(
-            f"sac.buffer_size allocates {gigabytes(memory.buffer_capacity)} for its replay buffer, more than this "
-            f"machine's {gigabytes(largest)} (memory and swap): lower sac.buffer_size (this run fills at most "
-            f"{total_steps:,} slots, {gigabytes(memory.buffer_filled)})"
+            f"{memory.algo}.buffer_size allocates {gigabytes(memory.buffer_capacity)} for its replay buffer, more than "
+            f"this machine's {gigabytes(largest)} (memory and swap): lower {memory.algo}.buffer_size (this run fills "
+            f"at most {total_steps:,} slots, {gigabytes(memory.buffer_filled)})"
         )
     if available is not None and memory.needed > available:
+        if ALGORITHMS[memory.algo].on_policy:
+            buffer_name = f"rollout buffer ({memory.algo}.n_steps x --n-envs)"
+        else:
+            buffer_name = f"replay buffer ({memory.algo}.buffer_size, the steps)"
         parts: Mapping[str, int] = {
-            "replay buffer (sac.buffer_size, the steps)": memory.buffer_filled,
+            buffer_name: memory.buffer_filled,
             "networks (policy.*, curiosity.*)": memory.networks,
             f"{n_envs} env(s) (--n-envs)": memory.envs,
         }

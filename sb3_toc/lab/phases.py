@@ -1,6 +1,9 @@
 """
 The paper's two-phase training: :func:`explore_then_adapt`.
 
+The paper trains SAC (the default, ``algo="sac"``); TD3, PPO, A2C, DQN and QR-DQN run the same phases
+(:mod:`sb3_toc.lab.algorithms` says what differs for on-policy ones: no replay buffer to relabel).
+
 1. **Exploration** (``explore_steps``, the paper's ``stop-curiosity``): SAC trains on the intrinsic
    reward alone (:class:`~sb3_toc.CuriosityWrapper` in ``"intrinsic"`` mode and
    :class:`~sb3_toc.CuriosityCallback`); the task reward of every transition is recorded in the
@@ -57,6 +60,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import set_random_seed
@@ -65,18 +69,11 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 import sb3_toc.lab.exact_resume as exact_resume
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
+from sb3_toc.lab.algorithms import ALGORITHMS, algorithm, algorithm_names
+from sb3_toc.lab.builders import curiosity_kwargs, image_keys, make_curiosity_callback, make_model, wrapper_kwargs
 from sb3_toc.lab.memory import check_memory, process_memory, run_memory
 from sb3_toc.lab.metrics_callback import MetricsCallback
-from sb3_toc.lab.presets import (
-    Config,
-    apply_torch_settings,
-    curiosity_kwargs,
-    image_keys,
-    make_curiosity_callback,
-    make_sac,
-    with_added_keys,
-    wrapper_kwargs,
-)
+from sb3_toc.lab.presets import Config, apply_torch_settings, with_added_keys
 from sb3_toc.lab.provenance import read_versions, record_version
 from sb3_toc.lab.run_folder import (
     BUFFER_FILE,
@@ -97,11 +94,10 @@ from sb3_toc.lab.run_folder import (
     save_model_atomic,
     verify_checkpoint,
 )
-from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed
+from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed, with_added_fields
 from sb3_toc.lab.switch import non_finite_arrays, relabel_with_task_reward, set_adapt_hyperparameters
 from sb3_toc.lab.tensorboard import tensorboard_logger
 from sb3_toc.networks import set_bf16
-from sb3_toc.sac.algorithm import SharedEncoderSAC
 from sb3_toc.wrapper import CuriosityWrapper
 
 __all__ = [
@@ -246,6 +242,9 @@ class TwoPhaseRun:
         self.spec = spec
         self.config = run_config(spec)
         self.resolved: Config = self.config["resolved"]
+        #: The algorithm it trains (:mod:`sb3_toc.lab.algorithms`).
+        self.algorithm = algorithm(spec.algo)
+        self._check_rollouts()
         self.run_dir = Path(run_dir)
         self.folder = RunFolder(self.run_dir)
         self.env_fn = env_fn or spec.make_env
@@ -255,7 +254,7 @@ class TwoPhaseRun:
         self.verbose = verbose
         self.metrics_kwargs = dict(metrics_kwargs or {})
         self.keep_checkpoint = keep_checkpoint
-        self.model: SharedEncoderSAC | None = None
+        self.model: BaseAlgorithm | None = None
         self.curiosity_callback: CuriosityCallback | None = None
         self.metrics_callback: MetricsCallback | None = None
         self.env: VecEnv | None = None
@@ -269,7 +268,7 @@ class TwoPhaseRun:
 
     # -- the run: train (or resume), then explore, switch, adapt -----------------------------------
 
-    def train(self, resume: bool = False) -> SharedEncoderSAC:
+    def train(self, resume: bool = False) -> BaseAlgorithm:
         """
         Run both phases, or with ``resume`` go on from the latest checkpoint. Everything is validated
         before anything is written; the run folder is locked while training (one process per run).
@@ -313,18 +312,18 @@ class TwoPhaseRun:
                     )
                 raise
 
-    def _resume(self) -> SharedEncoderSAC:
+    def _resume(self) -> BaseAlgorithm:
         differing = self.config_differences()
         if differing:
             raise ValueError(
                 f"{self.run_dir} was started with another configuration (differing: {differing}); resume it with "
                 f"the arguments in {self.path(CONFIG_FILE)}"
             )
-        point = self.folder.resume_point(self.uses_curiosity, self.spec.explore_steps)
+        point = self.folder.resume_point(self.uses_curiosity, self.spec.explore_steps, self.replay_buffer)
         if point.stage == "finished":
             self.model = load_file(
                 final_model(self.run_dir),
-                lambda path: SharedEncoderSAC.load(path, device=self.device),
+                lambda path: self.algorithm.cls.load(path, device=self.device),
                 "the run's final model is damaged",
             )
             self.drop_checkpoint()  # a run killed between its final model and the removal
@@ -356,7 +355,7 @@ class TwoPhaseRun:
             when it is the same run)
         :raises RunFolderError: if ``config.json`` cannot be read
         """
-        saved = read_json(self.path(CONFIG_FILE))
+        saved = with_added_fields(read_json(self.path(CONFIG_FILE)))
         if isinstance(saved, dict) and "resolved" in saved:
             saved = {**saved, "resolved": with_added_keys(saved["resolved"], saved)}
         if saved == json.loads(json.dumps(self.config)):
@@ -384,14 +383,14 @@ class TwoPhaseRun:
         curiosity = self._make_curiosity() if self.uses_curiosity else None
         self.env = self._make_env("explore", curiosity, seed)
         if resume_from is None:
-            self.model = make_sac(self.env, self.resolved, seed=seed, device=self.device)
+            self.model = make_model(self.spec.algo, self.env, self.resolved, seed=seed, device=self.device)
         else:
             self.model = self._load_model(resume_from, state)  # type: ignore[arg-type]
             self.model.set_random_seed(seed)
             self._read_random_state(resume_from, state)  # type: ignore[arg-type]
         callbacks: list[BaseCallback] = []
         if curiosity is not None:
-            self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved)
+            self.curiosity_callback = make_curiosity_callback(curiosity, self.resolved, algo=self.spec.algo)
             if resume_from is not None:
                 remedy = f"the checkpoint {resume_from} is damaged; remove it to resume from the start"
                 load_file(resume_from / CURIOSITY_FILE, lambda path: self.curiosity_callback.load(str(path)), remedy)
@@ -410,10 +409,11 @@ class TwoPhaseRun:
         resume_from: Path | None = None,
         state: Mapping[str, Any] | None = None,
         prepare: Callable[[], None] | None = None,
-    ) -> SharedEncoderSAC:
+    ) -> BaseAlgorithm:
         """
         Reload the switch files (or, resuming, the latest downstream checkpoint), relabel the buffer
-        with the task reward, switch the entropy coefficient and learning rate, train to ``total_steps``.
+        with the task reward (off-policy), switch the learning rate (and SAC's entropy coefficient), train to
+        ``total_steps``. An on-policy model keeps its policy and collects fresh rollouts.
 
         :param resume_from: a downstream checkpoint to go on from (``None``: start from the switch files)
         :param state: its verified ``state.json``
@@ -422,7 +422,7 @@ class TwoPhaseRun:
         """
         source = resume_from or self.path(SWITCH)
         if state is None:
-            state = verify_checkpoint(source, self.uses_curiosity)
+            state = verify_checkpoint(source, self.uses_curiosity, self.replay_buffer)
         at = None if resume_from is None else int(state["num_timesteps"])
         seed = segment_seed(self.spec.seed, "adapt", at)
         self.env = self._make_env("adapt", None, seed)
@@ -431,8 +431,13 @@ class TwoPhaseRun:
         if resume_from is not None:
             self._read_random_state(resume_from, state)
         else:
-            relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
-            set_adapt_hyperparameters(self.model, **self.resolved["adapt"])
+            if self.replay_buffer:
+                relabel_with_task_reward(self.model, self.path(SWITCH, CURIOSITY_FILE))
+            adapt = self.resolved["adapt"]
+            learning_rate = adapt["learning_rate"]
+            if learning_rate is None:  # the algorithm's own
+                learning_rate = self.resolved[self.spec.algo]["learning_rate"]
+            set_adapt_hyperparameters(self.model, adapt.get("ent_coef", "auto"), learning_rate)
         if prepare is not None:
             prepare()
         self._attach_logger(purge_step=int(state["num_timesteps"]) + 1)
@@ -451,7 +456,12 @@ class TwoPhaseRun:
     @property
     def uses_curiosity(self) -> bool:
         """:return: whether the exploration phase trains on a curiosity reward"""
-        return self.spec.method != "sac"
+        return self.spec.uses_curiosity
+
+    @property
+    def replay_buffer(self) -> bool:
+        """:return: whether the algorithm is off-policy (its checkpoints hold its replay buffer)"""
+        return not self.algorithm.on_policy
 
     def checkpoint_state(self) -> dict[str, Any] | None:
         """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
@@ -474,24 +484,30 @@ class TwoPhaseRun:
             if random_state is not None:
                 (folder / RANDOM_STATE_FILE).write_text(json.dumps(random_state))
             model.save(folder / MODEL_FILE)
-            model.save_replay_buffer(folder / BUFFER_FILE)
+            if self.replay_buffer:
+                model.save_replay_buffer(folder / BUFFER_FILE)  # type: ignore[attr-defined]
             if phase == "explore" and self.curiosity_callback is not None:
                 self.curiosity_callback.save(str(folder / CURIOSITY_FILE))
             if metrics is not None and metrics.heatmaps is not None:
                 metrics.save_heatmaps(folder / heatmap_file(phase))
 
-        buffer = model.replay_buffer
-        assert buffer is not None
         state = {
             "phase": phase,
             "num_timesteps": model.num_timesteps,
             "metrics_rows": self.folder.metrics_rows(),
-            "buffer_pos": int(buffer.pos),
-            "buffer_full": bool(buffer.full),
-            "n_updates": int(model._n_updates),
+            **self._counters(model),
         }
         self.folder.write_checkpoint(write_files, state)
         return random_state is not None
+
+    def _counters(self, model: BaseAlgorithm) -> dict[str, Any]:
+        """:return: the replay buffer's position and the update count a checkpoint records (on-policy: the count)"""
+        counters: dict[str, Any] = {}
+        buffer = getattr(model, "replay_buffer", None)
+        if self.replay_buffer:
+            assert buffer is not None
+            counters = {"buffer_pos": int(buffer.pos), "buffer_full": bool(buffer.full)}
+        return {**counters, "n_updates": int(model._n_updates)}  # type: ignore[attr-defined]
 
     def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
         """Keep a checkpoint's ``random_state.json`` for :meth:`restore_random_state`; warn if it has none."""
@@ -554,16 +570,36 @@ class TwoPhaseRun:
             self._spaces = (probe.observation_space, probe.action_space)
         finally:
             probe.close()
-        if not isinstance(self._spaces[1], gym.spaces.Box):
+        if not isinstance(self._spaces[1], self.algorithm.actions):
+            takers = [name for name in algorithm_names() if isinstance(self._spaces[1], ALGORITHMS[name].actions)]
             raise ValueError(
-                f"the env {self.spec.env!r} has a {type(self._spaces[1]).__name__} action space: the two-phase runs "
-                f"train SAC, which needs continuous (Box) actions"
+                f"the env {self.spec.env!r} has a {type(self._spaces[1]).__name__} action space, but "
+                f"{self.spec.algo.upper()} takes {self.algorithm.action_names} actions: use --algo "
+                f"{' or '.join(takers) or '(none installed takes them)'}"
             )
         self._check_inputs(self._spaces[0])
         self._check_memory(env_bytes)
         if self.uses_curiosity:
             with th.random.fork_rng(devices=[]):
                 self._make_curiosity()
+
+    def _check_rollouts(self) -> None:
+        """
+        :raises ValueError: if an on-policy run's phases are not whole rollouts (``n_steps`` x ``n_envs`` env steps):
+            SB3 collects whole rollouts, so a phase would end past its length
+        """
+        if not self.algorithm.on_policy:
+            return
+        rollout = int(self.resolved[self.spec.algo]["n_steps"]) * self.spec.n_envs
+        for name in ("explore_steps", "total_steps"):
+            steps = getattr(self.spec, name)
+            if steps % rollout:
+                below, above = steps // rollout * rollout, (steps // rollout + 1) * rollout
+                raise ValueError(
+                    f"{name}={steps} is not a whole number of {self.spec.algo.upper()} rollouts of {rollout} env steps "
+                    f"({self.spec.algo}.n_steps x n_envs), which SB3 collects whole: use {below or above}"
+                    f"{f' or {above}' if below else ''}, or change {self.spec.algo}.n_steps"
+                )
 
     def _check_memory(self, env_bytes: int) -> None:
         """:raises ValueError: if the run would allocate more memory than the machine has (:mod:`sb3_toc.lab.memory`)"""
@@ -630,12 +666,12 @@ class TwoPhaseRun:
         assert self.model is not None
         self.model.set_logger(tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
 
-    def _load_model(self, source: Path, state: Mapping[str, Any]) -> SharedEncoderSAC:
+    def _load_model(self, source: Path, state: Mapping[str, Any]) -> BaseAlgorithm:
         """Load the model and replay buffer of a checkpoint (or the switch) into the current envs."""
         remedy = f"the checkpoint {source} is damaged; remove it to resume from the stage before"
         model = load_file(
             source / MODEL_FILE,
-            lambda path: SharedEncoderSAC.load(path, env=self.env, device=self.device),
+            lambda path: self.algorithm.cls.load(path, env=self.env, device=self.device),
             remedy,
         )
         if model.num_timesteps != state["num_timesteps"]:
@@ -643,12 +679,12 @@ class TwoPhaseRun:
                 f"{source / MODEL_FILE} is at step {model.num_timesteps} but {source / STATE_FILE} says "
                 f"{state['num_timesteps']}: {remedy}"
             )
-        load_file(source / BUFFER_FILE, model.load_replay_buffer, remedy)
-        bad = non_finite_arrays(model.replay_buffer)
-        if bad:
-            raise RunFolderError(f"{source / BUFFER_FILE} holds NaN or inf in {', '.join(bad)}: {remedy}")
-        buffer = model.replay_buffer
-        loaded = {"buffer_pos": buffer.pos, "buffer_full": buffer.full, "n_updates": model._n_updates}
+        if self.replay_buffer:
+            load_file(source / BUFFER_FILE, model.load_replay_buffer, remedy)  # type: ignore[attr-defined]
+            bad = non_finite_arrays(model.replay_buffer)  # type: ignore[attr-defined]
+            if bad:
+                raise RunFolderError(f"{source / BUFFER_FILE} holds NaN or inf in {', '.join(bad)}: {remedy}")
+        loaded = self._counters(model)
         # Checkpoints written before these counters were recorded lack them; every newer one is checked.
         differing = [
             f"{key} {loaded[key]} (state: {state[key]})" for key in loaded if state.get(key, loaded[key]) != loaded[key]
@@ -722,7 +758,9 @@ def explore_then_adapt(
     metrics_kwargs: Mapping[str, Any] | None = None,
     verbose: int = 0,
     keep_checkpoint: bool = True,
-) -> SharedEncoderSAC:
+    algo: str = "sac",
+    env_wrappers: list[str] | None = None,
+) -> BaseAlgorithm:
     """
     Explore with the intrinsic reward, then adapt to the task reward (see the module docstring).
 
@@ -752,12 +790,17 @@ def explore_then_adapt(
     :param metrics_kwargs: extra arguments of :class:`~sb3_toc.lab.MetricsCallback`
     :param verbose: SB3 verbosity
     :param keep_checkpoint: keep ``checkpoint/`` once the run has finished (see :class:`TwoPhaseRun`)
+    :param algo: the algorithm (:mod:`sb3_toc.lab.algorithms`: ``"sac"``, the paper's, ``"td3"``, ``"ppo"``,
+        ``"a2c"``, ``"dqn"``, ``"qrdqn"``); with another than SAC, ``method=algo`` is the run without curiosity
+    :param env_wrappers: ``"module:Class"`` wrappers applied to an env id's env, in order
     :return: the trained model
     :raises RunStopped: if a stop was requested (``sb3-toc stop``) while it trained: go on with ``resume=True``
     """
     if callable(env):
-        if env_kwargs or env_module:
-            raise ValueError("env_kwargs and env_module apply to env ids: give your env function what it needs")
+        if env_kwargs or env_module or env_wrappers:
+            raise ValueError(
+                "env_kwargs, env_module and env_wrappers apply to env ids: give your env function what it needs"
+            )
         name, env_fn = env_name or getattr(env, "__name__", "custom"), env
     else:
         name, env_fn = env, None
@@ -774,6 +817,8 @@ def explore_then_adapt(
         n_envs=n_envs,
         env_kwargs=dict(env_kwargs or {}),
         env_module=env_module,
+        algo=algo,
+        env_wrappers=list(env_wrappers or []),
     )
     run = TwoPhaseRun(
         spec,

@@ -34,8 +34,10 @@ dataclasses, one per group, each checking its own values when it is made); a run
 nested-dict form, checked by making the groups from it (:func:`check_config`). The presets use
 :class:`~sb3_toc.SharedEncoderSAC` (one critic-trained encoder, read detached by the actor). A configuration is a
 nested dict ``{"sac": ..., "policy": ..., "curiosity": ..., "callback": ..., "adapt": ...}``;
-:func:`resolve_config` applies overrides to a preset and checks their names, :func:`make_sac` and
-:func:`make_curiosity_callback` build the pieces from it.
+:func:`resolve_config` applies overrides to a preset and checks their names;
+:mod:`sb3_toc.lab.builders` builds the pieces from it (:func:`~sb3_toc.lab.builders.make_model`,
+:func:`~sb3_toc.lab.builders.make_curiosity_callback`). Each preset holds every algorithm's settings
+(:mod:`sb3_toc.lab.algorithms`; :func:`other_algorithms`), and a configuration its run's algorithm's group alone.
 "adapt" holds the two values the paper changes for the downstream phase: the entropy coefficient
 and the learning rate. The paper gives neither value; in both presets ``adapt.learning_rate`` equals
 the SAC learning rate, so only the entropy coefficient changes at the switch (nothing measured here
@@ -49,26 +51,48 @@ from __future__ import annotations
 
 import copy
 import difflib
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any, ClassVar
 
 import torch as th
-from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
-from stable_baselines3.common.vec_env import VecEnv
-from torch import nn
 
-from sb3_toc.callback import CuriosityCallback
-from sb3_toc.curiosity.base import REWARD_NORMALIZERS, CuriosityModule
+from sb3_toc.curiosity.base import REWARD_NORMALIZERS
 from sb3_toc.curiosity.features import FEATURE_TYPES
+from sb3_toc.lab.algorithms import (
+    ALGORITHMS,
+    A2CSettings,
+    DQNSettings,
+    PPOSettings,
+    QRDQNSettings,
+    TD3Settings,
+    algorithm,
+)
+from sb3_toc.lab.settings import (
+    BATCH,
+    CNN,
+    COEF,
+    COUNT,
+    KEY,
+    MAX_BUFFER,
+    MAX_GRADIENT_STEPS,
+    MAX_THREADS,
+    RATE,
+    SCALE,
+    STEPS,
+    UNIT,
+    WIDTH,
+    Group,
+    accepts,
+    adapt_ent_coef,
+    ent_coef_check,
+    number,
+    or_none,
+    sizes,
+)
 from sb3_toc.networks import LIGHT_CNN_CHANNELS, PAPER_CNN_CHANNELS
-from sb3_toc.replay.buffer import FrameOnceDictReplayBuffer
-from sb3_toc.replay.compact import CompactReplayBuffer
 from sb3_toc.replay.ledger import REWARD_MODES
-from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 Config = dict[str, dict[str, Any]]
 
@@ -77,71 +101,6 @@ Config = dict[str, dict[str, Any]]
 #: ``"state"``, its ``state`` key alone (MiniTouch's ``obs_mode="state"``: the same split with the scene as numbers),
 #: or ``"image+touch"``, every key. A ``Box`` observation is read whole either way.
 POLICY_INPUTS = ("image", "state", "image+touch")
-
-
-#: The bounds of the settings: beyond them a value is a typo, or a run no machine of this field holds (the memory a
-#: run allocates is checked too, against the machine's, before anything is written: ``sb3_toc.lab.memory``).
-MAX_STEPS = 10**10
-MAX_BUFFER = 10**9
-MAX_BATCH = 10**6
-MAX_WIDTH = 65_536
-MAX_CHANNELS = 4_096
-MAX_SCALE = 1e6
-MAX_GRADIENT_STEPS = 10_000
-MAX_THREADS = 1_024
-
-
-def _number(low: float, high: float = math.inf, low_open: bool = True, integer: bool = False) -> Callable[[Any], str]:
-    kind = "an integer" if integer else "a number"
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high == math.inf else ']'}"
-
-    def check(value: Any) -> str:
-        numeric = isinstance(value, int) if integer else isinstance(value, (int, float))
-        if isinstance(value, bool) or not numeric:
-            return f"{kind} in {interval}"
-        inside = (value > low if low_open else value >= low) and value <= high
-        return "" if inside and math.isfinite(value) else f"{kind} in {interval}"
-
-    return check
-
-
-def _sizes(low: int = 1, high: int = 100, largest: int = MAX_WIDTH) -> Callable[[Any], str]:
-    def check(value: Any) -> str:
-        accepted = f"a list of {low} to {high} integers in [1, {largest}]"
-        if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
-            return accepted
-        ok = all(isinstance(size, int) and not isinstance(size, bool) and 1 <= size <= largest for size in value)
-        return "" if ok else accepted
-
-    return check
-
-
-def _ent_coef(value: Any) -> str:
-    accepted = f"a number in (0, {MAX_SCALE:g}], 'auto' or 'auto_<positive number>'"
-    if isinstance(value, str):
-        if value == "auto":
-            return ""
-        head, _, initial = value.partition("_")
-        try:
-            return "" if head == "auto" and 0 < float(initial) < math.inf else accepted
-        except ValueError:
-            return accepted
-    return "" if not _SCALE(value) else accepted
-
-
-def _or_none(check: Callable[[Any], str]) -> Callable[[Any], str]:
-    return lambda value: "" if value is None else (check(value) and f"{check(value)} or null")
-
-
-_RATE = _number(0.0, 1.0)  # a learning rate
-_SCALE = _number(0.0, MAX_SCALE)  # a positive factor
-_STEPS = _number(1, MAX_STEPS, low_open=False, integer=True)  # env steps between two things
-_COUNT = _number(0, MAX_STEPS, low_open=False, integer=True)  # env steps before something
-_BATCH = _number(1, MAX_BATCH, low_open=False, integer=True)
-_WIDTH = _number(1, MAX_WIDTH, low_open=False, integer=True)
-_UNIT = _number(0.0, 1.0)
-_CNN = _sizes(1, 4, MAX_CHANNELS)
-_COEF = _number(-MAX_SCALE, MAX_SCALE, low_open=False)
 
 
 def _normalizer(value: Any) -> str:
@@ -153,67 +112,38 @@ def _features(value: Any) -> str:
     return "" if value is None or value in FEATURE_TYPES else f"one of {list(FEATURE_TYPES)} or null (the method's)"
 
 
-def _KEY(value: Any) -> str:
-    return "" if isinstance(value, str) and value else "a non-empty string (an observation key)"
-
-
-def _adapt_ent_coef(value: Any) -> str:
-    return "" if value == "auto" else _SCALE(value) and f"a number in (0, {MAX_SCALE:g}] or 'auto'"
-
-
-def _accepts(check: Callable[[Any], str], **kwargs: Any) -> Any:
-    """:return: a dataclass field whose values ``check`` judges (``""``: good, else what is accepted)"""
-    return field(metadata={"check": check}, **kwargs)
-
-
-class _Group:
-    """
-    A group of settings that checks its own values when it is made: each field's ``check`` (its metadata) returns
-    ``""`` for a good value, else what the field accepts.
-    """
-
-    group: ClassVar[str]
-
-    def __post_init__(self) -> None:
-        for item in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, item.name)
-            problem = item.metadata["check"](value)
-            if problem:
-                raise ValueError(f"bad configuration value {self.group}.{item.name}={value!r}: accepted is {problem}")
-
-
 @dataclass(frozen=True)
-class SACSettings(_Group):
+class SACSettings(Group):
     """The ``sac`` group: SB3 ``SAC``'s arguments and :class:`~sb3_toc.SharedEncoderSAC`'s ``reward_scale``."""
 
     group: ClassVar[str] = "sac"
 
-    learning_rate: float = _accepts(_RATE)
-    buffer_size: int = _accepts(_number(1, MAX_BUFFER, low_open=False, integer=True))
-    batch_size: int = _accepts(_BATCH)
-    learning_starts: int = _accepts(_COUNT)
-    train_freq: int = _accepts(_STEPS)
-    gradient_steps: int = _accepts(_number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True))
-    gamma: float = _accepts(_number(0.0, 1.0, low_open=False))
-    tau: float = _accepts(_UNIT)
-    ent_coef: float | str = _accepts(_ent_coef)
-    reward_scale: float = _accepts(_SCALE)
+    learning_rate: float = accepts(RATE)
+    buffer_size: int = accepts(number(1, MAX_BUFFER, low_open=False, integer=True))
+    batch_size: int = accepts(BATCH)
+    learning_starts: int = accepts(COUNT)
+    train_freq: int = accepts(STEPS)
+    gradient_steps: int = accepts(number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True))
+    gamma: float = accepts(number(0.0, 1.0, low_open=False))
+    tau: float = accepts(UNIT)
+    ent_coef: float | str = accepts(ent_coef_check)
+    reward_scale: float = accepts(SCALE)
 
 
 @dataclass(frozen=True)
-class PolicySettings(_Group):
+class PolicySettings(Group):
     """The ``policy`` group: the SAC networks and what they read (:data:`POLICY_INPUTS`)."""
 
     group: ClassVar[str] = "policy"
 
-    net_arch: tuple[int, ...] = _accepts(_sizes())
-    cnn_channels: tuple[int, ...] = _accepts(_CNN)
-    cnn_output_dim: int = _accepts(_WIDTH)
-    input: str = _accepts(lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}")
+    net_arch: tuple[int, ...] = accepts(sizes())
+    cnn_channels: tuple[int, ...] = accepts(CNN)
+    cnn_output_dim: int = accepts(WIDTH)
+    input: str = accepts(lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}")
 
 
 @dataclass(frozen=True)
-class CuriositySettings(_Group):
+class CuriositySettings(Group):
     """
     The ``curiosity`` group: the module's features and ToC's lambda (``None``: the method's default; a run's
     ``RunSpec.features`` and ``forward_weight`` set them too), its networks and keys, and the exploration's reward
@@ -222,47 +152,47 @@ class CuriositySettings(_Group):
 
     group: ClassVar[str] = "curiosity"
 
-    features_dim: int = _accepts(_WIDTH)
-    hidden_dims: tuple[int, ...] = _accepts(_sizes())
-    cnn_channels: tuple[int, ...] = _accepts(_CNN)
-    vision_key: str = _accepts(_KEY)
-    touch_key: str = _accepts(_KEY)
-    reward_mode: str = _accepts(lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}")
-    extrinsic_coef: float = _accepts(_COEF)
-    intrinsic_coef: float = _accepts(_COEF)
-    normalize_reward: bool | str = _accepts(_normalizer, default=True)
-    features: str | None = _accepts(_features, default=None)
-    forward_weight: float | None = _accepts(_or_none(_number(0.0, 1.0, low_open=False)), default=None)
+    features_dim: int = accepts(WIDTH)
+    hidden_dims: tuple[int, ...] = accepts(sizes())
+    cnn_channels: tuple[int, ...] = accepts(CNN)
+    vision_key: str = accepts(KEY)
+    touch_key: str = accepts(KEY)
+    reward_mode: str = accepts(lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}")
+    extrinsic_coef: float = accepts(COEF)
+    intrinsic_coef: float = accepts(COEF)
+    normalize_reward: bool | str = accepts(_normalizer, default=True)
+    features: str | None = accepts(_features, default=None)
+    forward_weight: float | None = accepts(or_none(number(0.0, 1.0, low_open=False)), default=None)
 
 
 @dataclass(frozen=True)
-class CallbackSettings(_Group):
+class CallbackSettings(Group):
     """The ``callback`` group: :class:`~sb3_toc.CuriosityCallback`'s arguments."""
 
     group: ClassVar[str] = "callback"
 
-    learning_rate: float = _accepts(_RATE)
-    batch_size: int = _accepts(_BATCH)
-    train_freq: int = _accepts(_STEPS)
-    gradient_steps: int = _accepts(_number(0, MAX_GRADIENT_STEPS, low_open=False, integer=True))
-    learning_starts: int = _accepts(_COUNT)
-    refresh_freq: int | None = _accepts(_or_none(_STEPS))
-    refresh_batch_size: int = _accepts(_BATCH)
-    episodic: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false")
+    learning_rate: float = accepts(RATE)
+    batch_size: int = accepts(BATCH)
+    train_freq: int = accepts(STEPS)
+    gradient_steps: int = accepts(number(0, MAX_GRADIENT_STEPS, low_open=False, integer=True))
+    learning_starts: int = accepts(COUNT)
+    refresh_freq: int | None = accepts(or_none(STEPS))
+    refresh_batch_size: int = accepts(BATCH)
+    episodic: bool = accepts(lambda value: "" if isinstance(value, bool) else "true or false")
 
 
 @dataclass(frozen=True)
-class AdaptSettings(_Group):
+class AdaptSettings(Group):
     """The ``adapt`` group: the two values the downstream phase changes."""
 
     group: ClassVar[str] = "adapt"
 
-    ent_coef: float | str = _accepts(_adapt_ent_coef)
-    learning_rate: float = _accepts(_RATE)
+    ent_coef: float | str = accepts(adapt_ent_coef, default="auto")  # SAC's only
+    learning_rate: float | None = accepts(or_none(RATE), default=None)  # None: the algorithm group's learning rate
 
 
 @dataclass(frozen=True)
-class TorchSettings(_Group):
+class TorchSettings(Group):
     """
     The ``torch`` group: ``num_threads`` (``None``: PyTorch's default) and ``bf16`` (the image encoders of SAC and
     of the curiosity module under bfloat16 autocast: :class:`~sb3_toc.networks.ConvEncoder`; off in both presets).
@@ -270,8 +200,8 @@ class TorchSettings(_Group):
 
     group: ClassVar[str] = "torch"
 
-    num_threads: int | None = _accepts(_or_none(_number(1, MAX_THREADS, low_open=False, integer=True)))
-    bf16: bool = _accepts(lambda value: "" if isinstance(value, bool) else "true or false", default=False)
+    num_threads: int | None = accepts(or_none(number(1, MAX_THREADS, low_open=False, integer=True)))
+    bf16: bool = accepts(lambda value: "" if isinstance(value, bool) else "true or false", default=False)
 
 
 @dataclass(frozen=True)
@@ -287,22 +217,35 @@ class Preset:
     callback: CallbackSettings
     adapt: AdaptSettings
     torch: TorchSettings
+    #: The other algorithms' groups, by name (:func:`other_algorithms`).
+    algorithms: Mapping[str, Group] = field(default_factory=dict)
 
-    def to_config(self) -> Config:
-        """:return: ``{group: {key: value}}`` (sequences as lists, as in ``config.json``)"""
-        return {
-            group.name: {
-                key: list(value) if isinstance(value, tuple) else value
-                for key, value in asdict(getattr(self, group.name)).items()
-            }
-            for group in fields(self)
+    def to_config(self, algo: str = "sac") -> Config:
+        """
+        :param algo: the algorithm whose group the configuration holds (its only algorithm group)
+        :return: ``{group: {key: value}}`` (sequences as lists, as in ``config.json``); for another algorithm than
+            SAC, ``adapt`` holds the learning rate only (``None``: the algorithm's), the entropy coefficient being SAC's
+        :raises ValueError: for an algorithm the preset has no settings of
+        """
+        if algo != "sac" and algo not in self.algorithms:
+            raise ValueError(f"unknown algo {algo!r}: accepted are {['sac', *self.algorithms]}")
+        groups = {item.name: getattr(self, item.name) for item in fields(self) if item.name != "algorithms"}
+        if algo != "sac":
+            groups = {algo: self.algorithms[algo], **{name: value for name, value in groups.items() if name != "sac"}}
+        config = {
+            name: {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(group).items()}
+            for name, group in groups.items()
         }
+        if algo != "sac":
+            config["adapt"] = {"learning_rate": None}
+        return config
 
 
 #: The settings class of each group, by the group's name in a configuration.
-GROUPS: Mapping[str, type[_Group]] = MappingProxyType(
+GROUPS: Mapping[str, type[Group]] = MappingProxyType(
     {
         "sac": SACSettings,
+        **{name: item.settings for name, item in ALGORITHMS.items() if item.settings is not None},
         "policy": PolicySettings,
         "curiosity": CuriositySettings,
         "callback": CallbackSettings,
@@ -310,6 +253,63 @@ GROUPS: Mapping[str, type[_Group]] = MappingProxyType(
         "torch": TorchSettings,
     }
 )
+
+
+def other_algorithms(sac: SACSettings) -> dict[str, Group]:
+    """
+    The other algorithms' settings in a preset. The paper trains SAC only: TD3 takes the preset's SAC values where
+    the two share a meaning (learning rate, buffer, minibatch, training frequency, discount, tau) and TD3's authors'
+    for the rest (policy delay 2, target noise 0.2 clipped at 0.5, exploration noise 0.1); DQN and QR-DQN SB3's
+    defaults with the preset's buffer and ``learning_starts``; PPO and A2C SB3's defaults.
+
+    :param sac: the preset's SAC group
+    :return: ``{algo: its group}``
+    """
+    shared = {
+        key: getattr(sac, key)
+        for key in ("learning_rate", "buffer_size", "batch_size", "learning_starts", "train_freq", "gradient_steps")
+    }
+    td3 = TD3Settings(
+        **shared,
+        gamma=sac.gamma,
+        tau=sac.tau,
+        policy_delay=2,
+        target_policy_noise=0.2,
+        target_noise_clip=0.5,
+        action_noise=0.1,
+    )
+    dqn = {
+        "learning_rate": 1e-4,
+        "buffer_size": sac.buffer_size,
+        "batch_size": 32,
+        "learning_starts": sac.learning_starts,
+        "train_freq": 4,
+        "gradient_steps": 1,
+        "gamma": 0.99,
+        "tau": 1.0,
+        "target_update_interval": 10_000,
+        "exploration_fraction": 0.1,
+        "exploration_initial_eps": 1.0,
+        "exploration_final_eps": 0.05,
+        "max_grad_norm": 10.0,
+    }
+    ppo = PPOSettings(
+        learning_rate=3e-4,
+        n_steps=2048,
+        batch_size=64,
+        n_epochs=10,
+        gamma=0.99,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        vf_coef=0.5,
+        max_grad_norm=0.5,
+    )
+    a2c = A2CSettings(
+        learning_rate=7e-4, n_steps=5, gamma=0.99, gae_lambda=1.0, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5
+    )
+    return {"td3": td3, "ppo": ppo, "a2c": a2c, "dqn": DQNSettings(**dqn), "qrdqn": QRDQNSettings(**dqn)}
+
 
 #: The paper's preset.
 PAPER_PRESET = Preset(
@@ -349,6 +349,7 @@ PAPER_PRESET = Preset(
     adapt=AdaptSettings(ent_coef=0.01, learning_rate=3e-5),
     torch=TorchSettings(num_threads=None),
 )
+PAPER_PRESET = replace(PAPER_PRESET, algorithms=other_algorithms(PAPER_PRESET.sac))
 
 #: The preset sized for a 2-core CPU (what differs from the paper's: the module docstring).
 CPU_PRESET = replace(
@@ -367,6 +368,7 @@ CPU_PRESET = replace(
     callback=replace(PAPER_PRESET.callback, batch_size=64, train_freq=4),
     adapt=replace(PAPER_PRESET.adapt, learning_rate=3e-4),
 )
+CPU_PRESET = replace(CPU_PRESET, algorithms=other_algorithms(CPU_PRESET.sac))
 
 #: The paper's SAC table for state observations (the module docstring).
 STATE_PRESET = replace(
@@ -377,11 +379,16 @@ STATE_PRESET = replace(
     torch=TorchSettings(num_threads=1),
 )
 
-#: The presets by name, as read-only nested dicts (:func:`preset_config` returns a copy to modify).
+#: The typed presets by name.
+TYPED_PRESETS: Mapping[str, Preset] = MappingProxyType(
+    {"cpu": CPU_PRESET, "paper": PAPER_PRESET, "state": STATE_PRESET}
+)
+#: The presets by name, as read-only nested dicts of SAC runs (:func:`preset_config` returns a copy to modify, for
+#: any algorithm).
 PRESETS: Mapping[str, Mapping[str, Mapping[str, Any]]] = MappingProxyType(
     {
         name: MappingProxyType({group: MappingProxyType(values) for group, values in preset.to_config().items()})
-        for name, preset in (("cpu", CPU_PRESET), ("paper", PAPER_PRESET), ("state", STATE_PRESET))
+        for name, preset in TYPED_PRESETS.items()
     }
 )
 
@@ -441,18 +448,22 @@ def check_config(config: Config) -> None:
         GROUPS[group](**values)
 
 
-def preset_config(name: str) -> Config:
+def preset_config(name: str, algo: str = "sac") -> Config:
     """
     :param name: ``"cpu"``, ``"paper"`` or ``"state"``
-    :return: a deep copy of the preset's configuration
-    :raises ValueError: for an unknown preset
+    :param algo: the run's algorithm (:data:`sb3_toc.lab.algorithms.ALGORITHMS`)
+    :return: a deep copy of the preset's configuration for that algorithm (:meth:`Preset.to_config`)
+    :raises ValueError: for an unknown preset or algorithm
     """
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}: accepted are {list(PRESETS)}")
-    return copy.deepcopy({group: dict(values) for group, values in PRESETS[name].items()})
+    if algo == "sac":
+        return copy.deepcopy({group: dict(values) for group, values in PRESETS[name].items()})
+    algorithm(algo)
+    return TYPED_PRESETS[name].to_config(algo)
 
 
-def resolve_config(name: str, overrides: Mapping[str, Any] | None = None) -> Config:
+def resolve_config(name: str, overrides: Mapping[str, Any] | None = None, algo: str = "sac") -> Config:
     """
     A preset with some values replaced.
 
@@ -462,22 +473,34 @@ def resolve_config(name: str, overrides: Mapping[str, Any] | None = None) -> Con
 
     :param name: the preset
     :param overrides: ``"group.key"`` -> value, for keys the preset has
+    :param algo: the run's algorithm: the configuration holds its group and no other algorithm's
     :return: the resolved configuration
     :raises ValueError: for an unknown preset, group or key, or a value of the wrong type or out of range
         (:func:`check_config`)
     """
-    config = preset_config(name)
+    config = preset_config(name, algo)
     for dotted, value in (overrides or {}).items():
         group, _, key = dotted.partition(".")
         if group not in config or key not in config[group]:
-            accepted = [f"{g}.{k}" for g, values in config.items() for k in values]
-            near = [repr(name) for name in difflib.get_close_matches(dotted, accepted)]
-            guess = " or ".join([", ".join(near[:-1]), near[-1]] if len(near) > 1 else near)
-            hint = f"did you mean {guess}? (accepted are {accepted})" if near else f"accepted are {accepted}"
-            raise ValueError(f"unknown configuration key {dotted!r}: {hint}")
+            raise ValueError(_unknown_key(dotted, config, algo))
         config[group][key] = value
     check_config(config)
     return config
+
+
+def _unknown_key(dotted: str, config: Config, algo: str) -> str:
+    """:return: why ``dotted`` is not a key of ``config``, with the nearest keys"""
+    group = dotted.partition(".")[0]
+    accepted = [f"{g}.{k}" for g, values in config.items() for k in values]
+    near = [repr(name) for name in difflib.get_close_matches(dotted, accepted)]
+    guess = " or ".join([", ".join(near[:-1]), near[-1]] if len(near) > 1 else near)
+    hint = f"did you mean {guess}? (accepted are {accepted})" if near else f"accepted are {accepted}"
+    if group in GROUPS and group not in config:
+        owner = "SAC's" if group == "sac" else f"{group.upper()}'s"
+        return f"configuration key {dotted!r} is {owner}, but the run's algo is {algo!r} (its group: {algo}.*): {hint}"
+    if dotted == "adapt.ent_coef" and algo != "sac":
+        return f"configuration key {dotted!r} is SAC's entropy coefficient; the run's algo is {algo!r}: {hint}"
+    return f"unknown configuration key {dotted!r}: {hint}"
 
 
 def apply_torch_settings(config: Config) -> int:
@@ -493,119 +516,3 @@ def apply_torch_settings(config: Config) -> int:
             raise ValueError(f"torch.num_threads must be a positive integer or None, got {threads}")
         th.set_num_threads(int(threads))
     return th.get_num_threads()
-
-
-def image_keys(space: spaces.Dict) -> list[str]:
-    """:return: the keys of ``space`` that hold images (SB3's ``is_image_space``, the channels not checked)"""
-    return [
-        key
-        for key, value in space.spaces.items()
-        if is_image_space(value, check_channels=False, normalized_image=False)
-    ]
-
-
-def features_extractor_kwargs(observation_space: spaces.Space, config: Config) -> dict[str, Any]:
-    """
-    :param observation_space: what SAC observes
-    :param config: a resolved configuration
-    :return: the arguments of SAC's :class:`~sb3_toc.sac.ImageTouchExtractor` (``policy.input``'s keys)
-    :raises ValueError: if the observation lacks what ``policy.input`` reads
-    """
-    policy = config["policy"]
-    extractor_kwargs: dict[str, Any] = {
-        "cnn_channels": tuple(policy["cnn_channels"]),
-        "cnn_output_dim": int(policy["cnn_output_dim"]),
-        "bf16": bool(config["torch"]["bf16"]),
-    }
-    if policy["input"] == "state" and isinstance(observation_space, spaces.Dict):
-        if "state" not in observation_space.spaces:
-            raise ValueError(
-                f"policy.input='state' but the observation has no 'state' key ({list(observation_space.spaces)}):"
-                f" use a state env (e.g. MiniTouch/OpeningState-v3) or policy.input='image' / 'image+touch'"
-            )
-        extractor_kwargs["keys"] = ["state"]
-    if policy["input"] == "image" and isinstance(observation_space, spaces.Dict):
-        images = image_keys(observation_space)
-        if not images:
-            raise ValueError(
-                f"policy.input='image' but the observation has no image key ({list(observation_space.spaces)}): "
-                f"set policy.input='image+touch' to read every key"
-            )
-        extractor_kwargs["keys"] = images
-    return extractor_kwargs
-
-
-def make_sac(
-    env: VecEnv,
-    config: Config,
-    seed: int | None = None,
-    device: str = "auto",
-    tensorboard_log: str | None = None,
-    verbose: int = 0,
-) -> SharedEncoderSAC:
-    """
-    :param env: the training envs (``Dict`` observations use the frame-once replay buffer, others SB3's, pickled
-        with the filled slots only as the frame-once one is)
-    :param config: a resolved configuration (:func:`resolve_config`)
-    :param seed: the model's seed
-    :param device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``
-    :param tensorboard_log: TensorBoard folder
-    :param verbose: SB3 verbosity
-    :return: the SAC model
-    """
-    policy = config["policy"]
-    extractor_kwargs = features_extractor_kwargs(env.observation_space, config)
-    policy_kwargs = {"net_arch": list(policy["net_arch"]), "activation_fn": nn.LeakyReLU}
-    policy_kwargs["features_extractor_kwargs"] = extractor_kwargs
-    buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else CompactReplayBuffer
-    return SharedEncoderSAC(
-        "SharedEncoderPolicy",
-        env,
-        replay_buffer_class=buffer_class,
-        policy_kwargs=policy_kwargs,
-        seed=seed,
-        device=device,
-        tensorboard_log=tensorboard_log,
-        verbose=verbose,
-        **config["sac"],
-    )
-
-
-def curiosity_kwargs(config: Config) -> dict[str, Any]:
-    """
-    :param config: a resolved configuration
-    :return: the network sizes and observation keys to pass to :func:`sb3_toc.make_curiosity`
-    """
-    values = config["curiosity"]
-    kwargs = {
-        "features_dim": int(values["features_dim"]),
-        "hidden_dims": tuple(values["hidden_dims"]),
-        "cnn_channels": tuple(values["cnn_channels"]),
-        "vision_key": values["vision_key"],
-        "touch_key": values["touch_key"],
-        "normalize_reward": values["normalize_reward"],
-    }
-    # None: the method's default (make_curiosity's features=None; a forward_weight only for the methods with one).
-    kwargs["features"] = values.get("features")
-    if values.get("forward_weight") is not None:
-        kwargs["forward_weight"] = float(values["forward_weight"])
-    return kwargs
-
-
-def wrapper_kwargs(config: Config) -> dict[str, Any]:
-    """
-    :param config: a resolved configuration
-    :return: the exploration's reward mode and weights, for :class:`~sb3_toc.CuriosityWrapper`
-    """
-    values = config["curiosity"]
-    return {key: values[key] for key in ("reward_mode", "extrinsic_coef", "intrinsic_coef")}
-
-
-def make_curiosity_callback(curiosity: CuriosityModule, config: Config, verbose: int = 0) -> CuriosityCallback:
-    """
-    :param curiosity: the module (built with :func:`curiosity_kwargs`)
-    :param config: a resolved configuration
-    :param verbose: verbosity
-    :return: the callback that trains it and keeps the replay rewards fresh
-    """
-    return CuriosityCallback(curiosity, verbose=verbose, **config["callback"])

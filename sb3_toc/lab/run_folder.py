@@ -372,13 +372,14 @@ def find_checkpoint(run_dir: Path) -> Path | None:
     return None
 
 
-def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
+def verify_checkpoint(folder: Path, uses_curiosity: bool, replay_buffer: bool = True) -> dict[str, Any]:
     """
     Check a checkpoint's ``state.json`` and its files before they are loaded.
 
     :param folder: the checkpoint folder
     :param uses_curiosity: whether the run explores with curiosity (an exploration checkpoint then holds
         ``curiosity.pt``; a downstream one never does)
+    :param replay_buffer: whether the run's algorithm has a replay buffer (an off-policy one's checkpoints hold it)
     :return: the state (``phase``, ``num_timesteps``, ``metrics_rows``, ``files``)
     :raises RunFolderError: for a state that is not one sb3-toc writes, a missing file or a file whose size
         differs from the one recorded
@@ -400,7 +401,8 @@ def verify_checkpoint(folder: Path, uses_curiosity: bool) -> dict[str, Any]:
         raise RunFolderError(
             f"{path} does not match its own {STATE_CHECKSUM!r} (changed after it was written): {remedy}"
         )
-    expected = {MODEL_FILE, BUFFER_FILE} | ({CURIOSITY_FILE} if phase == "explore" and uses_curiosity else set())
+    expected = {MODEL_FILE} | ({BUFFER_FILE} if replay_buffer else set())
+    expected |= {CURIOSITY_FILE} if phase == "explore" and uses_curiosity else set()
     files: dict[str, int] = state["files"]
     if phase == "adapt" and CURIOSITY_FILE in files:
         raise RunFolderError(
@@ -714,7 +716,7 @@ class RunFolder:
         for name in (CHECKPOINT, CHECKPOINT + PARTIAL_SUFFIX, CHECKPOINT + OLD_SUFFIX):
             shutil.rmtree(self.path(name), ignore_errors=True)
 
-    def resume_point(self, uses_curiosity: bool, explore_steps: int) -> ResumePoint:
+    def resume_point(self, uses_curiosity: bool, explore_steps: int, replay_buffer: bool = True) -> ResumePoint:
         """
         Find where a resumed run goes on, checking the checkpoint it would read: a final model that is not whole is
         removed (with a warning), a checkpoint that a kill left between its renames is taken, ``switch/`` stands in
@@ -722,6 +724,7 @@ class RunFolder:
 
         :param uses_curiosity: whether the run explores with curiosity (see :func:`verify_checkpoint`)
         :param explore_steps: the run's exploration length
+        :param replay_buffer: whether the run's algorithm has a replay buffer (see :func:`verify_checkpoint`)
         :raises RunFolderError: for a damaged checkpoint
         """
         final = final_model(self.run_dir)
@@ -742,7 +745,7 @@ class RunFolder:
             )
         if checkpoint is None:
             return ResumePoint("start")
-        state = verify_checkpoint(checkpoint, uses_curiosity)
+        state = verify_checkpoint(checkpoint, uses_curiosity, replay_buffer)
         if state["phase"] == "adapt":
             return ResumePoint("adapt", checkpoint, state)
         if state["num_timesteps"] < explore_steps:

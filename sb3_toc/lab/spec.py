@@ -1,10 +1,11 @@
 """
-What a two-phase run is: :class:`RunSpec` (env, method, seed, steps, preset and overrides), checked before
+What a two-phase run is: :class:`RunSpec` (env, algorithm, method, seed, steps, preset and overrides), checked before
 anything is written.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib
 import importlib.util
 import json
@@ -18,10 +19,15 @@ import numpy as np
 import torch as th
 
 from sb3_toc.curiosity import METHODS, CuriosityModule
-from sb3_toc.lab.presets import MAX_STEPS, resolve_config
+from sb3_toc.lab.algorithms import ALGORITHMS, algorithm_names
+from sb3_toc.lab.presets import resolve_config
+from sb3_toc.lab.settings import MAX_STEPS
 
-#: ``method`` values: plain SAC or one of the curiosity methods.
+#: ``method`` values: plain SAC or one of the curiosity methods (with another ``algo``, its own name is the plain run).
 TRAIN_METHODS = ("sac", *METHODS)
+#: Fields added to :class:`RunSpec` after run folders were made, with the value those runs had: a ``config.json``
+#: without them is read as having it (:func:`with_added_fields`), so that it still resumes and a sweep still finds it.
+ADDED_FIELDS: dict[str, Any] = {"algo": "sac", "env_wrappers": []}
 #: The downstream phase's envs are seeded with ``seed + ADAPT_SEED_OFFSET``.
 ADAPT_SEED_OFFSET = 10_000
 _MAX_SEED = 2**32 - 1 - ADAPT_SEED_OFFSET
@@ -38,9 +44,21 @@ def default_env_module(env: str) -> str | None:
     return MINITOUCH_MODULE if env.startswith("MiniTouch/") else None
 
 
-def run_name(env: str, method: str, seed: int) -> str:
-    """:return: the default run folder name ``<env without namespace>__<method>__<seed>``"""
+def run_name(env: str, method: str, seed: int, algo: str = "sac") -> str:
+    """
+    :return: the default run folder name ``<env without namespace>__<method>__<seed>``, the method prefixed by the
+        algorithm for another than SAC (``<env>__ppo-rnd__<seed>``; the plain run: ``<env>__ppo__<seed>``)
+    """
+    if algo not in ("sac", method):
+        method = f"{algo}-{method}"
     return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
+
+
+def with_added_fields(saved: Any) -> Any:
+    """:return: a ``config.json``'s content with the :data:`ADDED_FIELDS` it lacks (anything else as it is)"""
+    if not isinstance(saved, dict):
+        return saved
+    return {**{key: copy.deepcopy(value) for key, value in ADDED_FIELDS.items()}, **saved}
 
 
 def segment_seed(seed: int, phase: str, num_timesteps: int | None) -> int:
@@ -115,7 +133,10 @@ class RunSpec:
     What defines a run (written to ``config.json`` with the resolved preset).
 
     :param env: a Gymnasium env id (or, through the Python API, a name for a user's env factory)
-    :param method: ``"sac"`` or a curiosity method (:data:`sb3_toc.METHODS`)
+    :param method: a curiosity method (:data:`sb3_toc.METHODS`), or the plain algorithm's name (``"sac"``, or
+        ``algo``'s) for a run without curiosity
+    :param algo: the algorithm (:data:`sb3_toc.lab.algorithms.ALGORITHMS`: ``"sac"``, the paper's, ``"td3"``,
+        ``"ppo"``, ``"a2c"``, ``"dqn"``, and ``"qrdqn"`` with sb3-contrib)
     :param explore_steps: env steps of the exploration phase
     :param total_steps: env steps of both phases together
     :param seed: the seed of the model and the envs
@@ -126,6 +147,8 @@ class RunSpec:
     :param n_envs: envs stepped together (a ``DummyVecEnv``)
     :param env_kwargs: keyword arguments of ``gym.make``
     :param env_module: a module to import before ``gym.make`` (one that registers ``env``, e.g. ``"minitouch_envs"``)
+    :param env_wrappers: Gymnasium wrappers applied to the env in this order, each ``"module:Class"`` called with the
+        env alone (as the RL Zoo's ``env_wrapper``), e.g. ``["minigrid.wrappers:ImgObsWrapper"]``
     """
 
     env: str
@@ -140,6 +163,13 @@ class RunSpec:
     n_envs: int = 1
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     env_module: str | None = None
+    algo: str = "sac"
+    env_wrappers: list[str] = field(default_factory=list)
+
+    @property
+    def uses_curiosity(self) -> bool:
+        """:return: whether the exploration phase trains on a curiosity reward (``method`` is not the plain run)"""
+        return self.method not in ALGORITHMS
 
     def make_env(self, **kwargs: Any) -> gym.Env:
         """
@@ -156,7 +186,7 @@ class RunSpec:
                     f"(a name, or the path of a .py file) that registers {self.env!r} ('' for none)"
                 ) from error
         try:
-            return gym.make(self.env, **{**self.env_kwargs, **kwargs})
+            env = gym.make(self.env, **{**self.env_kwargs, **kwargs})
         except gym.error.Error as error:
             hint = "" if self.env_module else " (is its module imported? give env_module / --env-module)"
             raise ValueError(f"cannot make env {self.env!r}: {error}{hint}") from error
@@ -165,11 +195,26 @@ class RunSpec:
                 f"the env {self.env!r} could not be made with env_kwargs {self.env_kwargs} ({error}): pass only the "
                 f"arguments its constructor or gym.make accepts"
             ) from error
+        for wrapper in self.env_wrappers:
+            env = load_wrapper(wrapper)(env)
+        return env
 
     def check(self) -> None:
         """:raises ValueError: for a bad value, naming it and what is accepted"""
-        if self.method not in TRAIN_METHODS:
-            raise ValueError(f"unknown method {self.method!r}: accepted are {list(TRAIN_METHODS)}")
+        if self.algo not in algorithm_names():
+            raise ValueError(f"unknown algo {self.algo!r}: accepted are {list(algorithm_names())}")
+        if self.method in ALGORITHMS and self.method != self.algo:
+            raise ValueError(
+                f"method {self.method!r} is plain {self.method.upper()}, but the run's algo is {self.algo!r}: give "
+                f"method {self.algo!r} for {self.algo.upper()} without curiosity, or a curiosity method {list(METHODS)}"
+            )
+        if self.method not in METHODS and self.method != self.algo:
+            accepted = [self.algo, *METHODS]
+            raise ValueError(f"unknown method {self.method!r}: accepted are {accepted} (with algo {self.algo!r})")
+        if not isinstance(self.env_wrappers, list) or not all(isinstance(item, str) for item in self.env_wrappers):
+            raise ValueError(f"env_wrappers must be a list of 'module:Class' strings, got {self.env_wrappers!r}")
+        for wrapper in self.env_wrappers:
+            load_wrapper(wrapper)
         integers = {"explore_steps": self.explore_steps, "total_steps": self.total_steps, "n_envs": self.n_envs}
         for name, value in {**integers, "seed": self.seed}.items():
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
@@ -190,9 +235,9 @@ class RunSpec:
         if not isinstance(self.overrides, dict):
             raise ValueError(f"overrides must be a dict of 'group.key' -> value, got {self.overrides!r}")
         features, forward_weight = self.curiosity_choices()
-        if self.method == "sac":
+        if not self.uses_curiosity:
             if features is not None or forward_weight is not None:
-                raise ValueError("method 'sac' has no curiosity: drop features / forward_weight")
+                raise ValueError(f"method {self.method!r} has no curiosity: drop features / forward_weight")
             return
         module_class = METHODS[self.method]
         if features is not None and features not in module_class.feature_types:
@@ -220,6 +265,26 @@ class RunSpec:
         return chosen[0], chosen[1]
 
 
+def load_wrapper(name: str) -> Any:
+    """
+    :param name: ``"module:Class"`` (or ``"module.Class"``), a Gymnasium wrapper or any callable taking the env
+    :return: what it names
+    :raises ValueError: if it cannot be imported or is not callable
+    """
+    module_name, _, attribute = name.partition(":") if ":" in name else name.rpartition(".")
+    if not module_name or not attribute:
+        raise ValueError(f"env wrapper {name!r}: give it as 'module:Class', e.g. 'minigrid.wrappers:ImgObsWrapper'")
+    try:
+        wrapper = getattr(importlib.import_module(module_name), attribute)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(
+            f"env wrapper {name!r} cannot be imported ({error}): install its package or fix the name"
+        ) from error
+    if not callable(wrapper):
+        raise ValueError(f"env wrapper {name!r} is a {type(wrapper).__name__}, not a wrapper class or function")
+    return wrapper
+
+
 def _takes_forward_weight(module_class: type[CuriosityModule]) -> bool:
     return "forward_weight" in module_class.parameter_names()
 
@@ -238,4 +303,4 @@ def run_config(spec: RunSpec) -> dict[str, Any]:
     spec.check()
     features, forward_weight = spec.curiosity_choices()
     overrides = {**spec.overrides, "curiosity.features": features, "curiosity.forward_weight": forward_weight}
-    return {**asdict(spec), "resolved": resolve_config(spec.preset, overrides)}
+    return {**asdict(spec), "resolved": resolve_config(spec.preset, overrides, algo=spec.algo)}

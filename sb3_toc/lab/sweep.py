@@ -18,9 +18,10 @@ Sweeps on Ray: a grid of two-phase runs from one file, on this machine or a clus
     keep_checkpoint: false   # remove each run's checkpoint/ once it has finished (up to 0.7 GB each at the cpu preset)
 
 ``sb3-toc sweep GRID.yaml [--address ADDRESS] [--max-concurrent N] [--done DIR] [--dry-run]`` or :func:`sweep`.
-Every key of ``grid`` takes a list (``env``, ``method``, ``seed``, ``forward_weight``, ``features``, ``explore_steps``,
-...; ``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one run folder
-``<logdir>/<name>/<env>__<method>__<seed>`` (``sb3-toc train``'s name), followed by ``__<key>=<value>`` for the
+Every key of ``grid`` takes a list (``env``, ``algo``, ``method``, ``seed``, ``forward_weight``, ``features``,
+``explore_steps``, ...; ``set`` takes a mapping of lists: ``set: {sac.batch_size: [64, 128]}``). Each grid point is one
+run folder ``<logdir>/<name>/<env>__<method>__<seed>`` (``sb3-toc train``'s name, ``<env>__<algo>-<method>__<seed>``
+for another algorithm than SAC), followed by ``__<key>=<value>`` for the
 other grid keys with more than one value. A grid file is YAML, or JSON when its name ends in ``.json``; an error in
 it is one line naming the file, and the line and column where the reader tells them (:mod:`sb3_toc.lab.grid_file`).
 
@@ -96,6 +97,8 @@ RUN_OPTIONS = (
     "n_envs",
     "env_kwargs",
     "env_module",
+    "env_wrappers",
+    "algo",
     "checkpoint_freq",
     "keep_checkpoint",
     "device",
@@ -337,7 +340,7 @@ def _plan(grid_file: dict[str, Any]) -> Sweep:
     clashes = sorted(key for key, _ in axes if key in fixed or (key.startswith("set.") and key[4:] in fixed_set))
     if clashes:
         raise ValueError(f"{clashes} are given both in grid and outside it: give each option once")
-    naming = [key for key, values in axes if len(values) > 1 and key not in ("env", "method", "seed")]
+    naming = [key for key, values in axes if len(values) > 1 and key not in ("env", "method", "seed", "algo")]
 
     runs: list[SweepRun] = []
     for combination in itertools.product(*(values for _, values in axes)):
@@ -350,7 +353,7 @@ def _plan(grid_file: dict[str, Any]) -> Sweep:
         if missing:
             raise ValueError(f"grid point ({label}): {missing} must be given (at the top or under grid)")
         env = options["env"]
-        method, seed = options.get("method", "toc"), options.get("seed", 0)
+        method, seed, algo = options.get("method", "toc"), options.get("seed", 0), options.get("algo", "sac")
         env_module = env_module_option(
             options.get("env_module", default_env_module(env) if isinstance(env, str) else None)
         )
@@ -368,8 +371,11 @@ def _plan(grid_file: dict[str, Any]) -> Sweep:
                 n_envs=options.get("n_envs", 1),
                 env_kwargs=options.get("env_kwargs", {}),
                 env_module=env_module,
+                algo=algo,
+                env_wrappers=options.get("env_wrappers", []),
             )
-            run_folder = run_name(env, method, seed) + "".join(f"__{option_suffix(key, point[key])}" for key in naming)
+            suffix = "".join(f"__{option_suffix(key, point[key])}" for key in naming)
+            run_folder = run_name(env, method, seed, algo) + suffix
             run = SweepRun(
                 run_folder,
                 folder / run_folder,

@@ -1,5 +1,5 @@
 """
-What changes at the switch from exploration to the downstream phase, on a reloaded SAC model: the stored
+What changes at the switch from exploration to the downstream phase, on a reloaded model: the stored
 transitions get their task reward back (:func:`relabel_with_task_reward`) and the entropy coefficient and learning
 rate the preset's ``adapt`` values (:func:`set_adapt_hyperparameters`, which sets SAC's private fields). Also the
 check that a reloaded replay buffer holds finite numbers (:func:`non_finite_arrays`).
@@ -11,11 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import torch as th
+from stable_baselines3 import SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_toc.lab.run_folder import RunFolderError, load_file
 from sb3_toc.replay.ledger import RewardLedger
-from sb3_toc.sac.algorithm import SharedEncoderSAC
 
 
 def non_finite_arrays(buffer: ReplayBuffer) -> list[str]:
@@ -32,7 +34,7 @@ def non_finite_arrays(buffer: ReplayBuffer) -> list[str]:
     return bad
 
 
-def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> None:
+def relabel_with_task_reward(model: OffPolicyAlgorithm, curiosity_file: Path) -> None:
     """
     Give every stored transition its extrinsic (task) reward, from the reward ledger saved with the
     curiosity state (nothing to do after a ``"sac"`` exploration, whose rewards are the task's).
@@ -58,17 +60,20 @@ def relabel_with_task_reward(model: SharedEncoderSAC, curiosity_file: Path) -> N
     ledger.relabel(model.replay_buffer)  # type: ignore[arg-type]  # the one switch, as the callback's set_reward_mode
 
 
-def set_adapt_hyperparameters(model: SharedEncoderSAC, ent_coef: float | str, learning_rate: float) -> None:
+def set_adapt_hyperparameters(model: BaseAlgorithm, ent_coef: float | str, learning_rate: float) -> None:
     """
-    Set the downstream phase's entropy coefficient and learning rate.
+    Set the downstream phase's entropy coefficient (SAC's) and learning rate.
 
-    :param model: the model
+    :param model: the model (any SB3 algorithm; a fixed ``ent_coef`` only for SAC)
     :param ent_coef: a fixed coefficient (float), or ``"auto"`` to keep tuning it from its current value
     :param learning_rate: the new (constant) learning rate of the actor, critics and entropy coefficient
-    :raises ValueError: for a non-positive value or another string than ``"auto"``
+    :raises ValueError: for a non-positive value or another string than ``"auto"``, or a fixed coefficient for another
+        algorithm than SAC
     """
     if ent_coef != "auto" and (isinstance(ent_coef, str) or not float(ent_coef) > 0):
         raise ValueError(f"adapt ent_coef must be a positive number or 'auto', got {ent_coef!r}")
+    if ent_coef != "auto" and not isinstance(model, SAC):
+        raise ValueError(f"adapt ent_coef={ent_coef!r} is SAC's entropy coefficient; {type(model).__name__} has none")
     if not float(learning_rate) > 0:
         raise ValueError(f"adapt learning_rate must be positive, got {learning_rate!r}")
     if ent_coef != "auto":

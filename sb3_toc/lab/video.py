@@ -17,7 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, find_model, load_model
+from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, find_model, load_model, run_algo
 
 #: The info key of the touch reading drawn beside the frames (MiniTouch's force/torque).
 FORCE_KEY = "force_torque"
@@ -122,7 +122,7 @@ def record_video(
         import imageio.v2 as imageio
     except ImportError as error:
         raise ImportError('videos need imageio: pip install -e ".[video]" (or pip install imageio)') from error
-    model = load_model(find_model(run_dir), device)
+    model = load_model(find_model(run_dir), device, run_algo(run_dir))
     env = make_env(render_mode="rgb_array")
     images: list[np.ndarray] = []
     readings: list[Any] = []

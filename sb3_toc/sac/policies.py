@@ -27,7 +27,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, SACPolicy
 from torch import nn
 
-from sb3_toc.networks import LIGHT_CNN_CHANNELS, ConvEncoder, fused_adam_kwargs
+from sb3_toc.networks import LIGHT_CNN_CHANNELS, ConvEncoder, SmallConvEncoder, fits_conv_encoder, fused_adam_kwargs
 
 
 def symlog(x: th.Tensor) -> th.Tensor:
@@ -66,7 +66,8 @@ def squashed_gaussian_sample(mean: th.Tensor, log_std: th.Tensor, epsilon: float
 class ImageTouchExtractor(BaseFeaturesExtractor):
     """
     Features of ``Dict`` (or ``Box``) observations: images (SB3's channel-first ``uint8`` image spaces)
-    through a convolutional encoder and a layer norm, vectors through :func:`symlog`, concatenated in
+    through a convolutional encoder (:class:`~sb3_toc.networks.SmallConvEncoder` for an image the paper's kernels do
+    not fit) and a layer norm, vectors through :func:`symlog`, concatenated in
     the order of the keys. Like SB3's extractors it reads observations as the policy preprocesses
     them (``policy.extract_features``: images already scaled to [0, 1]).
 
@@ -102,8 +103,12 @@ class ImageTouchExtractor(BaseFeaturesExtractor):
             if not isinstance(subspace, spaces.Box):
                 raise ValueError(f"ImageTouchExtractor accepts Box sub-spaces, got {subspace} for key {key!r}")
             if is_image_space(subspace, check_channels=False, normalized_image=False):
-                # SB3's policies scale images to [0, 1] (preprocess_obs) before the extractor.
-                conv = ConvEncoder(subspace, cnn_output_dim, cnn_channels, scale_input=False, bf16=bf16)
+                # SB3's policies scale images to [0, 1] (preprocess_obs) before the extractor. An image too small for
+                # the paper's kernels (MiniGrid's 7 x 7 view) goes through three padded 3x3 convolutions instead.
+                if fits_conv_encoder(subspace.shape, cnn_channels):
+                    conv = ConvEncoder(subspace, cnn_output_dim, cnn_channels, scale_input=False, bf16=bf16)
+                else:
+                    conv = SmallConvEncoder(subspace, cnn_output_dim, scale_input=False)
                 encoders[key] = nn.Sequential(conv, nn.LayerNorm(cnn_output_dim))
                 features_dim += cnn_output_dim
             else:

@@ -1,0 +1,212 @@
+"""
+The algorithms a two-phase run trains (``RunSpec.algo``, ``sb3-toc train --algo``): the paper's SAC
+(:class:`~sb3_toc.SharedEncoderSAC`) and SB3's TD3, PPO, A2C and DQN, and sb3-contrib's QR-DQN where it is installed.
+
+What the two phases do differs with the kind of algorithm:
+
+* **off-policy** (SAC, TD3, DQN, QR-DQN): the replay buffer is saved at the switch, reloaded and relabelled with the
+  task reward, as the paper does for SAC; the downstream learning rate is ``adapt.learning_rate`` (and for SAC the
+  entropy coefficient ``adapt.ent_coef``);
+* **on-policy** (PPO, A2C): there is no replay buffer; the downstream phase keeps the policy (its actor, its critic
+  and their optimizer) and collects fresh rollouts on the task reward, at ``adapt.learning_rate``. The exploration's
+  curiosity runs with two value heads when ``callback.episodic`` is false (the presets'), a non-episodic intrinsic
+  return beside the task one (:mod:`sb3_toc.intrinsic_value`), and with one, episodic, when it is true.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import ClassVar
+
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_toc.lab.settings import (
+    BATCH,
+    COUNT,
+    MAX_BUFFER,
+    MAX_GRADIENT_STEPS,
+    MAX_SCALE,
+    RATE,
+    STEPS,
+    UNIT,
+    Group,
+    accepts,
+    number,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "A2CSettings",
+    "Algorithm",
+    "DQNSettings",
+    "PPOSettings",
+    "QRDQNSettings",
+    "TD3Settings",
+    "algorithm",
+    "algorithm_names",
+]
+
+_GAMMA = number(0.0, 1.0, low_open=False)
+_BUFFER = number(1, MAX_BUFFER, low_open=False, integer=True)
+_GRADIENT_STEPS = number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True)
+_NON_NEGATIVE = number(0.0, MAX_SCALE, low_open=False)
+_EPSILON = number(0.0, 1.0, low_open=False)
+
+
+@dataclass(frozen=True)
+class TD3Settings(Group):
+    """
+    The ``td3`` group: SB3 ``TD3``'s arguments; ``action_noise`` is the std of its Gaussian exploration noise (as a
+    fraction of the action range's half-width; 0: none, SB3's default).
+    """
+
+    group: ClassVar[str] = "td3"
+
+    learning_rate: float = accepts(RATE)
+    buffer_size: int = accepts(_BUFFER)
+    batch_size: int = accepts(BATCH)
+    learning_starts: int = accepts(COUNT)
+    train_freq: int = accepts(STEPS)
+    gradient_steps: int = accepts(_GRADIENT_STEPS)
+    gamma: float = accepts(_GAMMA)
+    tau: float = accepts(UNIT)
+    policy_delay: int = accepts(STEPS)
+    target_policy_noise: float = accepts(_NON_NEGATIVE)
+    target_noise_clip: float = accepts(_NON_NEGATIVE)
+    action_noise: float = accepts(_NON_NEGATIVE)
+
+
+@dataclass(frozen=True)
+class PPOSettings(Group):
+    """The ``ppo`` group: SB3 ``PPO``'s arguments (``n_steps`` per env)."""
+
+    group: ClassVar[str] = "ppo"
+
+    learning_rate: float = accepts(RATE)
+    n_steps: int = accepts(STEPS)
+    batch_size: int = accepts(BATCH)
+    n_epochs: int = accepts(_GRADIENT_STEPS)
+    gamma: float = accepts(_GAMMA)
+    gae_lambda: float = accepts(_GAMMA)
+    clip_range: float = accepts(number(0.0, MAX_SCALE))
+    ent_coef: float = accepts(_NON_NEGATIVE)
+    vf_coef: float = accepts(_NON_NEGATIVE)
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+
+
+@dataclass(frozen=True)
+class A2CSettings(Group):
+    """The ``a2c`` group: SB3 ``A2C``'s arguments (``n_steps`` per env)."""
+
+    group: ClassVar[str] = "a2c"
+
+    learning_rate: float = accepts(RATE)
+    n_steps: int = accepts(STEPS)
+    gamma: float = accepts(_GAMMA)
+    gae_lambda: float = accepts(_GAMMA)
+    ent_coef: float = accepts(_NON_NEGATIVE)
+    vf_coef: float = accepts(_NON_NEGATIVE)
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+
+
+@dataclass(frozen=True)
+class DQNSettings(Group):
+    """The ``dqn`` group: SB3 ``DQN``'s arguments."""
+
+    group: ClassVar[str] = "dqn"
+
+    learning_rate: float = accepts(RATE)
+    buffer_size: int = accepts(_BUFFER)
+    batch_size: int = accepts(BATCH)
+    learning_starts: int = accepts(COUNT)
+    train_freq: int = accepts(STEPS)
+    gradient_steps: int = accepts(_GRADIENT_STEPS)
+    gamma: float = accepts(_GAMMA)
+    tau: float = accepts(UNIT)
+    target_update_interval: int = accepts(STEPS)
+    exploration_fraction: float = accepts(_EPSILON)
+    exploration_initial_eps: float = accepts(_EPSILON)
+    exploration_final_eps: float = accepts(_EPSILON)
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+
+
+@dataclass(frozen=True)
+class QRDQNSettings(DQNSettings):
+    """The ``qrdqn`` group: sb3-contrib ``QRDQN``'s arguments (DQN's)."""
+
+    group: ClassVar[str] = "qrdqn"
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """
+    What a run needs to know of an algorithm.
+
+    :param name: its name (``RunSpec.algo``, its group in a configuration)
+    :param module: where its class is, ``"module:Class"``
+    :param on_policy: whether it learns from rollouts (no replay buffer)
+    :param actions: the action spaces it takes
+    :param extra: the package extra that brings it (``None``: always installed)
+    :param settings: its settings group (:mod:`sb3_toc.lab.presets` holds SAC's)
+    """
+
+    name: str
+    module: str
+    on_policy: bool
+    actions: tuple[type[spaces.Space], ...]
+    extra: str | None = None
+    settings: type[Group] | None = None
+
+    @property
+    def cls(self) -> type[BaseAlgorithm]:
+        """:return: its class (imports sb3-contrib for QR-DQN)"""
+        module, _, attribute = self.module.partition(":")
+        return getattr(importlib.import_module(module), attribute)
+
+    @property
+    def installed(self) -> bool:
+        """:return: whether its package can be imported"""
+        return importlib.util.find_spec(self.module.partition(":")[0].split(".")[0]) is not None
+
+    @property
+    def action_names(self) -> str:
+        """:return: the action spaces it takes, in words"""
+        return " or ".join(f"{space.__name__}" for space in self.actions)
+
+
+#: Every algorithm a run may train, by name.
+ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
+    {
+        "sac": Algorithm("sac", "sb3_toc.sac.algorithm:SharedEncoderSAC", False, (spaces.Box,)),
+        "td3": Algorithm("td3", "stable_baselines3:TD3", False, (spaces.Box,), settings=TD3Settings),
+        "ppo": Algorithm("ppo", "stable_baselines3:PPO", True, (spaces.Box, spaces.Discrete), settings=PPOSettings),
+        "a2c": Algorithm("a2c", "stable_baselines3:A2C", True, (spaces.Box, spaces.Discrete), settings=A2CSettings),
+        "dqn": Algorithm("dqn", "stable_baselines3:DQN", False, (spaces.Discrete,), settings=DQNSettings),
+        "qrdqn": Algorithm(
+            "qrdqn", "sb3_contrib:QRDQN", False, (spaces.Discrete,), extra="contrib", settings=QRDQNSettings
+        ),
+    }
+)
+
+
+def algorithm_names() -> tuple[str, ...]:
+    """:return: the algorithms installed here (QR-DQN only with sb3-contrib)"""
+    return tuple(name for name, item in ALGORITHMS.items() if item.extra is None or item.installed)
+
+
+def algorithm(name: str) -> Algorithm:
+    """
+    :param name: an algorithm's name
+    :return: its description
+    :raises ValueError: for an unknown one, or one whose package is not installed (naming the extra)
+    """
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algo {name!r}: accepted are {list(algorithm_names())}")
+    item = ALGORITHMS[name]
+    if not item.installed:
+        raise ValueError(f"algo {name!r} needs sb3-contrib: pip install 'sb3-toc[{item.extra}]'")
+    return item
