@@ -52,14 +52,12 @@ with a seed derived from those and the checkpoint's step.
 
 from __future__ import annotations
 
-import json
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
@@ -69,33 +67,29 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 import sb3_toc.lab.exact_resume as exact_resume
 from sb3_toc.callback import CuriosityCallback
 from sb3_toc.curiosity import CuriosityModule, make_curiosity
-from sb3_toc.lab.algorithms import ALGORITHMS, algorithm, algorithm_names
-from sb3_toc.lab.builders import curiosity_kwargs, image_keys, make_curiosity_callback, make_model, wrapper_kwargs
-from sb3_toc.lab.memory import check_memory, process_memory, run_memory
+from sb3_toc.lab.algorithms import algorithm
+from sb3_toc.lab.builders import curiosity_kwargs, make_curiosity_callback, make_model, wrapper_kwargs
 from sb3_toc.lab.metrics_callback import MetricsCallback
-from sb3_toc.lab.presets import Config, apply_torch_settings, with_added_keys
+from sb3_toc.lab.phase_checkpoint import PhaseCheckpointCallback, RunStopped
+from sb3_toc.lab.presets import Config, apply_torch_settings
 from sb3_toc.lab.provenance import read_versions, record_version
+from sb3_toc.lab.run_checks import RunChecks
 from sb3_toc.lab.run_folder import (
-    BUFFER_FILE,
     CONFIG_FILE,
     CURIOSITY_FILE,
     METRICS_FILE,
-    MODEL_FILE,
-    RANDOM_STATE_FILE,
-    STATE_FILE,
     SWITCH,
     RunFolder,
-    RunFolderError,
     StopRequests,
     final_model,
     heatmap_file,
     load_file,
-    read_json,
     save_model_atomic,
     verify_checkpoint,
 )
-from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed, with_added_fields
-from sb3_toc.lab.switch import non_finite_arrays, relabel_with_task_reward, set_adapt_hyperparameters
+from sb3_toc.lab.run_resume import RunResume
+from sb3_toc.lab.spec import RunSpec, check_device, run_config, segment_seed
+from sb3_toc.lab.switch import relabel_with_task_reward, set_adapt_hyperparameters
 from sb3_toc.lab.tensorboard import tensorboard_logger
 from sb3_toc.networks import set_bf16
 from sb3_toc.wrapper import CuriosityWrapper
@@ -110,98 +104,7 @@ __all__ = [
 ]
 
 
-class RunStopped(Exception):
-    """
-    Training stopped on request (``sb3-toc stop``: a ``STOP`` file in the run folder or the folder above it), after
-    writing a checkpoint that holds every step trained: nothing is lost, and a resume goes on from there.
-
-    :param run_dir: the run folder
-    :param phase: the phase it stopped in
-    :param num_timesteps: the step of its checkpoint
-    :param exact: whether the checkpoint recorded the random state (a resume then trains the uninterrupted run)
-    :param request: the ``STOP`` file
-    """
-
-    def __init__(self, run_dir: Path, phase: str, num_timesteps: int, exact: bool, request: Path) -> None:
-        self.run_dir, self.phase, self.num_timesteps, self.exact = run_dir, phase, num_timesteps, exact
-        how = "exactly" if exact else "reproducibly (no episode end came within the wait)"
-        super().__init__(
-            f"{run_dir} stopped at step {num_timesteps:,} ({phase}) as {request} asked; its checkpoint holds every "
-            f"step trained and it resumes {how}"
-        )
-
-
-class PhaseCheckpointCallback(BaseCallback):
-    """
-    Save the model, its replay buffer, the curiosity state, the metrics' state and the step counter
-    to ``<run_dir>/checkpoint`` every ``save_freq`` env steps.
-
-    A checkpoint is taken when a collection starts, where every step counted so far is complete: its
-    transition stored in the replay buffer (and the reward ledger) and the gradient steps that follow it taken.
-    (``on_step`` comes before SB3 stores the step's transition and trains.) The last steps of a phase are
-    saved by :meth:`TwoPhaseRun._learn` once ``learn()`` returns, so no step is saved twice.
-
-    With a single env, a checkpoint that is due waits for the end of an episode, and also records the random
-    generators and the env's reset (:mod:`sb3_toc.lab.exact_resume`): a resume from it trains exactly what the
-    uninterrupted run trains. The wait is at most the longest episode this segment has run (``save_freq`` steps
-    before any episode ended); past it, and with several envs, whose episodes end at different steps, the checkpoint
-    is written without them, and a resume from it is reproducible but not identical to the uninterrupted run. When
-    ``learn()`` starts on a resumed run, this callback (the last of the list) puts those states back.
-
-    A stop request (:func:`sb3_toc.lab.run_folder.request_stop`) made after the run started training is seen at the
-    next step; the checkpoint is then written as one that is due (at an episode's end, within the same wait) and
-    :class:`RunStopped` is raised.
-
-    :param run: the run being trained (owns the files)
-    :param phase: ``"explore"`` or ``"adapt"``
-    :param save_freq: env steps between checkpoints
-    """
-
-    def __init__(self, run: TwoPhaseRun, phase: str, save_freq: int) -> None:
-        super().__init__()
-        self.run, self.phase, self.save_freq = run, phase, save_freq
-        self.last_save = 0
-        self._episode_ended = False
-        self._episode_length = 0  # steps of the episode under way (one env)
-        self._longest_episode: int | None = None
-        self._stop: tuple[Path, int] | None = None  # the request and the step it was seen at
-
-    def _on_training_start(self) -> None:
-        self.last_save = self.num_timesteps
-        self._episode_ended, self._episode_length, self._longest_episode = False, 0, None
-        self._stop = None
-        self.run.restore_random_state(self.training_env)
-
-    def _on_rollout_start(self) -> None:
-        if self._stop is not None:
-            waited = self.num_timesteps - self._stop[1]  # since the request was seen
-        else:
-            waited = self.num_timesteps - self.last_save - self.save_freq  # since the checkpoint fell due
-            if waited < 0:
-                return
-        wait = self.save_freq if self._longest_episode is None else self._longest_episode
-        if not (self._episode_ended or self.training_env.num_envs > 1 or waited >= wait):
-            return
-        exact = self.run.save_checkpoint(self.phase, exact=self._episode_ended)
-        self.last_save = self.num_timesteps
-        if self._stop is not None:
-            raise RunStopped(self.run.run_dir, self.phase, self.num_timesteps, exact, self._stop[0])
-
-    def _on_step(self) -> bool:
-        dones = self.locals["dones"]
-        self._episode_ended = len(dones) == 1 and bool(dones[0])
-        self._episode_length += 1
-        if self._episode_ended:
-            self._longest_episode = max(self._longest_episode or 0, self._episode_length)
-            self._episode_length = 0
-        if self._stop is None:
-            request = self.run.stop_requests.pending()
-            if request is not None:
-                self._stop = (request, self.num_timesteps)
-        return True
-
-
-class TwoPhaseRun:
+class TwoPhaseRun(RunChecks, RunResume):
     """
     One run of :func:`explore_then_adapt` in a run folder (see the module docstring). Built by
     :func:`explore_then_adapt`; exposed for tests and for the command line.
@@ -349,20 +252,6 @@ class TwoPhaseRun:
             return self.adapt()
         return self.adapt(prepare=prepare)  # "switch": the exploration has ended
 
-    def config_differences(self) -> list[str]:
-        """
-        :return: the keys in which the run folder's ``config.json`` differs from this run's configuration (``[]``
-            when it is the same run)
-        :raises RunFolderError: if ``config.json`` cannot be read
-        """
-        saved = with_added_fields(read_json(self.path(CONFIG_FILE)))
-        if isinstance(saved, dict) and "resolved" in saved:
-            saved = {**saved, "resolved": with_added_keys(saved["resolved"], saved)}
-        if saved == json.loads(json.dumps(self.config)):
-            return []
-        saved = saved if isinstance(saved, dict) else {}
-        return sorted(key for key in {*saved, *self.config} if saved.get(key) != self.config.get(key))
-
     def explore(
         self,
         resume_from: Path | None = None,
@@ -463,184 +352,7 @@ class TwoPhaseRun:
         """:return: whether the algorithm is off-policy (its checkpoints hold its replay buffer)"""
         return not self.algorithm.on_policy
 
-    def checkpoint_state(self) -> dict[str, Any] | None:
-        """:return: the latest checkpoint's ``state.json`` (phase, step counter, ...), ``None`` if there is none"""
-        return self.folder.checkpoint_state()
-
-    def save_checkpoint(self, phase: str, exact: bool = False) -> bool:
-        """
-        Write the latest checkpoint of ``phase`` (see :mod:`sb3_toc.lab.run_folder`).
-
-        :param exact: an episode has just ended (its reset done, nothing of the next one stepped): record the
-            random generators and the env's reset too, for a resume that trains what the uninterrupted run trains
-            (``random_state.json``; not written where the env cannot replay its reset)
-        :return: whether the checkpoint holds ``random_state.json``
-        """
-        model, metrics = self.model, self.metrics_callback
-        assert model is not None and self.env is not None
-        random_state = exact_resume.capture(model, self.env) if exact else None
-
-        def write_files(folder: Path) -> None:
-            if random_state is not None:
-                (folder / RANDOM_STATE_FILE).write_text(json.dumps(random_state))
-            model.save(folder / MODEL_FILE)
-            if self.replay_buffer:
-                model.save_replay_buffer(folder / BUFFER_FILE)  # type: ignore[attr-defined]
-            if phase == "explore" and self.curiosity_callback is not None:
-                self.curiosity_callback.save(str(folder / CURIOSITY_FILE))
-            if metrics is not None and metrics.heatmaps is not None:
-                metrics.save_heatmaps(folder / heatmap_file(phase))
-
-        state = {
-            "phase": phase,
-            "num_timesteps": model.num_timesteps,
-            "metrics_rows": self.folder.metrics_rows(),
-            **self._counters(model),
-        }
-        self.folder.write_checkpoint(write_files, state)
-        return random_state is not None
-
-    def _counters(self, model: BaseAlgorithm) -> dict[str, Any]:
-        """:return: the replay buffer's position and the update count a checkpoint records (on-policy: the count)"""
-        counters: dict[str, Any] = {}
-        buffer = getattr(model, "replay_buffer", None)
-        if self.replay_buffer:
-            assert buffer is not None
-            counters = {"buffer_pos": int(buffer.pos), "buffer_full": bool(buffer.full)}
-        return {**counters, "n_updates": int(model._n_updates)}  # type: ignore[attr-defined]
-
-    def _read_random_state(self, checkpoint: Path, state: Mapping[str, Any]) -> None:
-        """Keep a checkpoint's ``random_state.json`` for :meth:`restore_random_state`; warn if it has none."""
-        self._pending_random_state = None
-        if RANDOM_STATE_FILE not in state.get("files", {}):
-            end = self.spec.explore_steps if state["phase"] == "explore" else self.spec.total_steps
-            if state["num_timesteps"] < end:
-                warnings.warn(
-                    f"resuming from {checkpoint} (step {state['num_timesteps']}), which holds no {RANDOM_STATE_FILE} "
-                    f"(several envs, no episode end within the wait, or an earlier version): the steps from here are "
-                    f"reproducible but not the uninterrupted run's",
-                    stacklevel=2,
-                )
-            return
-        path = checkpoint / RANDOM_STATE_FILE
-        saved = read_json(path)
-        try:
-            exact_resume.check(saved, str(path))
-        except ValueError as error:
-            raise RunFolderError(f"{error}: remove {checkpoint} to resume from the stage before") from error
-        self._pending_random_state = (saved, path)
-
-    def restore_random_state(self, env: VecEnv) -> None:
-        """
-        Called when ``learn()`` starts: on a segment resumed from a checkpoint with ``random_state.json``, replay
-        the env's reset and put the random generators back (:func:`sb3_toc.lab.exact_resume.restore`).
-        """
-        if self._pending_random_state is None:
-            return
-        saved, path = self._pending_random_state
-        self._pending_random_state = None
-        assert self.model is not None
-        exact_resume.restore(self.model, env, saved, str(path))
-
-    def drop_checkpoint(self) -> None:
-        """Remove a finished run's ``checkpoint/`` (and what a kill between its renames left) unless it is kept."""
-        if not self.keep_checkpoint:
-            self.folder.drop_checkpoint()
-
     # -- building ----------------------------------------------------------------------------------
-
-    def validate(self) -> None:
-        """
-        Check what can only be checked against the env: build a probe env (importing ``env_module``) and,
-        for a curiosity method, the curiosity module (then dropped). Called by :meth:`train` before it
-        writes anything.
-
-        :raises ValueError: for an env that cannot be made or curiosity arguments the method refuses
-        """
-        before = process_memory()
-        try:
-            probe = self.env_fn()
-        except TypeError as error:  # gym.make with a keyword argument the env does not take
-            raise ValueError(
-                f"the env {self.spec.env!r} could not be made with env_kwargs {self.spec.env_kwargs} ({error}): "
-                f"pass only the arguments its constructor or gym.make accepts"
-            ) from error
-        env_bytes = max(process_memory() - before, 0)
-        try:
-            self._spaces = (probe.observation_space, probe.action_space)
-        finally:
-            probe.close()
-        if not isinstance(self._spaces[1], self.algorithm.actions):
-            takers = [name for name in algorithm_names() if isinstance(self._spaces[1], ALGORITHMS[name].actions)]
-            raise ValueError(
-                f"the env {self.spec.env!r} has a {type(self._spaces[1]).__name__} action space, but "
-                f"{self.spec.algo.upper()} takes {self.algorithm.action_names} actions: use --algo "
-                f"{' or '.join(takers) or '(none installed takes them)'}"
-            )
-        self._check_inputs(self._spaces[0])
-        self._check_memory(env_bytes)
-        if self.uses_curiosity:
-            with th.random.fork_rng(devices=[]):
-                self._make_curiosity()
-
-    def _check_rollouts(self) -> None:
-        """
-        :raises ValueError: if an on-policy run's phases are not whole rollouts (``n_steps`` x ``n_envs`` env steps):
-            SB3 collects whole rollouts, so a phase would end past its length
-        """
-        if not self.algorithm.on_policy:
-            return
-        rollout = int(self.resolved[self.spec.algo]["n_steps"]) * self.spec.n_envs
-        for name in ("explore_steps", "total_steps"):
-            steps = getattr(self.spec, name)
-            if steps % rollout:
-                below, above = steps // rollout * rollout, (steps // rollout + 1) * rollout
-                raise ValueError(
-                    f"{name}={steps} is not a whole number of {self.spec.algo.upper()} rollouts of {rollout} env steps "
-                    f"({self.spec.algo}.n_steps x n_envs), which SB3 collects whole: use {below or above}"
-                    f"{f' or {above}' if below else ''}, or change {self.spec.algo}.n_steps"
-                )
-
-    def _check_memory(self, env_bytes: int) -> None:
-        """:raises ValueError: if the run would allocate more memory than the machine has (:mod:`sb3_toc.lab.memory`)"""
-        assert self._spaces is not None
-        spaces = self._spaces
-        curiosity = None
-        if self.uses_curiosity:
-
-            def curiosity() -> CuriosityModule:
-                return make_curiosity(self.spec.method, *spaces, **curiosity_kwargs(self.resolved))
-
-        with th.random.fork_rng(devices=[]):
-            memory = run_memory(*spaces, self.resolved, self.spec.total_steps, self.spec.n_envs, env_bytes, curiosity)
-        check_memory(memory, self.spec.total_steps, self.spec.n_envs)
-
-    def _check_inputs(self, space: gym.Space) -> None:
-        """:raises ValueError: if the preset reads a key the env's ``Dict`` observation lacks, naming what to use"""
-        if not isinstance(space, gym.spaces.Dict):
-            return
-        keys = list(space.spaces)
-        images = image_keys(space)
-        policy_input = self.resolved["policy"]["input"]
-        missing = []
-        if policy_input == "state" and "state" not in keys:
-            missing.append("policy.input='state'")
-        if policy_input == "image" and not images:
-            missing.append("policy.input='image'")
-        if self.uses_curiosity and self.resolved["curiosity"]["vision_key"] not in keys:
-            missing.append(f"curiosity.vision_key={self.resolved['curiosity']['vision_key']!r}")
-        if not missing:
-            return
-        if "state" in keys and not images and self.spec.preset != "state":
-            hint = "it observes a state vector: use the preset 'state' (--preset state), made for such envs"
-        elif images and self.spec.preset == "state":
-            hint = f"it observes images ({images}): use the preset 'cpu' or 'paper'"
-        else:
-            hint = "set curiosity.vision_key (and policy.input) to what it observes, with --set GROUP.KEY=VALUE"
-        raise ValueError(
-            f"the preset {self.spec.preset!r} reads {' and '.join(missing)}, but the env {self.spec.env!r} observes "
-            f"the keys {keys}: {hint}"
-        )
 
     def _make_env(self, phase: str, curiosity: CuriosityModule | None, seed: int) -> VecEnv:
         wrapper = CuriosityWrapper if phase == "explore" and curiosity is not None else None
@@ -665,35 +377,6 @@ class TwoPhaseRun:
     def _attach_logger(self, purge_step: int) -> None:
         assert self.model is not None
         self.model.set_logger(tensorboard_logger(str(self.path("tb")), purge_step, self.verbose))
-
-    def _load_model(self, source: Path, state: Mapping[str, Any]) -> BaseAlgorithm:
-        """Load the model and replay buffer of a checkpoint (or the switch) into the current envs."""
-        remedy = f"the checkpoint {source} is damaged; remove it to resume from the stage before"
-        model = load_file(
-            source / MODEL_FILE,
-            lambda path: self.algorithm.cls.load(path, env=self.env, device=self.device),
-            remedy,
-        )
-        if model.num_timesteps != state["num_timesteps"]:
-            raise RunFolderError(
-                f"{source / MODEL_FILE} is at step {model.num_timesteps} but {source / STATE_FILE} says "
-                f"{state['num_timesteps']}: {remedy}"
-            )
-        if self.replay_buffer:
-            load_file(source / BUFFER_FILE, model.load_replay_buffer, remedy)  # type: ignore[attr-defined]
-            bad = non_finite_arrays(model.replay_buffer)  # type: ignore[attr-defined]
-            if bad:
-                raise RunFolderError(f"{source / BUFFER_FILE} holds NaN or inf in {', '.join(bad)}: {remedy}")
-        loaded = self._counters(model)
-        # Checkpoints written before these counters were recorded lack them; every newer one is checked.
-        differing = [
-            f"{key} {loaded[key]} (state: {state[key]})" for key in loaded if state.get(key, loaded[key]) != loaded[key]
-        ]
-        if differing:
-            raise RunFolderError(
-                f"{source} does not hold the state {source / STATE_FILE} records: {', '.join(differing)}: {remedy}"
-            )
-        return model
 
     def _log_config(self) -> None:
         assert self.model is not None
