@@ -6,6 +6,7 @@ import contextlib
 import hashlib
 import json
 import math
+import os
 import subprocess
 import sys
 import zipfile
@@ -13,7 +14,6 @@ from collections.abc import Iterator
 
 import pytest
 
-from sb3_toc.lab import run_folder
 from sb3_toc.lab.episode_metrics import CSV_COLUMNS, METRIC_NAMES
 from sb3_toc.lab.plotting import load_run
 from sb3_toc.lab.run_folder import (
@@ -238,7 +238,7 @@ def test_write_text_atomic_leaves_the_old_file_when_a_write_fails(tmp_path, monk
     def full_disk(descriptor: int) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(run_folder.os, "fsync", full_disk)
+    monkeypatch.setattr(os, "fsync", full_disk)
     with pytest.raises(OSError, match="No space left"):
         write_text_atomic(target, "cut short")
     assert target.read_text() == "new"  # neither truncated nor half written
