@@ -279,3 +279,20 @@ def test_the_memory_check_names_the_algorithms_own_buffer() -> None:
     assert memory.buffer_filled == memory.buffer_capacity  # the rollout buffer: n_steps x n_envs, whatever the steps
     with pytest.raises(ValueError, match=r"rollout buffer \(ppo.n_steps x --n-envs\).*make the networks smaller"):
         check_memory(memory, 4096, 1, machine)
+
+
+@pytest.mark.parametrize("algo", algorithm_names())
+def test_every_setting_has_a_line_of_help_that_presets_prints(algo, capsys) -> None:
+    from sb3_toc.lab.presets import GROUPS
+
+    assert main(["presets", "state", "--algo", algo]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    config = resolve_config("state", algo=algo)
+    for group, values in config.items():
+        help_lines = GROUPS[group].help()
+        assert set(values) <= set(help_lines), group  # adapt.ent_coef is SAC's alone
+        for key, value in values.items():
+            assert help_lines[key].strip(), f"{group}.{key}"
+            assert f"{group}.{key} = {json.dumps(value)}  # {help_lines[key]}" in printed
+    with pytest.raises(ValueError, match=r"accepted is a number in \[0, 1\] \(ppo.gae_lambda: GAE.s lambda\)"):
+        resolve_config("state", {"ppo.gae_lambda": 2.0}, algo="ppo")

@@ -66,18 +66,21 @@ class TD3Settings(Group):
 
     group: ClassVar[str] = "td3"
 
-    learning_rate: float = accepts(RATE)
-    buffer_size: int = accepts(_BUFFER)
-    batch_size: int = accepts(BATCH)
-    learning_starts: int = accepts(COUNT)
-    train_freq: int = accepts(STEPS)
-    gradient_steps: int = accepts(_GRADIENT_STEPS)
-    gamma: float = accepts(_GAMMA)
-    tau: float = accepts(UNIT)
-    policy_delay: int = accepts(STEPS)
-    target_policy_noise: float = accepts(_NON_NEGATIVE)
-    target_noise_clip: float = accepts(_NON_NEGATIVE)
-    action_noise: float = accepts(_NON_NEGATIVE)
+    learning_rate: float = accepts(RATE, help="Adam's learning rate of the actor and the critics")
+    buffer_size: int = accepts(_BUFFER, help="replay buffer slots")
+    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
+    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
+    train_freq: int = accepts(STEPS, help="env steps between two trainings")
+    gradient_steps: int = accepts(_GRADIENT_STEPS, help="gradient steps per training")
+    gamma: float = accepts(_GAMMA, help="discount of the return")
+    tau: float = accepts(UNIT, help="Polyak coefficient of the targets' update")
+    policy_delay: int = accepts(STEPS, help="critic updates per actor update")
+    target_policy_noise: float = accepts(_NON_NEGATIVE, help="std of the noise on the target action")
+    target_noise_clip: float = accepts(_NON_NEGATIVE, help="the target noise's clip")
+    action_noise: float = accepts(
+        _NON_NEGATIVE,
+        help="std of the Gaussian exploration noise, a fraction of the action range's half-width (0: none)",
+    )
 
 
 @dataclass(frozen=True)
@@ -86,16 +89,16 @@ class PPOSettings(Group):
 
     group: ClassVar[str] = "ppo"
 
-    learning_rate: float = accepts(RATE)
-    n_steps: int = accepts(STEPS)
-    batch_size: int = accepts(BATCH)
-    n_epochs: int = accepts(_GRADIENT_STEPS)
-    gamma: float = accepts(_GAMMA)
-    gae_lambda: float = accepts(_GAMMA)
-    clip_range: float = accepts(number(0.0, MAX_SCALE))
-    ent_coef: float = accepts(_NON_NEGATIVE)
-    vf_coef: float = accepts(_NON_NEGATIVE)
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+    learning_rate: float = accepts(RATE, help="Adam's learning rate")
+    n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
+    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
+    n_epochs: int = accepts(_GRADIENT_STEPS, help="passes over a rollout")
+    gamma: float = accepts(_GAMMA, help="discount of the return")
+    gae_lambda: float = accepts(_GAMMA, help="GAE's lambda")
+    clip_range: float = accepts(number(0.0, MAX_SCALE), help="PPO's clip of the probability ratio")
+    ent_coef: float = accepts(_NON_NEGATIVE, help="weight of the entropy bonus")
+    vf_coef: float = accepts(_NON_NEGATIVE, help="weight of the value loss")
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
 
 
 @dataclass(frozen=True)
@@ -104,13 +107,13 @@ class A2CSettings(Group):
 
     group: ClassVar[str] = "a2c"
 
-    learning_rate: float = accepts(RATE)
-    n_steps: int = accepts(STEPS)
-    gamma: float = accepts(_GAMMA)
-    gae_lambda: float = accepts(_GAMMA)
-    ent_coef: float = accepts(_NON_NEGATIVE)
-    vf_coef: float = accepts(_NON_NEGATIVE)
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+    learning_rate: float = accepts(RATE, help="RMSprop's learning rate")
+    n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
+    gamma: float = accepts(_GAMMA, help="discount of the return")
+    gae_lambda: float = accepts(_GAMMA, help="GAE's lambda (1: plain returns)")
+    ent_coef: float = accepts(_NON_NEGATIVE, help="weight of the entropy bonus")
+    vf_coef: float = accepts(_NON_NEGATIVE, help="weight of the value loss")
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
 
 
 @dataclass(frozen=True)
@@ -119,19 +122,19 @@ class DQNSettings(Group):
 
     group: ClassVar[str] = "dqn"
 
-    learning_rate: float = accepts(RATE)
-    buffer_size: int = accepts(_BUFFER)
-    batch_size: int = accepts(BATCH)
-    learning_starts: int = accepts(COUNT)
-    train_freq: int = accepts(STEPS)
-    gradient_steps: int = accepts(_GRADIENT_STEPS)
-    gamma: float = accepts(_GAMMA)
-    tau: float = accepts(UNIT)
-    target_update_interval: int = accepts(STEPS)
-    exploration_fraction: float = accepts(_EPSILON)
-    exploration_initial_eps: float = accepts(_EPSILON)
-    exploration_final_eps: float = accepts(_EPSILON)
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE))
+    learning_rate: float = accepts(RATE, help="Adam's learning rate")
+    buffer_size: int = accepts(_BUFFER, help="replay buffer slots")
+    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
+    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
+    train_freq: int = accepts(STEPS, help="env steps between two trainings")
+    gradient_steps: int = accepts(_GRADIENT_STEPS, help="gradient steps per training")
+    gamma: float = accepts(_GAMMA, help="discount of the return")
+    tau: float = accepts(UNIT, help="Polyak coefficient of the target network's update (1: a copy)")
+    target_update_interval: int = accepts(STEPS, help="env steps between two target updates")
+    exploration_fraction: float = accepts(_EPSILON, help="share of the run over which epsilon decays")
+    exploration_initial_eps: float = accepts(_EPSILON, help="epsilon at the start")
+    exploration_final_eps: float = accepts(_EPSILON, help="epsilon at the end of its decay")
+    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from sb3_toc.lab.algorithms import algorithm_names
 from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
 from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED, evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
-from sb3_toc.lab.presets import PRESETS, resolve_config
+from sb3_toc.lab.presets import GROUPS, PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
 from sb3_toc.lab.run_folder import request_stop, write_text_atomic
 from sb3_toc.lab.spec import TRAIN_METHODS, RunSpec, default_env_module, env_module_option, run_name
@@ -463,8 +463,9 @@ def _presets(args: argparse.Namespace) -> None:
     for name in [args.name] if args.name else list(PRESETS):
         print(f"[{name}] (algo {args.algo})")
         for group, values in resolve_config(name, algo=args.algo).items():
+            help_lines = GROUPS[group].help()
             for key, value in values.items():
-                print(f"{group}.{key} = {json.dumps(value)}")
+                print(f"{group}.{key} = {json.dumps(value)}  # {help_lines[key]}")
 
 
 def missing_package_message(error: ImportError) -> str:

@@ -118,16 +118,25 @@ class SACSettings(Group):
 
     group: ClassVar[str] = "sac"
 
-    learning_rate: float = accepts(RATE)
-    buffer_size: int = accepts(number(1, MAX_BUFFER, low_open=False, integer=True))
-    batch_size: int = accepts(BATCH)
-    learning_starts: int = accepts(COUNT)
-    train_freq: int = accepts(STEPS)
-    gradient_steps: int = accepts(number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True))
-    gamma: float = accepts(number(0.0, 1.0, low_open=False))
-    tau: float = accepts(UNIT)
-    ent_coef: float | str = accepts(ent_coef_check)
-    reward_scale: float = accepts(SCALE)
+    learning_rate: float = accepts(
+        RATE, help="Adam's learning rate of the actor, the critics and the entropy coefficient"
+    )
+    buffer_size: int = accepts(
+        number(1, MAX_BUFFER, low_open=False, integer=True), help="replay buffer slots (a run fills at most its steps)"
+    )
+    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
+    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
+    train_freq: int = accepts(STEPS, help="env steps between two trainings")
+    gradient_steps: int = accepts(
+        number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True), help="gradient steps per training"
+    )
+    gamma: float = accepts(number(0.0, 1.0, low_open=False), help="discount of the return")
+    tau: float = accepts(UNIT, help="Polyak coefficient of the target critics' update")
+    ent_coef: float | str = accepts(
+        ent_coef_check,
+        help="entropy coefficient: a number, 'auto' (tuned towards the target entropy) or 'auto_<initial>'",
+    )
+    reward_scale: float = accepts(SCALE, help="factor of the reward SAC learns from (the paper's 100)")
 
 
 @dataclass(frozen=True)
@@ -136,10 +145,15 @@ class PolicySettings(Group):
 
     group: ClassVar[str] = "policy"
 
-    net_arch: tuple[int, ...] = accepts(sizes())
-    cnn_channels: tuple[int, ...] = accepts(CNN)
-    cnn_output_dim: int = accepts(WIDTH)
-    input: str = accepts(lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}")
+    net_arch: tuple[int, ...] = accepts(sizes(), help="hidden layers of the actor and the critics (LeakyReLU)")
+    cnn_channels: tuple[int, ...] = accepts(
+        CNN, help="channels of the image encoder's convolutions (the paper's kernels and strides)"
+    )
+    cnn_output_dim: int = accepts(WIDTH, help="features of each image")
+    input: str = accepts(
+        lambda value: "" if value in POLICY_INPUTS else f"one of {list(POLICY_INPUTS)}",
+        help="what the policy reads: 'image' (the image keys), 'state' (the state key) or 'image+touch' (every key)",
+    )
 
 
 @dataclass(frozen=True)
@@ -152,17 +166,28 @@ class CuriositySettings(Group):
 
     group: ClassVar[str] = "curiosity"
 
-    features_dim: int = accepts(WIDTH)
-    hidden_dims: tuple[int, ...] = accepts(sizes())
-    cnn_channels: tuple[int, ...] = accepts(CNN)
-    vision_key: str = accepts(KEY)
-    touch_key: str = accepts(KEY)
-    reward_mode: str = accepts(lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}")
-    extrinsic_coef: float = accepts(COEF)
-    intrinsic_coef: float = accepts(COEF)
-    normalize_reward: bool | str = accepts(_normalizer, default=True)
-    features: str | None = accepts(_features, default=None)
-    forward_weight: float | None = accepts(or_none(number(0.0, 1.0, low_open=False)), default=None)
+    features_dim: int = accepts(WIDTH, help="features of the curiosity module's encoder")
+    hidden_dims: tuple[int, ...] = accepts(sizes(), help="hidden layers of its decoders and forward models")
+    cnn_channels: tuple[int, ...] = accepts(CNN, help="channels of its image encoder's convolutions")
+    vision_key: str = accepts(KEY, help="the observation key it sees (an image, or a state vector)")
+    touch_key: str = accepts(KEY, help="the observation key of the touch vector (the ToC methods' target)")
+    reward_mode: str = accepts(
+        lambda value: "" if value in REWARD_MODES else f"one of {list(REWARD_MODES)}",
+        help="the exploration's reward: 'intrinsic' alone (the paper's), 'mixed' or 'extrinsic'",
+    )
+    extrinsic_coef: float = accepts(COEF, help="weight of the task reward in a mixed reward")
+    intrinsic_coef: float = accepts(COEF, help="weight of the intrinsic reward")
+    normalize_reward: bool | str = accepts(
+        _normalizer, default=True, help="the intrinsic reward's normaliser: 'std', 'rms', 'centred' or false"
+    )
+    features: str | None = accepts(
+        _features, default=None, help="the module's features: 'learned', 'random' or 'idf' (null: the method's)"
+    )
+    forward_weight: float | None = accepts(
+        or_none(number(0.0, 1.0, low_open=False)),
+        default=None,
+        help="ToC's lambda: the forward model's share of the intrinsic reward (null: the method's)",
+    )
 
 
 @dataclass(frozen=True)
@@ -171,14 +196,22 @@ class CallbackSettings(Group):
 
     group: ClassVar[str] = "callback"
 
-    learning_rate: float = accepts(RATE)
-    batch_size: int = accepts(BATCH)
-    train_freq: int = accepts(STEPS)
-    gradient_steps: int = accepts(number(0, MAX_GRADIENT_STEPS, low_open=False, integer=True))
-    learning_starts: int = accepts(COUNT)
-    refresh_freq: int | None = accepts(or_none(STEPS))
-    refresh_batch_size: int = accepts(BATCH)
-    episodic: bool = accepts(lambda value: "" if isinstance(value, bool) else "true or false")
+    learning_rate: float = accepts(RATE, help="Adam's learning rate of the curiosity module")
+    batch_size: int = accepts(BATCH, help="minibatch of each of its updates")
+    train_freq: int = accepts(STEPS, help="env steps between two trainings (off-policy)")
+    gradient_steps: int = accepts(
+        number(0, MAX_GRADIENT_STEPS, low_open=False, integer=True),
+        help="gradient steps per training (on-policy: passes over the rollout)",
+    )
+    learning_starts: int = accepts(COUNT, help="transitions collected before the module's first update")
+    refresh_freq: int | None = accepts(
+        or_none(STEPS), help="env steps between two recomputations of the stored rewards (null: never)"
+    )
+    refresh_batch_size: int = accepts(BATCH, help="transitions per batch of a refresh")
+    episodic: bool = accepts(
+        lambda value: "" if isinstance(value, bool) else "true or false",
+        help="whether the intrinsic return stops at episode ends (false: terminations stored as time-outs)",
+    )
 
 
 @dataclass(frozen=True)
@@ -187,8 +220,14 @@ class AdaptSettings(Group):
 
     group: ClassVar[str] = "adapt"
 
-    ent_coef: float | str = accepts(adapt_ent_coef, default="auto")  # SAC's only
-    learning_rate: float | None = accepts(or_none(RATE), default=None)  # None: the algorithm group's learning rate
+    ent_coef: float | str = accepts(
+        adapt_ent_coef,
+        default="auto",
+        help="SAC's entropy coefficient downstream: a number, or 'auto' to go on tuning it",
+    )
+    learning_rate: float | None = accepts(
+        or_none(RATE), default=None, help="the learning rate downstream (null: the algorithm's own)"
+    )
 
 
 @dataclass(frozen=True)
@@ -200,8 +239,15 @@ class TorchSettings(Group):
 
     group: ClassVar[str] = "torch"
 
-    num_threads: int | None = accepts(or_none(number(1, MAX_THREADS, low_open=False, integer=True)))
-    bf16: bool = accepts(lambda value: "" if isinstance(value, bool) else "true or false", default=False)
+    num_threads: int | None = accepts(
+        or_none(number(1, MAX_THREADS, low_open=False, integer=True)),
+        help="PyTorch's threads (null: its default, one per physical core)",
+    )
+    bf16: bool = accepts(
+        lambda value: "" if isinstance(value, bool) else "true or false",
+        default=False,
+        help="the image encoders under bfloat16 autocast",
+    )
 
 
 @dataclass(frozen=True)

@@ -85,9 +85,15 @@ def adapt_ent_coef(value: Any) -> str:
     return "" if value == "auto" else SCALE(value) and f"a number in (0, {MAX_SCALE:g}] or 'auto'"
 
 
-def accepts(check: Callable[[Any], str], **kwargs: Any) -> Any:
-    """:return: a dataclass field whose values ``check`` judges (``""``: good, else what is accepted)"""
-    return field(metadata={"check": check}, **kwargs)
+def accepts(check: Callable[[Any], str], help: str, **kwargs: Any) -> Any:
+    """
+    :param check: judges a value: ``""`` for a good one, else what the field accepts
+    :param help: what the setting does, in one line (``sb3-toc presets`` prints it)
+    :return: the dataclass field
+    """
+    if not help:
+        raise ValueError("every setting needs a line of help")
+    return field(metadata={"check": check, "help": help}, **kwargs)
 
 
 class Group:
@@ -98,9 +104,17 @@ class Group:
 
     group: ClassVar[str]
 
+    @classmethod
+    def help(cls) -> dict[str, str]:
+        """:return: each setting's line of help, by name"""
+        return {item.name: item.metadata["help"] for item in fields(cls)}  # type: ignore[arg-type]
+
     def __post_init__(self) -> None:
         for item in fields(self):  # type: ignore[arg-type]
             value = getattr(self, item.name)
             problem = item.metadata["check"](value)
             if problem:
-                raise ValueError(f"bad configuration value {self.group}.{item.name}={value!r}: accepted is {problem}")
+                raise ValueError(
+                    f"bad configuration value {self.group}.{item.name}={value!r}: accepted is {problem} "
+                    f"({self.group}.{item.name}: {item.metadata['help']})"
+                )
