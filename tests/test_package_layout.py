@@ -55,7 +55,7 @@ PLUGIN = sorted(name for name in MODULES if not _is_lab(name) and name != "sb3_t
 
 def test_layout_found_the_package():
     assert {"sb3_toc", "sb3_toc.wrapper", "sb3_toc.callback", "sb3_toc.lab", "sb3_toc.lab.phases"} <= set(MODULES)
-    assert _imports("sb3_toc.lab.sweep", top_level_only=True) >= {"sb3_toc.lab.phases", "sb3_toc.lab.spec"}
+    assert _imports("sb3_toc.lab.sweep_plan", top_level_only=True) >= {"sb3_toc.lab.phases", "sb3_toc.lab.spec"}
 
 
 @pytest.mark.parametrize("module", PLUGIN)
