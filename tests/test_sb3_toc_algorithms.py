@@ -294,5 +294,5 @@ def test_every_setting_has_a_line_of_help_that_presets_prints(algo, capsys) -> N
         for key, value in values.items():
             assert help_lines[key].strip(), f"{group}.{key}"
             assert f"{group}.{key} = {json.dumps(value)}  # {help_lines[key]}" in printed
-    with pytest.raises(ValueError, match=r"accepted is a number in \[0, 1\] \(ppo.gae_lambda: GAE.s lambda\)"):
+    with pytest.raises(ValueError, match=r"in \[0, 1\] \(ppo.gae_lambda: GAE.s lambda \(1: plain returns\)\)"):
         resolve_config("state", {"ppo.gae_lambda": 2.0}, algo="ppo")

@@ -26,14 +26,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_toc.lab.settings import (
     BATCH,
-    COUNT,
-    MAX_BUFFER,
-    MAX_GRADIENT_STEPS,
-    MAX_SCALE,
-    RATE,
+    GRADIENT_STEPS,
+    NON_NEGATIVE,
+    POSITIVE,
     STEPS,
-    UNIT,
     Group,
+    OffPolicySettings,
+    OnPolicySettings,
     accepts,
     number,
 )
@@ -50,15 +49,11 @@ __all__ = [
     "algorithm_names",
 ]
 
-_GAMMA = number(0.0, 1.0, low_open=False)
-_BUFFER = number(1, MAX_BUFFER, low_open=False, integer=True)
-_GRADIENT_STEPS = number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True)
-_NON_NEGATIVE = number(0.0, MAX_SCALE, low_open=False)
 _EPSILON = number(0.0, 1.0, low_open=False)
 
 
 @dataclass(frozen=True)
-class TD3Settings(Group):
+class TD3Settings(OffPolicySettings):
     """
     The ``td3`` group: SB3 ``TD3``'s arguments; ``action_noise`` is the std of its Gaussian exploration noise (as a
     fraction of the action range's half-width; 0: none, SB3's default).
@@ -66,75 +61,44 @@ class TD3Settings(Group):
 
     group: ClassVar[str] = "td3"
 
-    learning_rate: float = accepts(RATE, help="Adam's learning rate of the actor and the critics")
-    buffer_size: int = accepts(_BUFFER, help="replay buffer slots")
-    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
-    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
-    train_freq: int = accepts(STEPS, help="env steps between two trainings")
-    gradient_steps: int = accepts(_GRADIENT_STEPS, help="gradient steps per training")
-    gamma: float = accepts(_GAMMA, help="discount of the return")
-    tau: float = accepts(UNIT, help="Polyak coefficient of the targets' update")
     policy_delay: int = accepts(STEPS, help="critic updates per actor update")
-    target_policy_noise: float = accepts(_NON_NEGATIVE, help="std of the noise on the target action")
-    target_noise_clip: float = accepts(_NON_NEGATIVE, help="the target noise's clip")
+    target_policy_noise: float = accepts(NON_NEGATIVE, help="std of the noise on the target action")
+    target_noise_clip: float = accepts(NON_NEGATIVE, help="the target noise's clip")
     action_noise: float = accepts(
-        _NON_NEGATIVE,
+        NON_NEGATIVE,
         help="std of the Gaussian exploration noise, a fraction of the action range's half-width (0: none)",
     )
 
 
 @dataclass(frozen=True)
-class PPOSettings(Group):
+class PPOSettings(OnPolicySettings):
     """The ``ppo`` group: SB3 ``PPO``'s arguments (``n_steps`` per env)."""
 
     group: ClassVar[str] = "ppo"
 
-    learning_rate: float = accepts(RATE, help="Adam's learning rate")
-    n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
     batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
-    n_epochs: int = accepts(_GRADIENT_STEPS, help="passes over a rollout")
-    gamma: float = accepts(_GAMMA, help="discount of the return")
-    gae_lambda: float = accepts(_GAMMA, help="GAE's lambda")
-    clip_range: float = accepts(number(0.0, MAX_SCALE), help="PPO's clip of the probability ratio")
-    ent_coef: float = accepts(_NON_NEGATIVE, help="weight of the entropy bonus")
-    vf_coef: float = accepts(_NON_NEGATIVE, help="weight of the value loss")
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
+    n_epochs: int = accepts(GRADIENT_STEPS, help="passes over a rollout")
+    clip_range: float = accepts(POSITIVE, help="PPO's clip of the probability ratio")
 
 
 @dataclass(frozen=True)
-class A2CSettings(Group):
+class A2CSettings(OnPolicySettings):
     """The ``a2c`` group: SB3 ``A2C``'s arguments (``n_steps`` per env)."""
 
     group: ClassVar[str] = "a2c"
 
-    learning_rate: float = accepts(RATE, help="RMSprop's learning rate")
-    n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
-    gamma: float = accepts(_GAMMA, help="discount of the return")
-    gae_lambda: float = accepts(_GAMMA, help="GAE's lambda (1: plain returns)")
-    ent_coef: float = accepts(_NON_NEGATIVE, help="weight of the entropy bonus")
-    vf_coef: float = accepts(_NON_NEGATIVE, help="weight of the value loss")
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
-
 
 @dataclass(frozen=True)
-class DQNSettings(Group):
+class DQNSettings(OffPolicySettings):
     """The ``dqn`` group: SB3 ``DQN``'s arguments."""
 
     group: ClassVar[str] = "dqn"
 
-    learning_rate: float = accepts(RATE, help="Adam's learning rate")
-    buffer_size: int = accepts(_BUFFER, help="replay buffer slots")
-    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
-    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
-    train_freq: int = accepts(STEPS, help="env steps between two trainings")
-    gradient_steps: int = accepts(_GRADIENT_STEPS, help="gradient steps per training")
-    gamma: float = accepts(_GAMMA, help="discount of the return")
-    tau: float = accepts(UNIT, help="Polyak coefficient of the target network's update (1: a copy)")
     target_update_interval: int = accepts(STEPS, help="env steps between two target updates")
     exploration_fraction: float = accepts(_EPSILON, help="share of the run over which epsilon decays")
     exploration_initial_eps: float = accepts(_EPSILON, help="epsilon at the start")
     exploration_final_eps: float = accepts(_EPSILON, help="epsilon at the end of its decay")
-    max_grad_norm: float = accepts(number(0.0, MAX_SCALE), help="gradient norm clip")
+    max_grad_norm: float = accepts(POSITIVE, help="gradient norm clip")
 
 
 @dataclass(frozen=True)

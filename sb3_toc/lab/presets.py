@@ -75,15 +75,14 @@ from sb3_toc.lab.settings import (
     COEF,
     COUNT,
     KEY,
-    MAX_BUFFER,
     MAX_GRADIENT_STEPS,
     MAX_THREADS,
     RATE,
     SCALE,
     STEPS,
-    UNIT,
     WIDTH,
     Group,
+    OffPolicySettings,
     accepts,
     adapt_ent_coef,
     ent_coef_check,
@@ -113,25 +112,11 @@ def _features(value: Any) -> str:
 
 
 @dataclass(frozen=True)
-class SACSettings(Group):
+class SACSettings(OffPolicySettings):
     """The ``sac`` group: SB3 ``SAC``'s arguments and :class:`~sb3_toc.SharedEncoderSAC`'s ``reward_scale``."""
 
     group: ClassVar[str] = "sac"
 
-    learning_rate: float = accepts(
-        RATE, help="Adam's learning rate of the actor, the critics and the entropy coefficient"
-    )
-    buffer_size: int = accepts(
-        number(1, MAX_BUFFER, low_open=False, integer=True), help="replay buffer slots (a run fills at most its steps)"
-    )
-    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
-    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
-    train_freq: int = accepts(STEPS, help="env steps between two trainings")
-    gradient_steps: int = accepts(
-        number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True), help="gradient steps per training"
-    )
-    gamma: float = accepts(number(0.0, 1.0, low_open=False), help="discount of the return")
-    tau: float = accepts(UNIT, help="Polyak coefficient of the target critics' update")
     ent_coef: float | str = accepts(
         ent_coef_check,
         help="entropy coefficient: a number, 'auto' (tuned towards the target entropy) or 'auto_<initial>'",

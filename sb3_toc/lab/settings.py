@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import field, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
 #: The bounds of the settings: beyond them a value is a typo, or a run no machine of this field holds (the memory a
@@ -118,3 +118,38 @@ class Group:
                     f"bad configuration value {self.group}.{item.name}={value!r}: accepted is {problem} "
                     f"({self.group}.{item.name}: {item.metadata['help']})"
                 )
+
+
+#: Checks the algorithms' groups share.
+GAMMA = number(0.0, 1.0, low_open=False)
+BUFFER = number(1, MAX_BUFFER, low_open=False, integer=True)
+GRADIENT_STEPS = number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True)
+NON_NEGATIVE = number(0.0, MAX_SCALE, low_open=False)
+POSITIVE = number(0.0, MAX_SCALE)
+
+
+@dataclass(frozen=True)
+class OffPolicySettings(Group):
+    """What every off-policy algorithm's group holds (SAC's, TD3's, DQN's): SB3's arguments they share."""
+
+    learning_rate: float = accepts(RATE, help="the optimizers' learning rate (Adam's; SAC's entropy coefficient's too)")
+    buffer_size: int = accepts(BUFFER, help="replay buffer slots (a run fills at most its steps)")
+    batch_size: int = accepts(BATCH, help="minibatch of each gradient step")
+    learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
+    train_freq: int = accepts(STEPS, help="env steps between two trainings")
+    gradient_steps: int = accepts(GRADIENT_STEPS, help="gradient steps per training")
+    gamma: float = accepts(GAMMA, help="discount of the return")
+    tau: float = accepts(UNIT, help="Polyak coefficient of the target networks' update (1: a copy)")
+
+
+@dataclass(frozen=True)
+class OnPolicySettings(Group):
+    """What every on-policy algorithm's group holds (PPO's, A2C's): SB3's arguments they share."""
+
+    learning_rate: float = accepts(RATE, help="the optimizer's learning rate (PPO: Adam, A2C: RMSprop)")
+    n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
+    gamma: float = accepts(GAMMA, help="discount of the return")
+    gae_lambda: float = accepts(GAMMA, help="GAE's lambda (1: plain returns)")
+    ent_coef: float = accepts(NON_NEGATIVE, help="weight of the entropy bonus")
+    vf_coef: float = accepts(NON_NEGATIVE, help="weight of the value loss")
+    max_grad_norm: float = accepts(POSITIVE, help="gradient norm clip")
