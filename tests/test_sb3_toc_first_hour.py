@@ -13,7 +13,8 @@ from types import SimpleNamespace
 import pytest
 from test_sb3_toc_plotting import RUNS, write_run
 
-from sb3_toc.lab.cli import MODULE_EXTRAS, _parser, main, missing_package_message
+from sb3_toc.lab.cli import MODULE_EXTRAS, main, missing_package_message
+from sb3_toc.lab.cli_parser import build_parser
 from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.version import __version__
 
@@ -137,7 +138,7 @@ def test_an_accepted_run_prints_its_folder_before_training(tmp_path: Path, monke
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
-    [commands] = [action for action in _parser()._actions if isinstance(action, argparse._SubParsersAction)]
+    [commands] = [action for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)]
     return dict(commands.choices)
 
 
