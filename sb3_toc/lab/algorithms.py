@@ -26,6 +26,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_toc.lab.settings import (
     BATCH,
+    CLOSED_UNIT,
     GRADIENT_STEPS,
     NON_NEGATIVE,
     POSITIVE,
@@ -34,7 +35,6 @@ from sb3_toc.lab.settings import (
     OffPolicySettings,
     OnPolicySettings,
     accepts,
-    number,
 )
 
 __all__ = [
@@ -48,8 +48,6 @@ __all__ = [
     "algorithm",
     "algorithm_names",
 ]
-
-_EPSILON = number(0.0, 1.0, low_open=False)
 
 
 @dataclass(frozen=True)
@@ -95,9 +93,9 @@ class DQNSettings(OffPolicySettings):
     group: ClassVar[str] = "dqn"
 
     target_update_interval: int = accepts(STEPS, help="env steps between two target updates")
-    exploration_fraction: float = accepts(_EPSILON, help="share of the run over which epsilon decays")
-    exploration_initial_eps: float = accepts(_EPSILON, help="epsilon at the start")
-    exploration_final_eps: float = accepts(_EPSILON, help="epsilon at the end of its decay")
+    exploration_fraction: float = accepts(CLOSED_UNIT, help="share of the run over which epsilon decays")
+    exploration_initial_eps: float = accepts(CLOSED_UNIT, help="epsilon at the start")
+    exploration_final_eps: float = accepts(CLOSED_UNIT, help="epsilon at the end of its decay")
     max_grad_norm: float = accepts(POSITIVE, help="gradient norm clip")
 
 

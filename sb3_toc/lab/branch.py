@@ -119,9 +119,8 @@ def branch_run(
     if run_dir.exists():
         raise FileExistsError(f"{run_dir} already exists: choose another folder, or pass resume to go on with it")
     run.validate()
-    state = verify_checkpoint(
-        source / SWITCH, run.uses_curiosity, run.replay_buffer
-    )  # sizes and checksums, before anything is made
+    # Sizes and checksums, before anything is made.
+    state = verify_checkpoint(source / SWITCH, run.uses_curiosity, run.replay_buffer)
     check_metrics(source / METRICS_FILE, int(state["metrics_rows"]))  # the rows the branch copies
     read_versions(source)  # the record the branch's file begins with
     partial = run_dir.with_name(run_dir.name + ".partial")

@@ -65,6 +65,27 @@ def features_extractor_kwargs(observation_space: spaces.Space, config: Config) -
     return extractor_kwargs
 
 
+def policy_kwargs(observation_space: spaces.Space, config: Config) -> dict[str, Any]:
+    """
+    :return: the ``policy`` group's networks as SB3's ``policy_kwargs``: ``net_arch`` hidden layers with LeakyReLU
+        over :class:`~sb3_toc.sac.ImageTouchExtractor`'s features of ``policy.input``
+        (:func:`features_extractor_kwargs`)
+    """
+    return {
+        "net_arch": list(config["policy"]["net_arch"]),
+        "activation_fn": nn.LeakyReLU,
+        "features_extractor_kwargs": features_extractor_kwargs(observation_space, config),
+    }
+
+
+def replay_buffer_class(observation_space: spaces.Space) -> type:
+    """
+    :return: the replay buffer of an off-policy model: ``Dict`` observations the frame-once buffer, others SB3's;
+        both pickle their filled slots only
+    """
+    return FrameOnceDictReplayBuffer if isinstance(observation_space, spaces.Dict) else CompactReplayBuffer
+
+
 def make_sac(
     env: VecEnv,
     config: Config,
@@ -83,16 +104,11 @@ def make_sac(
     :param verbose: SB3 verbosity
     :return: the SAC model
     """
-    policy = config["policy"]
-    extractor_kwargs = features_extractor_kwargs(env.observation_space, config)
-    policy_kwargs = {"net_arch": list(policy["net_arch"]), "activation_fn": nn.LeakyReLU}
-    policy_kwargs["features_extractor_kwargs"] = extractor_kwargs
-    buffer_class = FrameOnceDictReplayBuffer if isinstance(env.observation_space, spaces.Dict) else CompactReplayBuffer
     return SharedEncoderSAC(
         "SharedEncoderPolicy",
         env,
-        replay_buffer_class=buffer_class,
-        policy_kwargs=policy_kwargs,
+        replay_buffer_class=replay_buffer_class(env.observation_space),
+        policy_kwargs=policy_kwargs(env.observation_space, config),
         seed=seed,
         device=device,
         tensorboard_log=tensorboard_log,
@@ -131,15 +147,8 @@ def make_model(
 
     item = algorithm(algo)
     arguments = dict(config[algo])
-    policy_kwargs = {
-        "net_arch": list(config["policy"]["net_arch"]),
-        "activation_fn": nn.LeakyReLU,
-        "features_extractor_class": ImageTouchExtractor,
-        "features_extractor_kwargs": features_extractor_kwargs(env.observation_space, config),
-    }
     if not item.on_policy:
-        dict_observations = isinstance(env.observation_space, spaces.Dict)
-        arguments["replay_buffer_class"] = FrameOnceDictReplayBuffer if dict_observations else CompactReplayBuffer
+        arguments["replay_buffer_class"] = replay_buffer_class(env.observation_space)
     noise = arguments.pop("action_noise", 0.0)
     if noise:
         actions = int(env.action_space.shape[0])  # type: ignore[index]
@@ -148,7 +157,10 @@ def make_model(
     return item.cls(
         policy,
         env,
-        policy_kwargs=policy_kwargs,
+        policy_kwargs={
+            **policy_kwargs(env.observation_space, config),
+            "features_extractor_class": ImageTouchExtractor,
+        },
         seed=seed,
         device=device,
         tensorboard_log=tensorboard_log,

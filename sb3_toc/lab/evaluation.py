@@ -23,7 +23,7 @@ from sb3_toc.lab.run_folder import (
     read_json,
 )
 from sb3_toc.lab.run_folder import EVALUATION_FILES as EVALUATION_FILES  # where it lived before: still importable
-from sb3_toc.lab.spec import RunSpec, check_device
+from sb3_toc.lab.spec import ADDED_FIELDS, RunSpec, check_device, with_added_fields
 
 #: The seed of the first evaluation episode (episode ``i`` is reset with ``FIRST_EPISODE_SEED + i``): seeds the
 #: training's episodes do not use.
@@ -45,8 +45,8 @@ def load_model(path: str | Path, device: str = "auto", algo: str = "sac") -> Bas
 def run_algo(run_dir: str | Path) -> str:
     """:return: the algorithm a run folder's ``config.json`` names (``"sac"`` for one written before it named one)"""
     config_file = Path(run_dir) / CONFIG_FILE
-    saved = read_json(config_file) if config_file.exists() else {}
-    return str(saved.get("algo", "sac")) if isinstance(saved, dict) else "sac"
+    saved = with_added_fields(read_json(config_file) if config_file.exists() else {})
+    return str(saved["algo"]) if isinstance(saved, dict) else ADDED_FIELDS["algo"]
 
 
 def episode_steps(model: BaseAlgorithm, env: gym.Env, seed: int, deterministic: bool) -> Iterator[tuple[float, Any]]:

@@ -114,7 +114,7 @@ def _as_sb3_sees_it(space: spaces.Space) -> spaces.Space:
     return space
 
 
-def sac_parameters(
+def network_parameters(
     observation_space: spaces.Space, action_space: spaces.Space, config: Config, algo: str = "sac"
 ) -> tuple[int, int]:
     """
@@ -175,9 +175,9 @@ def run_memory(
     slot = slot_bytes(observation_space, action_space)
     algo = next(group for group in config if group in ALGORITHMS)
     # An on-policy algorithm's rollout buffer holds n_steps x n_envs transitions (one observation each).
-    on_policy = "n_steps" in config[algo]
+    on_policy = ALGORITHMS[algo].on_policy
     capacity = int(config[algo]["n_steps"]) * n_envs if on_policy else int(config[algo]["buffer_size"])
-    trained, targets = sac_parameters(observation_space, action_space, config, algo)
+    trained, targets = network_parameters(observation_space, action_space, config, algo)
     if curiosity is not None:
         trained += parameter_count(curiosity)
     return RunMemory(

@@ -50,7 +50,7 @@ from sb3_toc.lab.run_folder import (
     evaluated_model,
     is_finished,
 )
-from sb3_toc.lab.spec import with_added_fields
+from sb3_toc.lab.spec import method_label, with_added_fields
 
 _CONFIG_TYPES: dict[str, type] = {"method": str, "seed": int, "env": str}
 #: The evaluation of a run's final model, which ``results/collect_runs.py`` copies with its small files: the mark of
@@ -197,14 +197,10 @@ def load_run(run_dir: str | Path) -> Run:
     reason = part_way_reason(path, config, phases)
     if "resolved" in config:  # a run of sb3-toc train: the fields added since it was written, at their value then
         config = with_added_fields(config)
-    return Run(path, method_label(config), config["seed"], config["env"], phases, config, reason)
-
-
-def method_label(config: dict[str, Any]) -> str:
-    """:return: the method a run is reported under: ``config["method"]``, prefixed by an algorithm other than SAC's
-    (``"ppo-rnd"``; the plain run ``"ppo"``), as its folder is named"""
-    algo, method = config.get("algo", "sac"), config["method"]
-    return method if algo in ("sac", method) or not isinstance(algo, str) else f"{algo}-{method}"
+    # Reported under its folder's method: prefixed by an algorithm other than SAC ("ppo-rnd").
+    algo = config.get("algo", "sac")
+    method = method_label(config["method"], algo) if isinstance(algo, str) else config["method"]
+    return Run(path, method, config["seed"], config["env"], phases, config, reason)
 
 
 def part_way_reason(run_dir: Path, config: dict[str, Any], phases: dict[str, dict[str, np.ndarray]]) -> str:

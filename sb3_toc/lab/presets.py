@@ -71,6 +71,7 @@ from sb3_toc.lab.algorithms import (
 )
 from sb3_toc.lab.settings import (
     BATCH,
+    CLOSED_UNIT,
     CNN,
     COEF,
     COUNT,
@@ -169,7 +170,7 @@ class CuriositySettings(Group):
         _features, default=None, help="the module's features: 'learned', 'random' or 'idf' (null: the method's)"
     )
     forward_weight: float | None = accepts(
-        or_none(number(0.0, 1.0, low_open=False)),
+        or_none(CLOSED_UNIT),
         default=None,
         help="ToC's lambda: the forward model's share of the intrinsic reward (null: the method's)",
     )

@@ -121,7 +121,7 @@ class Group:
 
 
 #: Checks the algorithms' groups share.
-GAMMA = number(0.0, 1.0, low_open=False)
+CLOSED_UNIT = number(0.0, 1.0, low_open=False)  # a discount, a lambda, a probability
 BUFFER = number(1, MAX_BUFFER, low_open=False, integer=True)
 GRADIENT_STEPS = number(1, MAX_GRADIENT_STEPS, low_open=False, integer=True)
 NON_NEGATIVE = number(0.0, MAX_SCALE, low_open=False)
@@ -138,7 +138,7 @@ class OffPolicySettings(Group):
     learning_starts: int = accepts(COUNT, help="env steps of random actions before the first update")
     train_freq: int = accepts(STEPS, help="env steps between two trainings")
     gradient_steps: int = accepts(GRADIENT_STEPS, help="gradient steps per training")
-    gamma: float = accepts(GAMMA, help="discount of the return")
+    gamma: float = accepts(CLOSED_UNIT, help="discount of the return")
     tau: float = accepts(UNIT, help="Polyak coefficient of the target networks' update (1: a copy)")
 
 
@@ -148,8 +148,8 @@ class OnPolicySettings(Group):
 
     learning_rate: float = accepts(RATE, help="the optimizer's learning rate (PPO: Adam, A2C: RMSprop)")
     n_steps: int = accepts(STEPS, help="env steps per env of a rollout")
-    gamma: float = accepts(GAMMA, help="discount of the return")
-    gae_lambda: float = accepts(GAMMA, help="GAE's lambda (1: plain returns)")
+    gamma: float = accepts(CLOSED_UNIT, help="discount of the return")
+    gae_lambda: float = accepts(CLOSED_UNIT, help="GAE's lambda (1: plain returns)")
     ent_coef: float = accepts(NON_NEGATIVE, help="weight of the entropy bonus")
     vf_coef: float = accepts(NON_NEGATIVE, help="weight of the value loss")
     max_grad_norm: float = accepts(POSITIVE, help="gradient norm clip")

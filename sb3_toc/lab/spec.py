@@ -49,9 +49,12 @@ def run_name(env: str, method: str, seed: int, algo: str = "sac") -> str:
     :return: the default run folder name ``<env without namespace>__<method>__<seed>``, the method prefixed by the
         algorithm for another than SAC (``<env>__ppo-rnd__<seed>``; the plain run: ``<env>__ppo__<seed>``)
     """
-    if algo not in ("sac", method):
-        method = f"{algo}-{method}"
-    return f"{env.split(':')[-1].split('/')[-1]}__{method}__{seed}"
+    return f"{env.split(':')[-1].split('/')[-1]}__{method_label(method, algo)}__{seed}"
+
+
+def method_label(method: str, algo: str = "sac") -> str:
+    """:return: ``method`` prefixed by an algorithm other than SAC (``"ppo-rnd"``; the plain run ``"ppo"``)"""
+    return method if algo in ("sac", method) else f"{algo}-{method}"
 
 
 def with_added_fields(saved: Any) -> Any:
