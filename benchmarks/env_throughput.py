@@ -7,7 +7,7 @@ is the mean over ``--resets`` back-to-back resets plus the resets of the rollout
 ``--repeats`` times in a fresh process state (a new env, so random shapes are created anew); the table gives the
 median of the repeats and, in brackets, the lowest and highest: shared 2-core machines vary by tens of percent
 from run to run. Prints a Markdown table; for v2 it also gives the mean physics steps per action (its arm settles at
-each action, :class:`minitouch_envs.robot.SettlingPanda`).
+each action, :class:`minitouch_envs.settling_robot.SettlingPanda`).
 """
 
 from __future__ import annotations

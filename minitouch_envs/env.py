@@ -19,13 +19,15 @@ from gymnasium import spaces
 
 from minitouch_envs import assets
 from minitouch_envs.robot import (
+    SUBSTEPS,
+    Panda,
+    check_controller,
+)
+from minitouch_envs.settling_robot import (
     IK_EVERY,
     SETTLE_STEPS,
     SETTLE_TOLERANCE,
-    SUBSTEPS,
-    Panda,
     SettlingPanda,
-    check_controller,
     check_touch_sensor,
 )
 from minitouch_envs.simulator import Simulator
@@ -90,7 +92,7 @@ class MiniTouchEnv(gym.Env):
     Register ids are in :data:`minitouch_envs.ENV_IDS`; ``gym.make`` adds the 200-step time limit.
 
     ``version="v2"`` (the ``-v2`` ids) is the reference MiniTouch's benchmark, measured beside it
-    (:mod:`minitouch_envs.tasks.v2`, :class:`~minitouch_envs.robot.SettlingPanda`): its world, objects, contact
+    (:mod:`minitouch_envs.tasks.v2`, :class:`~minitouch_envs.settling_robot.SettlingPanda`): its world, objects, contact
     physics, arm (each action settles for up to 100 physics steps), camera and touch sensor. ``version="v3"`` (the
     ``-v3`` ids) is v2 with what the agent sees and does as in the reference: the touch observed unclipped, the
     discretised fingers' sign, Pick-up's 100 shapes (:mod:`minitouch_envs.tasks.v3`).

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import minitouch_envs
-from minitouch_envs.robot import (
+from minitouch_envs.scripted import run_episode
+from minitouch_envs.settling_robot import (
     REFERENCE_IK_EVERY,
     SETTLE_ARM_FORCE,
     SETTLE_STEPS,
     SettlingPanda,
 )
-from minitouch_envs.scripted import run_episode
 from minitouch_envs.tasks.base import SUCCESS_REWARD
 from minitouch_envs.tasks.v2 import CUBE_MASS, DOOR_JOINT, TABLE_TOP
 

@@ -15,10 +15,11 @@ from sb3_toc.lab import RunStopped
 from sb3_toc.lab.algorithms import ALGORITHMS, algorithm_names
 from sb3_toc.lab.cli import main
 from sb3_toc.lab.evaluation import evaluate_run
-from sb3_toc.lab.phases import TwoPhaseRun, explore_then_adapt
+from sb3_toc.lab.phases import TwoPhaseRun
 from sb3_toc.lab.plotting import load_run
 from sb3_toc.lab.presets import CPU_PRESET, resolve_config
 from sb3_toc.lab.spec import RunSpec, run_name
+from sb3_toc.lab.two_phase import explore_then_adapt
 from sb3_toc.sac import ImageTouchExtractor
 
 SMALL_NETWORKS = {
@@ -296,3 +297,20 @@ def test_every_setting_has_a_line_of_help_that_presets_prints(algo, capsys) -> N
             assert f"{group}.{key} = {json.dumps(value)}  # {help_lines[key]}" in printed
     with pytest.raises(ValueError, match=r"in \[0, 1\] \(ppo.gae_lambda: GAE.s lambda \(1: plain returns\)\)"):
         resolve_config("state", {"ppo.gae_lambda": 2.0}, algo="ppo")
+
+
+def test_train_help_lists_every_setting_of_the_schema(capsys) -> None:
+    """``train --help`` names every group's keys, and its curiosity options take their help from the schema."""
+    from sb3_toc.lab.schema import GROUPS, CuriositySettings
+
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--help"])
+    assert stop.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the options' help
+    settings = text[text.index("settings (--set GROUP.KEY=VALUE") :]
+    for name, group in GROUPS.items():
+        keys = settings[settings.index(f" {name}: ") + len(name) + 3 :].split(": ")[0]
+        for key in group.help():
+            assert key in keys.replace(",", " ").split(), f"{name}.{key}"
+    assert " ".join(CuriositySettings.help()["forward_weight"].split()) in text
+    assert " ".join(CuriositySettings.help()["features"].split()) in text

@@ -15,11 +15,10 @@ from typing import Any, ClassVar, Union
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
-from stable_baselines3.common.vec_env import VecTransposeImage
 from torch import nn
 
 from sb3_toc.curiosity.normalizer import RunningMeanStd, apply_if_finite
+from sb3_toc.curiosity.observation_spaces import model_observation_space, observation_keys
 
 TensorObs = Union[th.Tensor, dict[str, th.Tensor]]
 #: The constructor parameters of every module that :meth:`CuriosityModule.parameter_names` leaves out.
@@ -30,34 +29,6 @@ REWARD_NORM_MIN_COUNT = 64
 #: ``normalize_reward``'s values: by the running std (``True`` is ``"std"``), by the running root mean square, centred
 #: and by the running std, or none.
 REWARD_NORMALIZERS = (True, "std", "rms", "centred", False)
-
-
-def _observation_keys(observation_space: spaces.Space) -> list[str]:
-    return list(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else []
-
-
-def _is_channel_last_image(space: spaces.Space) -> bool:
-    return is_image_space(space) and not is_image_space_channels_first(space)  # type: ignore[arg-type]
-
-
-def model_observation_space(observation_space: spaces.Space) -> spaces.Space:
-    """
-    :param observation_space: an env's observation space
-    :return: the space an SB3 model trained on that env sees: its channel-last ``uint8`` images (the whole space, or
-        keys of a ``Dict``) transposed to channel-first as ``VecTransposeImage`` does; else the space itself
-    """
-    if isinstance(observation_space, spaces.Dict):
-        if not any(_is_channel_last_image(space) for space in observation_space.spaces.values()):
-            return observation_space
-        return spaces.Dict(
-            {
-                key: VecTransposeImage.transpose_space(space, key) if _is_channel_last_image(space) else space
-                for key, space in observation_space.spaces.items()
-            }
-        )
-    if _is_channel_last_image(observation_space):
-        return VecTransposeImage.transpose_space(observation_space)  # type: ignore[arg-type]
-    return observation_space
 
 
 class CuriosityModule(nn.Module, ABC):
@@ -151,7 +122,7 @@ class CuriosityModule(nn.Module, ABC):
             )
         self.normalize_reward = normalize_reward
         self.intrinsic_scale = float(intrinsic_scale)
-        keys = _observation_keys(observation_space)
+        keys = observation_keys(observation_space)
         if isinstance(observation_space, spaces.Dict):
             if vision_key not in keys:
                 raise ValueError(

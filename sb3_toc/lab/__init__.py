@@ -26,7 +26,6 @@ from sb3_toc.lab.phases import (
     PhaseCheckpointCallback,
     RunStopped,
     TwoPhaseRun,
-    explore_then_adapt,
     relabel_with_task_reward,
     set_adapt_hyperparameters,
 )
@@ -34,6 +33,7 @@ from sb3_toc.lab.presets import PRESETS
 from sb3_toc.lab.run_folder import EVALUATION_FILES, PHASES, RunFolder, heatmap_file, is_finished, request_stop
 from sb3_toc.lab.spec import ADAPT_SEED_OFFSET, TRAIN_METHODS, RunSpec, check_device, run_config
 from sb3_toc.lab.sweep import sweep
+from sb3_toc.lab.two_phase import explore_then_adapt
 
 __all__ = [
     "ADAPT_SEED_OFFSET",

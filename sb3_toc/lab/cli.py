@@ -216,8 +216,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> None:
-    from sb3_toc.lab.plotting import LeftOutRunWarning
     from sb3_toc.lab.report import REPORT_METRICS, report, report_figure
+    from sb3_toc.lab.run_reader import LeftOutRunWarning
 
     metrics = REPORT_METRICS if args.metrics is None else args.metrics
     unfinished = args.include_unfinished

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from sb3_toc.curiosity import FEATURE_TYPES
 from sb3_toc.lab.algorithms import algorithm_names
 from sb3_toc.lab.evaluation import FIRST_EPISODE_SEED
 from sb3_toc.lab.presets import PRESETS
+from sb3_toc.lab.schema import GROUPS, CuriositySettings
 from sb3_toc.lab.spec import TRAIN_METHODS
 from sb3_toc.version import __version__
 
@@ -62,13 +64,31 @@ UNFINISHED_HELP = (
 )
 
 
+CURIOSITY_HELP = CuriositySettings.help()
+
+
+def settings_epilog(width: int = 100) -> str:
+    """:return: the settings ``--set`` takes, group by group, from the schema (:mod:`sb3_toc.lab.schema`)"""
+    lines = ["settings (--set GROUP.KEY=VALUE; sb3-toc presets NAME [--algo ALGO] prints each one's value and help):"]
+    for name, group in GROUPS.items():
+        lines += textwrap.wrap(
+            ", ".join(group.help()), width, initial_indent=f"  {name}: ", subsequent_indent=" " * (len(name) + 4)
+        )
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """:return: the parser of every subcommand, its options and their help"""
     parser = argparse.ArgumentParser(prog="sb3-toc", description="Touch-based curiosity for Stable-Baselines3.")
     parser.add_argument("--version", action="version", version=f"sb3-toc {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    train = commands.add_parser("train", help="two-phase training: explore with curiosity, then adapt to the task")
+    train = commands.add_parser(
+        "train",
+        help="two-phase training: explore with curiosity, then adapt to the task",
+        epilog=settings_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     train.add_argument(
         "--env",
         required=True,
@@ -109,10 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--features",
         default=None,
         choices=FEATURE_TYPES,
-        help="the curiosity encoder: learned by the method's objective, frozen random, or trained by inverse dynamics "
-        "(default: the method's)",
+        help=f"{CURIOSITY_HELP['features']} (as --set curiosity.features=...)",
     )
-    train.add_argument("--forward-weight", type=float, default=None, help="ToC's lambda in [0, 1]")
+    train.add_argument(
+        "--forward-weight",
+        type=float,
+        default=None,
+        help=f"{CURIOSITY_HELP['forward_weight']} (as --set curiosity.forward_weight=...)",
+    )
     train.add_argument("--n-envs", type=int, default=1, help="envs stepped together in one process (default 1)")
     train.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     train.add_argument("--checkpoint-freq", type=int, default=10_000, help=CHECKPOINT_HELP)
@@ -199,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="a results folder: also skip the runs committed there, DIR/<run folder name> holding the run's "
         "config.json (the same configuration, else an error), metrics.csv and the evaluation.json of its final model "
-        "(what results/collect_runs.py copies from a finished run)",
+        "(what results/state/collect_runs.py copies from a finished run)",
     )
     sweep.add_argument(
         "--dry-run",

@@ -13,9 +13,9 @@ task, and rliable itself is not used: its ``arch`` dependency fails to import wi
 SciPy. A run without a finite score for a metric (``steps_to_success`` when no episode succeeded) is left out of
 that metric; ``n`` says how many runs count.
 
-Only finished runs count (:func:`~sb3_toc.lab.plotting.read_runs`): a whole ``final/model.zip``, or in the copy of a
+Only finished runs count (:func:`~sb3_toc.lab.run_reader.read_runs`): a whole ``final/model.zip``, or in the copy of a
 run's small files in ``results/`` the ``evaluation.json`` of its final model or rows that reach its total steps
-(:func:`~sb3_toc.lab.plotting.part_way_reason`), the runs a sweep's own summary counts. A part-way run, and a run
+(:func:`~sb3_toc.lab.run_reader.part_way_reason`), the runs a sweep's own summary counts. A part-way run, and a run
 not started, is left out with a warning naming its folder and why; ``include_unfinished=True``
 (``--include-unfinished``) counts the part-way runs as seeds, and the table then says how many of each group's runs
 are part-way (a ``part_way`` column in ``summary.csv``, the method marked in ``summary.md``). A metric cell that is
@@ -29,16 +29,23 @@ import csv
 import json
 import math
 import warnings
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
-from statistics import NormalDist
 from typing import Any
 
 import numpy as np
 
 from sb3_toc.lab.episode_metrics import METRIC_NAMES
-from sb3_toc.lab.plotting import LeftOutRunWarning, Run, plot_runs, present_metrics, read_runs
+from sb3_toc.lab.plotting import plot_runs, present_metrics
 from sb3_toc.lab.run_folder import CONFIG_FILE
+from sb3_toc.lab.run_reader import LeftOutRunWarning, Run, read_runs
+from sb3_toc.lab.stats import (  # noqa: F401  (interquartile_mean and wilson_interval: names this module gave before stats)
+    STATISTICS,
+    estimates,
+    interquartile_mean,
+    probability_of_improvement,
+    wilson_interval,
+)
 
 #: The metrics reported by default (those of the paper and the returns).
 REPORT_METRICS: tuple[str, ...] = (
@@ -162,84 +169,6 @@ def ablation_labels(runs: Sequence[Run]) -> list[str]:
     return [", ".join(f"{key}={values[key]}" for key in sorted(varying) if key in values) for values in settings]
 
 
-def interquartile_mean(scores: np.ndarray, axis: int = -1) -> np.ndarray | float:
-    """:return: the mean of the middle 50% of the scores (``scipy.stats.trim_mean`` cutting 25% at each end)"""
-    from scipy.stats import trim_mean
-
-    return trim_mean(scores, 0.25, axis=axis)
-
-
-#: The statistics of each metric, as functions of the scores over runs (along ``axis``).
-_FUNCTIONS: dict[str, Callable[..., Any]] = {"mean": np.mean, "median": np.median, "iqm": interquartile_mean}
-#: The statistics of each metric, in column order.
-STATISTICS = tuple(_FUNCTIONS)
-
-
-def estimates(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> dict[str, tuple[float, float, float]]:
-    """
-    :param scores: one score per run
-    :param reps: bootstrap resamples
-    :param seed: seed of the bootstrap
-    :return: ``statistic -> (point, low, high)``: the mean, median and IQM with the 2.5 and 97.5 percentiles of
-        the statistic over ``reps`` resamples of the runs with replacement (SciPy's percentile bootstrap; NaN
-        bounds for a single run)
-    """
-    from scipy.stats import bootstrap
-
-    scores = np.asarray(scores, dtype=np.float64)
-    result = {}
-    for name, function in _FUNCTIONS.items():
-        low = high = math.nan
-        if len(scores) > 1:
-            interval = bootstrap(
-                (scores,),
-                function,
-                n_resamples=reps,
-                confidence_level=0.95,
-                method="percentile",
-                vectorized=True,
-                rng=np.random.default_rng(seed),
-            ).confidence_interval
-            low, high = float(interval.low), float(interval.high)
-        result[name] = (float(function(scores, axis=-1)), low, high)
-    return result
-
-
-def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """
-    :param successes: successful trials (e.g. episodes that reached the goal)
-    :param trials: all trials
-    :param confidence: coverage of the interval, in (0, 1)
-    :return: the Wilson score interval of the success probability: unlike the normal approximation it stays in
-        [0, 1] and is not empty at 0 or ``trials`` successes (0 of 20 gives [0, 0.161] at 95%)
-    :raises ValueError: for no trials, successes outside [0, trials] or a confidence outside (0, 1)
-    """
-    if trials < 1 or not 0 <= successes <= trials:
-        raise ValueError(f"need trials >= 1 and 0 <= successes <= trials, got {successes} of {trials}")
-    if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    z = NormalDist().inv_cdf(0.5 + confidence / 2)
-    rate = successes / trials
-    centre = (rate + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
-    # At 0 (or ``trials``) successes the bound is 0 (or 1) exactly; computed, it is off by a rounding error.
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    return low, 1.0 if successes == trials else min(1.0, centre + half)
-
-
-def probability_of_improvement(scores: np.ndarray, baseline: np.ndarray) -> float:
-    """
-    :param scores: one score per run of the method
-    :param baseline: one score per run of the baseline
-    :return: P(a random run of the method scores above a random run of the baseline), ties counting half (the
-        Mann-Whitney U statistic over the number of pairs, as rliable's ``probability_of_improvement``)
-    """
-    scores, baseline = np.asarray(scores, dtype=np.float64), np.asarray(baseline, dtype=np.float64)
-    above = (scores[:, None] > baseline[None, :]).mean()
-    ties = (scores[:, None] == baseline[None, :]).mean()
-    return float(above + 0.5 * ties)
-
-
 def summarize(
     runs: Sequence[Run],
     metrics: Sequence[str] = REPORT_METRICS,
@@ -252,7 +181,7 @@ def summarize(
     :param reps: bootstrap resamples
     :param seed: seed of the bootstrap
     :return: one row per (phase, env, method, ablation) and metric: ``n``, ``seeds``, ``part_way`` (how many of
-        the group's runs are part-way: only when some run is, :attr:`~sb3_toc.lab.plotting.Run.part_way`), each
+        the group's runs are part-way: only when some run is, :attr:`~sb3_toc.lab.run_reader.Run.part_way`), each
         statistic with its ``_low`` / ``_high`` bounds, and ``p_improvement_over_sac`` (NaN for SAC itself or without
         SAC runs)
     """

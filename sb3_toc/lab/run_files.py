@@ -27,7 +27,7 @@ VERSIONS_FILE = "versions.jsonl"
 TENSORBOARD = "tb"
 LOCK_FILE = ".lock"
 #: The files a run folder keeps an evaluation in, by whether its actions were deterministic (the policy's mean) or
-#: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/collect_runs.py writes both).
+#: sampled: ``sb3-toc evaluate RUN [--stochastic] --out RUN/<file>`` (results/state/collect_runs.py writes both).
 EVALUATION_FILES = {True: "evaluation.json", False: "evaluation_stochastic.json"}
 #: The key of ``state.json`` that holds the SHA-256 of the rest of it (:func:`state_checksum`).
 STATE_CHECKSUM = "state_sha256"

@@ -114,7 +114,7 @@ def check_metrics_text(path: Path, text: str) -> None:
 
 def _is_metric(cell: str) -> bool:
     """:return: whether a cell is a finite number, or no value (empty or NaN, in any spelling float() reads), as the
-    plots and reports read it (:func:`sb3_toc.lab.plotting.load_run`)"""
+    plots and reports read it (:func:`sb3_toc.lab.run_reader.load_run`)"""
     if cell == "":
         return True
     try:

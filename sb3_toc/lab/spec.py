@@ -87,8 +87,8 @@ def env_module_option(env_module: str | None) -> str | None:
 def import_env_module(env_module: str) -> None:
     """
     Import the module that registers an env id: a module name (``minitouch_envs``), or the path of a ``.py`` file
-    (``results/control_envs.py``, imported under its file name, as once per process), so that a script beside one's
-    results needs no ``PYTHONPATH``.
+    (``results/archive/control_envs.py``, imported under its file name, as once per process), so that a script
+    beside one's results needs no ``PYTHONPATH``.
 
     :param env_module: the module's name or file
     :raises ImportError: if it cannot be found or its import fails

@@ -40,7 +40,7 @@ sweep reports them (:attr:`SweepResult.stopped`, :attr:`SweepResult.not_started`
 ``--done DIR`` (``sweep(..., done=DIR)``) also skips the runs already committed to the results folder ``DIR``, so
 that a machine without the sweep's folder goes on where the repository stands. A run is committed when
 ``DIR/<run folder name>`` holds its ``config.json``, its ``metrics.csv`` and the ``evaluation.json`` of its final
-model (``"model": "final/model.zip"``): what ``results/collect_runs.py`` copies from a finished run (never its
+model (``"model": "final/model.zip"``): what ``results/state/collect_runs.py`` copies from a finished run (never its
 checkpoints). ``metrics.csv`` alone cannot tell, as its last row is the last finished episode, short of the total
 steps by the episode under way at the end. A ``config.json`` there of another configuration than the grid point's
 (compared as a resume compares them) is an error naming both folders, before any run starts. ``--dry-run`` lists
