@@ -51,8 +51,9 @@ SMOOTHING = 25
 class Trace(BaseCallback):
     """
     Per env step: whether the robot touched the object (``info["contact"]``) and whether the hand was within
-    ``margin`` metres of an x-y bound of its workspace (``results/policy_probe.py``'s measure); per rollout: the
-    curiosity losses last logged. Logs the recent shares as ``explore/contact_rate`` and ``explore/at_bound_rate``.
+    ``margin`` metres of an x-y bound of its workspace (``results/archive/downstream/policy_probe.py``'s measure);
+    per rollout: the curiosity losses last logged. Logs the recent shares as ``explore/contact_rate`` and
+    ``explore/at_bound_rate``.
     """
 
     def __init__(self, margin: float = 0.01) -> None:

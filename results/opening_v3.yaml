@@ -5,7 +5,7 @@
 # reward; the `state` preset. Two runs at a time; a fresh machine goes on where the repository stands:
 #
 #   sb3-toc sweep results/opening_v3.yaml --max-concurrent 2 --done results/opening_v3
-#   python results/collect_state_grid.py runs/issue44/opening_v3 results/opening_v3 --episodes 10   # as each finishes
+#   python results/state/collect_state_grid.py runs/issue44/opening_v3 results/opening_v3 --episodes 10   # as each finishes
 name: opening_v3
 logdir: runs/issue44
 grid:

@@ -3,7 +3,7 @@
 # results/opening_v3/README.md.
 #
 #   sb3-toc sweep results/opening_v3_icm.yaml --max-concurrent 2 --done results/opening_v3
-#   python results/collect_state_grid.py runs/issue44/opening_v3_icm results/opening_v3 --episodes 10
+#   python results/state/collect_state_grid.py runs/issue44/opening_v3_icm results/opening_v3 --episodes 10
 name: opening_v3_icm
 logdir: runs/issue44
 grid:

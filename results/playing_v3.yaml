@@ -4,7 +4,7 @@
 # results/playing_v3/README.md.
 #
 #   sb3-toc sweep results/playing_v3.yaml --max-concurrent 2 --done results/playing_v3
-#   python results/collect_runs.py runs/issue44/playing_v3 results/playing_v3 --episodes 10   # as each finishes
+#   python results/state/collect_runs.py runs/issue44/playing_v3 results/playing_v3 --episodes 10   # as each finishes
 name: playing_v3
 logdir: runs/issue44
 grid:

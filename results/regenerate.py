@@ -21,7 +21,7 @@ The steps (``--list`` prints each command):
 
 - ``parity``: ``benchmarks/reference_parity.py --table results/parity`` -> ``parity/table.md``;
 - ``downstream``: every folder of ``archive/downstream/`` with runs, the commands of
-  ``results/regenerate_downstream.py`` (``downstream_table.py`` -> ``runs.csv``, ``summary.md``,
+  ``results/archive/downstream/regenerate_downstream.py`` (``downstream_table.py`` -> ``runs.csv``, ``summary.md``,
   ``success_windows.csv``, ``success.png``; ``sb3-toc report`` -> ``report/summary.{csv,md}``;
   ``heatmap_figures.py`` -> ``heatmaps*.png``, ``hand_range*.csv``), then ``downstream_overview.py`` ->
   ``overview_v1.{md,csv}``;
@@ -136,11 +136,11 @@ def _outputs_of(command: list[str]) -> tuple[str, ...]:
 
 
 def downstream_steps() -> list[Step]:
-    """The commands of ``results/regenerate_downstream.py`` for every folder of ``archive/downstream/`` with runs."""
+    """The commands of ``results/archive/downstream/regenerate_downstream.py``: every folder of it with runs."""
     from sb3_toc.lab.spec import import_env_module
 
     # The results/ scripts are no package: the sibling is imported from its file, as --env-module imports a .py path.
-    import_env_module(str(Path(__file__).resolve().parent / "regenerate_downstream.py"))
+    import_env_module(str(Path(__file__).resolve().parent / "archive" / "downstream" / "regenerate_downstream.py"))
     downstream = sys.modules["regenerate_downstream"]
 
     root, folder = downstream.ROOT, downstream.DOWNSTREAM
@@ -150,7 +150,7 @@ def downstream_steps() -> list[Step]:
         for command in downstream.commands(each):
             command = [PYTHON if part == sys.executable else part for part in command]
             found.append(Step(f"downstream {each.name}", tuple(command), _outputs_of(command)))
-    overview = [PYTHON, str(downstream.RESULTS / "downstream_overview.py")]
+    overview = [PYTHON, str(downstream.DOWNSTREAM / "downstream_overview.py")]
     found.append(Step("downstream overview", tuple(overview), _outputs_of(overview)))
     return found
 
@@ -180,7 +180,7 @@ def steps() -> list[Step]:
         ),
         Step(
             "playing heat maps",
-            (PYTHON, "results/heatmap_figures.py", playing, "--out", f"{archive}/playing_heatmaps.png"),
+            (PYTHON, "results/state/heatmap_figures.py", playing, "--out", f"{archive}/playing_heatmaps.png"),
             (f"{archive}/playing_heatmaps.png",),
         ),
         Step(
@@ -199,16 +199,21 @@ def steps() -> list[Step]:
             ),
             (f"{archive}/playing_metrics.png",),
         ),
-        Step("playing summarize", (PYTHON, "results/summarize.py", playing), table_in=f"{archive}/README.md"),
+        Step("playing summarize", (PYTHON, "results/archive/summarize.py", playing), table_in=f"{archive}/README.md"),
         Step(
             "playing pilot table",
-            (PYTHON, "results/pilot_table.py", f"{archive}/playing/Playing-v0__sac__0", f"{archive}/playing_pilot/*"),
+            (
+                PYTHON,
+                "results/archive/pilot_table.py",
+                f"{archive}/playing/Playing-v0__sac__0",
+                f"{archive}/playing_pilot/*",
+            ),
             table_in=f"{archive}/README.md",
         ),
         Step("state pilot report", _report("results/state/pilot"), ("results/state/pilot/summary.md",)),
         Step(
             "state pilot table",
-            (PYTHON, "results/state_table.py", "results/state/pilot", "--out", "results/state/pilot/table.md"),
+            (PYTHON, "results/state/state_table.py", "results/state/pilot", "--out", "results/state/pilot/table.md"),
             ("results/state/pilot/table.md",),
         ),
         Step("opening v3 report", _report("results/opening_v3"), ("results/opening_v3/summary.md",)),
@@ -216,7 +221,7 @@ def steps() -> list[Step]:
             "opening v3 table",
             (
                 PYTHON,
-                "results/state_table.py",
+                "results/state/state_table.py",
                 "results/opening_v3",
                 "--task",
                 "opening",
@@ -235,7 +240,7 @@ def steps() -> list[Step]:
             "state grid table",
             (
                 PYTHON,
-                "results/state_table.py",
+                "results/state/state_table.py",
                 "results/state/opening",
                 "--task",
                 "opening",
@@ -247,7 +252,12 @@ def steps() -> list[Step]:
         *(
             Step(
                 f"intrinsic_scale {name}",
-                (PYTHON, "results/intrinsic_scale.py", "--summarize", f"results/{name}"),
+                (
+                    PYTHON,
+                    "results/intrinsic_scale/intrinsic_scale.py",
+                    "--summarize",
+                    f"results/intrinsic_scale/{name}",
+                ),
                 table_in="results/README.md",
             )
             for name in ("intrinsic_scale.csv", "intrinsic_scale_normalize.csv")

@@ -7,7 +7,7 @@
 # every node mounts (SAC seed 0's files are committed, and --done skips it):
 #
 #   sb3-toc sweep results/state_opening.yaml --address HEAD:6379 --done results/state/opening
-#   python results/collect_state_grid.py runs/state/state_opening results/state/opening --episodes 20
+#   python results/state/collect_state_grid.py runs/state/state_opening results/state/opening --episodes 20
 name: state_opening
 logdir: runs/state
 grid:                          # seed-major: sac and toc of seed 0 first

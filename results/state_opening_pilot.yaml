@@ -2,7 +2,7 @@
 # MiniTouch OpeningState-v2 (the reference's Opening task, the scene as numbers instead of the camera), ToC against
 # SAC, seed 0, 50k exploration steps (intrinsic reward only; SAC trains on the task reward throughout) then 50k
 # downstream steps on the sparse task reward, the `state` preset (the paper's SAC table exactly), one run per core.
-# It checks the settings (the entropy balance, results/entropy_balance.py) before the grid
+# It checks the settings (the entropy balance, results/state/entropy_balance.py) before the grid
 # (results/state_opening.yaml); it is not part of the grid's outcome.
 #
 #   sb3-toc sweep results/state_opening_pilot.yaml --max-concurrent 2

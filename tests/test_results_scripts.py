@@ -20,7 +20,10 @@ RUN = ROOT / "results" / "archive" / "downstream" / "opening_v1" / "Opening-v1__
 
 
 def _script(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "results" / f"{name}.py")
+    """:return: the script ``<name>.py`` of ``results/`` (at its top or in its claim's folder) as a module"""
+    found = [path for path in (ROOT / "results").rglob(f"{name}.py") if "minigrid" not in path.parts]
+    assert len(found) == 1, found
+    spec = importlib.util.spec_from_file_location(name, found[0])
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # as importlib's recipe does (dataclasses look their module up there)
     spec.loader.exec_module(module)
@@ -361,9 +364,17 @@ def test_late_window_is_the_last_quarter_of_the_steps():
 
 def test_no_script_needs_pythonpath_or_a_sys_path_hack():
     # A script that imports a sibling imports it from its file (sb3_toc.lab.spec.import_env_module), so each runs
-    # from the repository root as `python results/<script>.py`, with no PYTHONPATH=results.
-    hacks = [path.name for path in (ROOT / "results").glob("*.py") if "sys.path" in path.read_text()]
+    # from the repository root as `python results/<folder>/<script>.py`, with no PYTHONPATH=results.
+    scripts = list((ROOT / "results").rglob("*.py"))
+    assert len(scripts) > 20
+    hacks = [str(path.relative_to(ROOT)) for path in scripts if "sys.path" in path.read_text()]
     assert hacks == []
+
+
+def test_the_top_of_results_holds_no_script_but_regenerate():
+    """Each script lives in the folder of the claim it serves (issue 46)."""
+    top = sorted(path.name for path in (ROOT / "results").iterdir() if path.suffix in (".py", ".sh"))
+    assert top == ["regenerate.py"]
 
 
 def test_state_table_of_the_pilot_is_the_committed_one_and_reads_the_runs():

@@ -225,7 +225,7 @@ def test_dry_run_lists_the_runs_and_ablation_names(tmp_path, capsys) -> None:
 
 def commit(run: SweepRun, done: Path, model: str | None = "final/model.zip", **config_changes) -> Path:
     """
-    Write into ``done/<run>`` what results/collect_runs.py commits of a run (its config.json, a metrics.csv and an
+    Write into ``done/<run>`` what results/state/collect_runs.py commits of a run (its config.json, a metrics.csv and an
     evaluation.json of ``model``; ``None``: none), without training it.
     """
     folder = done / run.name

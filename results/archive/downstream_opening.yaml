@@ -6,7 +6,7 @@
 # the same configuration). The tables:
 #
 #   sb3-toc sweep results/archive/downstream_opening.yaml --max-concurrent 2
-#   python results/downstream_table.py results/archive/downstream/opening --random results/archive/downstream/random_reference.csv \
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening --random results/archive/downstream/random_reference.csv \
 #       --out results/archive/downstream/opening
 name: opening
 logdir: runs/downstream

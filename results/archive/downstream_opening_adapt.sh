@@ -5,7 +5,7 @@
 # Resumable: run it again and finished branches are returned, part-way ones go on from their checkpoint.
 #
 #   bash results/archive/downstream_opening_adapt.sh
-#   python results/downstream_table.py results/archive/downstream/opening_adapt \
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening_adapt \
 #       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/opening_adapt
 set -euo pipefail
 suffix="__adapt.ent_coef=auto__adapt.learning_rate=0.0003"

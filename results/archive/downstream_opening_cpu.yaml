@@ -10,8 +10,8 @@
 # scale 1. Seed-major, so a sweep stopped part-way leaves whole seeds. The tables:
 #
 #   sb3-toc sweep results/archive/downstream_opening_cpu.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/opening_cpu results/archive/downstream/opening_cpu --episodes 50
-#   python results/downstream_table.py results/archive/downstream/opening_cpu \
+#   python results/state/collect_runs.py runs/downstream/opening_cpu results/archive/downstream/opening_cpu --episodes 50
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening_cpu \
 #       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/opening_cpu
 name: opening_cpu
 logdir: runs/downstream

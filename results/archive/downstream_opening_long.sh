@@ -6,8 +6,8 @@
 # branches are returned, part-way ones go on from their checkpoint.
 #
 #   bash results/archive/downstream_opening_long.sh [RUN ...]      # default: sac__0 toc__0
-#   python results/collect_runs.py runs/downstream/opening_long results/archive/downstream/opening_long --episodes 50
-#   python results/downstream_table.py results/archive/downstream/opening_long \
+#   python results/state/collect_runs.py runs/downstream/opening_long results/archive/downstream/opening_long --episodes 50
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening_long \
 #       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/opening_long
 set -euo pipefail
 runs=("$@")

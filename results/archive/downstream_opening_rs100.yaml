@@ -9,8 +9,8 @@
 # scale 100. Seed-major, so a sweep stopped part-way leaves whole seeds. The tables:
 #
 #   sb3-toc sweep results/archive/downstream_opening_rs100.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/opening_rs100 results/archive/downstream/opening_rs100 --episodes 50
-#   python results/downstream_table.py results/archive/downstream/opening_rs100 \
+#   python results/state/collect_runs.py runs/downstream/opening_rs100 results/archive/downstream/opening_rs100 --episodes 50
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening_rs100 \
 #       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/opening_rs100
 name: opening_rs100
 logdir: runs/downstream

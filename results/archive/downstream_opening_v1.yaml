@@ -5,8 +5,8 @@
 # under zero actions. Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
 #   sb3-toc sweep results/archive/downstream_opening_v1.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/opening_v1 results/archive/downstream/opening_v1 --episodes 50
-#   python results/downstream_table.py results/archive/downstream/opening_v1 \
+#   python results/state/collect_runs.py runs/downstream/opening_v1 results/archive/downstream/opening_v1 --episodes 50
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/opening_v1 \
 #       --random results/archive/downstream/random_reference_v1.csv --out results/archive/downstream/opening_v1
 name: opening_v1
 logdir: runs/downstream

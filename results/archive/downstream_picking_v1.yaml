@@ -11,8 +11,8 @@
 # Seed-major, so a sweep stopped part-way leaves whole seeds (issue 15). The tables:
 #
 #   sb3-toc sweep results/archive/downstream_picking_v1.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/picking_v1 results/archive/downstream/picking_v1 --episodes 50 --sampled
-#   python results/regenerate_downstream.py picking_v1
+#   python results/state/collect_runs.py runs/downstream/picking_v1 results/archive/downstream/picking_v1 --episodes 50 --sampled
+#   python results/archive/downstream/regenerate_downstream.py picking_v1
 name: picking_v1
 logdir: runs/downstream
 grid:

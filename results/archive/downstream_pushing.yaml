@@ -7,7 +7,7 @@
 # whole seeds of every method rather than every seed of some. The tables:
 #
 #   sb3-toc sweep results/archive/downstream_pushing.yaml --max-concurrent 2
-#   python results/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
 #       --out results/archive/downstream/pushing
 name: pushing
 logdir: runs/downstream

@@ -7,8 +7,8 @@
 # a sweep stopped part-way leaves whole seeds. The tables:
 #
 #   sb3-toc sweep results/archive/downstream_pushing_cpu.yaml --max-concurrent 2
-#   python results/collect_runs.py runs/downstream/pushing_cpu results/archive/downstream/pushing_cpu --episodes 50
-#   python results/downstream_table.py results/archive/downstream/pushing_cpu \
+#   python results/state/collect_runs.py runs/downstream/pushing_cpu results/archive/downstream/pushing_cpu --episodes 50
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/pushing_cpu \
 #       --random results/archive/downstream/random_reference.csv --out results/archive/downstream/pushing_cpu
 name: pushing_cpu
 logdir: runs/downstream

@@ -3,7 +3,7 @@
 # folder (runs/downstream/pushing), so the tables read all four methods together:
 #
 #   sb3-toc sweep results/archive/downstream_pushing_toc_pure.yaml --max-concurrent 2
-#   python results/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
+#   python results/archive/downstream/downstream_table.py results/archive/downstream/pushing --random results/archive/downstream/random_reference.csv \
 #       --out results/archive/downstream/pushing
 name: pushing
 logdir: runs/downstream

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The controls of the Playing puzzle (results/archive/README.md): SAC on Control/PlayingSpikes-v0 (a reward independent
-# of state and action with the statistics of ToC-Pure's stored reward; results/control_envs.py) and SAC on
+# of state and action with the statistics of ToC-Pure's stored reward; results/archive/control_envs.py) and SAC on
 # Playing (reward 0), same command as the Playing runs otherwise (cpu preset, 30k steps). JOBS="spikes 1;sac 0"
 # picks runs; two at a time, one PyTorch thread each; LR=3e-5 sets sac.learning_rate and appends __lr<LR> to the
 # run names. Each finished run's config.json, metrics.csv and heat maps

@@ -3,7 +3,7 @@ How large SAC's entropy bonus was against the reward it trained on, per run and 
 phase, from each run's TensorBoard logs (issue 15; results/archive/downstream/README.md, "The entropy term outweighed
 every reward").
 
-    python results/entropy_balance.py runs/downstream/opening runs/downstream/pushing \
+    python results/state/entropy_balance.py runs/downstream/opening runs/downstream/pushing \
         --out results/archive/downstream/entropy_balance.csv
 
 SB3's SAC logs the entropy coefficient ``train/ent_coef`` (alpha) and, while alpha is learned, its loss

@@ -1,6 +1,6 @@
 """Why the scripted grasp fails on Pick-up-v2: what the fingers closed on, and how high the shape rose.
 
-    python results/pickup_graspable.py --episodes 20
+    python results/parity/pickup_graspable.py --episodes 20
 
 v2 uses the reference's shape scale (0.8), 10 kg shapes and its fixed hand orientation (fingers down, closing along
 world x); the open gripper spans 8 cm and, at the hand's floor (z 0), the fingertips are 1.4 cm above the table.

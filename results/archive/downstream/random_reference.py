@@ -1,7 +1,9 @@
 """The random-policy reference of the downstream comparison: how often uniform random actions succeed by chance.
 
-    python results/random_reference.py --episodes 300 --out results/archive/downstream/random_reference_v1.csv
-    python results/random_reference.py --episodes 300 --tasks MiniTouch/{Pushing,Opening,Picking}-v0 \
+    python results/archive/downstream/random_reference.py --episodes 300 \
+        --out results/archive/downstream/random_reference_v1.csv
+    python results/archive/downstream/random_reference.py --episodes 300 \
+        --tasks MiniTouch/{Pushing,Opening,Picking}-v0 \
         --out results/archive/downstream/random_reference.csv      # the reference of the runs on v0
 
 For each task, ``--episodes`` episodes of ``gym.make(env_id)`` (200 steps, ending early on success or when the

@@ -1,6 +1,6 @@
 """Control envs for the Playing puzzle of results/archive/README.md: MiniTouch Playing with a reward that knows nothing.
 
-    sb3-toc train --env Control/PlayingSpikes-v0 --env-module results/control_envs.py --method sac ...
+    sb3-toc train --env Control/PlayingSpikes-v0 --env-module results/archive/control_envs.py --method sac ...
 
 (``--env-module`` takes the file's path; the runs in ``results/archive/playing_pilot`` were made before it did, with
 ``PYTHONPATH=results ... --env-module control_envs``, which ``run_playing_controls.sh`` keeps so that they resume.)

@@ -17,7 +17,7 @@ wherever the hand is, and any error of the solution (the null-space pull towards
 ``Panda.calibrate`` puts at the task's centre) or of the tracking adds up from step to step. The ``-v1`` ids move
 the last target instead (``controller="target"``), so a zero action holds it.
 
-    python results/hand_drift.py --episodes 20 --out results/archive/hand_drift.csv
+    python results/archive/hand_drift.py --episodes 20 --out results/archive/hand_drift.csv
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ over seeds and P(better than SAC), beside random actions and the paper's numbers
 
 .. code-block:: bash
 
-    python results/state_table.py results/state/opening --task opening --out results/state/opening/table.md
+    python results/state/state_table.py results/state/opening --task opening --out results/state/opening/table.md
 
 The metrics, from each run's ``metrics.csv`` (a run's score is its mean over the phase's episodes, as
 ``sb3-toc report`` computes it, through :func:`sb3_toc.lab.report.summarize`):
@@ -39,7 +39,7 @@ from pathlib import Path
 from sb3_toc.lab.plotting import load_run
 from sb3_toc.lab.report import find_runs, summarize, wilson_interval
 
-PARITY_FOLDER = Path(__file__).resolve().parent / "parity"
+PARITY_FOLDER = Path(__file__).resolve().parent.parent / "parity"
 
 #: (row label, phase, metric of metrics.csv, the paper's key)
 ROWS = (

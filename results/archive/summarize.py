@@ -1,6 +1,6 @@
 """Markdown tables of the Playing comparison from its committed run files (see results/archive/README.md).
 
-    python results/summarize.py results/archive/playing/Playing-v0__*
+    python results/archive/summarize.py results/archive/playing/Playing-v0__*
 
 Each run's value of a metric is the mean over its episodes (all of them, or those of the last quarter of the
 run's steps). Per method: the mean over seeds with a 95% bootstrap confidence interval (10,000 resamples of the

@@ -5,7 +5,7 @@ transitions and their mean / median reward by the state they lead to: the hand w
 Playing's workspace or inside it, a non-zero force reading or none; and, for the first, middle and last 5,000
 transitions, the share that end at a bound with the mean reward there and inside.
 
-    python results/reward_by_state.py runs/results/Playing-v0__toc-pure__0 ...
+    python results/archive/reward_by_state.py runs/results/Playing-v0__toc-pure__0 ...
 
 The buffers are not in the repository (the run folders are not committed); this prints what a run folder holds.
 """

@@ -6,7 +6,7 @@ window). Printed per task and touch window (1: the last physics step of the acti
 action, the earlier behaviour): steps reading force, of those the share with no object contact, table-contact
 steps, and how well the hand's final height separates readings with and without force.
 
-    python results/touch_fidelity.py --steps 1000
+    python results/parity/touch_fidelity.py --steps 1000
 """
 
 from __future__ import annotations

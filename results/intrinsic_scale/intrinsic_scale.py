@@ -1,7 +1,7 @@
 """How large is the normalised intrinsic reward per step against an env's own reward? (for ``intrinsic_coef``)
 
-    python results/intrinsic_scale.py --out results/intrinsic_scale.csv      # 18 runs, one PyTorch thread
-    python results/intrinsic_scale.py --summarize results/intrinsic_scale.csv
+    python results/intrinsic_scale/intrinsic_scale.py --out results/intrinsic_scale/intrinsic_scale.csv  # 18 runs
+    python results/intrinsic_scale/intrinsic_scale.py --summarize results/intrinsic_scale/intrinsic_scale.csv
 
 In ``"mixed"`` mode SAC trains on ``extrinsic_coef * r_e + intrinsic_coef * r_i``, where ``r_i`` is the method's
 reward divided by the running std of all its raw rewards so far. This runs SB3's SAC (``MlpPolicy``, SB3's

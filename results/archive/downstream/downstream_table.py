@@ -1,7 +1,7 @@
 """The downstream comparison's tables, recomputed from committed run folders (issue 15; the MiniTouch v0 / v1 grids of
 results/archive/downstream/README.md).
 
-    python results/downstream_table.py results/archive/downstream/opening \
+    python results/archive/downstream/downstream_table.py results/archive/downstream/opening \
         --random results/archive/downstream/random_reference.csv [--out results/archive/downstream/opening]
 
 Reads every run folder (``config.json``, ``metrics.csv`` and, when present, ``evaluation.json`` written by
@@ -231,7 +231,9 @@ def _cell(point: float, low: float, high: float, form: str = ".3f") -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folders", nargs="+", type=Path, help="run folders or folders holding them")
-    parser.add_argument("--random", type=Path, default=None, help="results/random_reference.py's CSV")
+    parser.add_argument(
+        "--random", type=Path, default=None, help="results/archive/downstream/random_reference.py's CSV"
+    )
     parser.add_argument("--out", type=Path, default=None, help="folder for runs.csv, summary.md and success.png")
     args = parser.parse_args()
     runs = []
@@ -286,7 +288,7 @@ def main() -> None:
             cells = [_cell(*found[statistic], FORMATS.get(name, ".3f")) for statistic in ("mean", "median", "iqm")]
             lines.append(f"| {env} | {method} | {len(scores)} | {name} | " + " | ".join(cells) + " |")
     if args.random is not None:
-        lines += ["", "Random policy (uniform actions; results/random_reference.py):", ""]
+        lines += ["", "Random policy (uniform actions; results/archive/downstream/random_reference.py):", ""]
         lines += ["| task | episodes | success rate [95% Wilson] |", "| --- | ---: | ---: |"]
         for task, (rate, low, high, n) in random_rates(args.random).items():
             lines.append(f"| {task} | {n} | {_cell(rate, low, high)} |")

@@ -19,7 +19,7 @@ Printed and written per run:
 A critic that has learned the task prefers moving towards the cube (cosine near 1 far from it); one that has not
 scores the moves alike (small gap) and prefers one direction everywhere (high modal share).
 
-    python results/critic_probe.py runs/downstream/pushing_cpu --episodes 20 \
+    python results/archive/downstream/critic_probe.py runs/downstream/pushing_cpu --episodes 20 \
         --out results/archive/downstream/pushing_cpu/critic_probe.csv
 """
 

@@ -5,7 +5,7 @@ names the door angles reached as evidence of why a method does or does not open 
 
 .. code-block:: bash
 
-    python results/door_angles.py runs/state/state_opening --model switch final --episodes 20 \
+    python results/state/door_angles.py runs/state/state_opening --model switch final --episodes 20 \
         [--stochastic] [--out results/state/opening/door_angles.csv [--merge]]
 
 Episodes are reset with seeds 1,000,000 + i, as ``sb3-toc evaluate`` resets them; actions are the policy's mean, or

@@ -1,7 +1,7 @@
 """Where the force readings of a run come from: the share of steps with a non-zero force reading, and how many of
 those have the hand at its lowest height (fingertips at the table), early and late in the run.
 
-    python results/touch_height.py runs/results/Playing-v0__*
+    python results/archive/touch_height.py runs/results/Playing-v0__*
 
 Reads each run's replay buffer saved at the end of exploration (``switch/replay_buffer.pkl``, a
 ``FrameOnceDictReplayBuffer`` holding the whole 20k-step run); the touch vector holds the hand position (0:3) and

@@ -4,7 +4,7 @@ What ``object_touch_interaction``'s zero fill does on MiniTouch v2's joint senso
 
 .. code-block:: bash
 
-    python results/object_touch_fill.py [--episodes 5]
+    python results/parity/object_touch_fill.py [--episodes 5]
 
 Per task (the state ids: the image ids' physics and touch without the camera) and policy (random actions, the
 scripted solver of :func:`minitouch_envs.scripted.controller_for`), seeded episodes 0..N-1: the metric as

@@ -12,9 +12,10 @@ preferred direction; a hand moved by a constant bias ends at a bound), with its 
 the hand's mean x over the steps. ``--model switch`` probes the policy each run had at the end of its exploration
 (``switch/``) instead of its final one.
 
-    python results/policy_probe.py runs/results/Playing-v0__* --episodes 10
-    python results/policy_probe.py runs/downstream/pushing_cpu/Pushing-v0__* --episodes 20
-    python results/policy_probe.py runs/downstream/pushing_v1/Pushing-v1__* --episodes 20 --model switch
+    python results/archive/downstream/policy_probe.py runs/results/Playing-v0__* --episodes 10
+    python results/archive/downstream/policy_probe.py runs/downstream/pushing_cpu/Pushing-v0__* --episodes 20
+    python results/archive/downstream/policy_probe.py runs/downstream/pushing_v1/Pushing-v1__* --episodes 20 \
+        --model switch
 
 The episodes are built as each run's ``config.json`` says (the first run's: the runs must share their env).
 

@@ -2,7 +2,7 @@
 Collect the finished runs of a sweep (or of branches) into ``results/``: evaluate each one that has no
 ``evaluation.json`` yet, then copy its small files (never checkpoints or buffers) into ``OUT/<run>/``.
 
-    python results/collect_runs.py runs/downstream/pushing results/archive/downstream/pushing --episodes 50
+    python results/state/collect_runs.py runs/downstream/pushing results/archive/downstream/pushing --episodes 50
 
 A run is finished when it holds ``final/model.zip``; the others are listed and skipped, so a sweep part-way can be
 collected again later. An ``evaluation.json`` that cannot be read (cut short by a full disk) is evaluated again. The
@@ -13,7 +13,7 @@ gets ``evaluation_stochastic.json``: the same episodes with actions sampled from
 ``versions.jsonl`` (the code that trained it) and ``branch.json`` (their ``run_dir`` and ``source`` as folder names,
 not a machine's paths); and each phase's heat maps
 (``heatmaps_explore.npz``, ``heatmaps_adapt.npz``) without the windows' resume state, compressed (a few kB instead
-of 214 kB), which ``results/heatmap_figures.py`` reads.
+of 214 kB), which ``results/state/heatmap_figures.py`` reads.
 """
 
 from __future__ import annotations

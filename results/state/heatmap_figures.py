@@ -1,10 +1,10 @@
 """One figure of the object and hand x-y heat maps, early and late in exploration, per method (seeds summed).
 
-    python results/heatmap_figures.py runs/results/Playing-v0__* --out results/archive/playing_heatmaps.png
-    python results/heatmap_figures.py results/archive/downstream/opening --out heatmaps.png --table hand_range.csv
+    python results/state/heatmap_figures.py runs/results/Playing-v0__* --out results/archive/playing_heatmaps.png
+    python results/state/heatmap_figures.py results/archive/downstream/opening --out heatmaps.png --table hand_range.csv
 
 Reads each run's ``heatmaps_explore.npz`` (written by ``sb3_toc.lab.MetricsCallback``: counts of positions over the
-first and the last ``heatmap_steps`` env steps of the phase; ``results/collect_runs.py`` copies them without
+first and the last ``heatmap_steps`` env steps of the phase; ``results/state/collect_runs.py`` copies them without
 their resume state) and ``config.json``. Each panel shows the share of steps per bin, on a log colour scale; a
 panel with no counts in any run (Opening records no object position) is left out. ``--table`` writes, per run and
 window, how widely the hand ranged: the entropy (nats) of its bin distribution, the fewest bins that hold 90%

@@ -4,7 +4,7 @@ Collect the state grid's runs that finished since the last collection, in one co
 
 .. code-block:: bash
 
-    python results/collect_state_grid.py runs/state/state_opening results/state/opening --episodes 20
+    python results/state/collect_state_grid.py runs/state/state_opening results/state/opening --episodes 20
 
 A finished run (``final/model.zip``) of the grid's folder is collected when ``OUT`` lacks any of its files: its
 folder with both evaluations, its rows of ``door_angles.csv`` and ``door_angles_stochastic.csv``, or its rows of

@@ -1,9 +1,10 @@
 """One row per run folder: the Playing metrics over its exploration episodes and those of the last quarter of its steps.
 
-    python results/pilot_table.py results/archive/playing/Playing-v0__toc-pure__0 results/archive/playing_pilot/*
+    python results/archive/pilot_table.py results/archive/playing/Playing-v0__toc-pure__0 \
+        results/archive/playing_pilot/*
 
 For runs of one method and seed that differ in one setting (results/archive/run_playing_pilot.sh), where
-``results/summarize.py`` would pool them as seeds. Reads each folder's ``config.json`` and ``metrics.csv``.
+``results/archive/summarize.py`` would pool them as seeds. Reads each folder's ``config.json`` and ``metrics.csv``.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 # with --resume. A third run is stopped with `sb3-toc stop` once it has logged 5 episodes, and resumed. Prints
 # whether metrics.csv and the final weights are the same as the first run's.
 #
-#   bash results/exact_resume_check.sh [WORKDIR]      (with the project's venv active; about 3 minutes on one core;
+#   bash results/reproducibility/exact_resume_check.sh [WORKDIR]      (with the project's venv active; about 3 minutes on one core;
 #                                                     WORKDIR: a new temporary folder unless given)
 set -u
 work=${1:-$(mktemp -d)}

@@ -3,7 +3,7 @@ Env steps per second of runs, from the wall times of their TensorBoard logs: how
 
 .. code-block:: bash
 
-    python results/run_rates.py RUN [RUN ...] [--block 10000] [--project EXPLORE DOWNSTREAM]
+    python results/state/run_rates.py RUN [RUN ...] [--block 10000] [--project EXPLORE DOWNSTREAM]
 
 For each run folder (``sb3-toc train``'s, with ``tb/``), the per-episode scalars ``<phase>/episode_steps`` give the
 env step and the wall time at each episode's end. It prints, per run and phase, the env steps per second over each

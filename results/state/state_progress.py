@@ -4,7 +4,7 @@ stopped part-way, ``results/archive/state_opening_partway/``).
 
 .. code-block:: bash
 
-    python results/state_progress.py runs/state/state_opening [--window 100] [--curves 200] [--correlate 50]
+    python results/state/state_progress.py runs/state/state_opening [--window 100] [--curves 200] [--correlate 50]
 
 Per run folder (any folder below the given paths holding ``config.json`` and ``metrics.csv``), one row:
 

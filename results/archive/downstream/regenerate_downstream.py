@@ -1,25 +1,26 @@
 """
 Regenerate every table and figure of ``results/archive/downstream/`` from the committed run files (issue 15).
 
-    python results/regenerate_downstream.py              # every folder of results/archive/downstream/ with runs
-    python results/regenerate_downstream.py pushing_v1   # some of them
-    python results/regenerate_downstream.py picking_v1 --all-outputs   # a new folder: its report/ and heat maps too
+    python results/archive/downstream/regenerate_downstream.py              # every folder of it with runs
+    python results/archive/downstream/regenerate_downstream.py pushing_v1   # some of them
+    python results/archive/downstream/regenerate_downstream.py picking_v1 --all-outputs   # a new folder: all
 
 For each folder that holds collected runs (``<run>/config.json``, ``metrics.csv``, ``evaluation.json``, from
-``results/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
+``results/state/collect_runs.py``) it runs what the folder's outputs come from, with the commands given in
 ``results/archive/downstream/README.md``:
 
-- ``results/downstream_table.py FOLDER --random REFERENCE --out FOLDER`` (``runs.csv``, ``summary.md``,
-  ``success.png``, ``success_windows.csv``), against the random-policy reference of the runs' MiniTouch version
+- ``results/archive/downstream/downstream_table.py FOLDER --random REFERENCE --out FOLDER`` (``runs.csv``,
+  ``summary.md``, ``success.png``, ``success_windows.csv``), against the random-policy reference of the runs'
+  MiniTouch version
   (``random_reference.csv`` for ``-v0`` ids, ``random_reference_<version>.csv`` for later ones);
 - ``sb3-toc report FOLDER --out FOLDER/report [--no-figure]`` where the folder has a ``report/`` (its
   ``learning_curves.png`` only where the folder's ``report/`` has one, or with ``--all-outputs``);
-- ``results/heatmap_figures.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
+- ``results/state/heatmap_figures.py FOLDER [--phase adapt] --out ... --table ...`` where it has ``heatmaps.png`` or
   ``heatmaps_adapt.png`` (with ``hand_range.csv`` / ``hand_range_adapt.csv``);
 
 with ``--all-outputs``, the report and both heat maps whether or not the folder has them yet (for a folder just
-collected). Last, ``results/downstream_overview.py`` rewrites ``overview_v1.md`` / ``.csv`` from the v1 grids'
-``runs.csv``.
+collected). Last, ``results/archive/downstream/downstream_overview.py`` rewrites ``overview_v1.md`` / ``.csv`` from
+the v1 grids' ``runs.csv``.
 
 Outputs computed from the run folders themselves (``entropy_balance``, ``policy_probe``, ``critic_probe``) need
 the models and TensorBoard logs, which are not committed; their commands are in the README. ``git status`` after
@@ -37,7 +38,7 @@ from pathlib import Path
 from sb3_toc.lab.report import find_runs
 from sb3_toc.lab.run_folder import CONFIG_FILE, read_json
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[3]  # the repository root (this file is results/archive/downstream/...)
 RESULTS = Path("results")  # relative to ROOT, where the commands run, as the README gives them
 DOWNSTREAM = RESULTS / "archive" / "downstream"
 
@@ -63,7 +64,9 @@ def random_reference(runs: list[Path]) -> Path:
     (version,) = versions
     reference = DOWNSTREAM / ("random_reference.csv" if version == "v0" else f"random_reference_{version}.csv")
     if not (ROOT / reference).exists():
-        raise SystemExit(f"no random reference for {version}: run results/random_reference.py --out {reference}")
+        raise SystemExit(
+            f"no random reference for {version}: run results/archive/downstream/random_reference.py --out {reference}"
+        )
     return reference
 
 
@@ -72,7 +75,15 @@ def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
     runs = run_folders(folder)
     reference = str(random_reference(runs))
     found = [
-        [sys.executable, str(RESULTS / "downstream_table.py"), str(folder), "--random", reference, "--out", str(folder)]
+        [
+            sys.executable,
+            str(DOWNSTREAM / "downstream_table.py"),
+            str(folder),
+            "--random",
+            reference,
+            "--out",
+            str(folder),
+        ]
     ]
     if all_outputs or (ROOT / folder / "report").is_dir():
         report = [sys.executable, "-m", "sb3_toc", "report", str(folder), "--out", str(folder / "report")]
@@ -85,7 +96,7 @@ def commands(folder: Path, all_outputs: bool = False) -> list[list[str]]:
             found.append(
                 [
                     sys.executable,
-                    str(RESULTS / "heatmap_figures.py"),
+                    str(RESULTS / "state" / "heatmap_figures.py"),
                     str(folder),
                     *phase,
                     "--out",
@@ -115,7 +126,7 @@ def main() -> None:
         folders = [folder.relative_to(ROOT) for folder in sorted((ROOT / DOWNSTREAM).iterdir())]
         folders = [folder for folder in folders if holds_runs(folder)]
     found = [command for folder in folders for command in commands(folder, arguments.all_outputs)]
-    found.append([sys.executable, str(RESULTS / "downstream_overview.py")])  # reads the v1 folders' runs.csv
+    found.append([sys.executable, str(DOWNSTREAM / "downstream_overview.py")])  # reads the v1 folders' runs.csv
     for command in found:
         print("$", " ".join(Path(part).name if part == sys.executable else part for part in command), flush=True)
         subprocess.run(command, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
