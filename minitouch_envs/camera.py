@@ -19,16 +19,18 @@ _GRAY_WEIGHTS = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 class Camera:
     """
-    The camera methods of :class:`~minitouch_envs.simulator.Simulator`, which owns the client (``client``, ``gui``)
-    and sets the backdrop state these read (``_backdrop``, ``_textured``, ``_textured_frames``) in its constructor.
+    The camera methods of :class:`~minitouch_envs.simulator.Simulator`, which owns the client (``client``, ``gui``);
+    the backdrop state is the camera's own.
     """
 
     client: BulletClient
     gui: bool
-    _backdrop: np.ndarray | None
-    #: With :meth:`use_textured_backdrop`: the backdrop's URDF, pose and camera, and its frames by size.
-    _textured: tuple[str, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None
-    _textured_frames: dict[tuple[int, int], np.ndarray]
+
+    def __init__(self) -> None:
+        self._backdrop: np.ndarray | None = None
+        #: With :meth:`use_textured_backdrop`: the backdrop's URDF, pose and camera, and its frames by size.
+        self._textured: tuple[str, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
+        self._textured_frames: dict[tuple[int, int], np.ndarray] = {}
 
     def camera_matrices(
         self, target: Sequence[float], distance: float, yaw: float, pitch: float, fov: float, near: float, far: float

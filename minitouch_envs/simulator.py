@@ -56,10 +56,7 @@ class Simulator(Camera):
         bc.setGravity(0.0, 0.0, -gravity)
         # Bit-exact replays need a deterministic order of overlapping pairs.
         bc.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=solver_iterations)
-        self._backdrop: np.ndarray | None = None
-        #: With :meth:`use_textured_backdrop`: the backdrop's URDF, pose and camera, and its frames by size.
-        self._textured: tuple[str, tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
-        self._textured_frames: dict[tuple[int, int], np.ndarray] = {}
+        super().__init__()
 
     @property
     def client(self) -> BulletClient:

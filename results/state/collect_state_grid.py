@@ -40,7 +40,7 @@ ROW_FILES = ("door_angles.csv", "door_angles_stochastic.csv", "entropy_balance.c
 
 
 def sibling(name: str) -> ModuleType:
-    """:return: the script ``results/<name>.py`` as a module"""
+    """:return: the script ``<name>.py`` beside this one as a module"""
     spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # as importlib's recipe does (dataclasses look their module up there)

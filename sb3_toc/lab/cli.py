@@ -36,9 +36,10 @@ from sb3_toc.lab.branch import branch_name, branch_run, branch_spec
 from sb3_toc.lab.cli_parser import build_parser, parse_overrides
 from sb3_toc.lab.evaluation import evaluate_run, find_model, load_run_spec
 from sb3_toc.lab.phases import RunStopped, TwoPhaseRun
-from sb3_toc.lab.presets import GROUPS, PRESETS, resolve_config
+from sb3_toc.lab.presets import PRESETS, resolve_config
 from sb3_toc.lab.provenance import code_version
 from sb3_toc.lab.run_folder import request_stop, write_text_atomic
+from sb3_toc.lab.schema import GROUPS
 from sb3_toc.lab.spec import RunSpec, default_env_module, env_module_option, run_name
 
 #: The packages the commands import only when they need them: module -> (the package that pip installs, the extra of

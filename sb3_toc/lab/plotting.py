@@ -37,7 +37,7 @@ from sb3_toc.lab.run_reader import (  # noqa: F401  (the names this module gave 
     TRAINING_FILES,
     LeftOutRunWarning,
     Run,
-    _load_runs,
+    load_distinct_runs,
     load_run,
     part_way_reason,
     read_runs,
@@ -153,7 +153,7 @@ def learning_curves(
         of first appearance
     """
     _check_curve_arguments(metrics, bins)
-    runs, phases = _load_runs(run_dirs, phase, include_unfinished)
+    runs, phases = load_distinct_runs(run_dirs, phase, include_unfinished)
     return _curves(runs, phases, metrics, bins)
 
 
@@ -182,7 +182,7 @@ def present_metrics(
     :return: the metrics some episode of the runs (of ``phase``; ``None``: any phase) has a value for, of the runs
         :func:`read_runs` counts
     """
-    return _present_metrics(*_load_runs(run_dirs, phase, include_unfinished))
+    return _present_metrics(*load_distinct_runs(run_dirs, phase, include_unfinished))
 
 
 def _curves(runs: list[Run], phases: list[str], metrics: Sequence[str] | None, bins: int) -> list[Curve]:
@@ -262,7 +262,7 @@ def plot_runs(
         ) from error
     wanted = None if metrics is None or list(metrics) == ["all"] else metrics
     _check_curve_arguments(wanted, bins)
-    runs, phases_found = _load_runs(run_dirs, phase, include_unfinished)
+    runs, phases_found = load_distinct_runs(run_dirs, phase, include_unfinished)
     if metrics is None:  # the paper's four that the runs have, else every metric they have
         present = _present_metrics(runs, phases_found)
         wanted = [metric for metric in PAPER_METRICS if metric in present] or None

@@ -262,7 +262,7 @@ def read_runs(run_dirs: Sequence[str | Path], include_unfinished: bool = False) 
     return runs
 
 
-def _load_runs(
+def load_distinct_runs(
     run_dirs: Sequence[str | Path], phase: str | None, include_unfinished: bool = False
 ) -> tuple[list[Run], list[str]]:
     """:return: the runs (:func:`read_runs`), checked to be distinct, and the phases to report (``[phase]`` or all)"""
