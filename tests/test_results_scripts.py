@@ -406,6 +406,28 @@ def test_state_table_refuses_runs_of_two_env_versions(tmp_path):
         state_table.state_table([str(tmp_path)], "opening")
 
 
+def test_state_table_gives_an_ablations_runs_their_own_column(tmp_path):
+    """The lambda ablation (results/opening_v3_lambda): ToC runs of one seed and two lambdas are two columns."""
+    state_table = _script("state_table")
+    pilot = ROOT / "results" / "state" / "pilot"
+    for name in ("OpeningState-v2__sac__0", "OpeningState-v2__toc__0"):
+        shutil.copytree(pilot / name, tmp_path / name)
+    shutil.copytree(pilot / "OpeningState-v2__toc__0", tmp_path / "OpeningState-v2__toc__0__forward_weight=1.0")
+    config_file = tmp_path / "OpeningState-v2__toc__0__forward_weight=1.0" / "config.json"
+    config = json.loads(config_file.read_text())
+    config["forward_weight"] = 1.0
+    config_file.write_text(json.dumps(config))
+    table = state_table.state_table([str(tmp_path)], "opening")
+    header = next(line for line in table.splitlines() if line.startswith("| metric"))
+    # summarize's order: SAC first, then by method and label (null: the method's default lambda, 0.5).
+    assert header.split(" | ")[1:4] == ["sac", "toc (forward_weight=1.0)", "toc (forward_weight=null)"]
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:] for line in table.splitlines() if "|" in line}
+    # The copy holds the same episodes: both columns give the pilot's ToC figure.
+    assert rows["exploration success"][1].startswith("0.0428 ") and rows["exploration success"][2].startswith("0.0428 ")
+    assert "- toc (forward_weight=1.0): seed 0: episode 149 (step 29,754)" in table.splitlines()
+    assert "- toc (forward_weight=null): seed 0: episode 149 (step 29,754)" in table.splitlines()
+
+
 def test_state_progress_counts_the_pilots_successes_per_phase():
     state_progress = _script("state_progress")
     lines = state_progress.progress_table([str(ROOT / "results" / "state" / "pilot")], window=50)

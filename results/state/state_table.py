@@ -37,7 +37,7 @@ import math
 from pathlib import Path
 
 from sb3_toc.lab.plotting import load_run
-from sb3_toc.lab.report import find_runs, summarize, wilson_interval
+from sb3_toc.lab.report import ablation_labels, find_runs, summarize, wilson_interval
 
 PARITY_FOLDER = Path(__file__).resolve().parent.parent / "parity"
 
@@ -104,7 +104,9 @@ def state_table(run_dirs: list[str], task: str) -> str:
     """
     runs = [load_run(path) for path in find_runs(run_dirs)]
     rows = summarize(runs, metrics=("success", "steps_to_success", "episode_steps", "touch_interaction"))
-    methods = list(dict.fromkeys(row["method"] for row in rows))
+    labels = ablation_labels(runs)
+    column = _columns([(run.method, label) for run, label in zip(runs, labels)])
+    methods = list(dict.fromkeys(column[row["method"], row["ablation"]] for row in rows))
     envs = sorted({row["env"] for row in rows})
     versions = sorted({env.rsplit("-", 1)[-1] for env in envs})
     if len(versions) != 1:
@@ -120,14 +122,37 @@ def state_table(run_dirs: list[str], task: str) -> str:
     for label, phase, metric, key in ROWS:
         cells = []
         for method in methods:
-            found = [row for row in rows if (row["phase"], row["metric"], row["method"]) == (phase, metric, method)]
+            found = [
+                row
+                for row in rows
+                if (row["phase"], row["metric"], column[row["method"], row["ablation"]]) == (phase, metric, method)
+            ]
             cells.append(_cell(found[0]) if found else "-")
         lines.append(f"| {label} | " + " | ".join([*cells, random[key], " / ".join(map(str, paper[key]))]) + " |")
     lines += ["", "The first exploration episode that reached the task's success, per run:", ""]
     for method in methods:
-        firsts = [first_success(run) for run in sorted(runs, key=lambda run: run.seed) if run.method == method]
+        firsts = [
+            first_success(run)
+            for run, label in sorted(zip(runs, labels), key=lambda pair: pair[0].seed)
+            if column[run.method, label] == method
+        ]
         lines.append(f"- {method}: " + "; ".join(firsts))
     return "\n".join(lines) + "\n"
+
+
+def _columns(groups: list[tuple[str, str]]) -> dict[tuple[str, str], str]:
+    """
+    :param groups: per run, its method and its ablation label (:func:`~sb3_toc.lab.report.ablation_labels`)
+    :return: each (method, label)'s column: the method's name, followed by the label where the method's runs differ
+        in it (an ablation's lambda: ``toc (forward_weight=1.0)``)
+    """
+    labels_of: dict[str, set[str]] = {}
+    for method, label in groups:
+        labels_of.setdefault(method, set()).add(label)
+    return {
+        (method, label): f"{method} ({label})" if len(labels_of[method]) > 1 and label else method
+        for method, label in groups
+    }
 
 
 def first_success(run) -> str:
