@@ -12,7 +12,9 @@ Builds the preset's SAC + ToC run as ``train_components.py`` does, fills the rep
 * the wall time per update, the share of it inside top-level operators, and the rest (Python around them:
   module calls, sampling's NumPy, logging);
 * the matrix products' count, floating-point operations and self time (the arithmetic's share);
-* the ``--top`` operators by self CPU time.
+* the ``--top`` operators by self CPU time;
+* before them, the cheapest operators' cost per call from Python on this machine (a view, an in-place add on one
+  element, a product that autograd records): what each of the top-level operators costs at the least.
 
 The profiler adds its own cost to every operator: read the counts and the shares, not the milliseconds.
 """
@@ -20,6 +22,7 @@ The profiler adds its own cost to every operator: read the counts and the shares
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -46,6 +49,32 @@ def matmul_gflops(repeats: int = 2000) -> float:
     for _ in range(repeats):
         th.mm(left, right)
     return 2 * 128 * 256 * 128 * repeats / (time.perf_counter() - start) / 1e9
+
+
+def python_op_costs(calls: int = 20000, rounds: int = 5) -> dict[str, float]:
+    """
+    :return: microseconds per call, from Python, of the cheapest operators (the best of ``rounds`` rounds): a view
+        (``t()``), an in-place add on one element, and a multiplication that autograd records
+    """
+    one, square = th.zeros(1), th.zeros(128, 128)
+    weight = th.zeros(128, 128, requires_grad=True)
+    operators = {
+        "a view, t() of 128 x 128": lambda: square.t(),
+        "an in-place add_ on 1 element": lambda: one.add_(1),
+        "a product autograd records, 128 x 128 * 2": lambda: weight * 2,
+    }
+    costs = {}
+    for name, operator in operators.items():
+        for _ in range(1000):
+            operator()
+        best = math.inf
+        for _ in range(rounds):
+            start = time.perf_counter()
+            for _ in range(calls):
+                operator()
+            best = min(best, (time.perf_counter() - start) / calls * 1e6)
+        costs[name] = best
+    return costs
 
 
 def profile_updates(name: str, update: Callable[[], None], updates: int, top: int, gflops: float) -> None:
@@ -102,6 +131,8 @@ def main() -> None:
     print(f"env: {args.env}; preset {args.preset}; PyTorch threads: {th.get_num_threads()}; {args.updates} updates")
     gflops = matmul_gflops()
     print(f"one (128 x 256) @ (256 x 128) product, unprofiled: {gflops:.1f} GFLOP/s")
+    for name, cost in python_op_costs().items():
+        print(f"{name}, from Python: {cost:.2f} us per call")
     batch_size = config["sac"]["batch_size"]
     sac_update = lambda: model.train(1, batch_size)  # noqa: E731
     profile_updates("SAC update (model.train(1, batch_size))", sac_update, args.updates, args.top, gflops)
