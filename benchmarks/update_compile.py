@@ -18,7 +18,6 @@ ones (Inductor fuses the element-wise operations), so a compiled run is not the 
 
 from __future__ import annotations
 
-import argparse
 import functools
 import statistics
 import time
@@ -27,12 +26,7 @@ from collections.abc import Callable
 import torch as th
 from torch import nn
 from torch._dynamo.utils import counters
-from train_components import WARMUP_TRAIN_STEPS  # this folder's benchmark (run as a script)
-from train_throughput import toc_env
-
-import minitouch_envs  # noqa: F401  (registers the envs)
-from sb3_toc.lab.builders import make_sac
-from sb3_toc.lab.presets import apply_torch_settings, resolve_config
+from update_profile import filled_run, run_parser  # this folder's benchmark (run as a script)
 
 
 def sequentials(root: nn.Module) -> list[nn.Sequential]:
@@ -94,27 +88,16 @@ def per_update_ms(update: Callable[[], None], updates: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", default="MiniTouch/OpeningState-v2")
-    parser.add_argument("--preset", default="state", choices=["cpu", "paper", "state"])
-    parser.add_argument("--updates", type=int, default=100)
+    parser = run_parser(__doc__, updates=100)
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--mode", default="default", help="torch.compile's mode (default, max-autotune-no-cudagraphs)")
-    parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if args.updates < 1 or args.rounds < 1:
         parser.error(f"--updates and --rounds must be at least 1, got {args.updates} and {args.rounds}")
-
     # Every module's run_layers is one code object with its own guards (and the target critics run without grad):
     # more variants than Dynamo's default of 8 per code object, past which it would run them eager.
     th._dynamo.config.recompile_limit = 64
-    config = resolve_config(args.preset, {"torch.num_threads": args.threads})
-    apply_torch_settings(config)
-    th.manual_seed(args.seed)
-    env, callback = toc_env(args.env, config, args.seed)
-    model = make_sac(env, config, seed=args.seed)
-    model.learn(config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS, callback=callback)
+    env, model, callback, config = filled_run(args)
     batch_size = config["sac"]["batch_size"]
     updates = {
         "SAC update": (lambda: model.train(1, batch_size), sequentials(model.policy)),

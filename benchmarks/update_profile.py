@@ -26,6 +26,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 import torch as th
 from torch.profiler import ProfilerActivity, profile
@@ -112,22 +113,36 @@ def profile_updates(name: str, update: Callable[[], None], updates: int, top: in
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=top))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def run_parser(description: str, updates: int) -> argparse.ArgumentParser:
+    """:return: the options of the update benchmarks (this one's and ``update_compile.py``'s)"""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="MiniTouch/OpeningState-v2")
     parser.add_argument("--preset", default="state", choices=["cpu", "paper", "state"])
-    parser.add_argument("--updates", type=int, default=50)
+    parser.add_argument("--updates", type=int, default=updates)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--top", type=int, default=15)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    return parser
 
+
+def filled_run(args: argparse.Namespace) -> tuple[Any, Any, Any, dict[str, Any]]:
+    """
+    :return: the preset's SAC + ToC run (env, model, callback, configuration) after ``learning_starts + 200`` steps of
+        ``learn()``, so that both updates have a replay buffer to sample
+    """
     config = resolve_config(args.preset, {"torch.num_threads": args.threads})
     apply_torch_settings(config)
     th.manual_seed(args.seed)
     env, callback = toc_env(args.env, config, args.seed)
     model = make_sac(env, config, seed=args.seed)
     model.learn(config["sac"]["learning_starts"] + WARMUP_TRAIN_STEPS, callback=callback)
+    return env, model, callback, config
+
+
+def main() -> None:
+    parser = run_parser(__doc__, updates=50)
+    parser.add_argument("--top", type=int, default=15)
+    args = parser.parse_args()
+    env, model, callback, config = filled_run(args)
     print(f"env: {args.env}; preset {args.preset}; PyTorch threads: {th.get_num_threads()}; {args.updates} updates")
     gflops = matmul_gflops()
     print(f"one (128 x 256) @ (256 x 128) product, unprofiled: {gflops:.1f} GFLOP/s")
