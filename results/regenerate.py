@@ -37,6 +37,9 @@ The steps (``--list`` prints each command):
   ``state/pilot/table.md`` (the paper's four metrics beside random actions and the paper's numbers), and of the
   grid's finished runs, ``sb3-toc report results/state/opening`` -> ``state/opening/summary.md`` and
   ``state/opening/table.md``;
+- ``opening v3`` and ``playing v3``: ``sb3-toc report`` -> ``opening_v3/summary.md``, ``playing_v3/summary.md``;
+  ``state_table.py`` -> ``opening_v3/table.md``; ``heatmap_figures.py`` -> ``playing_v3/heatmaps.png``,
+  ``playing_v3/hand_range.csv``;
 - ``minigrid``: ``minigrid/table.py results/minigrid`` -> ``minigrid/table.md``, ``minigrid/runs.csv``;
 - ``intrinsic_scale``: ``intrinsic_scale.py --summarize`` of both CSV files: the tables of ``results/README.md``;
 - ``classic_control``: ``classic_control/run.py --table`` of its three folders: the tables of its README.
@@ -217,6 +220,20 @@ def steps() -> list[Step]:
             ("results/state/pilot/table.md",),
         ),
         Step("opening v3 report", _report("results/opening_v3"), ("results/opening_v3/summary.md",)),
+        Step("playing v3 report", _report("results/playing_v3"), ("results/playing_v3/summary.md",)),
+        Step(
+            "playing v3 heat maps",
+            (
+                PYTHON,
+                "results/state/heatmap_figures.py",
+                "results/playing_v3",
+                "--out",
+                "results/playing_v3/heatmaps.png",
+                "--table",
+                "results/playing_v3/hand_range.csv",
+            ),
+            ("results/playing_v3/heatmaps.png", "results/playing_v3/hand_range.csv"),
+        ),
         Step(
             "opening v3 table",
             (
