@@ -13,6 +13,9 @@ Builds the preset's SAC + ToC run (``make_sac``, the ToC module and its callback
 * ``labelling``: the intrinsic reward of one new transition, as the callback computes it per env step;
 * ``refresh``: the refresh of every stored transition, per transition.
 
+Below the table: the curiosity update timed again over its batch and over one row more, the marginal cost of a row
+against the labelling's own pass over one (what folding the labelling into the update's pass would save).
+
 Passes alone: the SAC update's forward and backward passes (the three encoder passes, actor, critics, target
 critics, the critic and actor losses' backward) on one fixed batch, without sampling, optimizer steps or logging;
 the curiosity update's likewise (the module's ``compute_loss`` and its backward on one fixed batch of the callback's
@@ -53,6 +56,24 @@ def median_ms(function: Callable[[], Any], repeats: int) -> float:
         function()
         times.append(time.perf_counter() - start)
     return 1000.0 * float(np.median(times))
+
+
+def wider_update_ms(callback: CuriosityCallback, repeats: int) -> tuple[float, float]:
+    """
+    :return: the median wall times of the curiosity update (``callback.train()``) over its batch and over one row
+        more, in milliseconds, the two sizes alternated call by call so that a host's drift moves both alike
+    """
+    times: dict[int, list[float]] = {0: [], 1: []}
+    for index in range(2 * repeats + 2):
+        extra = index % 2
+        callback.batch_size += extra
+        start = time.perf_counter()
+        callback.train()
+        elapsed = time.perf_counter() - start
+        callback.batch_size -= extra
+        if index >= 2:  # the first call of each size warms up
+            times[extra].append(elapsed)
+    return 1000.0 * float(np.median(times[0])), 1000.0 * float(np.median(times[1]))
 
 
 def update_arithmetic(model: SharedEncoderSAC) -> Callable[[], None]:
@@ -141,6 +162,7 @@ def main() -> None:
     ]
     arithmetic = median_ms(update_arithmetic(model), args.repeats)
     curiosity_floor = median_ms(curiosity_arithmetic(model, callback), args.repeats)
+    update_ms, wider_ms = wider_update_ms(callback, 3 * args.repeats)
     env.close()
 
     device = "cuda" if th.cuda.is_available() else "cpu"
@@ -162,6 +184,13 @@ def main() -> None:
     print(
         f"| curiosity update's passes alone (fixed batch) | {curiosity_floor:.3f} | {1 / cb['train_freq']:g} | "
         f"{curiosity_floor / cb['train_freq']:.2f} |"
+    )
+    label_ms = rows[4][1]
+    print(
+        f"\nThe curiosity update over {cb['batch_size'] + 1} rows: {wider_ms:.3f} ms against {update_ms:.3f} over "
+        f"{cb['batch_size']} (alternated, call by call): one more row costs {wider_ms - update_ms:.3f} ms, the "
+        f"labelling's own pass {label_ms:.3f}; folding the labelling into the update's pass would save about "
+        f"{label_ms - (wider_ms - update_ms):.3f} ms per labelled step."
     )
 
 
