@@ -151,13 +151,14 @@ def main() -> None:
         callback._reward(obs, actions, next_obs, new=True)
 
     refresh_ms = median_ms(callback.refresh_rewards, max(3, args.repeats // 50)) / stored
+    label_ms = median_ms(label, args.repeats)
     sac, cb = config["sac"], config["callback"]
     rows = [
         ("env step", median_ms(env_step, args.repeats), 1.0),
         ("act (predict one observation)", median_ms(lambda: model.predict(observation), args.repeats), 1.0),
         ("SAC update", median_ms(lambda: model.train(1, sac["batch_size"]), args.repeats), 1 / sac["train_freq"]),
         ("curiosity update", median_ms(callback.train, args.repeats), cb["gradient_steps"] / cb["train_freq"]),
-        ("labelling (one new transition)", median_ms(label, args.repeats), 1.0),
+        ("labelling (one new transition)", label_ms, 1.0),
         ("refresh (per stored transition)", refresh_ms, sac["buffer_size"] / cb["refresh_freq"]),
     ]
     arithmetic = median_ms(update_arithmetic(model), args.repeats)
@@ -185,7 +186,6 @@ def main() -> None:
         f"| curiosity update's passes alone (fixed batch) | {curiosity_floor:.3f} | {1 / cb['train_freq']:g} | "
         f"{curiosity_floor / cb['train_freq']:.2f} |"
     )
-    label_ms = rows[4][1]
     print(
         f"\nThe curiosity update over {cb['batch_size'] + 1} rows: {wider_ms:.3f} ms against {update_ms:.3f} over "
         f"{cb['batch_size']} (alternated, call by call): one more row costs {wider_ms - update_ms:.3f} ms, the "

@@ -48,35 +48,39 @@ def run_layers(module: nn.Sequential, inputs: th.Tensor) -> th.Tensor:
     return inputs
 
 
-class LossCompiler:
-    """The curiosity module's ``compute_loss`` (every network's forward and the losses) through ``torch.compile``."""
-
-    def __init__(self, curiosity: nn.Module) -> None:
-        self.curiosity = curiosity
-
-    def set(self, compiled: bool, mode: str) -> None:
-        """Compile the module's ``compute_loss`` (its graph breaks where it reads a value), or restore the eager one"""
-        if compiled:
-            eager = type(self.curiosity).compute_loss.__get__(self.curiosity)
-            self.curiosity.compute_loss = th.compile(eager, mode=mode)
-        else:
-            self.curiosity.__dict__.pop("compute_loss", None)
-
-
-def set_compiled(modules: list[nn.Sequential | LossCompiler], compiled: bool, mode: str) -> None:
+class Switch:
     """
-    Route each module's calls through ``torch.compile`` or back to eager. ``nn.Module.compile()`` compiles nothing
-    with PyTorch 2.13 here (it wraps ``Module._call_impl``, a frame of ``torch.nn`` that Dynamo skips: no graph, no
-    compile time), so the module's call goes to a compiled :func:`run_layers` instead, through the attribute that
-    ``nn.Module.compile`` sets (``_compiled_call_impl``; ``None`` is eager).
+    One module's calls, eager or through a ``torch.compile`` wrapper made once (so that every compiled round reuses
+    what the first compiled): an ``nn.Sequential``'s calls, or with ``whole_loss`` a curiosity module's
+    ``compute_loss`` (every network's forward, the statistics and the losses; its graph breaks where it reads a
+    value).
+
+    ``nn.Module.compile()`` compiles nothing with PyTorch 2.13 here (it wraps ``Module._call_impl``, a frame of
+    ``torch.nn`` that Dynamo skips: no graph, no compile time), so a ``Sequential``'s call goes to a compiled
+    :func:`run_layers` instead, through the attribute that ``nn.Module.compile`` sets (``_compiled_call_impl``;
+    ``None`` is eager).
     """
-    for module in modules:
-        if isinstance(module, LossCompiler):
-            module.set(compiled, mode)
-        elif compiled:
-            module._compiled_call_impl = th.compile(functools.partial(run_layers, module), mode=mode)
+
+    def __init__(self, module: nn.Module, mode: str, whole_loss: bool = False) -> None:
+        self.module, self.whole_loss = module, whole_loss
+        eager = type(module).compute_loss.__get__(module) if whole_loss else functools.partial(run_layers, module)
+        self.compiled = th.compile(eager, mode=mode)
+
+    def set(self, compiled: bool) -> None:
+        """Route the calls through the compiled wrapper (``True``) or back to eager"""
+        if self.whole_loss:
+            if compiled:
+                self.module.compute_loss = self.compiled
+            else:
+                self.module.__dict__.pop("compute_loss", None)
         else:
-            module._compiled_call_impl = None
+            self.module._compiled_call_impl = self.compiled if compiled else None
+
+
+def set_compiled(switches: list[Switch], compiled: bool) -> None:
+    """Route every switch's calls through its compiled wrapper, or back to eager"""
+    for switch in switches:
+        switch.set(compiled)
 
 
 def per_update_ms(update: Callable[[], None], updates: int) -> float:
@@ -100,16 +104,25 @@ def main() -> None:
     env, model, callback, config = filled_run(args)
     batch_size = config["sac"]["batch_size"]
     updates = {
-        "SAC update": (lambda: model.train(1, batch_size), sequentials(model.policy)),
-        "curiosity update": (callback.train, sequentials(callback.curiosity)),
-        "curiosity update, its whole loss compiled": (callback.train, [LossCompiler(callback.curiosity)]),
+        "SAC update": (
+            lambda: model.train(1, batch_size),
+            [Switch(module, args.mode) for module in sequentials(model.policy)],
+        ),
+        "curiosity update": (
+            callback.train,
+            [Switch(module, args.mode) for module in sequentials(callback.curiosity)],
+        ),
+        "curiosity update, its whole loss compiled": (
+            callback.train,
+            [Switch(callback.curiosity, args.mode, whole_loss=True)],
+        ),
     }
     print(f"env: {args.env}; preset {args.preset}; PyTorch {th.__version__}, threads: {th.get_num_threads()}")
     print(f"{args.rounds} rounds of {args.updates} updates each way, interleaved; torch.compile mode {args.mode!r}\n")
     print("| update | modules compiled | compile time | eager, ms per update | compiled | compiled / eager |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    for name, (update, modules) in updates.items():
-        set_compiled(modules, True, args.mode)
+    for name, (update, switches) in updates.items():
+        set_compiled(switches, True)
         graphs_before = counters["stats"]["unique_graphs"]
         start = time.perf_counter()
         for _ in range(3):  # the first calls compile (and a second batch size would compile again)
@@ -118,15 +131,15 @@ def main() -> None:
         graphs = counters["stats"]["unique_graphs"] - graphs_before
         eager, compiled = [], []
         for _ in range(args.rounds):
-            set_compiled(modules, False, args.mode)
+            set_compiled(switches, False)
             eager.append(per_update_ms(update, args.updates))
-            set_compiled(modules, True, args.mode)
+            set_compiled(switches, True)
             compiled.append(per_update_ms(update, args.updates))
-        set_compiled(modules, False, args.mode)
+        set_compiled(switches, False)
         low, high = min(c / e for c, e in zip(compiled, eager)), max(c / e for c, e in zip(compiled, eager))
         eager_ms, compiled_ms = statistics.median(eager), statistics.median(compiled)
         print(
-            f"| {name} | {len(modules)} ({graphs} graphs) | {compile_s:.1f} s | {eager_ms:.2f} | {compiled_ms:.2f} | "
+            f"| {name} | {len(switches)} ({graphs} graphs) | {compile_s:.1f} s | {eager_ms:.2f} | {compiled_ms:.2f} | "
             f"{compiled_ms / eager_ms:.2f}x [{low:.2f}-{high:.2f}] |"
         )
     env.close()
