@@ -57,7 +57,8 @@ Every ``sb3-toc report`` runs with ``--no-figure``: no committed report folder h
 - ``intrinsic_scale.csv``, ``intrinsic_scale_normalize.csv`` (``intrinsic_scale.py --out``: trains SAC, 18 and 12
   runs), the run folders of every grid (training), ``reproducibility/metrics.csv`` (training;
   ``tests/test_reproduction.py --runslow`` remakes it);
-- ``archive/downstream/entropy_balance.*``, ``archive/downstream/pushing_v1/entropy_balance.*`` (TensorBoard logs),
+- ``archive/downstream/entropy_balance.*``, ``archive/downstream/pushing_v1/entropy_balance.*``,
+  ``opening_v3/entropy_balance.*``, ``playing_v3/entropy_balance.*`` (TensorBoard logs),
   ``policy_probe*.md``, ``critic_probe.csv``, the policy-probe tables and ``reward_by_state.py``'s and
   ``touch_height.py``'s tables of ``archive/README.md`` (the run folders' models and replay buffers), and the first
   Playing comparison's tables and ``*_old_env.png`` figures (its run files were never committed);
