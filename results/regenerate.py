@@ -40,6 +40,9 @@ The steps (``--list`` prints each command):
 - ``opening v3`` and ``playing v3``: ``sb3-toc report`` -> ``opening_v3/summary.md``, ``playing_v3/summary.md``;
   ``state_table.py`` -> ``opening_v3/table.md``; ``heatmap_figures.py`` -> ``playing_v3/heatmaps.png``,
   ``playing_v3/hand_range.csv``;
+- ``opening v3 lambda``: ``sb3-toc report`` and ``state_table.py`` -> ``opening_v3_lambda/summary.md`` and
+  ``table.md`` (the lambda grid's runs), and ``state_table.py`` over grid 1's SAC and ToC seeds 0-2 with them ->
+  ``opening_v3_lambda/ablation.md``;
 - ``minigrid``: ``minigrid/table.py results/minigrid`` -> ``minigrid/table.md``, ``minigrid/runs.csv``;
 - ``intrinsic_scale``: ``intrinsic_scale.py --summarize`` of both CSV files: the tables of ``results/README.md``;
 - ``classic_control``: ``classic_control/run.py --table`` of its three folders: the tables of its README.
@@ -247,6 +250,40 @@ def steps() -> list[Step]:
                 "results/opening_v3/table.md",
             ),
             ("results/opening_v3/table.md",),
+        ),
+        Step(
+            "opening v3 lambda report", _report("results/opening_v3_lambda"), ("results/opening_v3_lambda/summary.md",)
+        ),
+        Step(
+            "opening v3 lambda table",
+            (
+                PYTHON,
+                "results/state/state_table.py",
+                "results/opening_v3_lambda",
+                "--task",
+                "opening",
+                "--out",
+                "results/opening_v3_lambda/table.md",
+            ),
+            ("results/opening_v3_lambda/table.md",),
+        ),
+        Step(
+            "opening v3 lambda ablation",
+            (
+                PYTHON,
+                "results/state/state_table.py",
+                *(
+                    f"results/opening_v3/OpeningState-v3__{method}__{seed}"
+                    for method in ("sac", "toc")
+                    for seed in range(3)
+                ),
+                "results/opening_v3_lambda",
+                "--task",
+                "opening",
+                "--out",
+                "results/opening_v3_lambda/ablation.md",
+            ),
+            ("results/opening_v3_lambda/ablation.md",),
         ),
         Step(
             "minigrid table",
