@@ -617,6 +617,29 @@ def test_entropy_balance_out_keeps_rows_of_runs_whose_logs_are_gone_only_with_me
     assert "--merge keeps the rows of an --out file" in capsys.readouterr().err
 
 
+def test_entropy_balance_summary_keeps_a_grids_settings_apart():
+    """A lambda grid's runs share env and method: the summary averages the seeds of each setting, not both settings."""
+    balance = _script("entropy_balance")
+
+    def row(run: str, alpha: float) -> dict[str, object]:
+        values = dict.fromkeys(balance.SUMMARY[1:], 1.0)
+        return {"folder": "lambda", "run": run, "window_end": 5000, **values, "alpha": alpha}
+
+    runs = [("0", 0.0, 0.2), ("1", 0.0, 0.4), ("0", 1.0, 0.8), ("1", 1.0, 1.0)]
+    rows = [row(f"OpeningState-v3__toc__{seed}__forward_weight={weight}", alpha) for seed, weight, alpha in runs]
+    rows.append(row("OpeningState-v3__sac__0", 0.5))
+    summary = {
+        name: (count, means[balance.SUMMARY.index("alpha") - 1]) for name, count, _, *means in balance.summary(rows)
+    }
+    assert sorted(summary) == [
+        "lambda: OpeningState-v3 sac",
+        "lambda: OpeningState-v3 toc forward_weight=0.0",
+        "lambda: OpeningState-v3 toc forward_weight=1.0",
+    ]
+    assert [summary[name][0] for name in sorted(summary)] == [1, 2, 2]
+    assert [summary[name][1] for name in sorted(summary)] == pytest.approx([0.5, 0.3, 0.9])
+
+
 def test_door_angles_out_keeps_rows_of_other_runs_and_models_only_with_merge(tmp_path, monkeypatch):
     door_angles = _script("door_angles")
     out = tmp_path / "door_angles.csv"

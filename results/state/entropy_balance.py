@@ -23,7 +23,8 @@ score of the policy's own actions, ``min(Q1, Q2)``: SB3's actor loss is ``alpha 
 over the minibatch, so ``q_policy = alpha * log_pi - train/actor_loss`` at each logged step. By default only the
 exploration phase; ``--phase all`` adds the downstream phase's windows, for runs that log ``train/entropy`` (the
 downstream phase may fix alpha, ``adapt.ent_coef``, and then logs no loss to read ``log_pi`` from). The second table
-averages each folder's task and method's runs per window. ``--out`` writes the first table as CSV and both, as
+averages each folder's task and method's runs per window (runs of one method whose names differ after the seed,
+a grid's settings such as ``forward_weight=0.0``, apart). ``--out`` writes the first table as CSV and both, as
 printed, to the same path with ``.md``; an ``--out`` file that already holds rows of other runs or phases (a grid's
 earlier runs, whose logs may be gone) is refused, naming them, unless ``--merge`` keeps those rows (as the CSV has
 them, to 3 significant digits) in both tables, beside the rows read this time. Branches (``sb3-toc branch``) copy
@@ -212,12 +213,15 @@ SUMMARY = (
 
 def summary(rows: list[dict[str, object]]) -> list[list[object]]:
     """
-    :return: per folder, task and method (``<env>__<method>`` of the run names) and window, the means over its runs
+    :return: per folder, task, method and ablation (the fields of the run names ``<env>__<method>__<seed>[__<key>=
+        <value>...]`` but the seed: a sweep's grid of settings or a branch stays apart) and window, the means over
+        its runs
     """
     groups: dict[tuple[str, int], list[dict[str, object]]] = {}
     for row in rows:
-        env, method = str(row["run"]).split("__")[:2]
-        groups.setdefault((f"{row['folder']}: {env} {method}", int(row["window_end"])), []).append(row)
+        fields = str(row["run"]).split("__")
+        name = " ".join([*fields[:2], *fields[3:]])
+        groups.setdefault((f"{row['folder']}: {name}", int(row["window_end"])), []).append(row)
     table = []
     for (name, end), members in sorted(groups.items()):
         with warnings.catch_warnings():
